@@ -1,0 +1,391 @@
+"""The robot configuration (`configs/robot.yaml`): load, validate, expose.
+
+Every quantity and default comes from design/MODEL.md; the names of `effects:` from
+design/INTERFACES.md. Any mistake in a config becomes a `ConfigError` whose message is one line:
+``FILE: dotted.field = value: what is allowed``.
+"""
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
+                      ValidationError, field_validator, model_serializer, model_validator)
+
+DEFAULT_PATH = Path(__file__).resolve().parents[1] / "configs" / "robot.yaml"
+E_GRID_POINTS = 401  # pressures (endpoints included) at which E(p) > 0 is checked
+_EPS_M = 1e-12       # geometric tolerance: chambers that just touch are allowed
+
+
+class ConfigError(Exception):
+    """A bad robot config. The message is one human line naming file, field, value and rule."""
+
+
+_NO_VALUE = object()
+
+
+class _Invalid(ValueError):
+    """A broken rule. Raised by a field's own check (no path): the user's input is shown. Raised by a
+    model check: `path` is relative to that model and `value` is shown if given."""
+
+    def __init__(self, rule: str, path: tuple = (), value: Any = _NO_VALUE):
+        super().__init__(rule)
+        self.rule, self.path, self.value = rule, tuple(path), value
+
+
+# ----------------------------------------------------------------------------- field types
+def _not_bool(v: Any) -> Any:
+    if isinstance(v, bool):
+        raise _Invalid("must be a number, not true/false")
+    return v
+
+
+def _bounds_text(gt=None, ge=None, lt=None, le=None) -> str:
+    lo = (gt, "(", ">") if gt is not None else (ge, "[", ">=") if ge is not None else None
+    hi = (lt, ")", "<") if lt is not None else (le, "]", "<=") if le is not None else None
+    if lo and hi:
+        return f"in {lo[1]}{lo[0]:g}, {hi[0]:g}{hi[1]}"
+    return f"{lo[2]} {lo[0]:g}" if lo else f"{hi[2]} {hi[0]:g}" if hi else "finite"
+
+
+def _num(gt=None, ge=None, lt=None, le=None, unit: str | None = None):
+    """A finite float within the given bounds (bools are refused)."""
+    rule = "must be " + _bounds_text(gt, ge, lt, le) + (f" ({unit})" if unit else "")
+
+    def check(v: float) -> float:
+        if not math.isfinite(v):
+            raise _Invalid("must be a finite number" + (f" ({unit})" if unit else ""))
+        if not ((gt is None or v > gt) and (ge is None or v >= ge)
+                and (lt is None or v < lt) and (le is None or v <= le)):
+            raise _Invalid(rule)
+        return v
+
+    return Annotated[float, BeforeValidator(_not_bool), AfterValidator(check)]
+
+
+def _int(lo: int, hi: int):
+    def check(v: int) -> int:
+        if not lo <= v <= hi:
+            raise _Invalid(f"must be an integer in [{lo}, {hi}]")
+        return v
+
+    return Annotated[int, BeforeValidator(_not_bool), AfterValidator(check)]
+
+
+def _three(v: list) -> list:
+    if len(v) != 3:
+        raise _Invalid("must be a list of 3 numbers")
+    return v
+
+
+Finite = _num()
+Angle = _num(unit="degrees")
+Length = _num(gt=0, unit="metres")
+NonNegLength = _num(ge=0, unit="metres")
+Vec3 = Annotated[list[Finite], AfterValidator(_three)]
+
+
+class _Model(BaseModel):
+    """Base: unknown keys are errors that list the allowed keys."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            for key in data:
+                if key not in cls.model_fields:
+                    raise _Invalid(f"unknown key; allowed keys: {', '.join(cls.model_fields)}", (key,))
+        return data
+
+
+# ----------------------------------------------------------------------------- sections
+class Robot(_Model):
+    length_m: Length = 0.115
+    outer_radius_m: Length = 0.0115
+    lumen_radius_m: NonNegLength = 0.005
+    density_kg_m3: _num(gt=0, unit="kg/m^3") = 1070.0
+    poisson_ratio: _num(ge=0, le=0.5) = 0.5
+    gravity_m_s2: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 9.81])
+    pressure_max_bar: _num(gt=0, le=10, unit="bar, gauge") = 2.0
+
+    @model_validator(mode="after")
+    def _lumen_inside(self) -> "Robot":
+        if self.lumen_radius_m >= self.outer_radius_m:
+            raise _Invalid(f"must be >= 0 and < robot.outer_radius_m = {self.outer_radius_m:g} (metres)",
+                           ("lumen_radius_m",), self.lumen_radius_m)
+        return self
+
+
+class Group(_Model):
+    """One pressure group: its chambers sit at angle_deg + each offset (from +x towards +y)."""
+
+    angle_deg: Angle
+    offsets_deg: Annotated[list[Angle], Field(min_length=1)]
+    radius_m: Length | None = None        # None: chambers.radius_m
+    distance_m: NonNegLength | None = None  # None: chambers.distance_m
+
+    @model_serializer(mode="wrap")
+    def _omit_unset_overrides(self, handler) -> dict:
+        return {k: v for k, v in handler(self).items() if v is not None}
+
+
+class Chambers(_Model):
+    radius_m: Length = 0.00225
+    distance_m: NonNegLength = 0.00825
+    groups: list[Group] = Field(default_factory=lambda: [
+        Group(angle_deg=a, offsets_deg=[-40.0, 0.0, 40.0]) for a in (0.0, 120.0, 240.0)])
+
+
+class Modulus(_Model):
+    """E(p) = a + b*tanh(c - d*p) + delta [kPa, p in bar], or constant_kpa + delta."""
+
+    law: Literal["tanh", "constant"] = "tanh"
+    a_kpa: Finite = 216.83
+    b_kpa: Finite = 44.13
+    c: Finite = 1.414
+    d_per_bar: Finite = 1.113
+    delta_kpa: Finite = 0.0
+    constant_kpa: _num(gt=0, unit="kPa") | None = None
+    pressure: Literal["max", "mean"] = "max"
+
+    @model_validator(mode="after")
+    def _constant_given(self) -> "Modulus":
+        if self.law == "constant" and self.constant_kpa is None:
+            raise _Invalid("must be > 0 (kPa) when modulus.law is constant", ("constant_kpa",), None)
+        return self
+
+    def e_kpa(self, p_bar: float) -> float:
+        """Young's modulus [kPa] at the scalar pressure p_bar [bar]."""
+        if self.law == "constant":
+            return float(self.constant_kpa + self.delta_kpa)
+        return self.a_kpa + self.b_kpa * math.tanh(self.c - self.d_per_bar * p_bar) + self.delta_kpa
+
+    def e_kpa_for(self, pressures_bar) -> float:
+        """E [kPa] for a pressure vector (p1..pn), using its max or mean as `pressure` says."""
+        p = np.asarray(pressures_bar, dtype=float)
+        return self.e_kpa(0.0 if p.size == 0 else float(p.max() if self.pressure == "max" else p.mean()))
+
+
+class Solver(_Model):
+    steps: _int(4, 10000) = 24
+    tol: _num(gt=0, le=1e-3) = 1e-9
+    max_iter: _int(1, 1000) = 50
+    shearable: StrictBool = True
+    extensible: StrictBool = True
+
+
+# ----------------------------------------------------------------------------- effects
+class _SensorOffset(_Model):
+    offset_mm: Vec3
+
+
+class _FrameRotation(_Model):
+    yaw_deg: Angle
+
+
+class _ModulusOffset(_Model):
+    delta_kpa: Finite
+
+
+class _ChamberRotation(_Model):
+    angle_deg: Angle
+
+
+class _RegulatorGain(_Model):
+    gain: _num(gt=0)
+
+
+class _TipMass(_Model):
+    grams: _num(ge=0, unit="grams")
+
+
+class _ActuationLag(_Model):
+    tau_s: _num(gt=0, unit="seconds")
+
+
+class _ViscoelasticCreep(_Model):
+    tau_s: _num(gt=0, unit="seconds")
+    fraction: _num(ge=0, lt=1)
+
+
+class _Effects(_Model):
+    """The vocabulary of INTERFACES.md, "Names of model effects"."""
+
+    sensor_offset: _SensorOffset | None = None
+    frame_rotation: _FrameRotation | None = None
+    modulus_offset: _ModulusOffset | None = None
+    chamber_rotation: _ChamberRotation | None = None
+    regulator_gain: _RegulatorGain | None = None
+    tip_mass: _TipMass | None = None
+    actuation_lag: _ActuationLag | None = None
+    viscoelastic_creep: _ViscoelasticCreep | None = None
+
+
+EFFECT_PARAMETERS: dict[str, tuple[str, ...]] = {
+    name: tuple(f.annotation.__args__[0].model_fields) for name, f in _Effects.model_fields.items()}
+
+
+# ----------------------------------------------------------------------------- the config
+class RobotConfig(_Model):
+    robot: Robot = Field(default_factory=Robot)
+    chambers: Chambers = Field(default_factory=Chambers)
+    modulus: Modulus = Field(default_factory=Modulus)
+    solver: Solver = Field(default_factory=Solver)
+    effects: dict[str, dict] = Field(default_factory=dict)
+
+    @field_validator("effects", mode="before")
+    @classmethod
+    def _known_effects(cls, v: Any) -> Any:
+        return _Effects.model_validate({} if v is None else v).model_dump(exclude_none=True)
+
+    def _group_geometry(self, group: Group) -> tuple[float, float]:
+        """(distance_m, radius_m) of the chambers of `group`."""
+        d = self.chambers.distance_m if group.distance_m is None else group.distance_m
+        return d, self.chambers.radius_m if group.radius_m is None else group.radius_m
+
+    def chamber_layout(self) -> list[list[tuple[float, float, float]]]:
+        """Per group, per chamber: (x_m, y_m, radius_m); angle = group angle + offset, +x towards +y."""
+        layout = []
+        for group in self.chambers.groups:
+            d, r = self._group_geometry(group)
+            angles = np.radians([group.angle_deg + o for o in group.offsets_deg])
+            layout.append([(float(d * math.cos(a)), float(d * math.sin(a)), r) for a in angles])
+        return layout
+
+    @model_validator(mode="after")
+    def _chambers_fit(self) -> "RobotConfig":
+        outer, lumen = self.robot.outer_radius_m, self.robot.lumen_radius_m
+        placed = []  # (group index, chamber index, angle_deg, x, y, r)
+        for gi, (group, chambers) in enumerate(zip(self.chambers.groups, self.chamber_layout())):
+            d, _ = self._group_geometry(group)
+            d_key, r_key = (f"chambers.groups[{gi}].{k}" if getattr(group, k) is not None else f"chambers.{k}"
+                            for k in ("distance_m", "radius_m"))
+            for ci, (x, y, r) in enumerate(chambers):
+                where = ("chambers", "groups", gi, "offsets_deg", ci)
+                angle = group.angle_deg + group.offsets_deg[ci]
+                # a solid section (lumen 0) only needs the chamber inside the outer circle
+                if d + r > outer + _EPS_M or (lumen > 0 and d - r < lumen - _EPS_M):
+                    raise _Invalid(
+                        f"the chamber ({d_key} = {d * 1e3:g} mm, {r_key} = {r * 1e3:g} mm, spanning "
+                        f"{(d - r) * 1e3:g}..{(d + r) * 1e3:g} mm) must lie inside the solid annulus "
+                        f"robot.lumen_radius_m..robot.outer_radius_m = {lumen * 1e3:g}..{outer * 1e3:g} mm",
+                        where, group.offsets_deg[ci])
+                for gj, cj, angle_j, xj, yj, rj in placed:
+                    gap = math.hypot(x - xj, y - yj)
+                    if gap < r + rj - _EPS_M:
+                        raise _Invalid(
+                            f"the chamber at {angle:g} deg overlaps chamber {cj} of chambers.groups[{gj}] at "
+                            f"{angle_j:g} deg (centres {gap * 1e3:.3g} mm apart, radii sum "
+                            f"{(r + rj) * 1e3:.3g} mm); chambers must not overlap", where, group.offsets_deg[ci])
+                placed.append((gi, ci, angle, x, y, r))
+        return self
+
+    @model_validator(mode="after")
+    def _modulus_positive(self) -> "RobotConfig":
+        p_max = self.robot.pressure_max_bar
+        for p in np.linspace(0.0, p_max, E_GRID_POINTS):
+            e = self.modulus.e_kpa(float(p))
+            if not e > 0:
+                raise _Invalid(f"E(p) must be > 0 kPa for every p in 0..{p_max:g} bar (robot.pressure_max_bar), "
+                               f"but E({p:.4g} bar) = {e:.4g} kPa", ("modulus",))
+        return self
+
+    def to_dict(self) -> dict:
+        """A plain dict (lists, floats, str, None) that `robot_config_from_dict` accepts back."""
+        return self.model_dump(mode="python")
+
+
+# ----------------------------------------------------------------------------- errors, loading
+_RULES = {
+    "float_type": "must be a number", "float_parsing": "must be a number",
+    "int_type": "must be an integer", "int_parsing": "must be an integer",
+    "int_from_float": "must be an integer", "bool_type": "must be true or false",
+    "bool_parsing": "must be true or false", "list_type": "must be a list",
+    "dict_type": "must be a mapping", "model_type": "must be a mapping",
+    "model_attributes_type": "must be a mapping", "missing": "is required",
+    "literal_error": "must be one of {expected}",
+    "too_short": "must have at least {min_length} item(s)",
+    "too_long": "must have at most {max_length} item(s)",
+}
+
+
+def _dotted(loc) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else f".{part}" if out else str(part)
+    return out or "top level"
+
+
+def _show(v: Any) -> str:
+    text = "null" if v is None else str(v).lower() if isinstance(v, bool) else repr(v)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _render(err: dict) -> str:
+    """One ValidationError line as `dotted.field = value: rule`."""
+    cause = err.get("ctx", {}).get("error")
+    if isinstance(cause, _Invalid):
+        loc, rule = tuple(err["loc"]) + cause.path, cause.rule
+        value = cause.value if cause.path else err.get("input", _NO_VALUE)
+    else:
+        value = _NO_VALUE if err["type"] == "missing" else err.get("input", _NO_VALUE)
+        loc, rule = err["loc"], _RULES.get(err["type"], err["msg"]).format(**err.get("ctx", {}))
+    shown = "" if value is _NO_VALUE else f" = {_show(value)}"
+    return f"{_dotted(loc)}{shown}: {rule}".replace("\n", " ")
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys (the later one would silently win)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}",
+                                                        key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def robot_config_from_dict(d: dict, source: str = "<dict>") -> RobotConfig:
+    """Validate a plain dict (missing keys take MODEL.md defaults); raise ConfigError on any mistake."""
+    try:
+        return RobotConfig.model_validate(d)
+    except ValidationError as exc:
+        raise ConfigError(f"{source}: {_render(exc.errors(include_url=False)[0])}") from None
+
+
+def load_robot_config(path: str | Path | None = None) -> RobotConfig:
+    """Load a robot config file; None: the packaged configs/robot.yaml (or the built-in defaults)."""
+    if path is None:
+        if not DEFAULT_PATH.is_file():
+            return RobotConfig()
+        path = DEFAULT_PATH
+    source = str(path)
+    try:
+        data = yaml.load(Path(path).read_text(encoding="utf-8"), Loader=_UniqueKeyLoader)
+    except FileNotFoundError:
+        raise ConfigError(f"{source}: file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{source}: not a UTF-8 text file") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"{source}: invalid YAML{where}: {getattr(exc, 'problem', None) or exc}"
+                          .replace("\n", " ")) from None
+    if data is None:
+        raise ConfigError(f"{source}: the file is empty; expected a mapping with keys "
+                          f"{', '.join(RobotConfig.model_fields)}")
+    return robot_config_from_dict(data, source)
+
+
+def default_robot_dict() -> dict:
+    """A fresh deep copy of the MODEL.md defaults as a plain dict (safe to mutate)."""
+    return RobotConfig().to_dict()

@@ -1,0 +1,25 @@
+"""Errors a user can cause or meet, each with the exit code of INTERFACES.md."""
+
+
+class SoftcliError(Exception):
+    """Base: the message is one human line; `exit_code` is what the CLI returns."""
+
+    exit_code = 1
+
+
+class InputError(SoftcliError, ValueError):
+    """Bad input: a value outside what is allowed (exit 2)."""
+
+    exit_code = 2
+
+
+class InfeasibleError(SoftcliError):
+    """A well-formed request the robot cannot satisfy, e.g. an unreachable target (exit 3)."""
+
+    exit_code = 3
+
+
+class HardwareError(SoftcliError):
+    """A device fault: lost port, timeout, corrupted reply (exit 4)."""
+
+    exit_code = 4
