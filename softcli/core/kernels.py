@@ -1,0 +1,852 @@
+"""Numba kernels of the Cosserat-rod statics of MODEL.md, on bare SI floats and arrays.
+
+Everything compiled lives in this one file on purpose: numba's on-disk cache is keyed on the
+source file of each function, so a kernel that inlines a helper from another file would keep a
+stale copy of it after an update. No classes, no I/O, no imports from the rest of softcli.
+
+State along the rod (15 floats): p (0:3), R row-major (3:12), m (12:15), all in the base frame.
+n(s) is not integrated: with gravity as the only distributed load n(s) = n0 - w s exactly
+(MODEL.md, "Statics"), w = rho A g, n0 = F_tip + w L.
+
+Packed parameters (built by softcli.model from a validated config):
+  geo   = [L, kse_hat(3), kbt_hat(3), w(3)]     K_se = E*kse_hat, K_bt = E*kbt_hat
+  gfz   = (G,)   axial fluid force per Pa of each group   = A_c * n_chambers
+  gl    = (G,3)  fluid moment per Pa of each group        = sum_k A_c (r_k x e3)
+  elaw  = [kind(0 tanh, 1 constant), a, b, c, d, delta, constant, pmode(0 max, 1 mean)]  (kPa, bar)
+Tangent directions ("seeds", nd of them) carry the forward-mode derivative of the discrete RK4
+map, so Jacobians and the compliance are exact for the discretised problem, not approximations.
+"""
+import numpy as np
+from numba import njit, prange
+
+# indices into geo
+_L = 0
+_KSE = 1
+_KBT = 4
+_W = 7
+
+
+@njit(cache=True)
+def modulus(P, elaw, dEdP):
+    """E [Pa] of MODEL.md's E(p) at group pressures P [Pa]; fills dE/dP_g [Pa/Pa]."""
+    G = P.shape[0]
+    for g in range(G):
+        dEdP[g] = 0.0
+    if G == 0:
+        pbar = 0.0
+    elif elaw[7] == 0.0:
+        imax = 0
+        for g in range(1, G):
+            if P[g] > P[imax]:
+                imax = g
+        pbar = P[imax] * 1e-5
+    else:
+        s = 0.0
+        for g in range(G):
+            s += P[g]
+        pbar = s / G * 1e-5
+    if elaw[0] == 1.0:
+        return (elaw[6] + elaw[5]) * 1e3
+    t = np.tanh(elaw[3] - elaw[4] * pbar)
+    E = (elaw[1] + elaw[2] * t + elaw[5]) * 1e3
+    dE = -elaw[2] * (1.0 - t * t) * elaw[4] * 1e3 * 1e-5  # dE/dp in Pa per Pa
+    if G > 0:
+        if elaw[7] == 0.0:
+            dEdP[imax] = dE
+        else:
+            for g in range(G):
+                dEdP[g] = dE / G
+    return E
+
+
+@njit(cache=True)
+def _strains(y, n, E, fz, lP, geo, v, u):
+    """v, u of the constitutive law (body frame) at state y under internal force n."""
+    for j in range(3):
+        nb = y[3 + j] * n[0] + y[6 + j] * n[1] + y[9 + j] * n[2]
+        mb = y[3 + j] * y[12] + y[6 + j] * y[13] + y[9 + j] * y[14]
+        fb = fz if j == 2 else 0.0
+        v[j] = (nb + fb) / (E * geo[_KSE + j])
+        u[j] = (mb + lP[j]) / (E * geo[_KBT + j])
+    v[2] += 1.0
+
+
+@njit(cache=True)
+def _deriv(y, n, v, u, k, st):
+    """y' of MODEL.md's ODE, into k[st], given the strains: p' = R v, R' = R u^, m' = -p' x n."""
+    for i in range(3):
+        r0 = y[3 + 3 * i]
+        r1 = y[4 + 3 * i]
+        r2 = y[5 + 3 * i]
+        k[st, i] = r0 * v[0] + r1 * v[1] + r2 * v[2]
+        k[st, 3 + 3 * i] = r1 * u[2] - r2 * u[1]
+        k[st, 4 + 3 * i] = r2 * u[0] - r0 * u[2]
+        k[st, 5 + 3 * i] = r0 * u[1] - r1 * u[0]
+    k[st, 12] = -(k[st, 1] * n[2] - k[st, 2] * n[1])
+    k[st, 13] = -(k[st, 2] * n[0] - k[st, 0] * n[2])
+    k[st, 14] = -(k[st, 0] * n[1] - k[st, 1] * n[0])
+
+
+@njit(cache=True)
+def _deriv_tan(y, n, E, geo, v, u, k, st, Ts, d, dn, dE, dfz, dlP, kt, dv, du):
+    """Directional derivative of y' (= k[st]) along tangent Ts[d] with seeds dn[d], dE[d], ...
+
+    Result in kt[st, d]. Indices instead of slices and caller-owned scratch dv, du: no
+    allocation or view in the innermost loop (this is where the time goes).
+    """
+    for j in range(3):
+        dnb = (Ts[d, 3 + j] * n[0] + Ts[d, 6 + j] * n[1] + Ts[d, 9 + j] * n[2]
+               + y[3 + j] * dn[d, 0] + y[6 + j] * dn[d, 1] + y[9 + j] * dn[d, 2])
+        dmb = (Ts[d, 3 + j] * y[12] + Ts[d, 6 + j] * y[13] + Ts[d, 9 + j] * y[14]
+               + y[3 + j] * Ts[d, 12] + y[6 + j] * Ts[d, 13] + y[9 + j] * Ts[d, 14])
+        dfb = dfz[d] if j == 2 else 0.0
+        ve = v[j] - 1.0 if j == 2 else v[j]
+        dv[j] = (dnb + dfb) / (E * geo[_KSE + j]) - ve * dE[d] / E
+        du[j] = (dmb + dlP[d, j]) / (E * geo[_KBT + j]) - u[j] * dE[d] / E
+    for i in range(3):
+        r0 = y[3 + 3 * i]
+        r1 = y[4 + 3 * i]
+        r2 = y[5 + 3 * i]
+        t0 = Ts[d, 3 + 3 * i]
+        t1 = Ts[d, 4 + 3 * i]
+        t2 = Ts[d, 5 + 3 * i]
+        kt[st, d, i] = t0 * v[0] + t1 * v[1] + t2 * v[2] + r0 * dv[0] + r1 * dv[1] + r2 * dv[2]
+        kt[st, d, 3 + 3 * i] = t1 * u[2] - t2 * u[1] + r1 * du[2] - r2 * du[1]
+        kt[st, d, 4 + 3 * i] = t2 * u[0] - t0 * u[2] + r2 * du[0] - r0 * du[2]
+        kt[st, d, 5 + 3 * i] = t0 * u[1] - t1 * u[0] + r0 * du[1] - r1 * du[0]
+    # m' = -p' x n  ->  dm' = -(dp' x n + p' x dn), p' = k[st, 0:3]
+    a0 = kt[st, d, 0]
+    a1 = kt[st, d, 1]
+    a2 = kt[st, d, 2]
+    kt[st, d, 12] = -(a1 * n[2] - a2 * n[1] + k[st, 1] * dn[d, 2] - k[st, 2] * dn[d, 1])
+    kt[st, d, 13] = -(a2 * n[0] - a0 * n[2] + k[st, 2] * dn[d, 0] - k[st, 0] * dn[d, 2])
+    kt[st, d, 14] = -(a0 * n[1] - a1 * n[0] + k[st, 0] * dn[d, 1] - k[st, 1] * dn[d, 0])
+
+
+@njit(cache=True)
+def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store):
+    """Fixed-step RK4 from s=0 to L; returns tip state in yL.
+
+    T (nd,15) holds the tangent seeds at s=0 on entry and their values at s=L on exit; dn, dE,
+    dfz, dlP (per direction) are the seeds of n0, E and the fluid loads. store, if it has N+1
+    rows, receives the state at every node (for centreline plots and the integral compliance).
+    Cost: 4N evaluations of the ODE plus 4N of each tangent.
+    """
+    nd = T.shape[0]
+    L = geo[_L]
+    h = L / N
+    y = np.zeros(15)
+    y[3] = 1.0
+    y[7] = 1.0
+    y[11] = 1.0
+    y[12] = m0[0]
+    y[13] = m0[1]
+    y[14] = m0[2]
+    ys = np.empty(15)
+    k = np.empty((4, 15))
+    Ts = np.empty((nd, 15))
+    kt = np.empty((4, nd, 15))
+    n = np.empty(3)
+    v = np.empty(3)
+    u = np.empty(3)
+    dv = np.empty(3)
+    du = np.empty(3)
+    do_store = store.shape[0] == N + 1
+    if do_store:
+        store[0, :] = y
+    for i in range(N):
+        s0 = i * h
+        for st in range(4):
+            if st == 0:
+                c = 0.0
+                sc = s0
+            elif st == 3:
+                c = h
+                sc = s0 + h
+            else:
+                c = 0.5 * h
+                sc = s0 + 0.5 * h
+            for j in range(3):
+                n[j] = n0[j] - geo[_W + j] * sc
+            if st == 0:
+                for q in range(15):
+                    ys[q] = y[q]
+                for d in range(nd):
+                    for q in range(15):
+                        Ts[d, q] = T[d, q]
+            else:
+                for q in range(15):
+                    ys[q] = y[q] + c * k[st - 1, q]
+                for d in range(nd):
+                    for q in range(15):
+                        Ts[d, q] = T[d, q] + c * kt[st - 1, d, q]
+            _strains(ys, n, E, fz, lP, geo, v, u)
+            _deriv(ys, n, v, u, k, st)
+            for d in range(nd):
+                _deriv_tan(ys, n, E, geo, v, u, k, st, Ts, d, dn, dE, dfz, dlP, kt, dv, du)
+        for q in range(15):
+            y[q] += h / 6.0 * (k[0, q] + 2.0 * k[1, q] + 2.0 * k[2, q] + k[3, q])
+        for d in range(nd):
+            for q in range(15):
+                T[d, q] += h / 6.0 * (kt[0, d, q] + 2.0 * kt[1, d, q] + 2.0 * kt[2, d, q] + kt[3, d, q])
+        if do_store:
+            store[i + 1, :] = y
+    for q in range(15):
+        yL[q] = y[q]
+
+
+@njit(cache=True)
+def solve_small(A, b, x):
+    """x = A^-1 b by Gaussian elimination with partial pivoting (n <= ~10); False if singular."""
+    n = b.shape[0]
+    M = A.copy()
+    r = b.copy()
+    for c in range(n):
+        piv = c
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > abs(M[piv, c]):
+                piv = i
+        if not (abs(M[piv, c]) > 1e-300):
+            return False
+        if piv != c:
+            for j in range(n):
+                tmp = M[c, j]
+                M[c, j] = M[piv, j]
+                M[piv, j] = tmp
+            tmp = r[c]
+            r[c] = r[piv]
+            r[piv] = tmp
+        for i in range(c + 1, n):
+            f = M[i, c] / M[c, c]
+            for j in range(c, n):
+                M[i, j] -= f * M[c, j]
+            r[i] -= f * r[c]
+    for i in range(n - 1, -1, -1):
+        s = r[i]
+        for j in range(i + 1, n):
+            s -= M[i, j] * x[j]
+        x[i] = s / M[i, i]
+    for i in range(n):
+        if not np.isfinite(x[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def fluid_loads(P, gfz, gl, lP):
+    """Axial fluid force f_P,z [N] and fluid moment l_P [N m] (body frame) of group pressures P [Pa]."""
+    fz = 0.0
+    lP[0] = 0.0
+    lP[1] = 0.0
+    lP[2] = 0.0
+    for g in range(P.shape[0]):
+        fz += P[g] * gfz[g]
+        for j in range(3):
+            lP[j] += P[g] * gl[g, j]
+    return fz
+
+
+@njit(cache=True)
+def moment_scale(geo, E):
+    """Moment [N m] that bends the rod by ~1 rad over its length: the residual's unit."""
+    kb = min(geo[_KBT], geo[_KBT + 1])
+    return E * kb / geo[_L]
+
+
+@njit(cache=True)
+def _residual(r, scale, y):
+    """max |r_i| / scale, or inf when r or the tip state y holds a NaN or an inf.
+
+    (max() silently drops NaNs: a diverged integration must never look converged.)
+    """
+    out = 0.0
+    for i in range(3):
+        a = abs(r[i])
+        if not np.isfinite(a):
+            return np.inf
+        out = max(out, a)
+    for q in range(y.shape[0]):
+        if not np.isfinite(y[q]):
+            return np.inf
+    return out / scale
+
+
+@njit(cache=True)
+def _tip_rotation_tangent(yL, T, d, out):
+    """delta theta (base frame) = vee(dR R^T) of tangent direction d, skew part only."""
+    X = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += T[d, 3 + 3 * i + k] * yL[3 + 3 * j + k]
+            X[i, j] = s
+    out[0] = 0.5 * (X[2, 1] - X[1, 2])
+    out[1] = 0.5 * (X[0, 2] - X[2, 0])
+    out[2] = 0.5 * (X[1, 0] - X[0, 1])
+
+
+@njit(cache=True)
+def forward(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
+    """Shooting solve of MODEL.md's statics for group pressures P [Pa] and tip wrench (F, M).
+
+    m0 (3) is the warm start on entry and the solution on exit. Newton from the given start;
+    if that fails (a cold start under a large load or pressure), continuation from the unloaded
+    straight rod: load and pressures ramped in 4, then 16 stages, each warm-started from the last.
+    yL: tip state (15). C (6,6): exact tip compliance when want_C. info = [converged,
+    residual (dimensionless, |m(L)-M| / moment_scale), iterations, integrations].
+    """
+    m_in = m0.copy()
+    ok = _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info)
+    if ok:
+        return True
+    its = info[2]
+    nint = info[3]
+    Ps = np.empty_like(P)
+    Fs = np.empty(3)
+    Ms = np.empty(3)
+    for stages in (4, 16):
+        m0[:] = 0.0
+        for k in range(1, stages + 1):
+            f = k / stages
+            for g in range(P.shape[0]):
+                Ps[g] = f * P[g]
+            for j in range(3):
+                Fs[j] = f * F[j]
+                Ms[j] = f * M[j]
+            ok = _newton(Ps, Fs, Ms, m0, geo, gfz, gl, elaw, N, tol, max_iter,
+                         want_C and k == stages, yL, C, info)
+            its += info[2]
+            nint += info[3]
+            if not ok:
+                break
+        if ok:
+            break
+    if not ok:
+        m0[:] = m_in
+    info[2] = its
+    info[3] = nint
+    return ok
+
+
+@njit(cache=True)
+def _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
+    """Newton on the unknown base
+    moment with the exact Jacobian at the start, then Broyden updates (cheap integrations
+    without tangents) and a fresh exact Jacobian whenever the residual stops falling fast;
+    backtracking keeps every step a descent step, so it never diverges to NaN.
+    yL: tip state (15). C (6,6): exact tip compliance when want_C. info = [converged,
+    residual (dimensionless, |m(L)-M| / moment_scale), iterations, integrations].
+    """
+    G = P.shape[0]
+    dEdP = np.empty(G)
+    E = modulus(P, elaw, dEdP)
+    lP = np.empty(3)
+    fz = fluid_loads(P, gfz, gl, lP)
+    n0 = np.empty(3)
+    for j in range(3):
+        n0[j] = F[j] + geo[_W + j] * geo[_L]
+    scale = moment_scale(geo, E)
+    nd = 3
+    T = np.zeros((nd, 15))
+    dn = np.zeros((nd, 3))
+    dE = np.zeros(nd)
+    dfz = np.zeros(nd)
+    dlP = np.zeros((nd, 3))
+    T0 = np.zeros((0, 15))
+    none3 = np.zeros((0, 3))
+    none1 = np.zeros(0)
+    nostore = np.zeros((0, 15))
+    A = np.empty((3, 3))
+    r = np.empty(3)
+    rt = np.empty(3)
+    dx = np.empty(3)
+    mt = np.empty(3)
+    yt = np.empty(15)
+    nint = 0
+    it = 0
+
+    # exact Jacobian at the start
+    for d in range(3):
+        for q in range(15):
+            T[d, q] = 0.0
+        T[d, 12 + d] = 1.0
+    integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore)
+    nint += 1
+    for i in range(3):
+        r[i] = yL[12 + i] - M[i]
+        for d in range(3):
+            A[i, d] = T[d, 12 + i]
+    res = _residual(r, scale, yL)
+    converged = res < tol
+    fresh = True
+    while not converged and it < max_iter:
+        it += 1
+        ok = solve_small(A, -r, dx)
+        if not ok:
+            break
+        step = 1.0
+        accepted = False
+        for _ls in range(12):
+            for i in range(3):
+                mt[i] = m0[i] + step * dx[i]
+            integrate(mt, n0, E, fz, lP, geo, N, T0, none3, none1, none1, none3, yt, nostore)
+            nint += 1
+            for i in range(3):
+                rt[i] = yt[12 + i] - M[i]
+            rest = _residual(rt, scale, yt)
+            if rest < res:
+                accepted = True
+                break
+            if not fresh:
+                break  # a Broyden Jacobian failed: get an exact one before backtracking
+            step *= 0.5
+        if accepted:
+            fast = rest < 0.25 * res
+            # Broyden update A += (dr - A s) s^T / s^T s  with s = step*dx
+            ss = 0.0
+            for i in range(3):
+                ss += (step * dx[i]) ** 2
+            if ss > 0.0:
+                for i in range(3):
+                    As = 0.0
+                    for d in range(3):
+                        As += A[i, d] * step * dx[d]
+                    f = (rt[i] - r[i] - As) / ss
+                    for d in range(3):
+                        A[i, d] += f * step * dx[d]
+            for i in range(3):
+                m0[i] = mt[i]
+                r[i] = rt[i]
+            for q in range(15):
+                yL[q] = yt[q]
+            res = rest
+            fresh = False
+            converged = res < tol
+            if converged or fast:
+                continue
+        elif fresh:
+            break  # no descent along an exact Newton direction: give up, flagged
+        # exact Jacobian at the current point
+        for d in range(3):
+            for q in range(15):
+                T[d, q] = 0.0
+            T[d, 12 + d] = 1.0
+        integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore)
+        nint += 1
+        for i in range(3):
+            r[i] = yL[12 + i] - M[i]
+            for d in range(3):
+                A[i, d] = T[d, 12 + i]
+        fresh = True
+        res = _residual(r, scale, yL)
+        converged = res < tol
+    if want_C and converged:
+        compliance(m0, n0, E, fz, lP, geo, N, yL, C)
+        nint += 1
+    info[0] = 1.0 if converged else 0.0
+    info[1] = res
+    info[2] = it
+    info[3] = nint
+    return converged
+
+
+@njit(cache=True)
+def compliance(m0, n0, E, fz, lP, geo, N, yL, C):
+    """Exact 6x6 tip compliance (base frame) at the equilibrium with base moment m0.
+
+    Six tangents: unit n0 (a tip force) and unit m0. Holding m(L) fixed, a tip force dF moves
+    m0 by -A^-1 (dm_L/dn0) dF and a tip moment dM by A^-1 dM (A = dm_L/dm0); the tip twist
+    follows from the same tangents. Includes the geometric stiffness of gravity, pressure and
+    the present tip load, because it is the derivative of the full nonlinear solution.
+    """
+    T = np.zeros((6, 15))
+    dn = np.zeros((6, 3))
+    for j in range(3):
+        dn[j, j] = 1.0
+        T[3 + j, 12 + j] = 1.0
+    z1 = np.zeros(6)
+    z3 = np.zeros((6, 3))
+    integrate(m0, n0, E, fz, lP, geo, N, T, dn, z1, z1, z3, yL, np.zeros((0, 15)))
+    # columns: twist of each seed, rows 0:3 dp, 3:6 dtheta; rows 6:9 dm_L
+    Z = np.empty((9, 6))
+    th = np.empty(3)
+    for d in range(6):
+        for i in range(3):
+            Z[i, d] = T[d, i]
+            Z[6 + i, d] = T[d, 12 + i]
+        _tip_rotation_tangent(yL, T, d, th)
+        for i in range(3):
+            Z[3 + i, d] = th[i]
+    A = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = Z[6 + i, 3 + j]
+    col = np.empty(3)
+    x = np.empty(3)
+    for j in range(6):
+        # seed combination that keeps m(L) fixed and applies unit wrench j
+        for i in range(3):
+            col[i] = -Z[6 + i, j] if j < 3 else (1.0 if i == j - 3 else 0.0)
+        solve_small(A, col, x)
+        for i in range(6):
+            s = Z[i, j] if j < 3 else 0.0
+            for k in range(3):
+                s += Z[i, 3 + k] * x[k]
+            C[i, j] = s
+
+
+@njit(cache=True)
+def centreline(m0, P, F, geo, gfz, gl, elaw, N, store):
+    """Integrate once at a known solution m0 and store all N+1 nodes (for plots)."""
+    G = P.shape[0]
+    dEdP = np.empty(G)
+    E = modulus(P, elaw, dEdP)
+    lP = np.empty(3)
+    fz = fluid_loads(P, gfz, gl, lP)
+    n0 = np.empty(3)
+    for j in range(3):
+        n0[j] = F[j] + geo[_W + j] * geo[_L]
+    yL = np.empty(15)
+    z3 = np.zeros((0, 3))
+    z1 = np.zeros(0)
+    integrate(m0, n0, E, fz, lP, geo, N, np.zeros((0, 15)), z3, z1, z1, z3, yL, store)
+    return E
+
+
+@njit(parallel=True, cache=True)
+def forward_batch(Ps, F, M, geo, gfz, gl, elaw, N, tol, max_iter, nchunks, tips, Rs, m0s, conv):
+    """Forward solves of many pressure sets (rows of Ps, Pa) over all cores.
+
+    Rows are split into nchunks contiguous chunks; within a chunk each solve warm-starts from the
+    previous one, so ordered sweeps cost little more than warm solves. Failed solves restart cold.
+    """
+    B = Ps.shape[0]
+    for c in prange(nchunks):
+        lo = c * B // nchunks
+        hi = (c + 1) * B // nchunks
+        m0 = np.zeros(3)
+        yL = np.empty(15)
+        C = np.empty((6, 6))
+        info = np.empty(4)
+        for b in range(lo, hi):
+            ok = forward(Ps[b], F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
+            if not ok:
+                m0[:] = 0.0
+                ok = forward(Ps[b], F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
+            for j in range(3):
+                tips[b, j] = yL[j]
+                m0s[b, j] = m0[j]
+            for q in range(9):
+                Rs[b, q] = yL[3 + q]
+            conv[b] = ok
+            if not ok:
+                m0[:] = 0.0
+
+
+@njit(cache=True)
+def _box_step(H, g, lam, x, lo, hi, dx):
+    """Levenberg-Marquardt step dx minimising g.dx + dx.H.dx/2 + lam*|D dx|^2/2 in lo <= x+dx <= hi.
+
+    Active set on a handful of variables: start with the bounds the gradient pushes against,
+    solve on the free ones, clamp the first violations, repeat.
+    """
+    G = x.shape[0]
+    fixed = np.zeros(G, dtype=np.bool_)
+    for i in range(G):
+        dx[i] = 0.0
+        if x[i] <= lo[i] + 1e-14 and g[i] > 0.0:
+            fixed[i] = True
+        if x[i] >= hi[i] - 1e-14 and g[i] < 0.0:
+            fixed[i] = True
+    for _pass in range(G + 1):
+        idx = np.empty(G, dtype=np.int64)
+        nf = 0
+        for i in range(G):
+            if not fixed[i]:
+                idx[nf] = i
+                nf += 1
+        if nf == 0:
+            return
+        Hf = np.empty((nf, nf))
+        bf = np.empty(nf)
+        xf = np.empty(nf)
+        hmax = 0.0
+        for a in range(nf):
+            hmax = max(hmax, H[idx[a], idx[a]])
+        for a in range(nf):
+            i = idx[a]
+            s = g[i]
+            for j in range(G):
+                if fixed[j]:
+                    s += H[i, j] * dx[j]
+            bf[a] = -s
+            for b in range(nf):
+                Hf[a, b] = H[i, idx[b]]
+            Hf[a, a] += lam * H[i, i] + 1e-12 * hmax + 1e-300
+        if not solve_small(Hf, bf, xf):
+            return
+        clamped = False
+        for a in range(nf):
+            i = idx[a]
+            dx[i] = xf[a]
+            if x[i] + dx[i] < lo[i]:
+                dx[i] = lo[i] - x[i]
+                fixed[i] = True
+                clamped = True
+            elif x[i] + dx[i] > hi[i]:
+                dx[i] = hi[i] - x[i]
+                fixed[i] = True
+                clamped = True
+        if not clamped:
+            return
+
+
+@njit(cache=True)
+def _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r, J):
+    """Residuals of the inverse problem at (m0, P), and with `tangents` their exact Jacobian.
+
+    r[0:3] = m(L) - M (equilibrium), r[3:6] = tip position error, r[6:9] = wR*L*vee(skew(tR^T R))
+    (orientation, only when wR > 0). J = dr/d(m0, P), one integration with 3+G tangents; without
+    tangents the integration costs a tenth of that. Returns E [Pa].
+    """
+    G = P.shape[0]
+    nd = 3 + G if tangents else 0
+    dEdP = np.empty(G)
+    E = modulus(P, elaw, dEdP)
+    lP = np.empty(3)
+    fz = fluid_loads(P, gfz, gl, lP)
+    n0 = np.empty(3)
+    for j in range(3):
+        n0[j] = F[j] + geo[_W + j] * geo[_L]
+    dn = np.zeros((nd, 3))
+    dE = np.zeros(nd)
+    dfz = np.zeros(nd)
+    dlP = np.zeros((nd, 3))
+    Tn = T[:nd]
+    for d in range(nd):
+        for q in range(15):
+            Tn[d, q] = 0.0
+        if d < 3:
+            Tn[d, 12 + d] = 1.0
+        else:
+            dE[d] = dEdP[d - 3]
+            dfz[d] = gfz[d - 3]
+            for j in range(3):
+                dlP[d, j] = gl[d - 3, j]
+    integrate(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, np.zeros((0, 15)))
+    for i in range(3):
+        r[i] = yL[12 + i] - M[i]
+        r[3 + i] = yL[i] - tp[i]
+        for d in range(nd):
+            J[i, d] = Tn[d, 12 + i]
+            J[3 + i, d] = Tn[d, i]
+    if wR > 0.0:
+        sc = wR * geo[_L]
+        Em = np.empty((3, 3))
+        for d in range(-1, nd):
+            for i in range(3):
+                for j in range(3):
+                    s = 0.0
+                    for k in range(3):
+                        s += tR[k, i] * (yL[3 + 3 * k + j] if d < 0 else Tn[d, 3 + 3 * k + j])
+                    Em[i, j] = s
+            a0 = sc * 0.5 * (Em[2, 1] - Em[1, 2])
+            a1 = sc * 0.5 * (Em[0, 2] - Em[2, 0])
+            a2 = sc * 0.5 * (Em[1, 0] - Em[0, 1])
+            if d < 0:
+                r[6], r[7], r[8] = a0, a1, a2
+            else:
+                J[6, d], J[7, d], J[8, d] = a0, a1, a2
+    return E
+
+
+@njit(cache=True)
+def _ik_merit(r, nr, L, scale):
+    """Tip error squared [m^2] plus the equilibrium residual expressed as a length."""
+    phi = (L * _residual(r, scale, r[:nr])) ** 2
+    for i in range(3, nr):
+        phi += r[i] * r[i]
+    return phi
+
+
+@njit(cache=True)
+def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_iter, pos_tol, J, have_J, yL, info):
+    """Bounded inverse statics: group pressures P [Pa] in [lo, hi] that put the tip at tp.
+
+    Unknowns (m0, P) together. The equilibrium rows are eliminated exactly from the linearised
+    problem (d m0 = -A^-1 (rm + B dP)), leaving a G-variable bounded Levenberg-Marquardt step on
+    the tip error. The Jacobian J (3+nq, 3+G) is quasi-Newton: taken from the caller when
+    have_J (the previous point of a trajectory), Broyden-updated after every cheap trial
+    integration, and recomputed exactly (tangents) only when a step fails or progress slows.
+    P, m0 and J are the warm start on entry and the answer on exit. An unreachable target ends
+    at the nearest admissible point found (a stationary point of the bounded least squares),
+    solved to equilibrium, with converged = False. With wR > 0 the orientation tR is matched in
+    least squares with weight wR (1 rad of error counts as wR*L metres).
+    info = [converged, tip error m, orientation error rad, iterations, equilibrium residual,
+    exact Jacobians].
+    """
+    G = P.shape[0]
+    nv = 3 + G
+    nq = 6 if wR > 0.0 else 3
+    nr = 3 + nq
+    L = geo[_L]
+    T = np.empty((nv, 15))
+    r = np.zeros(9)
+    rt = np.zeros(9)
+    Jt = np.empty((9, nv))
+    yt = np.empty(15)
+    Pt = np.empty(G)
+    mt = np.empty(3)
+    s = np.empty(nv)
+    w = np.empty(nv)
+    res_m = np.inf
+    for g in range(G):
+        P[g] = min(max(P[g], lo[g]), hi[g])
+    fresh = not have_J
+    E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, fresh, yL, T, r, J)
+    nexact = 1 if fresh else 0
+    lam = 0.0
+    it = 0
+    converged = False
+    A = np.empty((3, 3))
+    X = np.empty((3, 1 + G))
+    col = np.empty(3)
+    sol = np.empty(3)
+    rr = np.empty(6)
+    Jr = np.empty((6, G))
+    H = np.empty((G, G))
+    gr = np.empty(G)
+    xb = np.empty(G)
+    lob = np.empty(G)
+    hib = np.empty(G)
+    dxb = np.empty(G)
+    fails = 0
+    while it < max_iter:
+        scale = moment_scale(geo, E)
+        res_m = _residual(r, scale, yL)
+        perr = np.sqrt(r[3] ** 2 + r[4] ** 2 + r[5] ** 2)
+        oerr = 0.0
+        if wR > 0.0:
+            oerr = np.sqrt(r[6] ** 2 + r[7] ** 2 + r[8] ** 2) / (wR * L)
+        if res_m < tol and perr < pos_tol and (wR == 0.0 or oerr < 1e-7):
+            converged = True
+            break
+        phi = _ik_merit(r, nr, L, scale)
+        it += 1
+        # eliminate the equilibrium rows of the linearisation
+        for i in range(3):
+            for j in range(3):
+                A[i, j] = J[i, j]
+        ok = True
+        for c in range(1 + G):
+            for i in range(3):
+                col[i] = r[i] if c == 0 else J[i, 2 + c]
+            if not solve_small(A, col, sol):
+                ok = False
+                break
+            for i in range(3):
+                X[i, c] = sol[i]
+        if not ok:
+            if fresh:
+                break
+            E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+            nexact += 1
+            fresh = True
+            continue
+        for i in range(nq):
+            a = r[3 + i]
+            for k in range(3):
+                a -= J[3 + i, k] * X[k, 0]
+            rr[i] = a
+            for g in range(G):
+                a = J[3 + i, 3 + g]
+                for k in range(3):
+                    a -= J[3 + i, k] * X[k, 1 + g]
+                Jr[i, g] = a * 1e5  # per bar: well scaled
+        for a_ in range(G):
+            a = 0.0
+            for i in range(nq):
+                a += Jr[i, a_] * rr[i]
+            gr[a_] = a
+            for b in range(G):
+                a = 0.0
+                for i in range(nq):
+                    a += Jr[i, a_] * Jr[i, b]
+                H[a_, b] = a
+            xb[a_] = P[a_] * 1e-5
+            lob[a_] = lo[a_] * 1e-5
+            hib[a_] = hi[a_] * 1e-5
+        _box_step(H, gr, lam, xb, lob, hib, dxb)
+        for g in range(G):
+            Pt[g] = min(max(P[g] + dxb[g] * 1e5, lo[g]), hi[g])
+        for i in range(3):
+            a = X[i, 0]
+            for g in range(G):
+                a += X[i, 1 + g] * (Pt[g] - P[g])
+            mt[i] = m0[i] - a
+        Et = _ik_eval(mt, Pt, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, False, yt, T, rt, Jt)
+        phit = _ik_merit(rt, nr, L, moment_scale(geo, Et))
+        if np.isfinite(phit) and phit < phi:
+            # Broyden update J += (dr - J s) (W s)^T / (s^T W s), W weighting m0 in units of
+            # the moment scale and P in bar, so that neither block swamps the other
+            ss = 0.0
+            for i in range(3):
+                s[i] = mt[i] - m0[i]
+                w[i] = 1.0 / (scale * scale)
+            for g in range(G):
+                s[3 + g] = Pt[g] - P[g]
+                w[3 + g] = 1e-10
+            for v_ in range(nv):
+                ss += w[v_] * s[v_] * s[v_]
+            if ss > 0.0:
+                for i in range(nr):
+                    Js = 0.0
+                    for v_ in range(nv):
+                        Js += J[i, v_] * s[v_]
+                    f = (rt[i] - r[i] - Js) / ss
+                    for v_ in range(nv):
+                        J[i, v_] += f * w[v_] * s[v_]
+            for g in range(G):
+                P[g] = Pt[g]
+            for i in range(3):
+                m0[i] = mt[i]
+            for i in range(nr):
+                r[i] = rt[i]
+            for q in range(15):
+                yL[q] = yt[q]
+            E = Et
+            lam = lam * 0.25 if lam > 1e-8 else 0.0
+            fails = 0
+            if phi - phit <= 2e-10 * np.sqrt(phi) * L:
+                break  # stationary (the distance moved < 0.2 nm per m of rod): nearest admissible point
+            if phit > 0.1 * phi and not fresh:
+                E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+                nexact += 1
+                fresh = True
+            else:
+                fresh = False
+        elif not fresh:
+            E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+            nexact += 1
+            fresh = True
+        else:
+            fails += 1
+            if fails > 12:
+                break
+            lam = 1e-3 if lam == 0.0 else lam * 8.0
+    res_m = _residual(r, moment_scale(geo, E), yL)
+    if not converged and not res_m < tol:
+        # leave the answer in equilibrium, whatever the iteration left
+        C = np.empty((6, 6))
+        finfo = np.empty(4)
+        forward(P, F, M, m0, geo, gfz, gl, elaw, N, tol, 50, False, yL, C, finfo)
+        res_m = finfo[1]
+    perr = np.sqrt((yL[0] - tp[0]) ** 2 + (yL[1] - tp[1]) ** 2 + (yL[2] - tp[2]) ** 2)
+    info[0] = 1.0 if converged else 0.0
+    info[1] = perr
+    info[2] = 0.0
+    info[3] = it
+    info[4] = res_m
+    info[5] = nexact
+    return converged

@@ -1,0 +1,387 @@
+"""RobotModel: the friendly face of softcli.core (bar and grams at the edge, SI inside).
+
+It turns a validated RobotConfig into the packed arrays of the kernels, keeps the warm starts
+along a trajectory, applies the static model effects of the config's `effects:` section and
+returns plain result objects. Nothing here is on the hot path but a few array copies.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import RobotConfig, load_robot_config
+from .errors import InputError
+
+BAR = 1e5  # Pa
+G_ACC = 9.81  # m/s^2, for grams at the edge (MODEL.md: force = m * 9.81e-3 N per gram)
+
+
+@dataclass
+class ForwardResult:
+    """One forward solve. Positions in m, forces in N, moments in N m (base frame)."""
+
+    pressures_bar: np.ndarray
+    tip: np.ndarray
+    rotation: np.ndarray
+    bending_angle_deg: float
+    base_force: np.ndarray
+    base_moment: np.ndarray
+    converged: bool
+    residual: float
+    iterations: int
+    integrations: int
+    compliance: np.ndarray | None = None
+    centreline: np.ndarray | None = None
+
+    def to_json(self) -> dict:
+        out = {
+            "tip": self.tip.tolist(),
+            "rotation": self.rotation.tolist(),
+            "bending_angle_deg": self.bending_angle_deg,
+            "compliance": None if self.compliance is None else self.compliance.tolist(),
+            "converged": self.converged,
+            "residual": self.residual,
+            "base_force": self.base_force.tolist(),
+            "base_moment": self.base_moment.tolist(),
+        }
+        return out
+
+
+@dataclass
+class InverseResult:
+    """One inverse solve: pressures for a tip target; `error_m` is the distance left."""
+
+    pressures_bar: np.ndarray
+    tip: np.ndarray
+    rotation: np.ndarray
+    error_m: float
+    orientation_error_rad: float
+    converged: bool
+    iterations: int
+    at_bounds: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {
+            "pressures_bar": self.pressures_bar.tolist(),
+            "tip": self.tip.tolist(),
+            "error_m": self.error_m,
+            "converged": self.converged,
+            "orientation_error_rad": self.orientation_error_rad,
+            "iterations": self.iterations,
+        }
+
+
+@dataclass
+class BatchResult:
+    tips: np.ndarray  # (B, 3)
+    rotations: np.ndarray  # (B, 3, 3)
+    converged: np.ndarray  # (B,) bool
+
+
+def _section(cfg: RobotConfig, rotation_deg: float = 0.0):
+    """Cross-section of MODEL.md: area, second moments about the axis, chamber fluid loads."""
+    R = cfg.robot.outer_radius_m
+    rl = cfg.robot.lumen_radius_m
+    A = math.pi * (R**2 - rl**2)
+    Ixx = Iyy = math.pi / 4 * (R**4 - rl**4)
+    layout = cfg.chamber_layout()
+    G = len(layout)
+    gfz = np.zeros(G)
+    gl = np.zeros((G, 3))
+    c, s = math.cos(math.radians(rotation_deg)), math.sin(math.radians(rotation_deg))
+    for g, chambers in enumerate(layout):
+        for x0, y0, rc in chambers:
+            x, y = c * x0 - s * y0, s * x0 + c * y0
+            Ac = math.pi * rc**2
+            A -= Ac
+            Ixx -= math.pi * rc**4 / 4 + Ac * y**2
+            Iyy -= math.pi * rc**4 / 4 + Ac * x**2
+            gfz[g] += Ac
+            gl[g] += Ac * np.array([y, -x, 0.0])  # A_c (r_k x e3)
+    return A, Ixx, Iyy, gfz, gl
+
+
+class RobotModel:
+    """Quasi-static Cosserat model of one robot config, with warm starts.
+
+    `forward` and `inverse` remember their last solution and start from it (pass warm=False for
+    a cold, zero-guess solve), which is what makes trajectories and control loops fast.
+    """
+
+    def __init__(self, cfg: RobotConfig | None = None, steps: int | None = None):
+        self.cfg = cfg if cfg is not None else load_robot_config(None)
+        self.steps = int(steps if steps is not None else self.cfg.solver.steps)
+        self.tol = float(self.cfg.solver.tol)
+        self.max_iter = int(self.cfg.solver.max_iter)
+        eff = self.cfg.effects or {}
+        self._gain = float(eff.get("regulator_gain", {}).get("gain", 1.0))
+        self._tip_mass_g = float(eff.get("tip_mass", {}).get("grams", 0.0))
+        rot = float(eff.get("chamber_rotation", {}).get("angle_deg", 0.0))
+        dE = float(eff.get("modulus_offset", {}).get("delta_kpa", 0.0))
+        rb = self.cfg.robot
+        nu = rb.poisson_ratio
+        A, Ixx, Iyy, self.gfz, self.gl = _section(self.cfg, rot)
+        self.area_m2, self.Ixx, self.Iyy = A, Ixx, Iyy
+        s_sh = 1.0 if self.cfg.solver.shearable else 1e6
+        s_ax = 1.0 if self.cfg.solver.extensible else 1e6
+        g = np.asarray(rb.gravity_m_s2, dtype=float)
+        self.geo = np.array(
+            [rb.length_m,
+             A / (2 * (1 + nu)) * s_sh, A / (2 * (1 + nu)) * s_sh, A * s_ax,
+             Ixx, Iyy, (Ixx + Iyy) / (2 * (1 + nu)),
+             *(rb.density_kg_m3 * A * g)]
+        )
+        m = self.cfg.modulus
+        const = m.law == "constant"
+        self.elaw = np.array(
+            [1.0 if const else 0.0,
+             m.a_kpa or 0.0, m.b_kpa or 0.0, m.c or 0.0, m.d_per_bar or 0.0,
+             m.delta_kpa + dE, (m.constant_kpa or 0.0) if const else 0.0,
+             0.0 if m.pressure == "max" else 1.0]
+        )
+        self.n_groups = len(self.gfz)
+        self.pressure_max_bar = float(rb.pressure_max_bar)
+        self._pmax_eps = self.pressure_max_bar * (1 + 1e-12)
+        self._to_pa = BAR * self._gain  # commanded bar -> delivered Pa (regulator_gain effect)
+        self._F0 = self._tip_mass_g * 1e-3 * g  # tip_mass effect: a weight at the tip
+        self.length_m = float(rb.length_m)
+        self._m0 = np.zeros(3)
+        self._ik_P = np.zeros(self.n_groups)
+        self._ik_m0 = np.zeros(3)
+        self._yL = np.empty(15)
+        self._C = np.zeros((6, 6))
+        self._info = np.empty(6)
+        self._J = np.zeros((9, 3 + self.n_groups))
+        self._J_mode = None  # (orientation weight, tip load) the stored Jacobian belongs to
+        if dE:
+            # the effect shifts the validated law: it must stay positive over the range too
+            e_lo = min(self.cfg.modulus.e_kpa(p) for p in np.linspace(0, self.pressure_max_bar, 201)) + dE
+            if e_lo <= 0:
+                raise InputError(f"effects.modulus_offset.delta_kpa = {dE:g}: makes E(p) = {e_lo:.4g} kPa "
+                                 f"<= 0 within 0..{self.pressure_max_bar:g} bar")
+        from .core import ensure_compiled
+
+        ensure_compiled()
+
+    @classmethod
+    def from_file(cls, path: str | Path | None = None, steps: int | None = None) -> "RobotModel":
+        return cls(load_robot_config(path), steps=steps)
+
+    # ---- edges: units and validation -------------------------------------------------------
+    def _pressures_pa(self, pressures_bar) -> np.ndarray:
+        # plain-float checks: on the hot path this costs less than one numpy reduction
+        p = np.array(pressures_bar, dtype=float).ravel()
+        vals = p.tolist()
+        if len(vals) != self.n_groups:
+            raise InputError(
+                f"pressures_bar = {vals}: this robot has {self.n_groups} pressure groups, "
+                f"give {self.n_groups} values")
+        for i, x in enumerate(vals):
+            if not (0.0 <= x <= self._pmax_eps):  # NaN fails too
+                raise InputError(
+                    f"pressure p{i + 1} = {x:g} bar: allowed 0 to {self.pressure_max_bar:g} bar")
+        return p * self._to_pa
+
+    def _tip_load(self, tip_force, tip_moment):
+        if tip_force is None and tip_moment is None:
+            return self._F0.copy(), np.zeros(3)
+        F = np.zeros(3) if tip_force is None else np.array(tip_force, dtype=float).reshape(3)
+        M = np.zeros(3) if tip_moment is None else np.array(tip_moment, dtype=float).reshape(3)
+        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(M))):
+            raise InputError(f"tip load F = {F.tolist()} N, M = {M.tolist()} N m: must be finite")
+        return F + self._F0, M
+
+    def modulus_kpa(self, pressures_bar) -> float:
+        from .core.kernels import modulus
+
+        return modulus(self._pressures_pa(pressures_bar), self.elaw, np.empty(self.n_groups)) / 1e3
+
+    # ---- forward -----------------------------------------------------------------------------
+    def forward(self, pressures_bar, tip_force=None, tip_moment=None, *, warm: bool = True,
+                compliance: bool = False, centreline: bool = False) -> ForwardResult:
+        """Tip pose, base wrench and (optionally) exact compliance and centreline at pressures."""
+        from .core.kernels import centreline as _centreline, forward as _forward
+
+        P = self._pressures_pa(pressures_bar)
+        F, M = self._tip_load(tip_force, tip_moment)
+        m0 = self._m0 if warm else np.zeros(3)
+        m0 = m0.copy()
+        ok = _forward(P, F, M, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol,
+                      self.max_iter, compliance, self._yL, self._C, self._info)
+        if not ok:  # a warm start far from the answer: one cold retry before saying no
+            m0 = np.zeros(3)
+            ok = _forward(P, F, M, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps,
+                          self.tol, self.max_iter, compliance, self._yL, self._C, self._info)
+        if ok:
+            self._m0 = m0
+        y = self._yL
+        Rm = y[3:12].reshape(3, 3).copy()
+        cl = None
+        if centreline and ok:
+            store = np.empty((self.steps + 1, 15))
+            _centreline(m0, P, F, self.geo, self.gfz, self.gl, self.elaw, self.steps, store)
+            cl = store
+        base_force = F + self.geo[7:10] * self.length_m
+        return ForwardResult(
+            pressures_bar=P / (BAR * self._gain), tip=y[0:3].copy(), rotation=Rm,
+            bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, Rm[2, 2])))),
+            base_force=base_force, base_moment=m0.copy(), converged=bool(ok),
+            residual=float(self._info[1]), iterations=int(self._info[2]),
+            integrations=int(self._info[3]),
+            compliance=self._C.copy() if (compliance and ok) else None, centreline=cl)
+
+    # ---- compliance --------------------------------------------------------------------------
+    @staticmethod
+    def body_compliance(C: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """Compliance in the tip frame: Ad^T C Ad with Ad = blockdiag(R, R).
+
+        C is referred to the tip point already (a wrench at the tip, the twist of the tip), so
+        the tip's adjoint reduces to the rotation; MODEL.md's Ad^T C Ad with the translation part
+        would refer it to the base origin instead.
+        """
+        Ad = np.zeros((6, 6))
+        Ad[:3, :3] = rotation
+        Ad[3:, 3:] = rotation
+        return Ad.T @ C @ Ad
+
+    def integral_compliance(self, result: ForwardResult) -> np.ndarray:
+        """The seed's approximation: C ~ int_0^L T(s) c0 T(s)^T ds (no geometric stiffness).
+
+        T(s) carries a section's strain (v, u) to the tip twist: [[R, -r^ R], [0, R]] with
+        r = p(L) - p(s). Named as an approximation: it ignores gravity, pressure and load
+        stiffening, so it differs from the exact compliance away from the straight pose.
+        """
+        if result.centreline is None:
+            result = self.forward(result.pressures_bar, warm=True, centreline=True)
+        from .core.kernels import modulus
+
+        E = modulus(result.pressures_bar * BAR * self._gain, self.elaw, np.empty(self.n_groups))
+        c0 = 1.0 / (E * self.geo[1:7])
+        st = result.centreline
+        pL = st[-1, 0:3]
+        h = self.length_m / self.steps
+        n = st.shape[0]
+        if self.steps % 2 == 0:  # Simpson's rule: exact for the straight rod's cubic integrand
+            wts = np.where(np.arange(n) % 2 == 1, 4.0, 2.0) * h / 3
+            wts[0] = wts[-1] = h / 3
+        else:
+            wts = np.full(n, h)
+            wts[0] = wts[-1] = h / 2
+        C = np.zeros((6, 6))
+        for i in range(st.shape[0]):
+            R = st[i, 3:12].reshape(3, 3)
+            r = pL - st[i, 0:3]
+            rh = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+            T = np.zeros((6, 6))
+            T[:3, :3] = R
+            T[:3, 3:] = -rh @ R
+            T[3:, 3:] = R
+            C += wts[i] * (T * c0) @ T.T
+        return C
+
+    @staticmethod
+    def ellipsoid(C: np.ndarray):
+        """Translational compliance ellipsoid x^T C_ff^-1 x = 1: semi-axes [m/N]^0.5 and directions.
+
+        Returns (lengths sorted descending, directions as columns). Lengths are sqrt of the
+        eigenvalues of the symmetric part of C_ff.
+        """
+        Cff = 0.5 * (C[:3, :3] + C[:3, :3].T)
+        w, V = np.linalg.eigh(Cff)
+        order = np.argsort(w)[::-1]
+        return np.sqrt(np.clip(w[order], 0.0, None)), V[:, order]
+
+    # ---- inverse -----------------------------------------------------------------------------
+    def inverse(self, target_m, orientation=None, *, orientation_weight: float = 1.0,
+                tip_force=None, tip_moment=None, warm: bool = True, guess_bar=None,
+                pos_tol_m: float = 1e-8, bounds_bar=None) -> InverseResult:
+        """Pressures within bounds that put the tip at target_m (and near `orientation`)."""
+        from .core.kernels import inverse as _inverse
+
+        tp = np.asarray(target_m, dtype=float).reshape(-1)
+        if tp.shape[0] != 3 or not np.all(np.isfinite(tp)):
+            raise InputError(f"target = {tp.tolist()}: give three finite coordinates in metres")
+        F, M = self._tip_load(tip_force, tip_moment)
+        if bounds_bar is None:
+            lo = np.zeros(self.n_groups)
+            hi = np.full(self.n_groups, self.pressure_max_bar)
+        else:
+            lo = np.asarray(bounds_bar[0], dtype=float).reshape(self.n_groups)
+            hi = np.asarray(bounds_bar[1], dtype=float).reshape(self.n_groups)
+            if np.any(lo < 0) or np.any(hi > self.pressure_max_bar) or np.any(lo > hi):
+                raise InputError(f"bounds_bar = {lo.tolist()}..{hi.tolist()}: must lie in "
+                                 f"0..{self.pressure_max_bar:g} bar with lower <= upper")
+        lo_pa, hi_pa = lo * BAR, hi * BAR  # bounds on commanded pressure
+        if orientation is None:
+            tR, wR = np.eye(3), 0.0
+        else:
+            tR, wR = np.asarray(orientation, dtype=float).reshape(3, 3), float(orientation_weight)
+        if guess_bar is not None:
+            P = np.asarray(guess_bar, dtype=float).reshape(self.n_groups) * BAR
+            m0 = np.zeros(3)
+        elif warm:
+            P, m0 = self._ik_P * BAR, self._ik_m0.copy()
+        else:
+            P, m0 = np.full(self.n_groups, 0.1 * BAR), np.zeros(3)
+        P = P * self._gain  # the kernel works in delivered pressure
+        mode = (wR, F.tobytes(), M.tobytes())
+        have_J = bool(warm and guess_bar is None and self._J_mode == mode)
+        ok = _inverse(tp, tR, wR, P, m0, F, M, lo_pa * self._gain, hi_pa * self._gain, self.geo,
+                      self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
+                      pos_tol_m, self._J, have_J, self._yL, self._info)
+        self._J_mode = mode
+        P_cmd = np.clip(P / (BAR * self._gain), lo, hi)
+        if self._info[4] < 1e-6:  # remember only equilibria
+            self._ik_P, self._ik_m0 = P_cmd.copy(), m0.copy()
+            self._m0 = m0.copy()
+        y = self._yL
+        Rm = y[3:12].reshape(3, 3).copy()
+        oerr = 0.0
+        if wR > 0:
+            E = tR.T @ Rm
+            oerr = float(np.linalg.norm(0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])))
+        at_b = [i for i in range(self.n_groups) if P_cmd[i] <= lo[i] + 1e-9 or P_cmd[i] >= hi[i] - 1e-9]
+        return InverseResult(pressures_bar=P_cmd, tip=y[0:3].copy(), rotation=Rm,
+                             error_m=float(np.linalg.norm(y[0:3] - tp)), orientation_error_rad=oerr,
+                             converged=bool(ok), iterations=int(self._info[3]), at_bounds=at_b)
+
+    # ---- batch -------------------------------------------------------------------------------
+    def forward_batch(self, pressures_bar, tip_force=None, tip_moment=None, chunks: int | None = None) -> BatchResult:
+        """Forward solves of many pressure sets in parallel (numba prange over all cores)."""
+        import numba
+
+        from .core.kernels import forward_batch as _batch
+
+        Pb = np.atleast_2d(np.asarray(pressures_bar, dtype=float))
+        if Pb.shape[1] != self.n_groups:
+            raise InputError(f"pressure sets have {Pb.shape[1]} columns; this robot has {self.n_groups} groups")
+        for row in (0, int(np.argmax(Pb.max(axis=1))), int(np.argmin(Pb.min(axis=1)))):
+            self._pressures_pa(Pb[row])  # validates the extremes with a clear message
+        bad = ~np.isfinite(Pb) | (Pb < 0) | (Pb > self.pressure_max_bar + 1e-12)
+        if bad.any():
+            r, c = np.argwhere(bad)[0]
+            raise InputError(f"pressure set {r}, p{c + 1} = {Pb[r, c]:g} bar: allowed 0 to {self.pressure_max_bar:g} bar")
+        F, M = self._tip_load(tip_force, tip_moment)
+        B = Pb.shape[0]
+        nch = int(chunks or max(1, min(B, 8 * numba.get_num_threads())))
+        tips = np.empty((B, 3))
+        Rs = np.empty((B, 9))
+        m0s = np.empty((B, 3))
+        conv = np.empty(B, dtype=np.bool_)
+        _batch(np.ascontiguousarray(Pb * BAR * self._gain), F, M, self.geo, self.gfz, self.gl,
+               self.elaw, self.steps, self.tol, self.max_iter, nch, tips, Rs, m0s, conv)
+        return BatchResult(tips=tips, rotations=Rs.reshape(B, 3, 3), converged=conv)
+
+    def reset(self) -> None:
+        """Forget the warm starts (next solves start from zero)."""
+        self._m0[:] = 0.0
+        self._ik_P[:] = 0.0
+        self._ik_m0[:] = 0.0
+
+
+def notify(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
