@@ -1,0 +1,209 @@
+"""`softcli bench`: medians of the solver's and the control loop's timings, with a plain-scipy
+baseline of the same problems timed in the same run, so that ratios survive a noisy machine.
+
+Each figure is measured in `runs` independent runs; a run's figure is the median over its
+samples; the reported figure is the median over runs (the spread is reported beside it).
+"""
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def machine_string() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}"
+
+
+def circle(radius_m: float, z_m: float, n: int = 80) -> np.ndarray:
+    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    return np.c_[radius_m * np.cos(th), radius_m * np.sin(th), np.full(n, z_m)]
+
+
+def _timed(fn, items):
+    ts = np.empty(len(items))
+    for i, it in enumerate(items):
+        t0 = time.perf_counter()
+        fn(it)
+        ts[i] = time.perf_counter() - t0
+    return float(np.median(ts))
+
+
+def _baseline_params(cfg):
+    """The same robot for softcli.baseline (plain dict, SI), or None if it cannot express it."""
+    from .baseline import default_params
+
+    layout = cfg.chamber_layout()
+    radii = {rc for g in layout for (_, _, rc) in g}
+    if cfg.modulus.law != "tanh" or len(radii) > 1 or cfg.modulus.pressure != "max" or cfg.effects:
+        return None
+    p = default_params()
+    rb, m = cfg.robot, cfg.modulus
+    p.update(length_m=rb.length_m, outer_radius_m=rb.outer_radius_m, lumen_radius_m=rb.lumen_radius_m,
+             density_kg_m3=rb.density_kg_m3, poisson_ratio=rb.poisson_ratio,
+             gravity_m_s2=tuple(rb.gravity_m_s2), pressure_max_bar=rb.pressure_max_bar,
+             chamber_radius_m=radii.pop() if radii else 0.0,
+             chambers=[(x, y) for g in layout for (x, y, _) in g],
+             chamber_group=[k for k, g in enumerate(layout) for _ in g],
+             a_kpa=m.a_kpa, b_kpa=m.b_kpa, c=m.c, d_per_bar=m.d_per_bar, delta_kpa=m.delta_kpa)
+    return p
+
+
+def control_step(model, p_ref, K_d, p_meas):
+    """One step of MODEL.md's virtual-spring law (the seed's): compliance, target update, IK.
+
+    F_d = K_d (p_m - p_r); dp = C_ff F_d; p* = p_r - dp; P* = IK(p*). Returns the pressures.
+    """
+    fr = model.forward(model._ik_P, compliance=True)
+    F_d = K_d @ (p_meas - p_ref)
+    target = p_ref - fr.compliance[:3, :3] @ F_d
+    return model.inverse(target).pressures_bar
+
+
+def _cli_seconds(args, repeats=3):
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "softcli", *args], capture_output=True, check=False)
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = True) -> dict:
+    import numba
+
+    from .baseline import baseline_forward, baseline_ik
+    from .model import RobotModel
+
+    say = (lambda m: print(m, file=sys.stderr, flush=True)) if progress else (lambda m: None)
+    model = RobotModel.from_file(config)
+    G = model.n_groups
+    if G != 3:
+        from .errors import InputError
+
+        raise InputError(f"bench: the benchmark trajectories are for 3 pressure groups; this config has {G}")
+    bparams = _baseline_params(model.cfg)
+    n = 40 if quick else 200
+    rng = np.random.default_rng(0)
+    # a smooth pressure path (what a trajectory asks of the forward solver) and random cold poses
+    s = np.linspace(0, 2 * np.pi, n)
+    path = np.c_[0.4 + 0.3 * np.sin(s), 0.3 + 0.2 * np.cos(s), 0.1 + 0.1 * np.sin(2 * s)]
+    cold = rng.uniform(0, 1.2, size=(n, 3))
+    spec_circle = circle(0.03, 0.11)
+    reach_circle = circle(0.03, 0.12)
+    K_d = np.diag([5.0, 5.0, 0.0])
+
+    model.forward(path[0], compliance=True)  # compile / load kernels outside the timings
+    model.inverse(spec_circle[0], warm=False)
+    model.forward_batch(path[:8])
+    figs: dict[str, list] = {k: [] for k in (
+        "fk_us", "fk_cold_us", "compliance_us", "ik_us", "ik_reachable_us", "control_step_us",
+        "baseline_fk_us", "baseline_fk_cold_us", "baseline_ik_us", "batch_fk_per_s", "batch_fk_random_per_s")}
+    for run in range(runs):
+        say(f"bench: run {run + 1}/{runs}")
+        model.reset()
+        model.forward(path[0])
+        figs["fk_us"].append(_timed(lambda p: model.forward(p), path) * 1e6)
+        figs["fk_cold_us"].append(_timed(lambda p: model.forward(p, warm=False), cold) * 1e6)
+        model.forward(path[0])
+        figs["compliance_us"].append(_timed(lambda p: model.forward(p, compliance=True), path) * 1e6)
+        model.inverse(spec_circle[0], warm=False)
+        figs["ik_us"].append(_timed(lambda q: model.inverse(q), list(spec_circle) * 2) * 1e6)
+        model.inverse(reach_circle[0], warm=False)
+        figs["ik_reachable_us"].append(_timed(lambda q: model.inverse(q), list(reach_circle) * 2) * 1e6)
+        # control loop: hold the reachable circle's first point while a "measured" tip wanders
+        p_ref = reach_circle[0]
+        model.inverse(p_ref, warm=False)
+        meas = p_ref + 1e-3 * rng.standard_normal((n, 3))
+        figs["control_step_us"].append(_timed(lambda pm: control_step(model, p_ref, K_d, pm), meas) * 1e6)
+        # batch: an ordered grid sweep (identification) and random sets, all cores
+        B = 4000 if quick else 40000
+        k = int(round(B ** (1 / 3))) + 1
+        grid = np.stack(np.meshgrid(*[np.linspace(0, 1.5, k)] * 3, indexing="ij"), -1).reshape(-1, 3)[:B]
+        t0 = time.perf_counter()
+        model.forward_batch(grid)
+        figs["batch_fk_per_s"].append(len(grid) / (time.perf_counter() - t0))
+        rnd = rng.uniform(0, 1.5, size=(B // 4, 3))
+        t0 = time.perf_counter()
+        model.forward_batch(rnd)
+        figs["batch_fk_random_per_s"].append(len(rnd) / (time.perf_counter() - t0))
+        # the plain-scipy baseline of the same problems, "as a user would write it"
+        if bparams is not None:
+            nb = 5 if quick else 12
+            st = {"m0": None}
+
+            def bwarm(p):
+                st["m0"] = baseline_forward(p, bparams, m0_guess=st["m0"])["m0"]
+
+            figs["baseline_fk_us"].append(_timed(bwarm, path[: nb * 4 : 4]) * 1e6)
+            figs["baseline_fk_cold_us"].append(_timed(lambda p: baseline_forward(p, bparams), cold[:nb]) * 1e6)
+            if run < 2:  # a second per call: two runs are enough for its median
+                figs["baseline_ik_us"].append(_timed(lambda q: baseline_ik(q, bparams), reach_circle[: 3 if quick else 5]) * 1e6)
+    out = {}
+    spread = {}
+    for k, v in figs.items():
+        if v:
+            out[k] = float(np.median(v))
+            spread[k] = [float(np.min(v)), float(np.max(v))]
+        else:
+            out[k] = None
+    out["ratio_fk_baseline"] = (out["baseline_fk_us"] / out["fk_us"]) if out["baseline_fk_us"] else None
+    out["ratio_ik_baseline"] = (out["baseline_ik_us"] / out["ik_reachable_us"]) if out["baseline_ik_us"] else None
+    if out["control_step_us"]:
+        out["control_loop_hz"] = 1e6 / out["control_step_us"]
+    say("bench: command-line start-up")
+    out["help_s"] = _cli_seconds(["--help"])
+    out["fk_cli_s"] = _cli_seconds(["fk", "0.5", "0", "0"])
+    out["machine"] = machine_string()
+    out["threads"] = numba.get_num_threads()
+    out["steps"] = model.steps
+    out["runs"] = runs
+    out["spread"] = spread
+    out["notes"] = {
+        "ik_us": "80-point circle r=30 mm at z=0.11 m (PROTOCOLS.md); under MODEL.md's defaults it is "
+                 "3.6-7.2 mm out of reach, so this times the nearest-admissible solve",
+        "ik_reachable_us": "the same circle at z=0.12 m, reachable: solved to 1e-8 m",
+        "baseline": "softcli.baseline: solve_ivp (RK45, rtol 1e-8) + scipy.optimize.root; IK with least_squares",
+    }
+    return out
+
+
+def format_table(res: dict) -> str:
+    rows = [
+        ("forward, warm-started", res["fk_us"], "us", "<= 50"),
+        ("forward, cold (zero guess)", res["fk_cold_us"], "us", "<= 300"),
+        ("forward + exact compliance", res["compliance_us"], "us", "<= 80"),
+        ("IK, spec circle z=0.11 (unreachable)", res["ik_us"], "us", "<= 100"),
+        ("IK, circle z=0.12 (reachable)", res["ik_reachable_us"], "us", "<= 100"),
+        ("compliance-control step", res["control_step_us"], "us", "<= 200"),
+        ("batch forward, grid sweep", res["batch_fk_per_s"], "/s", ">= 20000"),
+        ("batch forward, random sets", res["batch_fk_random_per_s"], "/s", ""),
+        ("baseline forward (scipy), warm", res["baseline_fk_us"], "us", ""),
+        ("baseline forward (scipy), cold", res["baseline_fk_cold_us"], "us", ""),
+        ("baseline IK (scipy)", res["baseline_ik_us"], "us", ""),
+        ("softcli --help", res["help_s"], "s", "< 1"),
+        ("softcli fk 0.5 0 0 (cached)", res["fk_cli_s"], "s", "< 3"),
+    ]
+    lines = [f"softcli bench: medians of {res['runs']} runs, {res['steps']} RK4 steps, on {res['machine']}", ""]
+    lines.append(f"{'what':40s} {'median':>12s}  {'target':>9s}")
+    for name, v, unit, tgt in rows:
+        val = "n/a" if v is None else (f"{v:,.0f} {unit}" if unit == "/s" else f"{v:,.1f} {unit}" if unit == "us" else f"{v:.2f} {unit}")
+        lines.append(f"{name:40s} {val:>12s}  {tgt:>9s}")
+    if res.get("ratio_fk_baseline"):
+        lines.append("")
+        lines.append(f"speed-up over plain scipy: forward x{res['ratio_fk_baseline']:,.0f}, "
+                     f"IK x{res['ratio_ik_baseline']:,.0f}" if res.get("ratio_ik_baseline") else "")
+    return "\n".join(lines)

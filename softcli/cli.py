@@ -1,0 +1,182 @@
+"""softcli's commands: parse, load config, call the library, print. No physics here.
+
+Start-up must stay fast (`softcli --help` well under a second): numba, scipy and matplotlib are
+imported inside the commands that need them, never at module level.
+"""
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from pathlib import Path
+from typing import List, Optional, Tuple
+
+import typer
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="softcli: experiment runner for pneumatic soft continuum robots "
+         "(Cosserat statics, compliance, inverse solver, benchmarks).",
+)
+
+# Negative numbers must work as a person types them (`softcli ik -0.02 0 0.11`): let tokens
+# such as "-0.02" through as arguments instead of rejecting them as unknown options.
+NUMERIC_ARGS = {"ignore_unknown_options": True}
+
+ConfigOpt = typer.Option(None, "--config", help="Robot config YAML (default configs/robot.yaml).")
+JsonOpt = typer.Option(False, "--json", help="Machine-readable result on stdout, nothing else.")
+
+
+def _fail(msg: str, code: int) -> None:
+    typer.echo(f"softcli: error: {msg}", err=True)
+    raise typer.Exit(code)
+
+
+def user_errors(fn):
+    """Turn softcli's and the config's errors into one line on stderr and INTERFACES.md's exit codes."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from .config import ConfigError
+        from .errors import SoftcliError
+
+        try:
+            return fn(*args, **kwargs)
+        except ConfigError as e:
+            _fail(str(e), 2)
+        except SoftcliError as e:
+            _fail(str(e), e.exit_code)
+        except KeyboardInterrupt:
+            _fail("interrupted", 130)
+
+    return wrapper
+
+
+def _numbers(values: List[str], what: str, count: Optional[int] = None) -> List[float]:
+    out = []
+    for v in values:
+        try:
+            out.append(float(v))
+        except ValueError:
+            from .errors import InputError
+
+            raise InputError(f"{what} = {v!r}: not a number (unknown option?)") from None
+    if count is not None and len(out) != count:
+        from .errors import InputError
+
+        raise InputError(f"{what}: give {count} numbers, got {len(out)} ({' '.join(values)})")
+    return out
+
+
+def _model(config: Optional[Path], steps: Optional[int] = None):
+    from .model import RobotModel
+
+    return RobotModel.from_file(config, steps=steps)
+
+
+def _emit_json(obj) -> None:
+    sys.stdout.write(json.dumps(obj) + "\n")
+
+
+@app.command(context_settings=NUMERIC_ARGS)
+@user_errors
+def fk(
+    pressures: List[str] = typer.Argument(..., help="Group pressures P1 P2 P3 [bar] (one per group)."),
+    force: Optional[Tuple[float, float, float]] = typer.Option(None, "--force", help="Tip force FX FY FZ [N], base frame."),
+    moment: Optional[Tuple[float, float, float]] = typer.Option(None, "--moment", help="Tip moment MX MY MZ [N m]."),
+    config: Optional[Path] = ConfigOpt,
+    steps: Optional[int] = typer.Option(None, "--steps", min=4, help="RK4 steps (default from the config)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Write a centreline figure (PNG) here."),
+    as_json: bool = JsonOpt,
+):
+    """Forward statics: tip pose, bending angle and exact tip compliance for given pressures."""
+    p = _numbers(pressures, "pressures")
+    model = _model(config, steps)
+    r = model.forward(p, force, moment, compliance=True, centreline=plot is not None)
+    if not r.converged:
+        from .errors import InfeasibleError
+
+        raise InfeasibleError(f"forward solve did not converge at p = {p} bar "
+                              f"(residual {r.residual:.3g}); try more --steps or a smaller load")
+    if plot is not None:
+        from .plots import centreline_figure
+
+        centreline_figure(model, [r], plot, title="Forward statics at p = (" + ", ".join(f"{x:g}" for x in p) + ") bar")
+    if as_json:
+        _emit_json(r.to_json())
+        return
+    C = r.compliance
+    lengths, _ = model.ellipsoid(C)
+    typer.echo(f"pressures      {', '.join(f'{x:g}' for x in p)} bar")
+    typer.echo(f"tip            x {r.tip[0] * 1e3:9.3f}  y {r.tip[1] * 1e3:9.3f}  z {r.tip[2] * 1e3:9.3f} mm")
+    typer.echo(f"bending angle  {r.bending_angle_deg:.2f} deg")
+    typer.echo(f"base wrench    F ({', '.join(f'{x:.4g}' for x in r.base_force)}) N   "
+               f"M ({', '.join(f'{x:.4g}' for x in r.base_moment)}) N m")
+    typer.echo("compliance     translational block [mm/N]:")
+    for row in C[:3, :3] * 1e3:
+        typer.echo("               " + "  ".join(f"{x:9.3f}" for x in row))
+    typer.echo(f"ellipsoid      semi-axes sqrt(mm/N): {', '.join(f'{x:.3f}' for x in lengths * 1e3 ** 0.5)}")
+    if plot is not None:
+        typer.echo(f"figure         {plot}")
+
+
+@app.command(context_settings=NUMERIC_ARGS)
+@user_errors
+def ik(
+    target: List[str] = typer.Argument(..., help="Tip target X Y Z [m], base frame."),
+    force: Optional[Tuple[float, float, float]] = typer.Option(None, "--force", help="Known tip force FX FY FZ [N]."),
+    config: Optional[Path] = ConfigOpt,
+    steps: Optional[int] = typer.Option(None, "--steps", min=4, help="RK4 steps (default from the config)."),
+    as_json: bool = JsonOpt,
+):
+    """Inverse statics: pressures within bounds that put the tip at X Y Z (exit 3 if unreachable)."""
+    t = _numbers(target, "target", 3)
+    model = _model(config, steps)
+    r = model.inverse(t, tip_force=force, warm=False)
+    if as_json:
+        _emit_json(r.to_json())
+    else:
+        typer.echo(f"pressures      {', '.join(f'{x:.4f}' for x in r.pressures_bar)} bar")
+        typer.echo(f"tip            x {r.tip[0] * 1e3:9.3f}  y {r.tip[1] * 1e3:9.3f}  z {r.tip[2] * 1e3:9.3f} mm")
+        typer.echo(f"error          {r.error_m * 1e3:.6f} mm  ({'converged' if r.converged else 'NOT reached'})")
+    if not r.converged:
+        from .errors import InfeasibleError
+
+        bounds = ", ".join(f"p{i + 1}" for i in r.at_bounds) or "none"
+        raise InfeasibleError(
+            f"target ({', '.join(f'{x:g}' for x in t)}) m is not reachable within 0..{model.pressure_max_bar:g} bar: "
+            f"nearest admissible tip is {r.error_m * 1e3:.3f} mm away (groups at a bound: {bounds})")
+
+
+@app.command()
+@user_errors
+def bench(
+    config: Optional[Path] = ConfigOpt,
+    runs: int = typer.Option(5, "--runs", min=1, help="Independent runs; each figure is the median over runs of per-run medians."),
+    quick: bool = typer.Option(False, "--quick", help="Fewer samples (a smoke test, not a measurement)."),
+    as_json: bool = JsonOpt,
+):
+    """Solver and control-loop timings beside a plain-scipy baseline (medians, several runs)."""
+    from .bench import run_bench
+
+    res = run_bench(config, runs=runs, quick=quick, progress=not as_json)
+    if as_json:
+        _emit_json(res)
+        return
+    from .bench import format_table
+
+    typer.echo(format_table(res))
+
+
+@app.callback(invoke_without_command=True)
+def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):
+    if version:
+        from . import __version__
+
+        typer.echo(f"softcli {__version__}")
+        raise typer.Exit(0)
+
+
+def main() -> None:  # pragma: no cover
+    app()
