@@ -722,6 +722,7 @@ def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_ite
     hib = np.empty(G)
     dxb = np.empty(G)
     fails = 0
+    dp_prev = np.inf
     while it < max_iter:
         scale = moment_scale(geo, E)
         res_m = _residual(r, scale, yL)
@@ -818,9 +819,17 @@ def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_ite
             E = Et
             lam = lam * 0.25 if lam > 1e-8 else 0.0
             fails = 0
-            if phi - phit <= 2e-10 * np.sqrt(phi) * L:
-                break  # stationary (the distance moved < 0.2 nm per m of rod): nearest admissible point
-            if phit > 0.1 * phi and not fresh:
+            dp = 0.0
+            for g in range(G):
+                dp = max(dp, abs(s[3 + g]))
+            dp *= 1e-5  # bar
+            if phit > 0.25 * phi and (phi - phit <= 2e-9 * np.sqrt(phi) or dp < 1e-6):
+                break  # stationary at a non-zero distance (gain < 1 nm or steps < 1e-6 bar): nearest admissible
+            # progress is slow when the steps stop shrinking fast (not when phi stops falling:
+            # towards an unreachable target phi tends to the squared distance, not to zero)
+            slow = dp > 0.2 * dp_prev
+            dp_prev = dp
+            if slow and not fresh:
                 E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
                 nexact += 1
                 fresh = True
