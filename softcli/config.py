@@ -352,20 +352,16 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
-def robot_config_from_dict(d: dict, source: str = "<dict>") -> RobotConfig:
-    """Validate a plain dict (missing keys take MODEL.md defaults); raise ConfigError on any mistake."""
+def model_from_dict(cls, d: dict, source: str = "<dict>"):
+    """Validate a plain dict against a config model; raise ConfigError (one line) on any mistake."""
     try:
-        return RobotConfig.model_validate(d)
+        return cls.model_validate(d)
     except ValidationError as exc:
         raise ConfigError(f"{source}: {_render(exc.errors(include_url=False)[0])}") from None
 
 
-def load_robot_config(path: str | Path | None = None) -> RobotConfig:
-    """Load a robot config file; None: the packaged configs/robot.yaml (or the built-in defaults)."""
-    if path is None:
-        if not DEFAULT_PATH.is_file():
-            return RobotConfig()
-        path = DEFAULT_PATH
+def read_yaml(path: str | Path) -> Any:
+    """Parse a YAML file (duplicate keys refused); every failure is one ConfigError line."""
     source = str(path)
     try:
         data = yaml.load(Path(path).read_text(encoding="utf-8"), Loader=_UniqueKeyLoader)
@@ -380,12 +376,98 @@ def load_robot_config(path: str | Path | None = None) -> RobotConfig:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ConfigError(f"{source}: invalid YAML{where}: {getattr(exc, 'problem', None) or exc}"
                           .replace("\n", " ")) from None
+    return data
+
+
+def load_config(path: str | Path | None, cls, default_path: Path):
+    """Load and validate one config file of model `cls`; None: `default_path` (or the defaults)."""
+    if path is None:
+        if not default_path.is_file():
+            return cls()
+        path = default_path
+    data = read_yaml(path)
     if data is None:
-        raise ConfigError(f"{source}: the file is empty; expected a mapping with keys "
-                          f"{', '.join(RobotConfig.model_fields)}")
-    return robot_config_from_dict(data, source)
+        raise ConfigError(f"{path}: the file is empty; expected a mapping with keys "
+                          f"{', '.join(cls.model_fields)}")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping with keys {', '.join(cls.model_fields)}, "
+                          f"got {type(data).__name__}")
+    return model_from_dict(cls, data, str(path))
+
+
+def robot_config_from_dict(d: dict, source: str = "<dict>") -> RobotConfig:
+    """Validate a plain dict (missing keys take MODEL.md defaults); raise ConfigError on any mistake."""
+    return model_from_dict(RobotConfig, d, source)
+
+
+def load_robot_config(path: str | Path | None = None) -> RobotConfig:
+    """Load a robot config file; None: the packaged configs/robot.yaml (or the built-in defaults)."""
+    return load_config(path, RobotConfig, DEFAULT_PATH)
 
 
 def default_robot_dict() -> dict:
     """A fresh deep copy of the MODEL.md defaults as a plain dict (safe to mutate)."""
     return RobotConfig().to_dict()
+
+
+# ----------------------------------------------------------------------------- the simulated rig
+RIG_SIM_PATH = Path(__file__).resolve().parents[1] / "configs" / "rig-sim.yaml"
+
+
+def _two(v: list) -> list:
+    if len(v) != 2:
+        raise _Invalid("must be a list of 2 numbers")
+    return v
+
+
+class Tracker(_Model):
+    """The simulated Aurora: frame rate, white noise, dropouts."""
+
+    rate_hz: _num(gt=0, le=1000, unit="Hz") = 40.0
+    noise_mm: _num(ge=0, unit="mm RMS per axis") = 0.3
+    noise_deg: _num(ge=0, unit="degrees RMS per axis") = 0.1
+    dropout: _num(ge=0, lt=1, unit="probability per sample") = 0.0
+
+
+class Regulator(_Model):
+    """The simulated pressure regulators: first-order lag and resolution."""
+
+    tau_s: _num(ge=0, unit="seconds") = 0.03
+    resolution_bar: _num(ge=0, unit="bar") = 0.01
+
+
+class Obstacle(_Model):
+    """A cylinder standing on a surface, axis along z, that the robot can push (PROTOCOLS.md)."""
+
+    enabled: StrictBool = False
+    centre_m: Annotated[list[Finite], AfterValidator(_two)] = Field(default_factory=lambda: [0.04, 0.005])
+    radius_m: Length = 0.02
+    z_top_m: Finite = 0.085  # its end nearer the clamp; it extends height_m further along +z
+    height_m: Length = 0.035
+    mass_g: _num(gt=0, unit="grams") = 10.0
+    mu_static: _num(ge=0) = 0.3
+    mu_kinetic: _num(ge=0) = 0.25
+    contact_stiffness_n_m2: _num(gt=0, unit="N per m of penetration per m of rod") = 2.0e4
+
+
+class RigSimConfig(_Model):
+    """configs/rig-sim.yaml: the simulated rig's own "true" robot, its hidden effects and physics."""
+
+    robot: str | None = None  # the true robot's config file; null: configs/robot.yaml
+    effects: dict[str, dict] = Field(default_factory=dict)  # hidden from the model under test
+    tracker: Tracker = Field(default_factory=Tracker)
+    regulator: Regulator = Field(default_factory=Regulator)
+    obstacle: Obstacle = Field(default_factory=Obstacle)
+    seed: _int(0, 2**31 - 1) = 0
+
+    @field_validator("effects", mode="before")
+    @classmethod
+    def _known_effects(cls, v: Any) -> Any:
+        return _Effects.model_validate({} if v is None else v).model_dump(exclude_none=True)
+
+    def to_dict(self) -> dict:
+        return self.model_dump()
+
+
+def load_rig_sim_config(path: str | Path | None = None) -> RigSimConfig:
+    return load_config(path, RigSimConfig, RIG_SIM_PATH)

@@ -155,6 +155,7 @@ class RobotModel:
         self._yL = np.empty(15)
         self._C = np.zeros((6, 6))
         self._info = np.empty(6)
+        self._no_nodes = np.zeros((0, 3))
         self._J = np.zeros((9, 3 + self.n_groups))
         self._J_mode = None  # (orientation weight, tip load) the stored Jacobian belongs to
         if dE:
@@ -202,19 +203,29 @@ class RobotModel:
 
     # ---- forward -----------------------------------------------------------------------------
     def forward(self, pressures_bar, tip_force=None, tip_moment=None, *, warm: bool = True,
-                compliance: bool = False, centreline: bool = False) -> ForwardResult:
-        """Tip pose, base wrench and (optionally) exact compliance and centreline at pressures."""
+                compliance: bool = False, centreline: bool = False, node_forces=None) -> ForwardResult:
+        """Tip pose, base wrench and (optionally) exact compliance and centreline at pressures.
+
+        node_forces: (steps+1, 3) point forces [N] at the integration nodes s_k = k L / steps
+        (contact with an obstacle, base frame); the compliance is then taken with them held fixed.
+        """
         from .core.kernels import centreline as _centreline, forward as _forward
 
         P = self._pressures_pa(pressures_bar)
         F, M = self._tip_load(tip_force, tip_moment)
+        if node_forces is None:
+            Fn = self._no_nodes
+        else:
+            Fn = np.ascontiguousarray(node_forces, dtype=float)
+            if Fn.shape != (self.steps + 1, 3) or not np.all(np.isfinite(Fn)):
+                raise InputError(f"node_forces: need a finite ({self.steps + 1}, 3) array, got {Fn.shape}")
         m0 = self._m0 if warm else np.zeros(3)
         m0 = m0.copy()
-        ok = _forward(P, F, M, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol,
+        ok = _forward(P, F, M, Fn, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol,
                       self.max_iter, compliance, self._yL, self._C, self._info)
         if not ok:  # a warm start far from the answer: one cold retry before saying no
             m0 = np.zeros(3)
-            ok = _forward(P, F, M, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps,
+            ok = _forward(P, F, M, Fn, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps,
                           self.tol, self.max_iter, compliance, self._yL, self._C, self._info)
         if ok:
             self._m0 = m0
@@ -223,9 +234,9 @@ class RobotModel:
         cl = None
         if centreline and ok:
             store = np.empty((self.steps + 1, 15))
-            _centreline(m0, P, F, self.geo, self.gfz, self.gl, self.elaw, self.steps, store)
+            _centreline(m0, P, F, Fn, self.geo, self.gfz, self.gl, self.elaw, self.steps, store)
             cl = store
-        base_force = F + self.geo[7:10] * self.length_m
+        base_force = F + self.geo[7:10] * self.length_m + Fn.sum(axis=0)
         return ForwardResult(
             pressures_bar=P / (BAR * self._gain), tip=y[0:3].copy(), rotation=Rm,
             bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, Rm[2, 2])))),
@@ -330,7 +341,7 @@ class RobotModel:
         P = P * self._gain  # the kernel works in delivered pressure
         mode = (wR, F.tobytes(), M.tobytes())
         have_J = bool(warm and guess_bar is None and self._J_mode == mode)
-        ok = _inverse(tp, tR, wR, P, m0, F, M, lo_pa * self._gain, hi_pa * self._gain, self.geo,
+        ok = _inverse(tp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain, self.geo,
                       self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
                       pos_tol_m, self._J, have_J, self._yL, self._info)
         self._J_mode = mode
@@ -372,7 +383,7 @@ class RobotModel:
         Rs = np.empty((B, 9))
         m0s = np.empty((B, 3))
         conv = np.empty(B, dtype=np.bool_)
-        _batch(np.ascontiguousarray(Pb * BAR * self._gain), F, M, self.geo, self.gfz, self.gl,
+        _batch(np.ascontiguousarray(Pb * BAR * self._gain), F, M, self._no_nodes, self.geo, self.gfz, self.gl,
                self.elaw, self.steps, self.tol, self.max_iter, nch, tips, Rs, m0s, conv)
         return BatchResult(tips=tips, rotations=Rs.reshape(B, 3, 3), converged=conv)
 

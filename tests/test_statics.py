@@ -197,3 +197,25 @@ def test_other_robots_solve(section):
     assert r.converged and r.tip[0] < -0.01 and abs(r.tip[1]) < 1e-12
     r2 = m.forward([0, 0.5, 0, 0], warm=False)
     assert np.allclose(r2.tip, rot_z(90) @ r.tip, atol=1e-10)
+
+
+def test_a_point_force_at_the_tip_node_is_a_tip_force(model):
+    Fn = np.zeros((model.steps + 1, 3))
+    Fn[-1] = [0.02, -0.01, 0.03]
+    a = model.forward([0.5, 0.2, 0], node_forces=Fn, compliance=True)
+    b = model.forward([0.5, 0.2, 0], tip_force=Fn[-1], compliance=True)
+    assert np.linalg.norm(a.tip - b.tip) < 1e-12
+    assert np.allclose(a.compliance, b.compliance, rtol=1e-10, atol=1e-14)
+
+
+def test_a_small_point_force_along_the_rod_matches_beam_theory():
+    # cantilever, force F at distance a from the clamp: w_tip = F a^2 (3L - a) / (6 E I)
+    m = make_model(steps=100, robot__gravity_m_s2=[0.0, 0.0, 0.0], modulus__law="constant",
+                   modulus__constant_kpa=250.0, solver__shearable=False)
+    F = 1e-5
+    for k in (30, 60):
+        Fn = np.zeros((m.steps + 1, 3))
+        Fn[k, 0] = F
+        a = k * m.length_m / m.steps
+        expected = F * a**2 * (3 * m.length_m - a) / (6 * 250e3 * m.Iyy)
+        assert m.forward([0, 0, 0], node_forces=Fn, warm=False).tip[0] == pytest.approx(expected, rel=1e-3)

@@ -124,12 +124,14 @@ def _deriv_tan(y, n, E, geo, v, u, k, st, Ts, d, dn, dE, dfz, dlP, kt, dv, du):
 
 
 @njit(cache=True)
-def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store):
+def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store, Fn):
     """Fixed-step RK4 from s=0 to L; returns tip state in yL.
 
     T (nd,15) holds the tangent seeds at s=0 on entry and their values at s=L on exit; dn, dE,
     dfz, dlP (per direction) are the seeds of n0, E and the fluid loads. store, if it has N+1
     rows, receives the state at every node (for centreline plots and the integral compliance).
+    Fn, if it has N+1 rows, holds point forces [N] at the nodes (contact, base frame): n jumps by
+    -Fn[k] past node k, so n0 must include their sum (see base_force).
     Cost: 4N evaluations of the ODE plus 4N of each tangent.
     """
     nd = T.shape[0]
@@ -152,10 +154,15 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store):
     dv = np.empty(3)
     du = np.empty(3)
     do_store = store.shape[0] == N + 1
+    has_Fn = Fn.shape[0] == N + 1
+    cum = np.zeros(3)
     if do_store:
         store[0, :] = y
     for i in range(N):
         s0 = i * h
+        if has_Fn:
+            for j in range(3):
+                cum[j] += Fn[i, j]
         for st in range(4):
             if st == 0:
                 c = 0.0
@@ -167,7 +174,7 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store):
                 c = 0.5 * h
                 sc = s0 + 0.5 * h
             for j in range(3):
-                n[j] = n0[j] - geo[_W + j] * sc
+                n[j] = n0[j] - geo[_W + j] * sc - cum[j]
             if st == 0:
                 for q in range(15):
                     ys[q] = y[q]
@@ -247,6 +254,15 @@ def fluid_loads(P, gfz, gl, lP):
 
 
 @njit(cache=True)
+def base_force(F, Fn, geo, n0):
+    """n(0) = F_tip + w L + sum of nodal point forces (MODEL.md: exact, no shooting needed)."""
+    for j in range(3):
+        n0[j] = F[j] + geo[_W + j] * geo[_L]
+        for k in range(Fn.shape[0]):
+            n0[j] += Fn[k, j]
+
+
+@njit(cache=True)
 def moment_scale(geo, E):
     """Moment [N m] that bends the rod by ~1 rad over its length: the residual's unit."""
     kb = min(geo[_KBT], geo[_KBT + 1])
@@ -287,7 +303,7 @@ def _tip_rotation_tangent(yL, T, d, out):
 
 
 @njit(cache=True)
-def forward(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
+def forward(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
     """Shooting solve of MODEL.md's statics for group pressures P [Pa] and tip wrench (F, M).
 
     m0 (3) is the warm start on entry and the solution on exit. Newton from the given start;
@@ -297,7 +313,7 @@ def forward(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
     residual (dimensionless, |m(L)-M| / moment_scale), iterations, integrations].
     """
     m_in = m0.copy()
-    ok = _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info)
+    ok = _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info)
     if ok:
         return True
     its = info[2]
@@ -305,6 +321,7 @@ def forward(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
     Ps = np.empty_like(P)
     Fs = np.empty(3)
     Ms = np.empty(3)
+    Fns = np.empty_like(Fn)
     for stages in (4, 16):
         m0[:] = 0.0
         for k in range(1, stages + 1):
@@ -314,7 +331,10 @@ def forward(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
             for j in range(3):
                 Fs[j] = f * F[j]
                 Ms[j] = f * M[j]
-            ok = _newton(Ps, Fs, Ms, m0, geo, gfz, gl, elaw, N, tol, max_iter,
+            for q in range(Fn.shape[0]):
+                for j in range(3):
+                    Fns[q, j] = f * Fn[q, j]
+            ok = _newton(Ps, Fs, Ms, Fns, m0, geo, gfz, gl, elaw, N, tol, max_iter,
                          want_C and k == stages, yL, C, info)
             its += info[2]
             nint += info[3]
@@ -330,7 +350,7 @@ def forward(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
 
 
 @njit(cache=True)
-def _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
+def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
     """Newton on the unknown base
     moment with the exact Jacobian at the start, then Broyden updates (cheap integrations
     without tangents) and a fresh exact Jacobian whenever the residual stops falling fast;
@@ -344,8 +364,7 @@ def _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
     lP = np.empty(3)
     fz = fluid_loads(P, gfz, gl, lP)
     n0 = np.empty(3)
-    for j in range(3):
-        n0[j] = F[j] + geo[_W + j] * geo[_L]
+    base_force(F, Fn, geo, n0)
     scale = moment_scale(geo, E)
     nd = 3
     T = np.zeros((nd, 15))
@@ -371,7 +390,7 @@ def _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
         for q in range(15):
             T[d, q] = 0.0
         T[d, 12 + d] = 1.0
-    integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore)
+    integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn)
     nint += 1
     for i in range(3):
         r[i] = yL[12 + i] - M[i]
@@ -390,7 +409,7 @@ def _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
         for _ls in range(12):
             for i in range(3):
                 mt[i] = m0[i] + step * dx[i]
-            integrate(mt, n0, E, fz, lP, geo, N, T0, none3, none1, none1, none3, yt, nostore)
+            integrate(mt, n0, E, fz, lP, geo, N, T0, none3, none1, none1, none3, yt, nostore, Fn)
             nint += 1
             for i in range(3):
                 rt[i] = yt[12 + i] - M[i]
@@ -432,7 +451,7 @@ def _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
             for q in range(15):
                 T[d, q] = 0.0
             T[d, 12 + d] = 1.0
-        integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore)
+        integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn)
         nint += 1
         for i in range(3):
             r[i] = yL[12 + i] - M[i]
@@ -442,7 +461,7 @@ def _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
         res = _residual(r, scale, yL)
         converged = res < tol
     if want_C and converged:
-        compliance(m0, n0, E, fz, lP, geo, N, yL, C)
+        compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn)
         nint += 1
     info[0] = 1.0 if converged else 0.0
     info[1] = res
@@ -452,7 +471,7 @@ def _newton(P, F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, in
 
 
 @njit(cache=True)
-def compliance(m0, n0, E, fz, lP, geo, N, yL, C):
+def compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn):
     """Exact 6x6 tip compliance (base frame) at the equilibrium with base moment m0.
 
     Six tangents: unit n0 (a tip force) and unit m0. Holding m(L) fixed, a tip force dF moves
@@ -467,7 +486,7 @@ def compliance(m0, n0, E, fz, lP, geo, N, yL, C):
         T[3 + j, 12 + j] = 1.0
     z1 = np.zeros(6)
     z3 = np.zeros((6, 3))
-    integrate(m0, n0, E, fz, lP, geo, N, T, dn, z1, z1, z3, yL, np.zeros((0, 15)))
+    integrate(m0, n0, E, fz, lP, geo, N, T, dn, z1, z1, z3, yL, np.zeros((0, 15)), Fn)
     # columns: twist of each seed, rows 0:3 dp, 3:6 dtheta; rows 6:9 dm_L
     Z = np.empty((9, 6))
     th = np.empty(3)
@@ -497,7 +516,7 @@ def compliance(m0, n0, E, fz, lP, geo, N, yL, C):
 
 
 @njit(cache=True)
-def centreline(m0, P, F, geo, gfz, gl, elaw, N, store):
+def centreline(m0, P, F, Fn, geo, gfz, gl, elaw, N, store):
     """Integrate once at a known solution m0 and store all N+1 nodes (for plots)."""
     G = P.shape[0]
     dEdP = np.empty(G)
@@ -505,17 +524,16 @@ def centreline(m0, P, F, geo, gfz, gl, elaw, N, store):
     lP = np.empty(3)
     fz = fluid_loads(P, gfz, gl, lP)
     n0 = np.empty(3)
-    for j in range(3):
-        n0[j] = F[j] + geo[_W + j] * geo[_L]
+    base_force(F, Fn, geo, n0)
     yL = np.empty(15)
     z3 = np.zeros((0, 3))
     z1 = np.zeros(0)
-    integrate(m0, n0, E, fz, lP, geo, N, np.zeros((0, 15)), z3, z1, z1, z3, yL, store)
+    integrate(m0, n0, E, fz, lP, geo, N, np.zeros((0, 15)), z3, z1, z1, z3, yL, store, Fn)
     return E
 
 
 @njit(parallel=True, cache=True)
-def forward_batch(Ps, F, M, geo, gfz, gl, elaw, N, tol, max_iter, nchunks, tips, Rs, m0s, conv):
+def forward_batch(Ps, F, M, Fn, geo, gfz, gl, elaw, N, tol, max_iter, nchunks, tips, Rs, m0s, conv):
     """Forward solves of many pressure sets (rows of Ps, Pa) over all cores.
 
     Rows are split into nchunks contiguous chunks; within a chunk each solve warm-starts from the
@@ -530,10 +548,10 @@ def forward_batch(Ps, F, M, geo, gfz, gl, elaw, N, tol, max_iter, nchunks, tips,
         C = np.empty((6, 6))
         info = np.empty(4)
         for b in range(lo, hi):
-            ok = forward(Ps[b], F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
+            ok = forward(Ps[b], F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
             if not ok:
                 m0[:] = 0.0
-                ok = forward(Ps[b], F, M, m0, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
+                ok = forward(Ps[b], F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
             for j in range(3):
                 tips[b, j] = yL[j]
                 m0s[b, j] = m0[j]
@@ -603,7 +621,7 @@ def _box_step(H, g, lam, x, lo, hi, dx):
 
 
 @njit(cache=True)
-def _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r, J):
+def _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r, J):
     """Residuals of the inverse problem at (m0, P), and with `tangents` their exact Jacobian.
 
     r[0:3] = m(L) - M (equilibrium), r[3:6] = tip position error, r[6:9] = wR*L*vee(skew(tR^T R))
@@ -617,8 +635,7 @@ def _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r,
     lP = np.empty(3)
     fz = fluid_loads(P, gfz, gl, lP)
     n0 = np.empty(3)
-    for j in range(3):
-        n0[j] = F[j] + geo[_W + j] * geo[_L]
+    base_force(F, Fn, geo, n0)
     dn = np.zeros((nd, 3))
     dE = np.zeros(nd)
     dfz = np.zeros(nd)
@@ -634,7 +651,7 @@ def _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r,
             dfz[d] = gfz[d - 3]
             for j in range(3):
                 dlP[d, j] = gl[d - 3, j]
-    integrate(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, np.zeros((0, 15)))
+    integrate(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, np.zeros((0, 15)), Fn)
     for i in range(3):
         r[i] = yL[12 + i] - M[i]
         r[3 + i] = yL[i] - tp[i]
@@ -671,7 +688,7 @@ def _ik_merit(r, nr, L, scale):
 
 
 @njit(cache=True)
-def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_iter, pos_tol, J, have_J, yL, info):
+def inverse(tp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max_iter, pos_tol, J, have_J, yL, info):
     """Bounded inverse statics: group pressures P [Pa] in [lo, hi] that put the tip at tp.
 
     Unknowns (m0, P) together. The equilibrium rows are eliminated exactly from the linearised
@@ -704,7 +721,7 @@ def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_ite
     for g in range(G):
         P[g] = min(max(P[g], lo[g]), hi[g])
     fresh = not have_J
-    E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, fresh, yL, T, r, J)
+    E = _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, fresh, yL, T, r, J)
     nexact = 1 if fresh else 0
     lam = 0.0
     it = 0
@@ -751,7 +768,7 @@ def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_ite
         if not ok:
             if fresh:
                 break
-            E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+            E = _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
             nexact += 1
             fresh = True
             continue
@@ -786,7 +803,7 @@ def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_ite
             for g in range(G):
                 a += X[i, 1 + g] * (Pt[g] - P[g])
             mt[i] = m0[i] - a
-        Et = _ik_eval(mt, Pt, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, False, yt, T, rt, Jt)
+        Et = _ik_eval(mt, Pt, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, False, yt, T, rt, Jt)
         phit = _ik_merit(rt, nr, L, moment_scale(geo, Et))
         if np.isfinite(phit) and phit < phi:
             # Broyden update J += (dr - J s) (W s)^T / (s^T W s), W weighting m0 in units of
@@ -830,13 +847,13 @@ def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_ite
             slow = dp > 0.2 * dp_prev
             dp_prev = dp
             if slow and not fresh:
-                E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+                E = _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
                 nexact += 1
                 fresh = True
             else:
                 fresh = False
         elif not fresh:
-            E = _ik_eval(m0, P, F, M, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+            E = _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
             nexact += 1
             fresh = True
         else:
@@ -849,7 +866,7 @@ def inverse(tp, tR, wR, P, m0, F, M, lo, hi, geo, gfz, gl, elaw, N, tol, max_ite
         # leave the answer in equilibrium, whatever the iteration left
         C = np.empty((6, 6))
         finfo = np.empty(4)
-        forward(P, F, M, m0, geo, gfz, gl, elaw, N, tol, 50, False, yL, C, finfo)
+        forward(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, 50, False, yL, C, finfo)
         res_m = finfo[1]
     perr = np.sqrt((yL[0] - tp[0]) ** 2 + (yL[1] - tp[1]) ** 2 + (yL[2] - tp[2]) ** 2)
     info[0] = 1.0 if converged else 0.0
