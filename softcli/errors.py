@@ -23,3 +23,19 @@ class HardwareError(SoftcliError):
     """A device fault: lost port, timeout, corrupted reply (exit 4)."""
 
     exit_code = 4
+
+
+class DeviceTimeout(HardwareError):
+    """A device did not answer within its timeout (stalled, unplugged, wrong baud rate)."""
+
+
+class DeviceLost(HardwareError):
+    """The port vanished or failed (pyserial's SerialException, EOF on a pty)."""
+
+
+class ProtocolError(HardwareError):
+    """A reply that cannot be trusted: CRC mismatch, malformed frame, ERRORxx from the device."""
+
+
+class ToolMissing(HardwareError):
+    """The tracked tool is missing, disabled or out of the measurement volume for too long."""

@@ -1,0 +1,153 @@
+"""One rig interface for every experiment: set pressures, read the tip, apply known loads, vent.
+
+Experiments never talk to a port: they get a Rig. Every Rig is a context manager that vents on
+every way out — success, error, Ctrl-C, a lost device — and closes; `vent()` must be safe to
+call repeatedly and after a fault.
+"""
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+
+@dataclass
+class Sample:
+    """One tracker sample of the tip, in the robot base frame (SI)."""
+
+    t: float  # s, rig clock (simulated time on the simulated rig)
+    position: np.ndarray  # m
+    quaternion: np.ndarray  # (w, x, y, z)
+    valid: bool = True  # False: missing, disabled, out of volume or otherwise flagged
+    frame: int = 0  # tracker frame number
+    rms_mm: float = float("nan")  # tracker's own fit error
+    pressures_bar: np.ndarray | None = None  # measured (delivered) pressures at the same time
+    flags: str = ""  # why a sample is not valid, human-readable
+
+
+@dataclass
+class Load:
+    """A known external load on the tip, as the protocols of PROTOCOLS.md apply them.
+
+    kind: "none"; "pulley" (constant direction `direction`, weight `grams`); "pulley_point" (a
+    string over a pulley at the fixed point `point_m`: the force points from the tip to it);
+    "hanging" (a weight hanging from the tip, along +z = gravity); "profile" (a scripted force
+    [N] as a function of time: `profile(t) -> (3,)`).
+    """
+
+    kind: str = "none"
+    grams: float = 0.0
+    direction: tuple = (1.0, 0.0, 0.0)
+    point_m: tuple = (0.0, 0.0, 0.0)
+    profile: object = None
+
+    def force(self, tip: np.ndarray, t: float, g: float = 9.81) -> np.ndarray:
+        w = self.grams * 1e-3 * g
+        if self.kind == "none":
+            return np.zeros(3)
+        if self.kind == "pulley":
+            d = np.asarray(self.direction, float)
+            return w * d / np.linalg.norm(d)
+        if self.kind == "pulley_point":
+            d = np.asarray(self.point_m, float) - tip
+            n = np.linalg.norm(d)
+            return w * d / n if n > 1e-9 else np.zeros(3)
+        if self.kind == "hanging":
+            return np.array([0.0, 0.0, w])
+        if self.kind == "profile":
+            return np.asarray(self.profile(t), float).reshape(3)
+        raise InputError(f"load kind = {self.kind!r}: allowed none, pulley, pulley_point, hanging, profile")
+
+
+class Rig(abc.ABC):
+    """The interface. Pressures in bar at this edge (the rig's units), positions in m."""
+
+    n_groups: int = 3
+    pressure_max_bar: float = 2.0
+    name: str = "rig"
+
+    # ---- lifecycle ---------------------------------------------------------------------------
+    def open(self) -> "Rig":
+        return self
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Release the devices. Called after vent(); must not raise on a dead device."""
+
+    @abc.abstractmethod
+    def vent(self) -> None:
+        """Bring every chamber to atmosphere now. Safe to call repeatedly and after a fault."""
+
+    def __enter__(self) -> "Rig":
+        try:
+            return self.open()
+        except BaseException:
+            self._safe_shutdown()
+            raise
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        self._safe_shutdown()
+        return False  # never swallow the reason we are leaving
+
+    def _safe_shutdown(self) -> None:
+        try:
+            self.vent()
+        except Exception:  # the device may be gone: venting is best effort, closing must happen
+            pass
+        finally:
+            try:
+                self.close()
+            except Exception:
+                pass
+
+    # ---- actuation and sensing -----------------------------------------------------------------
+    def check_pressures(self, pressures_bar) -> np.ndarray:
+        p = np.asarray(pressures_bar, dtype=float).reshape(-1)
+        if p.shape[0] != self.n_groups:
+            raise InputError(f"pressures_bar = {p.tolist()}: the rig has {self.n_groups} groups")
+        for i, x in enumerate(p.tolist()):
+            if not (0.0 <= x <= self.pressure_max_bar + 1e-9):
+                raise InputError(f"pressure p{i + 1} = {x:g} bar: the rig allows 0 to {self.pressure_max_bar:g} bar")
+        return p
+
+    @abc.abstractmethod
+    def set_pressures(self, pressures_bar) -> None:
+        """Command group pressures [bar] (validated against the rig's limits)."""
+
+    @abc.abstractmethod
+    def read(self) -> Sample:
+        """The next tracker sample (waits for the next frame: 40 Hz on the Aurora)."""
+
+    @abc.abstractmethod
+    def wait(self, seconds: float) -> None:
+        """Let time pass with the present commands (sim: advance simulated time)."""
+
+    @abc.abstractmethod
+    def time(self) -> float:
+        """Rig clock [s] since open."""
+
+    def set_load(self, load: Load | None) -> None:
+        """Apply (sim) or announce (hardware: the operator hangs it) a known external load."""
+        self.load = load or Load()
+
+    def settle(self, seconds: float, average_last: int = 10) -> Sample:
+        """Dwell, then average the last valid samples: a quasi-static measurement."""
+        self.wait(max(0.0, seconds))
+        got = []
+        for _ in range(max(average_last * 3, average_last)):
+            s = self.read()
+            if s.valid:
+                got.append(s)
+            if len(got) >= average_last:
+                break
+        if not got:
+            return s
+        pos = np.mean([g.position for g in got], axis=0)
+        q = np.mean([g.quaternion * np.sign(g.quaternion @ got[0].quaternion) for g in got], axis=0)
+        q = q / np.linalg.norm(q)
+        last = got[-1]
+        return Sample(t=last.t, position=pos, quaternion=q, valid=True, frame=last.frame,
+                      rms_mm=last.rms_mm, pressures_bar=last.pressures_bar, flags=f"mean of {len(got)}")

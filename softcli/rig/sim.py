@@ -1,0 +1,264 @@
+"""The simulated rig (`--rig sim`, the default): a "true" robot solved with the solver core, plus
+what a bench adds — regulator lag and resolution, tracker rate and noise, known loads, a movable
+obstacle — and the effects of INTERFACES.md hidden from the model under test.
+
+Time is simulated: `wait(dt)` advances it instantly (a 25 s run takes seconds), unless
+`realtime=True`, which sleeps to keep pace with the wall clock; with `clock="wall"` (the
+emulators) the simulation follows the wall clock on every call. Deterministic under `seed`.
+
+Where each hidden effect acts:
+  modulus_offset, chamber_rotation, tip_mass, regulator_gain  the true robot (softcli.model)
+  actuation_lag      a second first-order lag after the regulator, tau_s
+  viscoelastic_creep the tip deflection d (from the unloaded rest pose) becomes d + fraction*z,
+                     z a first-order (tau_s) low-pass copy of d: a standard linear solid
+  sensor_offset, frame_rotation  the tracker: p_meas = Rz(yaw) p + offset
+The regulator's own pressure reading is its belief (lagged command), so a regulator_gain error
+is hidden from the measured pressures, as it would be on a miscalibrated regulator.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time as _time
+
+import numpy as np
+
+from ..config import RigSimConfig, load_rig_sim_config, load_robot_config, robot_config_from_dict
+from ..geometry import exp_so3, rot_to_quat, rot_z
+from ..model import RobotModel
+from .base import Load, Rig, Sample
+
+G_ACC = 9.81
+STATIC_EFFECTS = ("modulus_offset", "chamber_rotation", "tip_mass", "regulator_gain")
+
+
+def true_robot_config(rig_cfg: RigSimConfig, robot_cfg=None):
+    """The rig's own robot: its config file (or the given one) with the hidden static effects."""
+    base = robot_cfg if robot_cfg is not None else load_robot_config(rig_cfg.robot)
+    d = copy.deepcopy(base.to_dict())
+    eff = dict(d.get("effects") or {})
+    eff.update({k: v for k, v in rig_cfg.effects.items() if k in STATIC_EFFECTS})
+    d["effects"] = eff
+    return robot_config_from_dict(d, "rig-sim true robot")
+
+
+class SimRig(Rig):
+    name = "sim"
+
+    def __init__(self, cfg: RigSimConfig | None = None, robot_cfg=None, seed: int | None = None,
+                 realtime: bool = False, clock: str = "sim"):
+        self.cfg = cfg if cfg is not None else load_rig_sim_config(None)
+        self.true_cfg = true_robot_config(self.cfg, robot_cfg)
+        self.model = RobotModel(self.true_cfg)
+        self.n_groups = self.model.n_groups
+        self.pressure_max_bar = self.model.pressure_max_bar
+        self.rng = np.random.default_rng(self.cfg.seed if seed is None else seed)
+        self.realtime = realtime
+        self.clock = clock
+        eff = self.cfg.effects
+        self._tau_act = float(eff.get("actuation_lag", {}).get("tau_s", 0.0))
+        creep = eff.get("viscoelastic_creep", {})
+        self._creep_tau = float(creep.get("tau_s", 0.0))
+        self._creep_frac = float(creep.get("fraction", 0.0))
+        self._offset = np.asarray(eff.get("sensor_offset", {}).get("offset_mm", [0, 0, 0]), float) * 1e-3
+        self._R_sensor = rot_z(float(eff.get("frame_rotation", {}).get("yaw_deg", 0.0)))
+        ob = self.cfg.obstacle
+        self.obstacle_xy = np.array(ob.centre_m, float) if ob.enabled else None
+        self.load = Load()
+        self.vent_count = 0
+        self.contact_force = np.zeros(3)
+        self._reset_state()
+
+    def _reset_state(self):
+        G = self.n_groups
+        self._t = 0.0
+        self._p_cmd = np.zeros(G)
+        self._p_reg = np.zeros(G)
+        self._p_act = np.zeros(G)
+        self._z = np.zeros(3)
+        self._rest = self.model.forward(np.zeros(self.n_groups), warm=False).tip
+        self._tip = self._rest.copy()
+        self._R = np.eye(3)
+        self._frame = -1
+        self._latest: Sample | None = None
+        self._wall0 = _time.monotonic()
+
+    # ---- Rig interface ---------------------------------------------------------------------------
+    def open(self) -> "SimRig":
+        self._wall0 = _time.monotonic()
+        return self
+
+    def close(self) -> None:
+        pass
+
+    def vent(self) -> None:
+        self._sync()
+        self._p_cmd[:] = 0.0
+        self.vent_count += 1
+
+    def time(self) -> float:
+        self._sync()
+        return self._t
+
+    def set_pressures(self, pressures_bar) -> None:
+        p = self.check_pressures(pressures_bar)
+        self._sync()
+        res = self.cfg.regulator.resolution_bar
+        self._p_cmd = np.round(p / res) * res if res > 0 else p.copy()
+
+    def measured_pressures(self) -> np.ndarray:
+        self._sync()
+        return self._p_reg.copy()
+
+    def set_load(self, load: Load | None) -> None:
+        self._sync()
+        self.load = load or Load()
+
+    def wait(self, seconds: float) -> None:
+        if seconds <= 0:
+            return
+        if self.clock == "wall":
+            _time.sleep(seconds)
+            self._sync()
+            return
+        self._advance(seconds)
+        if self.realtime:
+            lag = self._t - (_time.monotonic() - self._wall0)
+            if lag > 0:
+                _time.sleep(lag)
+
+    def read(self) -> Sample:
+        """Wait for the next tracker frame and return it."""
+        self._sync()
+        rate = self.cfg.tracker.rate_hz
+        nxt = (math.floor(self._t * rate + 1e-9) + 1) / rate
+        self.wait(nxt - self._t)
+        return self.latest()
+
+    def latest(self) -> Sample:
+        """The most recent tracker frame (no waiting): what a fast control loop sees."""
+        self._sync()
+        frame = int(math.floor(self._t * self.cfg.tracker.rate_hz + 1e-9))
+        if self._latest is None or frame != self._frame:
+            self._frame = frame
+            self._latest = self._measure(frame)
+        return self._latest
+
+    # ---- the physics -----------------------------------------------------------------------------
+    def _sync(self):
+        if self.clock == "wall":
+            dt = (_time.monotonic() - self._wall0) - self._t
+            if dt > 0:
+                self._advance(dt)
+
+    def _advance(self, dt: float) -> None:
+        """Regulators (and the hidden actuation lag) over dt, exactly for piecewise-constant commands."""
+        tau_r, tau_a = self.cfg.regulator.tau_s, self._tau_act
+        n = 1 if tau_a == 0 else max(1, int(math.ceil(dt / (0.2 * min(tau_a, tau_r or tau_a)))))
+        h = dt / n
+        ar = math.exp(-h / tau_r) if tau_r > 0 else 0.0
+        aa = math.exp(-h / tau_a) if tau_a > 0 else 0.0
+        for _ in range(min(n, 2000)):
+            self._p_reg = self._p_cmd + (self._p_reg - self._p_cmd) * ar
+            self._p_act = self._p_reg + (self._p_act - self._p_reg) * aa if tau_a > 0 else self._p_reg.copy()
+        if n > 2000:  # long waits: the lags have long settled
+            self._p_reg = self._p_cmd.copy()
+            self._p_act = self._p_cmd.copy()
+        self._t += dt
+
+    def delivered_pressures(self) -> np.ndarray:
+        """What the chambers see (before the regulator_gain of the true robot)."""
+        return np.clip(self._p_act, 0.0, self.pressure_max_bar)
+
+    def _solve(self):
+        """Quasi-static true tip under the present pressures, load and obstacle contact."""
+        P = self.delivered_pressures()
+        F = self.load.force(self._tip, self._t, G_ACC)
+        if self.load.kind == "pulley_point":  # the direction follows the tip: a few fixed-point passes
+            for _ in range(3):
+                r = self.model.forward(P, tip_force=F)
+                F = self.load.force(r.tip, self._t, G_ACC)
+        if self.obstacle_xy is None:
+            r = self.model.forward(P, tip_force=F)
+        else:
+            r = self._solve_contact(P, F)
+        if not r.converged:  # keep the last good pose rather than report a wrong one
+            return self._tip, self._R
+        return r.tip, r.rotation
+
+    def _solve_contact(self, P, F, depth: int = 0):
+        """Penalty contact of the robot's outer contour with the cylinder, solved with the compliance.
+
+        The contact is one force at the node nearest the cylinder axis, along the outward normal;
+        its size f satisfies f = k * penetration(f), found by Newton steps that use the tip
+        compliance scaled to that node (cantilever ~ s^3). Then the cylinder slides if the
+        horizontal force exceeds static friction, until it is down to kinetic friction.
+        """
+        ob = self.cfg.obstacle
+        m = self.model
+        k_node = ob.contact_stiffness_n_m2 * m.length_m / m.steps * 4  # a few nodes share the load
+        reach = m.cfg.robot.outer_radius_m + ob.radius_m
+        s_nodes = np.linspace(0, m.length_m, m.steps + 1)
+        Fn = np.zeros((m.steps + 1, 3))
+        f = 0.0
+        r = m.forward(P, tip_force=F, compliance=True, centreline=True)
+        for _ in range(12):
+            cl = r.centreline[:, 0:3]
+            inside = (cl[:, 2] >= ob.z_top_m) & (cl[:, 2] <= ob.z_top_m + ob.height_m)
+            d_xy = cl[:, :2] - self.obstacle_xy
+            dist = np.hypot(d_xy[:, 0], d_xy[:, 1])
+            pen = np.where(inside, reach - dist, -np.inf)
+            k = int(np.argmax(pen))
+            if pen[k] <= 0 and f == 0.0:
+                break
+            normal = np.zeros(3)
+            normal[:2] = d_xy[k] / max(dist[k], 1e-12)
+            c_node = float(normal @ r.compliance[:3, :3] @ normal) * (s_nodes[k] / m.length_m) ** 3
+            # f_new solves f = k_node * (pen + c_node (f_old - f)) linearised about the present shape
+            f_new = max(0.0, (pen[k] + c_node * f) / (1.0 / k_node + c_node)) if np.isfinite(pen[k]) else 0.0
+            done = abs(f_new - f) < 1e-6
+            f = f_new
+            Fn[:] = 0.0
+            Fn[k] = f * normal
+            r = m.forward(P, tip_force=F, node_forces=Fn, compliance=True, centreline=True)
+            if done:
+                break
+        self.contact_force = Fn.sum(axis=0)
+        self.contact_penetration = max(0.0, (f / k_node)) if f > 0 else 0.0
+        # the cylinder: static friction holds it until the push exceeds mu_s m g; then it slides
+        fh = float(np.hypot(*self.contact_force[:2]))
+        W = ob.mass_g * 1e-3 * G_ACC
+        if fh > ob.mu_static * W and depth < 5:
+            k_eff = 1.0 / (1.0 / k_node + max(c_node, 1e-9))
+            shift = (fh - ob.mu_kinetic * W) / k_eff
+            self.obstacle_xy = self.obstacle_xy + shift * self.contact_force[:2] / fh
+            return self._solve_contact(P, F, depth + 1)
+        return r
+
+    def _measure(self, frame: int) -> Sample:
+        tip, R = self._solve()
+        dt = self._t - getattr(self, "_t_meas", 0.0)
+        self._t_meas = self._t
+        self._tip, self._R = tip, R
+        d = tip - self._rest
+        if self._creep_frac > 0:
+            a = 1.0 - math.exp(-max(dt, 0.0) / self._creep_tau)
+            self._z = self._z + a * (d - self._z)
+            tip = self._rest + d + self._creep_frac * self._z
+        tr = self.cfg.tracker
+        pos = self._R_sensor @ tip + self._offset + self.rng.normal(0.0, tr.noise_mm * 1e-3, 3)
+        Rm = self._R_sensor @ R @ exp_so3(self.rng.normal(0.0, math.radians(tr.noise_deg), 3))
+        valid = not (tr.dropout > 0 and self.rng.random() < tr.dropout)
+        if not valid:
+            pos = np.full(3, np.nan)
+        return Sample(t=self._t, position=pos, quaternion=rot_to_quat(Rm), valid=valid, frame=frame,
+                      rms_mm=tr.noise_mm, pressures_bar=self._p_reg.copy(),
+                      flags="" if valid else "missing")
+
+    # ---- what the run logs about the rig -------------------------------------------------------
+    def truth(self) -> dict:
+        """Ground truth a simulation can log beside the measurement (never used by controllers)."""
+        return {"x_true": self._tip[0], "y_true": self._tip[1], "z_true": self._tip[2],
+                "obstacle_x": np.nan if self.obstacle_xy is None else self.obstacle_xy[0],
+                "obstacle_y": np.nan if self.obstacle_xy is None else self.obstacle_xy[1],
+                "contact_n": float(np.linalg.norm(self.contact_force))}
