@@ -339,12 +339,19 @@ class RobotModel:
         else:
             P, m0 = np.full(self.n_groups, 0.1 * BAR), np.zeros(3)
         P = P * self._gain  # the kernel works in delivered pressure
-        mode = (wR, F.tobytes(), M.tobytes())
+        mode = wR  # the Jacobian hardly depends on a (changing) tip load: keep it across loads
         have_J = bool(warm and guess_bar is None and self._J_mode == mode)
         ok = _inverse(tp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain, self.geo,
                       self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
                       pos_tol_m, self._J, have_J, self._yL, self._info)
         self._J_mode = mode
+        if not ok and (warm or guess_bar is not None):
+            # a warm start from far away (another load, a jump along the path) can end in a local
+            # minimum: a cold start decides whether the target is really out of reach
+            P, m0 = np.full(self.n_groups, 0.1 * BAR * self._gain), np.zeros(3)
+            ok = _inverse(tp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain,
+                          self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
+                          pos_tol_m, self._J, False, self._yL, self._info)
         P_cmd = np.clip(P / (BAR * self._gain), lo, hi)
         if self._info[4] < 1e-6:  # remember only equilibria
             self._ik_P, self._ik_m0 = P_cmd.copy(), m0.copy()
