@@ -169,6 +169,112 @@ def bench(
     typer.echo(format_table(res))
 
 
+# ---- experiments -------------------------------------------------------------------------------
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
+
+
+def _summary_table(result: dict) -> str:
+    """One screen: the run directory, its status and the headline metric of each condition."""
+    from rich.console import Console
+    from rich.table import Table
+
+    summ = result["summary"]
+    table = Table(title=f"{result['run_dir']}  [{result['status']}]", show_lines=False)
+    table.add_column("condition")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+
+    def walk(prefix, d, depth=0):
+        for k, v in d.items():
+            if isinstance(v, dict) and depth < 3:
+                walk(f"{prefix}{k} / " if prefix or depth else f"{k} / ", v, depth + 1)
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                table.add_row(prefix.rstrip(" /"), k, f"{v:.4g}")
+
+    walk("", {k: v for k, v in summ.items() if k not in ("status", "reason")})
+    console = Console(width=110, record=True)
+    with console.capture() as cap:
+        console.print(table)
+        if summ.get("reason"):
+            console.print(f"[bold red]{summ['reason']}")
+    return cap.get()
+
+
+def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, resume, realtime, as_json, report):
+    from .experiments.runner import run_experiment
+    from .experiments.spec import load_experiment
+
+    exp = load_experiment(path)
+    if kind is not None and exp.kind != kind:
+        from .errors import InputError
+
+        raise InputError(f"{path}: kind = {exp.kind!r}, but this command runs {kind!r} experiments "
+                         f"(use `softcli run {path}`)")
+    res = run_experiment(exp, str(path), config, rig, out, seed, resume,
+                         progress=(not as_json) and sys.stdout.isatty(), realtime=realtime,
+                         rig_config=rig_config, report=report)
+    code = res.pop("exit_code", 0)
+    if as_json:
+        _emit_json(res)
+    else:
+        typer.echo(_summary_table(res))
+    if code:
+        raise typer.Exit(code)
+
+
+def _experiment_command(name: str, kind: str | None, default: str | None, doc: str):
+    def command(
+        experiment: Optional[Path] = typer.Argument(None if default else ..., help="Experiment YAML" + (f" (default experiments/{default})" if default else "")),
+        config: Optional[Path] = ConfigOpt,
+        rig: str = typer.Option("sim", "--rig", help="sim (default) or serial."),
+        rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Rig YAML (default configs/rig-sim.yaml or configs/rig-serial.yaml)."),
+        out: Path = typer.Option(Path("results"), "--out", help="Where run directories go."),
+        seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: the experiment's)."),
+        resume: Optional[Path] = typer.Option(None, "--resume", help="Continue RUN_DIR from its first unfinished condition."),
+        realtime: bool = typer.Option(False, "--realtime", help="Simulated rig: keep pace with the wall clock."),
+        no_report: bool = typer.Option(False, "--no-report", help="Skip the figures and report.md."),
+        as_json: bool = JsonOpt,
+    ):
+        path = experiment if experiment is not None else EXPERIMENTS_DIR / default
+        _run_file(path, kind, config, rig, rig_config, out, seed, resume, realtime, as_json, not no_report)
+
+    command.__doc__ = doc
+    app.command(name)(user_errors(command))
+
+
+_experiment_command("run", None, None, "Run any experiment file; dispatches on its `kind:`.")
+_experiment_command("track", "tracking", "tracking.yaml", "Trajectory tracking (circle, square, heart, ...).")
+_experiment_command("stiffness-test", "stiffness", "stiffness.yaml", "Directional loading: weights x gains x configurations -> compliance table.")
+_experiment_command("hold", "holding", "holding-line.yaml", "Trajectory holding under external load with stiffening gains.")
+_experiment_command("avoid", "avoidance", "avoidance.yaml", "Obstacle avoidance by region-gated softening.")
+_experiment_command("interact", "interaction", "interaction.yaml", "Active interaction: scripted or live perturbations at a fixed pose.")
+
+
+@app.command()
+@user_errors
+def emulate(
+    device: str = typer.Argument(..., help="aurora, teensy, or both (one process, two ports)."),
+    rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Simulated rig behind the device (default configs/rig-sim.yaml)."),
+    serial_config: Optional[Path] = typer.Option(None, "--serial-config", help="Registration to use (default configs/rig-serial.yaml)."),
+    link: Optional[Path] = typer.Option(None, "--link", help="File shared by separate aurora/teensy emulator processes."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed of the simulated rig."),
+):
+    """Serve a pseudo-terminal that speaks the device's serial protocol, backed by the simulated rig.
+
+    Prints the port path (e.g. /dev/pts/7) as the first line of stdout, then serves until
+    SIGINT or SIGTERM. Run `emulate aurora` and `emulate teensy` side by side (they share a link
+    file), or `emulate both`, and put the paths in a copy of configs/rig-serial.yaml.
+    """
+    from .errors import InputError
+    from .rig.emulate import default_link_path, make_backend, run_forever, serve
+
+    if device not in ("aurora", "teensy", "both"):
+        raise InputError(f"device = {device!r}: allowed aurora, teensy, both")
+    link_path = None if device == "both" else (link or default_link_path())
+    backend = make_backend(rig_config, serial_config, seed, link_path, follow_link=device == "aurora")
+    run_forever(serve(device, backend))
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):
     if version:

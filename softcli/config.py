@@ -444,7 +444,7 @@ class Obstacle(_Model):
     radius_m: Length = 0.02
     z_top_m: Finite = 0.085  # its end nearer the clamp; it extends height_m further along +z
     height_m: Length = 0.035
-    mass_g: _num(gt=0, unit="grams") = 10.0
+    mass_g: _num(gt=0, unit="grams") = 15.0
     mu_static: _num(ge=0) = 0.3
     mu_kinetic: _num(ge=0) = 0.25
     contact_stiffness_n_m2: _num(gt=0, unit="N per m of penetration per m of rod") = 2.0e4
@@ -471,3 +471,61 @@ class RigSimConfig(_Model):
 
 def load_rig_sim_config(path: str | Path | None = None) -> RigSimConfig:
     return load_config(path, RigSimConfig, RIG_SIM_PATH)
+
+
+# ----------------------------------------------------------------------------- shared with other configs
+# The building blocks above, for the experiment files (softcli.experiments.spec): one way to
+# validate and to word an error across every YAML file softcli reads.
+ConfigModel = _Model
+number = _num
+integer = _int
+Invalid = _Invalid
+EffectsModel = _Effects
+
+
+# ----------------------------------------------------------------------------- the serial rig
+RIG_SERIAL_PATH = Path(__file__).resolve().parents[1] / "configs" / "rig-serial.yaml"
+
+
+def _four_by_four(v: list) -> list:
+    if len(v) != 4 or any(len(r) != 4 for r in v):
+        raise _Invalid("must be a 4x4 matrix (list of 4 rows of 4 numbers)")
+    m = np.asarray(v, float)
+    if not np.allclose(m[3], [0, 0, 0, 1]) or not np.allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-6):
+        raise _Invalid("must be a rigid transform: orthonormal rotation block, last row 0 0 0 1")
+    return v
+
+
+class AuroraPort(_Model):
+    port: str = "/dev/ttyUSB0"
+    baud: _int(9600, 1228739) = 115200
+    timeout_s: _num(gt=0, le=10, unit="seconds") = 0.5
+    mode: Literal["tx", "bx"] = "tx"
+    max_missing_frames: _int(1, 100000) = 20
+
+
+class TeensyPort(_Model):
+    port: str = "/dev/ttyACM0"
+    baud: _int(9600, 12000000) = 115200
+    timeout_s: _num(gt=0, le=10, unit="seconds") = 0.2
+    watchdog_ms: _int(50, 5000) = 500
+
+
+class RigSerialConfig(_Model):
+    """configs/rig-serial.yaml: the real rig (ports, baud, timeouts, limits, watchdog, registration)."""
+
+    aurora: AuroraPort = Field(default_factory=AuroraPort)
+    teensy: TeensyPort = Field(default_factory=TeensyPort)
+    groups: _int(1, 16) = 3
+    pressure_max_bar: _num(gt=0, le=10, unit="bar") = 2.0
+    # tracker frame -> robot base frame, translation in metres (softcli.rig.aurora.fit_registration)
+    registration: Annotated[list[list[Finite]], AfterValidator(_four_by_four)] = Field(
+        default_factory=lambda: np.eye(4).tolist())
+    operator_prompts: StrictBool = True  # ask the operator to hang each known load
+
+    def to_dict(self) -> dict:
+        return self.model_dump()
+
+
+def load_rig_serial_config(path: str | Path | None = None) -> RigSerialConfig:
+    return load_config(path, RigSerialConfig, RIG_SERIAL_PATH)

@@ -98,8 +98,8 @@ class GainSchedule:
 class ComplianceController:
     """Virtual-spring stiffness control about a reference tip position, warm-started, >= 1 kHz."""
 
-    def __init__(self, model, law: str = "observer", filter_tau_s: float = 0.05,
-                 known_force=None):
+    def __init__(self, model, law: str = "observer", filter_tau_s: float = 0.15,
+                 known_force=None, max_excursion_m: float = 0.03):
         if law not in LAWS:
             raise InputError(f"law = {law!r}: allowed {', '.join(LAWS)}")
         self.model = model
@@ -107,6 +107,7 @@ class ComplianceController:
         self.filter_tau_s = float(filter_tau_s)
         self.known_force = np.zeros(3) if known_force is None else np.asarray(known_force, float)
         self.F_hat = np.zeros(3)
+        self.max_excursion_m = float(max_excursion_m)
         self._t_last = None
         self.p_ref = None
 
@@ -126,6 +127,8 @@ class ComplianceController:
         self.P_ref = ik.pressures_bar.copy()
         self.P_cmd = ik.pressures_bar.copy()
         self._K_total_inv = np.linalg.inv(0.5 * (self.K_nat + self.K_nat.T) + K_d)
+        if self.law == "observer" and np.any(self.F_hat):
+            self._observer_command()  # a moving reference keeps the spring's present excursion
         return self.P_cmd
 
     def expected_stiffness(self) -> np.ndarray:
@@ -148,16 +151,38 @@ class ComplianceController:
         self.P_cmd = ik.pressures_bar
         return self.P_cmd
 
-    def estimate_force(self, p_meas, pressures, iterations: int = 2) -> np.ndarray:
-        """External tip force that explains the measured tip at these pressures (model-based)."""
+    def estimate_force(self, p_meas, pressures, iterations: int = 3, f_max_n: float = 1.0) -> np.ndarray:
+        """External tip force that explains the measured tip at these pressures (model-based).
+
+        Damped Newton on forward(P, F).tip = p_meas with the exact compliance as Jacobian: each
+        step moves the predicted tip by at most 5 mm and must reduce the mismatch, and |F| stays
+        below f_max_n. A rod pulled straight by a large force barely moves any further, so a
+        plain Newton step would run away to absurd forces there.
+        """
         F = self.known_force + self.F_hat
         P = np.clip(np.asarray(pressures, float), 0.0, self.model.pressure_max_bar)
+        fr = self.model.forward(P, tip_force=F, compliance=True)
+        if not fr.converged:
+            return self.F_hat
+        r = p_meas - fr.tip
         for _ in range(iterations):
-            fr = self.model.forward(P, tip_force=F, compliance=True)
-            if not fr.converged:
+            if np.linalg.norm(r) < 1e-6:
                 break
             Cff = 0.5 * (fr.compliance[:3, :3] + fr.compliance[:3, :3].T)
-            F = F + np.linalg.solve(Cff, p_meas - fr.tip)
+            step_p = r * min(1.0, 5e-3 / np.linalg.norm(r))
+            dF = np.linalg.solve(Cff, step_p)
+            for _half in range(6):
+                F_try = F + dF
+                n = np.linalg.norm(F_try - self.known_force)
+                if n > f_max_n:
+                    F_try = self.known_force + (F_try - self.known_force) * (f_max_n / n)
+                ft = self.model.forward(P, tip_force=F_try, compliance=True)
+                if ft.converged and np.linalg.norm(p_meas - ft.tip) < np.linalg.norm(r):
+                    F, fr, r = F_try, ft, p_meas - ft.tip
+                    break
+                dF = dF / 2
+            else:
+                break
         return F - self.known_force
 
     def _step_observer(self, p_meas, pressures, t):
@@ -168,7 +193,17 @@ class ComplianceController:
             a = 1.0 - math.exp(-max(t - self._t_last, 0.0) / self.filter_tau_s)
         self._t_last = t
         self.F_hat = self.F_hat + a * (F_new - self.F_hat)
-        target = self.p_ref + self._K_total_inv @ self.F_hat
+        return self._observer_command()
+
+    def _observer_command(self):
+        # the virtual spring's excursion is bounded: a load beyond the robot's authority would
+        # otherwise ask for a pose it cannot hold under that load, and drag it out of the workspace
+        dx = self._K_total_inv @ self.F_hat
+        n = np.linalg.norm(dx)
+        if n > self.max_excursion_m:
+            dx *= self.max_excursion_m / n
+        target = self.p_ref + dx
         ik = self.model.inverse(target, tip_force=self.known_force + self.F_hat)
-        self.P_cmd = ik.pressures_bar
+        if ik.converged or ik.error_m < 0.05:  # reached, or the nearest admissible near it
+            self.P_cmd = ik.pressures_bar
         return self.P_cmd

@@ -186,36 +186,41 @@ class SimRig(Rig):
             return self._tip, self._R
         return r.tip, r.rotation
 
-    def _solve_contact(self, P, F, depth: int = 0):
-        """Penalty contact of the robot's outer contour with the cylinder, solved with the compliance.
+    def _contact_geometry(self, r):
+        """Deepest node of the outer contour inside the cylinder: (index, penetration, normal)."""
+        ob, m = self.cfg.obstacle, self.model
+        cl = r.centreline[:, 0:3]
+        inside = (cl[:, 2] >= ob.z_top_m) & (cl[:, 2] <= ob.z_top_m + ob.height_m)
+        d_xy = cl[:, :2] - self.obstacle_xy
+        dist = np.hypot(d_xy[:, 0], d_xy[:, 1])
+        pen = np.where(inside, m.cfg.robot.outer_radius_m + ob.radius_m - dist, -np.inf)
+        k = int(np.argmax(pen))
+        normal = np.zeros(3)
+        normal[:2] = d_xy[k] / max(dist[k], 1e-12)
+        return k, float(pen[k]), normal
 
-        The contact is one force at the node nearest the cylinder axis, along the outward normal;
-        its size f satisfies f = k * penetration(f), found by Newton steps that use the tip
-        compliance scaled to that node (cantilever ~ s^3). Then the cylinder slides if the
-        horizontal force exceeds static friction, until it is down to kinetic friction.
+    def _solve_contact(self, P, F):
+        """Penalty contact of the robot's outer contour with the cylinder, then friction sliding.
+
+        The contact is one force at the deepest node of the contour, along the outward normal.
+        With the cylinder held, its size f satisfies f = k * penetration(f), found by Newton steps
+        that use the tip compliance scaled to that node (a cantilever's ~ s^3). If that needs more
+        than static friction (mu_s m g), the cylinder slides instead: the force drops to kinetic
+        friction and the cylinder moves out along the normal until the penetration matches it.
         """
-        ob = self.cfg.obstacle
-        m = self.model
+        ob, m = self.cfg.obstacle, self.model
         k_node = ob.contact_stiffness_n_m2 * m.length_m / m.steps * 4  # a few nodes share the load
-        reach = m.cfg.robot.outer_radius_m + ob.radius_m
         s_nodes = np.linspace(0, m.length_m, m.steps + 1)
         Fn = np.zeros((m.steps + 1, 3))
-        f = 0.0
         r = m.forward(P, tip_force=F, compliance=True, centreline=True)
+        f = 0.0
+        k, pen, normal = self._contact_geometry(r)
+        if pen <= 0:
+            self.contact_force, self.contact_penetration = np.zeros(3), 0.0
+            return r
         for _ in range(12):
-            cl = r.centreline[:, 0:3]
-            inside = (cl[:, 2] >= ob.z_top_m) & (cl[:, 2] <= ob.z_top_m + ob.height_m)
-            d_xy = cl[:, :2] - self.obstacle_xy
-            dist = np.hypot(d_xy[:, 0], d_xy[:, 1])
-            pen = np.where(inside, reach - dist, -np.inf)
-            k = int(np.argmax(pen))
-            if pen[k] <= 0 and f == 0.0:
-                break
-            normal = np.zeros(3)
-            normal[:2] = d_xy[k] / max(dist[k], 1e-12)
             c_node = float(normal @ r.compliance[:3, :3] @ normal) * (s_nodes[k] / m.length_m) ** 3
-            # f_new solves f = k_node * (pen + c_node (f_old - f)) linearised about the present shape
-            f_new = max(0.0, (pen[k] + c_node * f) / (1.0 / k_node + c_node)) if np.isfinite(pen[k]) else 0.0
+            f_new = max(0.0, (pen + c_node * f) / (1.0 / k_node + c_node))
             done = abs(f_new - f) < 1e-6
             f = f_new
             Fn[:] = 0.0
@@ -223,16 +228,20 @@ class SimRig(Rig):
             r = m.forward(P, tip_force=F, node_forces=Fn, compliance=True, centreline=True)
             if done:
                 break
-        self.contact_force = Fn.sum(axis=0)
-        self.contact_penetration = max(0.0, (f / k_node)) if f > 0 else 0.0
-        # the cylinder: static friction holds it until the push exceeds mu_s m g; then it slides
-        fh = float(np.hypot(*self.contact_force[:2]))
+            k, pen, normal = self._contact_geometry(r)
+            if pen <= 0 and f == 0:
+                break
         W = ob.mass_g * 1e-3 * G_ACC
-        if fh > ob.mu_static * W and depth < 5:
-            k_eff = 1.0 / (1.0 / k_node + max(c_node, 1e-9))
-            shift = (fh - ob.mu_kinetic * W) / k_eff
-            self.obstacle_xy = self.obstacle_xy + shift * self.contact_force[:2] / fh
-            return self._solve_contact(P, F, depth + 1)
+        if f > ob.mu_static * W:
+            f = ob.mu_kinetic * W
+            Fn[:] = 0.0
+            Fn[k] = f * normal
+            r = m.forward(P, tip_force=F, node_forces=Fn, compliance=True, centreline=True)
+            k2, pen2, normal2 = self._contact_geometry(r)
+            if pen2 > f / k_node:
+                self.obstacle_xy = self.obstacle_xy - (pen2 - f / k_node) * normal2[:2]
+        self.contact_force = Fn.sum(axis=0)
+        self.contact_penetration = f / k_node
         return r
 
     def _measure(self, frame: int) -> Sample:
@@ -255,10 +264,19 @@ class SimRig(Rig):
                       rms_mm=tr.noise_mm, pressures_bar=self._p_reg.copy(),
                       flags="" if valid else "missing")
 
+    def place_obstacle(self, centre_m, radius_m: float, height_m: float) -> None:
+        """Put the cylinder (back) at a known place for the next condition (avoidance runs)."""
+        ob = self.cfg.obstacle
+        ob.enabled, ob.centre_m, ob.radius_m, ob.height_m = True, list(centre_m), float(radius_m), float(height_m)
+        self.obstacle_xy = np.array(centre_m, float)
+        self.contact_force = np.zeros(3)
+        self.contact_penetration = 0.0
+
     # ---- what the run logs about the rig -------------------------------------------------------
     def truth(self) -> dict:
         """Ground truth a simulation can log beside the measurement (never used by controllers)."""
         return {"x_true": self._tip[0], "y_true": self._tip[1], "z_true": self._tip[2],
                 "obstacle_x": np.nan if self.obstacle_xy is None else self.obstacle_xy[0],
                 "obstacle_y": np.nan if self.obstacle_xy is None else self.obstacle_xy[1],
-                "contact_n": float(np.linalg.norm(self.contact_force))}
+                "contact_n": float(np.linalg.norm(self.contact_force)),
+                "penetration_mm": getattr(self, "contact_penetration", 0.0) * 1e3}

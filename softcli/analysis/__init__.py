@@ -1,0 +1,1 @@
+"""Metrics, identification and diagnosis computed from recorded runs."""

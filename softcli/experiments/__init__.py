@@ -1,0 +1,1 @@
+"""Experiments: plans (what to do, validated from YAML) executed by one run engine (runner.py)."""
