@@ -82,6 +82,40 @@ def _cli_seconds(args, repeats=3):
     return float(np.median(ts))
 
 
+def rig_figures(quick: bool = False) -> dict:
+    """Wall time of the 25 s interaction protocol (1 kHz loop) on the simulated rig, and the
+    Aurora client's sustained pose rate against the emulator over a real pty."""
+    import tempfile
+
+    from .experiments.runner import run_experiment
+    from .experiments.spec import load_experiment
+    from .rig.aurora import AuroraClient
+    from .rig.aurora_emulator import serve_aurora
+
+    exp = load_experiment(Path(__file__).resolve().parents[1] / "experiments" / "interaction.yaml")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run_experiment(exp, None, out=tmp, progress=False, report=False)
+        wall = time.perf_counter() - t0
+    sim_s = sum(st.duration_s + 0.5 for st in exp.stages)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    srv, _ = serve_aurora(lambda t: (np.array([0.0, 0.0, 115.0]), q))
+    try:
+        with AuroraClient(srv.path) as cl:
+            cl.next_frame()
+            n, t0 = 0, time.perf_counter()
+            frames = []
+            while time.perf_counter() - t0 < (1.0 if quick else 3.0):
+                frames.append(cl.next_frame().frame)
+                n += 1
+            rate = n / (time.perf_counter() - t0)
+            gaps = int(np.sum(np.diff(frames) != 1))
+    finally:
+        srv.close()
+    return {"interaction_25s_wall_s": wall, "interaction_sim_s": sim_s, "aurora_pose_hz": rate,
+            "aurora_frame_gaps": gaps}
+
+
 def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = True) -> dict:
     import numba
 
@@ -164,6 +198,8 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
     out["ratio_ik_baseline"] = (out["baseline_ik_us"] / out["ik_reachable_us"]) if out["baseline_ik_us"] else None
     if out["control_step_us"]:
         out["control_loop_hz"] = 1e6 / out["control_step_us"]
+    say("bench: simulated rig and serial path")
+    out.update(rig_figures(quick))
     say("bench: command-line start-up")
     out["help_s"] = _cli_seconds(["--help"])
     out["fk_cli_s"] = _cli_seconds(["fk", "0.5", "0", "0"])
@@ -194,13 +230,15 @@ def format_table(res: dict) -> str:
         ("baseline forward (scipy), warm", res["baseline_fk_us"], "us", ""),
         ("baseline forward (scipy), cold", res["baseline_fk_cold_us"], "us", ""),
         ("baseline IK (scipy)", res["baseline_ik_us"], "us", ""),
+        ("interaction protocol (25 s sim, 1 kHz loop)", res["interaction_25s_wall_s"], "s", "< 15"),
+        ("Aurora client vs emulator, pose rate", res["aurora_pose_hz"], "Hz", ">= 40"),
         ("softcli --help", res["help_s"], "s", "< 1"),
         ("softcli fk 0.5 0 0 (cached)", res["fk_cli_s"], "s", "< 3"),
     ]
     lines = [f"softcli bench: medians of {res['runs']} runs, {res['steps']} RK4 steps, on {res['machine']}", ""]
     lines.append(f"{'what':40s} {'median':>12s}  {'target':>9s}")
     for name, v, unit, tgt in rows:
-        val = "n/a" if v is None else (f"{v:,.0f} {unit}" if unit == "/s" else f"{v:,.1f} {unit}" if unit == "us" else f"{v:.2f} {unit}")
+        val = "n/a" if v is None else (f"{v:,.0f} {unit}" if unit == "/s" else f"{v:,.1f} {unit}" if unit in ("us", "Hz") else f"{v:.2f} {unit}")
         lines.append(f"{name:40s} {val:>12s}  {tgt:>9s}")
     if res.get("ratio_fk_baseline"):
         lines.append("")

@@ -297,7 +297,7 @@ def _track_with_controller(ctx, cond, pts, schedule, load, region=None, extra_fn
         mean, _ = dwell(ctx, exp.dwell_s, cond.id, i, P, exp.average_samples, ref=q, K=K, force=force, ctl=ctl)
         row = {"condition": cond.id, "point": i, **_xyz("_ref", q), **_xyz("", mean), "kx": K[0, 0], "ky": K[1, 1],
                "kz": K[2, 2], "error_mm": np.linalg.norm(mean - q) * 1e3, **_pcols(ctl.P_cmd),
-               "in_region": int(region is not None and region[0] <= i <= region[1])}
+               "in_region": int(region is not None and bool(region[i]))}
         if extra_fn:
             row.update(extra_fn())
         ctx.points.write(row)
@@ -319,8 +319,10 @@ def _run_avoidance(cond, ctx):
     pts = make_path(run.path.args())
     soft = tuple(exp.softening_n_m)
     first, last = run.region_points
+    period = run.region_period or len(pts)
+    regions = [(first + k, last + k, soft) for k in range(0, len(pts), period)]
     schedule = {"none": GainSchedule(), "full": GainSchedule(default=soft),
-                "region": GainSchedule(regions=[(first, last, soft)])}[strat]
+                "region": GainSchedule(regions=regions)}[strat]
     if hasattr(rig, "place_obstacle"):
         rig.place_obstacle(run.obstacle.centre_m, run.obstacle.radius_m, run.obstacle.height_m)
     x0 = np.array(run.obstacle.centre_m, float)
@@ -332,7 +334,8 @@ def _run_avoidance(cond, ctx):
                 "contact_n": t.get("contact_n", np.nan), "penetration_mm": t.get("penetration_mm", np.nan),
                 "strategy": strat}
 
-    _track_with_controller(ctx, cond, pts, schedule, None, region=(first, last), extra_fn=obstacle_state)
+    in_region = np.array([any(a <= i <= b for a, b, _ in regions) for i in range(len(pts))])
+    _track_with_controller(ctx, cond, pts, schedule, None, region=in_region, extra_fn=obstacle_state)
 
 
 # =============================================================================================

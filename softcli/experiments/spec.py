@@ -158,6 +158,7 @@ class AvoidanceRun(ConfigModel):
     path: PathSpec
     obstacle: ObstacleSpec
     region_points: Annotated[list[integer(0, 10**7)], _len(2)]  # first, last waypoint softened
+    region_period: integer(1, 10**7) | None = None  # repeat the region every N points (helices: one turn)
 
 
 class Avoidance(Common):
