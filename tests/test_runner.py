@@ -159,3 +159,25 @@ def test_serial_run_stops_safely_when_the_tracker_vanishes(tmp_path, emulated_se
     assert backend.sim.vent_count > vents_before
     log = pd.read_csv(f"{res['run_dir']}/log.csv")
     assert len(log) > 20  # what was measured before the fault is kept
+
+
+@pytest.mark.parametrize("device, fault, kw, says", [
+    (0, "missing", {}, "missing"),             # the tool goes missing mid-run
+    (0, "corrupt_crc", {"replies": 1}, "CRC"),  # a corrupted reply from the tracker
+    (1, "stall", {"n": 1000}, "no reply"),      # the pressure controller stops answering
+])
+def test_serial_faults_mid_run_stop_vented_with_the_data_so_far(tmp_path, emulated_serial_rig, device, fault, kw, says):
+    import threading
+
+    path, backend, servers = emulated_serial_rig
+    small = copy.deepcopy(TRACK)
+    small["paths"] = small["paths"][:1]
+    small["paths"][0]["n"] = 40
+    vents_before = backend.sim.vent_count
+    threading.Timer(1.2, lambda: servers[device].handler.inject(fault, **kw)).start()
+    res = run(small, tmp_path, rig_kind="serial", rig_config=str(path))
+    assert res["status"] == "interrupted" and res["exit_code"] == 4
+    assert says.lower() in res["summary"]["reason"].lower()
+    assert backend.sim.vent_count > vents_before or servers[1].handler.vent_count > 0
+    log = pd.read_csv(f"{res['run_dir']}/log.csv")
+    assert len(log) > 20
