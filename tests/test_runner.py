@@ -181,3 +181,15 @@ def test_serial_faults_mid_run_stop_vented_with_the_data_so_far(tmp_path, emulat
     assert backend.sim.vent_count > vents_before or servers[1].handler.vent_count > 0
     log = pd.read_csv(f"{res['run_dir']}/log.csv")
     assert len(log) > 20
+
+
+def test_closed_loop_through_the_serial_path_loses_no_sample(tmp_path, emulated_serial_rig):
+    path, backend, servers = emulated_serial_rig
+    d = {"kind": "interaction", "name": "i-serial", "pressures_bar": [0.5, 0, 0],
+         "stages": [{"gains_n_m": [5, 0, 0], "axis": "x", "amplitude_n": 0.0, "duration_s": 2.0}]}
+    res = run(d, tmp_path, rig_kind="serial", rig_config=str(path))
+    assert res["status"] == "complete"
+    log = pd.read_csv(f"{res['run_dir']}/log.csv")
+    frames = log["frame"].to_numpy()
+    assert len(frames) >= 70  # 2 s at 40 Hz, less start-up
+    assert np.array_equal(np.diff(frames), np.ones(len(frames) - 1))
