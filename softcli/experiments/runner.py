@@ -177,7 +177,7 @@ class Context:
         self.log.write(row)
 
 
-def make_rig(kind: str, exp, robot_cfg, seed: int | None, realtime: bool = False, rig_config=None):
+def make_rig(kind: str, exp, seed: int | None, realtime: bool = False, rig_config=None):
     """The rig an experiment runs on: the simulated one (default) or the serial one."""
     if kind == "sim":
         from ..config import RigSimConfig, load_rig_sim_config, model_from_dict
@@ -190,8 +190,9 @@ def make_rig(kind: str, exp, robot_cfg, seed: int | None, realtime: bool = False
             else:
                 base[key] = val
         cfg = model_from_dict(RigSimConfig, base, "rig-sim (with the experiment's rig: overrides)")
-        return SimRig(cfg, robot_cfg=robot_cfg if cfg.robot is None else None,
-                      seed=exp.seed if seed is None else seed, realtime=realtime)
+        # the simulated rig's true robot is its own (rig-sim `robot:`, default configs/robot.yaml),
+        # never the model under test: otherwise a model would always agree with its "measurement"
+        return SimRig(cfg, seed=exp.seed if seed is None else seed, realtime=realtime)
     if kind == "serial":
         from ..rig.serial_rig import SerialRig
 
@@ -229,7 +230,7 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
         done = set()
         meta = {}
     seed = exp.seed if seed is None else seed
-    rig = make_rig(rig_kind, exp, robot_cfg, seed, realtime, rig_config)
+    rig = make_rig(rig_kind, exp, seed, realtime, rig_config)
     meta.update({
         "softcli_version": __version__, "git_commit": git_commit(), "experiment_file": exp_path,
         "experiment": _plain(exp.model_dump()), "robot": _plain(robot_cfg.to_dict()),
