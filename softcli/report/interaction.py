@@ -1,0 +1,122 @@
+"""Interaction runs (thesis figs 25-26): force, tip displacement and pressures over time per stage."""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Plot, md_table
+from .rundata import AXES, fmt
+from .style import AXIS_COLOURS, new_figure, note, pressure_colour, pressure_lw
+
+
+def _stages(run):
+    out = []
+    for cond in run.conditions(run.log) or run.conditions():
+        pt = run.points[run.points["condition"] == cond] if len(run.points) else run.points
+        lg = run.log[run.log["condition"] == cond]
+        axis = str(pt["axis"].iloc[0]) if len(pt) and "axis" in pt.columns else cond.split("-")[-1]
+        axis = axis if axis in AXES else "x"
+        K = [float(pt[c].iloc[0]) if len(pt) and c in pt.columns else np.nan for c in ("kx", "ky", "kz")]
+        if not np.all(np.isfinite(K)) and len(lg):
+            K = [float(np.nanmedian(run.col(lg, c))) for c in ("kx", "ky", "kz")]
+        out.append((cond, axis, K, pt, lg))
+    return out
+
+
+def _K(K):
+    return "K = diag(" + ", ".join(f"{k:g}" for k in K) + ") N/m"
+
+
+def time_figure(run):
+    stages = _stages(run)
+    n = max(1, len(stages))
+    fig = new_figure(12, 8)
+    gs = fig.add_gridspec(3, n)
+    t00 = None
+    measured = (all(f"p{g + 1}" in run.log.columns for g in range(run.groups))
+                and np.isfinite(run.col(run.log, "p1")).any())
+    for j, (cond, axis, K, pt, lg) in enumerate(stages):
+        axf = fig.add_subplot(gs[0, j])
+        axd = fig.add_subplot(gs[1, j], sharex=axf)
+        axp = fig.add_subplot(gs[2, j], sharex=axf)
+        t = run.col(lg, "t")
+        if not len(t):
+            note(axd, "no samples")
+            continue
+        t00 = t[0] if t00 is None else t00
+        for a in AXES:
+            axf.plot(t, run.col(lg, f"f{a}"), color=AXIS_COLOURS[a], lw=1.2, label=f"f{a}")
+            axd.plot(t, (run.col(lg, a) - run.col(lg, f"{a}_ref")) * 1e3, color=AXIS_COLOURS[a], lw=1.0,
+                     label=f"{a} − {a}_ref")
+        for g in range(run.groups):
+            axp.plot(t, run.col(lg, f"p{g + 1}" if measured else f"p{g + 1}_cmd"), color=pressure_colour(g),
+                     lw=pressure_lw(g, 1.2), label=f"p{g + 1}")
+        s = (run.summary.get("stages") or {}).get(cond, {})
+        axf.set_title(f"{cond}: {_K(K)}, push ±{axis}", fontsize=8.5)
+        axd.set_title(f"max |d{axis}| {fmt(s.get('max_displacement_mm'))} mm; {fmt(s.get('compliance_mm_per_n'))} mm/N "
+                      f"(expected {fmt(s.get('expected_mm_per_n'))})", fontsize=8)
+        axf.set_ylabel("applied tip force [N]")
+        axd.set_ylabel("tip displacement [mm]")
+        axp.set_ylabel(("measured" if measured else "commanded") + " pressure [bar]")
+        axp.set_xlabel("time [s]")
+        axp.set_ylim(bottom=0)
+        for ax in (axf, axd):
+            ax.tick_params(labelbottom=False)
+        if j == 0:
+            for ax in (axf, axd, axp):
+                ax.legend(loc="upper left", fontsize=7, ncol=3)
+    fig.suptitle(f"Active interaction — {run.title}: pushes along x, y, z at a fixed pose "
+                 f"(p1 red, p2 blue, p3 green)")
+    fig.tight_layout()
+    return fig
+
+
+def compliance_figure(run):
+    stages = _stages(run)
+    n = max(1, len(stages))
+    fig = new_figure(min(12, 4 * n), 4.3)
+    for j, (cond, axis, K, pt, lg) in enumerate(stages):
+        ax = fig.add_subplot(1, n, j + 1)
+        f = run.col(lg, f"f{axis}")
+        d = (run.col(lg, axis) - run.col(lg, f"{axis}_ref")) * 1e3
+        ax.plot(f, d, ".", color=AXIS_COLOURS[axis], ms=2.5, alpha=0.5, label="samples")
+        s = (run.summary.get("stages") or {}).get(cond, {})
+        ok = np.isfinite(f) & np.isfinite(d)
+        if ok.sum() > 2 and np.ptp(f[ok]) > 0:
+            fr = np.array([f[ok].min(), f[ok].max()])
+            b, a = np.polyfit(f[ok], d[ok], 1)
+            ax.plot(fr, a + b * fr, "k-", lw=1.4, label=f"fit {fmt(b)} mm/N")
+            e = s.get("expected_mm_per_n")
+            if e is not None:
+                ax.plot(fr, a + e * fr, "--", color="#d62728", lw=1.3, label=f"expected {fmt(e)} mm/N")
+        ax.set_xlabel(f"applied force f{axis} [N]")
+        ax.set_ylabel(f"tip displacement {axis} − {axis}_ref [mm]")
+        ax.set_title(f"{cond}: {_K(K)}", fontsize=8.5)
+        ax.legend(loc="upper left", fontsize=7)
+    fig.suptitle(f"Active interaction — {run.title}: displacement against force along the pushed axis")
+    fig.tight_layout()
+    return fig
+
+
+def plots(run):
+    if not len(run.log):
+        return []
+    return [
+        Plot("interaction-time", "Applied tip force, tip displacement and chamber pressures over time for each "
+                                 "stage (p1 red, p2 blue, p3 green).", lambda: time_figure(run)),
+        Plot("interaction-compliance", "Tip displacement against applied force along each stage's axis: the slope "
+                                       "is the closed-loop compliance.", lambda: compliance_figure(run)),
+    ]
+
+
+def tables(run):
+    rows = []
+    for cond, axis, K, pt, lg in _stages(run):
+        s = (run.summary.get("stages") or {}).get(cond, {})
+        amp = fmt(float(pt["amplitude_n"].iloc[0])) if len(pt) and "amplitude_n" in pt.columns else "–"
+        c, e = s.get("compliance_mm_per_n"), s.get("expected_mm_per_n")
+        ratio = fmt(c / e) if c is not None and e else "–"
+        rows.append([cond, _K(K).replace("K = ", ""), axis, amp, fmt(s.get("max_displacement_mm")), fmt(c), fmt(e),
+                     ratio])
+    return ("Per stage: the gain, the push, and the compliance seen along the pushed axis.\n\n"
+            + md_table(["stage", "K", "axis", "push amplitude [N]", "max displacement [mm]",
+                        "compliance [mm/N]", "expected [mm/N]", "measured / expected"], rows))

@@ -1,0 +1,76 @@
+"""report.md: title, status, provenance, the summary metrics as tables, every figure embedded."""
+from __future__ import annotations
+
+from .base import md_table
+
+KIND_TITLES = {"tracking": "Trajectory tracking", "calibration": "Bending calibration",
+               "stiffness": "Directional stiffness", "interaction": "Active interaction",
+               "holding": "Trajectory holding under load", "avoidance": "Obstacle avoidance"}
+
+
+def _provenance(run) -> str:
+    m = run.meta
+    rig = m.get("rig") or {}
+    commit = m.get("git_commit")
+    rows = [
+        ("experiment", f"`{run.exp.get('name', '?')}` ({run.kind})"),
+        ("description", run.exp.get("description") or "–"),
+        ("experiment file", f"`{m.get('experiment_file')}`" if m.get("experiment_file") else "–"),
+        ("softcli version", m.get("softcli_version") or "–"),
+        ("git commit", f"`{commit[:12]}`" if commit else "–"),
+        ("seed", m.get("seed", "–")),
+        ("rig", rig.get("kind", "–")),
+        ("control law", run.exp.get("law", "–")),
+        ("start", m.get("start_time") or "–"),
+        ("end", m.get("end_time") or "–"),
+        ("command", f"`{m.get('command')}`" if m.get("command") else "–"),
+        ("conditions finished", len(m.get("finished_conditions") or [])),
+        ("points / log rows", f"{len(run.points)} / {len(run.log)}"),
+    ]
+    if m.get("resumed"):
+        rows.append(("resumed", ", ".join(map(str, m["resumed"]))))
+    return md_table(["", ""], rows, align=["l", "l"])
+
+
+def _figures(made, failed) -> str:
+    out = []
+    for p, size in made:
+        out.append(f"![{p.name}](figures/{p.name}.png)\n\n*{p.caption}*\n")
+    if failed:
+        out.append("Figures that could not be drawn from this run's data:\n")
+        out += [f"- `{p.name}`: {why}" for p, why in failed]
+        out.append("")
+    return "\n".join(out)
+
+
+def report(run, made, failed, others=(), cmade=(), cfailed=()) -> str:
+    from . import _kind_module
+
+    status = run.status
+    badge = {"complete": "complete", "interrupted": "**interrupted**",
+             "running": "**incomplete (still running or crashed)**"}
+    lines = [f"# {KIND_TITLES.get(run.kind, run.kind)}: {run.title}", "",
+             f"Run `{run.name}`, status: {badge.get(status, status)}."]
+    reason = run.meta.get("reason") or run.summary.get("reason")
+    if reason:
+        lines.append(f"Reason: {reason}.")
+    if run.summary.get("recomputed"):
+        lines.append("(summary.json was missing: the metrics below are recomputed from points.csv.)")
+    lines += ["", "## Provenance", "", _provenance(run)]
+    body = ""
+    if len(run.points):
+        try:
+            body = _kind_module(run.kind).tables(run)
+        except Exception as e:  # noqa: BLE001
+            body = f"(the summary tables could not be written: {type(e).__name__}: {e})\n"
+    else:
+        body = "No steady-state points were recorded (the run stopped before its first point).\n"
+    lines += ["## Results", "", body]
+    if made or failed:
+        lines += ["## Figures", "", _figures(made, failed)]
+    if others:
+        from . import compare
+
+        lines += ["## Comparison", "", compare.tables(run, list(others)), _figures(cmade, cfailed)]
+    lines.append(f"*Built by `softcli report` from `{run.name}`'s run.yaml, points.csv, log.csv and summary.json.*")
+    return "\n".join(lines).rstrip() + "\n"

@@ -1,0 +1,141 @@
+"""Tracking runs (thesis figs 16, 18c-d, 19): paths, errors, pressures, centrelines, ellipsoids."""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Plot, slug
+from .modelviews import N_ELLIPSOIDS, N_SNAPSHOTS, centreline_figure, ellipsoid_figure, pick_indices
+from .rundata import fmt
+from .style import DESIRED, MEASURED, MODEL, new_figure, pressure_lines, views
+
+
+def _cond_stats(run, cond):
+    s = (run.summary.get("conditions") or {}).get(cond) or {}
+    return s
+
+
+def path_figure(run, cond):
+    df = run.points[run.points["condition"] == cond]
+    ref, meas, mod = run.xyz(df, "_ref"), run.xyz(df, ""), run.xyz(df, "_model")
+    s = _cond_stats(run, cond)
+    fig = new_figure(12, 8)
+    gs = fig.add_gridspec(2, 2)
+    series = [("desired", ref, DESIRED, "line"), ("measured", meas, dict(MEASURED, marker="o", ms=2.5), "line"),
+              ("model (IK solution)", mod, MODEL, "line")]
+    ax3, axt, axs = views(fig, (gs[0, 0], gs[0, 1], gs[1, 0]), series)
+    axt.legend(loc="upper right")
+    ax = fig.add_subplot(gs[1, 1])
+    i = run.col(df, "point")
+    ax.plot(i, run.col(df, "error_mm"), color=MEASURED["color"], lw=1.3, label="measured − desired")
+    ax.plot(i, run.col(df, "model_error_mm"), color=MODEL["color"], ls=":", lw=1.6, label="measured − model")
+    unr = run.col(df, "reachable") == 0
+    if unr.any():
+        ax.plot(i[unr], run.col(df, "error_mm")[unr], "x", color="k", ms=6, label="unreachable (IK at bounds)")
+    rmse = s.get("rmse_mm")
+    if rmse is not None:
+        ax.axhline(rmse, color=MEASURED["color"], ls="--", lw=0.8, label=f"RMSE {fmt(rmse)} mm")
+    ax.set_xlabel("waypoint index [–]")
+    ax.set_ylabel("tip position error [mm]")
+    ax.set_ylim(bottom=0)
+    ax.set_title("error along the path")
+    ax.legend(loc="upper right")
+    fig.suptitle(f"Tracking — {cond}: {len(df)} points, RMSE {fmt(rmse)} mm, max {fmt(s.get('max_error_mm'))} mm"
+                 + (f", {int(unr.sum())} unreachable" if unr.any() else ""))
+    fig.tight_layout()
+    return fig
+
+
+def pressures_figure(run):
+    conds = run.conditions()
+    n = len(conds)
+    fig = new_figure(12, min(8, 2.2 + 2.0 * n))
+    for k, cond in enumerate(conds):
+        df = run.points[run.points["condition"] == cond]
+        ax = fig.add_subplot(n, 1, k + 1)
+        pressure_lines(ax, run.col(df, "point"), np.column_stack([run.col(df, c) for c in run.pcols()]))
+        ax.set_title(f"{cond}: commanded chamber pressures")
+        ax.set_xlabel("waypoint index [–]")
+        ax.set_ylim(bottom=0)
+        ax.legend(loc="upper right", ncol=run.groups)
+    fig.suptitle("Tracking — chamber pressure profiles (p1 red, p2 blue, p3 green)")
+    fig.tight_layout()
+    return fig
+
+
+def errors_figure(run):
+    conds = run.conditions()
+    fig = new_figure(max(5, 1.6 * len(conds) + 3), 4.5)
+    ax = fig.add_subplot(1, 1, 1)
+    data = [run.col(run.points[run.points["condition"] == c], "error_mm") for c in conds]
+    data = [d[np.isfinite(d)] for d in data]
+    ax.boxplot(data, tick_labels=conds, showfliers=True)
+    for k, c in enumerate(conds):
+        r = _cond_stats(run, c).get("rmse_mm")
+        if r is not None:
+            ax.plot(k + 1, r, "D", color="#d62728", ms=5, label="RMSE" if k == 0 else None)
+            ax.annotate(f"{fmt(r)} mm", (k + 1, r), xytext=(8, 0), textcoords="offset points", fontsize=8,
+                        va="center")
+    ax.set_xlabel("path")
+    ax.set_ylabel("tip position error [mm]")
+    ax.set_ylim(bottom=0)
+    ax.set_title("Tracking — error distribution per path (box: quartiles, diamond: RMSE)")
+    if conds:
+        ax.legend(loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def _cases(run, cond, k):
+    df = run.points[run.points["condition"] == cond]
+    idx = pick_indices(len(df), k)
+    sub = df.iloc[idx]
+    P = np.column_stack([run.col(sub, c) for c in run.pcols()])
+    return df, sub, P, run.col(sub, "point").astype(int).tolist()
+
+
+def centreline_plot(run, cond):
+    df, sub, P, idx = _cases(run, cond, N_SNAPSHOTS)
+    return centreline_figure(run, f"Tracking — {cond}: model centrelines at the commanded pressures "
+                                  f"({len(idx)} of {len(df)} points)",
+                             [(cond, P, None, idx)], path_mm=run.xyz(df, "_ref"), measured_mm=run.xyz(df, ""))
+
+
+def ellipsoid_plot(run, cond):
+    df, sub, P, idx = _cases(run, cond, N_ELLIPSOIDS)
+    return ellipsoid_figure(run, f"Tracking — {cond}: tip compliance ellipsoids along the path",
+                            P, run.xyz(sub, ""), idx, path_mm=run.xyz(df, "_ref"))
+
+
+def plots(run):
+    out = []
+    conds = run.conditions()
+    for c in conds:
+        out.append(Plot(f"tracking-{slug(c)}", f"{c}: desired, measured and model tip paths in 3D, top and side "
+                                                f"views, and the error along the path.",
+                        lambda c=c: path_figure(run, c)))
+    if conds:
+        out.append(Plot("tracking-pressures",
+                        "Commanded chamber pressures along each path (p1 red, p2 blue, p3 green).",
+                        lambda: pressures_figure(run)))
+        out.append(Plot("tracking-errors", "Distribution of the tip position error per path, with the RMSE.",
+                        lambda: errors_figure(run)))
+        c0 = conds[0]
+        out.append(Plot("tracking-centreline", f"{c0}: the model's centreline at the commanded pressures of "
+                                               f"{N_SNAPSHOTS} waypoints.", lambda: centreline_plot(run, c0)))
+        out.append(Plot("tracking-ellipsoids", f"{c0}: the model's tip compliance ellipsoids along the path "
+                                               f"(displacement under a force of the stated size in every direction).",
+                        lambda: ellipsoid_plot(run, c0)))
+    return out
+
+
+def tables(run):
+    from .base import md_table
+
+    rows = []
+    for c in run.conditions():
+        s = _cond_stats(run, c)
+        rows.append([c, s.get("points", "–"), fmt(s.get("rmse_mm")), fmt(s.get("model_rmse_mm")),
+                     fmt(s.get("max_error_mm")), s.get("unreachable_points", "–")])
+    return ("Tip position error per path (measured vs desired; model = the IK solution the pressures came from).\n\n"
+            + md_table(["path", "points", "RMSE [mm]", "RMSE vs model [mm]", "max error [mm]",
+                        "unreachable points"], rows))
