@@ -1,0 +1,963 @@
+"""Calibration of the modulus law E(p) (PROTOCOLS.md, "Bending calibration"; thesis 4.2.2, Eq. 23-25).
+
+Three stages, each callable on its own:
+
+identify_modulus(points, robot_cfg)
+    Per bending-test step, E* = argmin_E (theta_model(E, p) - theta_m)^2 (Eq. 23), solved by a
+    bounded scalar search on the solver core with a constant-E robot, so that the model's E is
+    exactly the candidate. The single- and dual-group curves are averaged per pressure and
+    E(p) = a + b tanh(c - d p) is fitted by nonlinear least squares, with the parameter
+    covariance s^2 (J^T J)^-1. What goes wrong is said, not hidden: missing readings,
+    non-monotonic or saturating angles, tests that disagree, a fit that does not converge, an
+    E(p) that goes non-positive.
+refine_offset(exp, model_dict, runner)
+    The seed's refinement: track `exp.refine_path` with E(p) + dE for dE on the grid
+    `exp.refine_delta_kpa`, then a short bounded 1-D search (scipy minimize_scalar) around the
+    best grid point; dE is the vertex of a parabola fitted to RMSE^2 over those evaluations.
+calibrate(exp, ...)
+    The whole of `softcli calibrate`: bending run, identification, refinement, tracking before
+    and after on the circle and the validation paths, noise floor, calibrated config written.
+
+The bending angle is folded (acos of the tip tangent's z component, 0..180 deg) while a soft
+robot at 2 bar bends past 180 deg; each step is therefore solved on both branches (theta_m and
+360 - theta_m) and the branch whose model tip is nearer the measured tip is kept (without tip
+positions: the branch whose E* continues the previous step's). Bends up to ~350 deg are followed;
+E cannot be
+identified at p = 0 (nothing bends): those steps are skipped and E(0) is the fitted curve's
+extrapolation from the lowest step.
+"""
+from __future__ import annotations
+
+import copy
+import datetime as _dt
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..errors import HardwareError, InfeasibleError, InputError
+
+E_BOUNDS_KPA = (20.0, 2000.0)  # the search interval of E* (the seed's robot: ~190-260 kPa)
+SCAN_FACTOR = 1.25  # geometric step of the bracketing scan of E from stiff to soft
+TIP_MISS_M = 0.01  # a model tip this far from the measured one: the step is not a plain bend
+MIN_ANGLE_DEG = 1.0  # below this a step's angle is mostly noise: E* is not identified there
+DROP_TOL_DEG = 1.0  # an angle this far below an earlier step of the same test is non-monotonic
+SATURATION_RATIO = 0.25  # slope below this fraction of the test's low-pressure slope: saturation
+PLANE_TOL_DEG = 5.0  # a bending plane this far off the commanded one is worth a warning
+DISAGREE_PCT = 5.0  # a test whose E* is this far from the others of its kind is flagged
+FLAT_PCT = 0.1  # E* scatter (RMS, % of E) below which E is taken as constant
+F_FLAT = 3.0  # F statistic below which the tanh law is no better than a constant
+FIT_RMS_WARN_PCT = 2.0  # the tanh law leaving residuals above this (of mean E) is worth a warning
+PARAMS = ("a_kpa", "b_kpa", "c", "d_per_bar")
+
+
+# =============================================================================================
+# E* at one step: the solver core with a constant modulus
+# =============================================================================================
+def _as_config(robot_cfg):
+    from ..config import RobotConfig, load_robot_config, robot_config_from_dict
+
+    if robot_cfg is None or isinstance(robot_cfg, (str, Path)):
+        return load_robot_config(robot_cfg)
+    if isinstance(robot_cfg, RobotConfig):
+        return robot_cfg
+    if isinstance(robot_cfg, dict):
+        return robot_config_from_dict(robot_cfg, "robot config")
+    raise InputError(f"robot_cfg: expected a RobotConfig, a dict or a YAML path, got {type(robot_cfg).__name__}")
+
+
+class _ConstantModulus:
+    """The robot of `cfg` with a constant E that can be changed between solves.
+
+    The packed modulus law of RobotModel (`elaw`) is edited in place, which keeps the warm
+    starts along a search and costs one forward solve (~30 us) per candidate; if that layout
+    ever changes, a fresh constant-E model is built per candidate instead (slower, same answer).
+    """
+
+    def __init__(self, cfg):
+        from ..config import robot_config_from_dict
+        from ..model import RobotModel
+
+        d = copy.deepcopy(cfg.to_dict())
+        E0 = 200.0
+        d["modulus"].update(law="constant", constant_kpa=E0, delta_kpa=0.0)
+        (d.get("effects") or {}).pop("modulus_offset", None)  # the candidate E is the whole modulus
+        self._cfg_dict = d
+        self._make = lambda c: RobotModel(robot_config_from_dict(c, "calibration candidate"))
+        self.model = self._make(d)
+        self.G = self.model.n_groups
+        self._fast = False
+        try:
+            probe = np.zeros(self.G)
+            ok0 = abs(self.model.modulus_kpa(probe) - E0) < 1e-9
+            self.model.elaw[6] = 321.0
+            self._fast = ok0 and abs(self.model.modulus_kpa(probe) - 321.0) < 1e-9
+        except Exception:  # pragma: no cover - the packed layout moved
+            self._fast = False
+        self.E = None
+        self.set_e(E0)
+
+    def set_e(self, e_kpa: float) -> None:
+        if self.E == e_kpa:
+            return
+        if self._fast:
+            self.model.elaw[6] = e_kpa
+        else:  # pragma: no cover - see the class docstring
+            self._cfg_dict["modulus"]["constant_kpa"] = float(e_kpa)
+            self.model = self._make(self._cfg_dict)
+        self.E = e_kpa
+
+    def bending_direction(self, P) -> np.ndarray | None:
+        """Unit vector (x, y) the tip moves towards under pressures P: the fluid moment
+        l = sum_g P_g A_c (r_k x e3) turned into curvature by E I (MODEL.md's constitutive law),
+        then dt/ds = u x e3 = (l_y / I_yy, -l_x / I_xx) / E. None when nothing bends."""
+        m = self.model
+        P = np.asarray(P, float)
+        gl = np.asarray(m.gl)[:, :2]
+        l = P @ gl
+        scale = float(np.abs(P) @ np.hypot(gl[:, 0], gl[:, 1]))
+        if scale == 0.0 or float(np.hypot(l[0], l[1])) < 1e-9 * scale:  # balanced: no bending plane
+            return None
+        b = np.array([l[1] / m.Iyy, -l[0] / m.Ixx])
+        return b / float(np.hypot(b[0], b[1]))
+
+    def solve(self, e_kpa: float, P, b):
+        """(bending angle in the plane of b [deg], tip [m], converged) at constant E, pressures P [bar].
+
+        The angle is atan2(t . b, t_z) of the tip tangent t, in (-180, 180]; the caller unwraps it
+        (it grows continuously as E falls), which is what lets it pass 180 deg, where the
+        measured acos(R33) folds back.
+        """
+        self.set_e(e_kpa)
+        r = self.model.forward(P)
+        t = r.rotation[:, 2]
+        a = math.degrees(math.atan2(float(t[0] * b[0] + t[1] * b[1]), float(t[2])))
+        return a, r.tip, r.converged
+
+
+def _unwrap(a: float, ref: float) -> float:
+    """a + 360 k nearest ref."""
+    return a + 360.0 * round((ref - a) / 360.0)
+
+
+def _solve_branches(cm: _ConstantModulus, P, b, targets):
+    """E* for each target angle (unfolded, in the plane of b): a stiff-to-soft scan of E brackets
+    the crossing, then scipy's bounded scalar minimiser of (theta_model(E) - target)^2 on log E
+    inside the bracket. Returns, per target, (E* or None, why-not or None, model tip)."""
+    from scipy.optimize import minimize_scalar
+
+    lo, hi = E_BOUNDS_KPA
+    top = max(targets)
+    Es, th, tips = [], [], []
+    E = hi
+    while True:
+        a, tip, ok = cm.solve(E, P, b)
+        if not ok:
+            break
+        a = _unwrap(a, th[-1] if th else 0.0)
+        if th and a < th[-1] - 1e-6:  # the solver jumped to another equilibrium
+            break
+        Es.append(E)
+        th.append(a)
+        tips.append(tip)
+        if a > top + 5.0 or E <= lo * (1 + 1e-12):
+            break
+        E = max(lo, E / SCAN_FACTOR)
+    out = []
+    for T in targets:
+        if not th:
+            out.append((None, "the solver does not converge for these pressures", None))
+            continue
+        if T < th[0]:
+            out.append((None, f"the angle is smaller than the model gives at E = {hi:g} kPa", tips[0]))
+            continue
+        k = next((i for i in range(1, len(th)) if th[i] >= T), None)
+        if k is None:
+            out.append((None, f"the angle is larger than the model gives at E = {Es[-1]:.3g} kPa", tips[-1]))
+            continue
+        ref = 0.5 * (th[k] + th[k - 1])
+
+        def f(x, T=T, ref=ref):
+            return (_unwrap(cm.solve(math.exp(x), P, b)[0], ref) - T) ** 2
+
+        res = minimize_scalar(f, bounds=(math.log(Es[k]), math.log(Es[k - 1])), method="bounded",
+                              options={"xatol": 1e-6})
+        Estar = float(math.exp(res.x))
+        _, tip, _ = cm.solve(Estar, P, b)
+        out.append((Estar, None, tip))
+    return out
+
+
+# =============================================================================================
+# identification from the bending tests
+# =============================================================================================
+def _tanh(x, p):
+    return x[0] + x[1] * np.tanh(x[2] - x[3] * p)
+
+
+def _tanh_jac(x, p):
+    t = np.tanh(x[2] - x[3] * p)
+    s = 1.0 - t * t
+    return np.column_stack([np.ones_like(p), t, x[1] * s, -x[1] * s * p])
+
+
+def _step_table(points: pd.DataFrame, G: int) -> pd.DataFrame:
+    """Normalise the points table: condition, test, P (G pressures), theta_deg, x, y, z."""
+    df = points.copy()
+    if "theta_deg" not in df.columns:
+        raise InputError("points: no theta_deg column (the measured bending angle of each step)")
+    pcols = [f"p{i + 1}_cmd" for i in range(G)]
+    if all(c in df.columns for c in pcols):
+        P = df[pcols].to_numpy(float)
+    elif "pressure_bar" in df.columns and "groups" in df.columns:
+        P = np.zeros((len(df), G))
+        for i, (g, p) in enumerate(zip(df["groups"], df["pressure_bar"])):
+            for ch in str(int(g)) if isinstance(g, (int, np.integer, float, np.floating)) else str(g):
+                P[i, int(ch) - 1] = float(p)
+    else:
+        raise InputError(f"points: need the commanded pressures {', '.join(pcols)} "
+                         "(or groups and pressure_bar)")
+    n_on = (P > 0).sum(axis=1)
+    if "test" not in df.columns:
+        df["test"] = np.where(df.get("groups", pd.Series([""] * len(df))).astype(str).str.len() > 1, "dual", "single")
+    if "condition" not in df.columns:
+        df["condition"] = df["test"].astype(str) + "-" + df.get("groups", pd.Series(["?"] * len(df))).astype(str)
+    if "pressure_bar" not in df.columns:
+        df["pressure_bar"] = P.max(axis=1)
+    for c in ("x", "y", "z"):
+        if c not in df.columns:
+            df[c] = np.nan
+    df = df.reset_index(drop=True)
+    df["_P"] = list(P)
+    df["_n_on"] = n_on
+    return df
+
+
+def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
+    """E(p) = a + b tanh(c - d p) from bending-test steps (a calibration run's points.csv).
+
+    points: one row per step with theta_deg (measured, folded 0..180 deg), the commanded
+    pressures p1_cmd..pG_cmd (or groups + pressure_bar), and, when known, condition, test
+    (single|dual) and the measured tip x, y, z [m] (used to pick the branch past 180 deg).
+    robot_cfg: the robot whose geometry the model uses (RobotConfig, dict or YAML path).
+
+    Returns a dict: the fitted a_kpa, b_kpa, c, d_per_bar (delta 0), their `uncertainty` (1 sigma)
+    and `covariance`, `fit` (convergence, residuals), `curve` (per pressure: E* of the single and
+    dual tests, their mean, the fit and its 1-sigma band), `steps` (every row: unfolded angle, E*,
+    used or why not), `warnings` (plain sentences), `notes`. Raises InfeasibleError only when no
+    step can be identified.
+    """
+    from scipy.optimize import least_squares
+
+    cfg = _as_config(robot_cfg)
+    cm = _ConstantModulus(cfg)
+    G = cm.G
+    df = _step_table(points, G)
+    mean_law = cfg.modulus.pressure == "mean"
+    warnings: list[str] = []
+    notes: list[str] = []
+    rows = []
+    far_m = max(TIP_MISS_M, 0.1 * cfg.robot.length_m)
+
+    # ---- 1. E* per step, both branches of the folded angle ----------------------------------
+    for cond, d in df.groupby("condition", sort=False):
+        d = d.sort_values("pressure_bar", kind="stable")
+        prev_e = None
+        for _, r in d.iterrows():
+            P = np.asarray(r["_P"], float)
+            p_scalar = float(P.mean() if mean_law else P.max())
+            row = {"condition": str(cond), "test": str(r["test"]), "pressure_bar": float(r["pressure_bar"]),
+                   "p_scalar_bar": p_scalar, "theta_deg": float(r["theta_deg"]), "theta_unfolded_deg": float("nan"),
+                   "e_kpa": float("nan"), "tip_miss_mm": float("nan"), "plane_error_deg": float("nan"), "far": False, "used": False, "note": ""}
+            th = float(r["theta_deg"])
+            if r["_n_on"] == 0 or p_scalar <= 0:
+                row["note"] = "p = 0: nothing bends, E is unidentifiable"
+            elif not np.isfinite(th):
+                row["note"] = "no tracker reading"
+            elif th < MIN_ANGLE_DEG:
+                row["note"] = f"angle below {MIN_ANGLE_DEG:g} deg: mostly noise"
+            elif r["_n_on"] >= G or cm.bending_direction(P) is None:
+                row["note"] = "all groups pressurised: no bending plane"
+            else:
+                targets = [th, 360.0 - th]  # folded at 180 deg: both branches
+                sols = _solve_branches(cm, P, cm.bending_direction(P), targets)
+                meas = np.array([r["x"], r["y"], r["z"]], float)
+                ok = [(T, s) for T, s in zip(targets, sols) if s[0] is not None]
+                if not ok:
+                    row["note"] = sols[0][1]
+                else:
+                    # the branch: the one whose model tip is nearer the measured tip; when the tip is
+                    # unknown or neither is near it, the one whose E* is nearer the previous step's
+                    # (E(p) is smooth); at the first step, the unfolded one
+                    T, s = ok[0]
+                    if len(ok) > 1:
+                        miss = [_plane_distance(ts[1][2], meas) for ts in ok]
+                        if np.all(np.isfinite(meas)) and min(miss) <= far_m:
+                            T, s = ok[int(np.argmin(miss))]
+                        elif prev_e is not None:
+                            T, s = min(ok, key=lambda ts: abs(math.log(ts[1][0] / prev_e)))
+                    miss = _plane_distance(s[2], meas) if np.all(np.isfinite(meas)) else 0.0
+                    bdir = cm.bending_direction(P)
+                    if np.all(np.isfinite(meas)) and math.hypot(meas[0], meas[1]) > 0.02 * cfg.robot.length_m:
+                        az = math.degrees(math.atan2(bdir[0] * meas[1] - bdir[1] * meas[0],
+                                                     bdir[0] * meas[0] + bdir[1] * meas[1]))
+                        row["plane_error_deg"] = az
+                    row.update(theta_unfolded_deg=T, e_kpa=s[0], used=True, tip_miss_mm=miss * 1e3,
+                               far=miss > far_m)
+                    prev_e = s[0]
+            row["groups_on"] = tuple(int(g) for g in np.flatnonzero(P > 0))
+            rows.append(row)
+    steps = pd.DataFrame(rows)
+    n_zero = int((steps["note"].str.startswith("p = 0")).sum())
+    if n_zero:
+        notes.append(f"{n_zero} step(s) at p = 0 skipped: nothing bends, so E is unidentifiable there; "
+                     "E(p) below the lowest identified pressure is the fitted curve's extrapolation")
+    for note, what in (("no tracker reading", "no tracker reading (a missing sensor, or the tool out of the "
+                        "measurement volume)"), ("angle below", f"an angle below {MIN_ANGLE_DEG:g} deg "
+                        "(too little bending to identify E)")):
+        bad = steps[steps["note"].str.startswith(note)]
+        for cond, d in bad.groupby("condition", sort=False):
+            warnings.append(f"{cond}: {what} at p = {_plist(d['pressure_bar'])} bar; those steps are skipped")
+    for cond, d in steps[steps["note"].str.startswith("the angle is")].groupby("condition", sort=False):
+        warnings.append(f"{cond}: at p = {_plist(d['pressure_bar'])} bar {d['note'].iloc[0]} "
+                        f"(E* outside {E_BOUNDS_KPA[0]:g}..{E_BOUNDS_KPA[1]:g} kPa); those steps are skipped")
+
+    # ---- 2. per test: non-monotonic and saturating angles ------------------------------------
+    for cond, d in steps.groupby("condition", sort=False):
+        idx = d.index[d["used"]]
+        if len(idx) == 0:
+            continue
+        raw = steps.loc[idx, "theta_unfolded_deg"].to_numpy()
+        p = steps.loc[idx, "pressure_bar"].to_numpy()
+        peak = np.maximum.accumulate(raw)
+        drop = raw < peak - DROP_TOL_DEG
+        if drop.any():
+            k = int(np.argmax(drop))
+            j = int(np.argmax(raw[:k + 1] == peak[k]))
+            warnings.append(
+                f"{cond}: the bending angle is non-monotonic: it falls from {peak[k]:.1f} deg at {p[j]:g} bar "
+                f"to {raw[k]:.1f} deg at {p[k]:g} bar (a sensor that slipped or lost the tool, a chamber that "
+                f"leaks or burst{', or a bend past a full turn, which the angle cannot follow' if peak[k] > 300 else ''}); "
+                f"{int(drop.sum())} step(s) below the earlier peak are excluded from the fit")
+            steps.loc[idx[drop], ["used", "note"]] = [False, "non-monotonic"]
+            keep = ~drop
+            idx, raw, p = idx[keep], raw[keep], p[keep]
+        if len(raw) >= 4:
+            pz = np.concatenate([[0.0], p])
+            rz = np.concatenate([[0.0], raw])
+            slope = np.diff(rz) / np.maximum(np.diff(pz), 1e-12)
+            ref = float(np.median(slope[:3]))
+            flat = slope < SATURATION_RATIO * ref
+            # a plateau: two or more consecutive flat steps
+            start = next((i for i in range(1, len(flat) - 1) if flat[i] and flat[i + 1]), None)
+            if ref > 0 and start is not None:
+                warnings.append(
+                    f"{cond}: the bending angle saturates at {raw[start - 1]:.1f}-{raw[start:].max():.1f} deg from "
+                    f"{p[start]:g} bar on (it rises {max(0.0, slope[start:].mean()):.3g} deg/bar against {ref:.3g} "
+                    "deg/bar at low pressure: a leaking chamber or a regulator at its limit, or a sensor that stops "
+                    f"following); {len(raw) - start} step(s) from {p[start]:g} bar are excluded from the fit")
+                steps.loc[idx[start:], ["used", "note"]] = [False, "saturated"]
+    far = steps["used"] & steps["far"]
+    for cond, d in steps[far].groupby("condition", sort=False):
+        warnings.append(f"{cond}: at p = {_plist(d['pressure_bar'])} bar the model that matches the angle puts the "
+                        f"tip {d['tip_miss_mm'].min():.0f}-{d['tip_miss_mm'].max():.0f} mm from the measured tip in "
+                        "the bending plane (the robot bends past a full turn, carries a load the model lacks, or "
+                        "the angle reading is wrong); those steps are skipped")
+    steps.loc[far, ["used", "note"]] = [False, "tip far from the model"]
+    # the bending plane: the angle and E* do not depend on it, but where it points says something
+    plane = steps[steps["used"]].groupby("condition", sort=False)["plane_error_deg"].median().dropna()
+    if len(plane) >= 2:
+        common = float(np.median(plane))
+        if abs(common) > PLANE_TOL_DEG:
+            warnings.append(f"every test bends about {common:+.0f} deg (about +z) off its commanded plane: the "
+                            "tracker frame is rotated against the base (registration) or the chamber layout is "
+                            "rotated; E* does not depend on it (softcli diagnose can fit either)")
+        for cond, az in plane.items():
+            if abs(az - common) > PLANE_TOL_DEG:
+                warnings.append(f"{cond}: bends {az - common:+.0f} deg off the plane of the other tests: its groups "
+                                "deliver unequal bending (a leaking chamber, a blocked line or a regulator off)")
+
+    used = steps[steps["used"]]
+    if used.empty:
+        raise InfeasibleError("calibration: no bending step identifies E (" +
+                              ("; ".join(warnings) if warnings else "no step with a measurable bending angle") + ")")
+
+    # ---- 3. tests that disagree with the others of their kind -------------------------------
+    # A weak group (a leaking chamber, a blocked line) shows in its single test and in both dual
+    # tests that use it: the singles are judged first against their median (robust to one bad
+    # group), the duals that use a flagged group are put aside, the rest judged among themselves.
+    key = "p_scalar_bar"
+
+    def judge(dk, kind):
+        conds = list(dict.fromkeys(dk["condition"]))
+        if len(conds) < 2:
+            return {}, conds
+        med = dk.groupby(key)["e_kpa"].transform("median")
+        dev = ((dk["e_kpa"] / med - 1.0) * 100.0).groupby(dk["condition"]).median()
+        return {c: float(dev[c]) for c in conds if abs(dev[c]) > DISAGREE_PCT}, conds
+
+    bad_groups: set[int] = set()
+    for kind in ("single", "dual") + tuple(k for k in used["test"].unique() if k not in ("single", "dual")):
+        dk = steps[steps["used"] & (steps["test"] == kind)]
+        if dk.empty:
+            continue
+        conds = list(dict.fromkeys(dk["condition"]))
+        via = {c: sorted(set(dk.loc[dk["condition"] == c, "groups_on"].iloc[0]) & bad_groups) for c in conds}
+        aside = [c for c in conds if via[c]]
+        if aside and len(aside) < len(conds):
+            for c in aside:
+                steps.loc[(steps["condition"] == c) & steps["used"], ["used", "note"]] = [False, "uses a weak group"]
+                warnings.append(f"{c}: uses group {', '.join(str(g + 1) for g in via[c])}, flagged by its single "
+                                "test; excluded from the average")
+            dk = dk[~dk["condition"].isin(aside)]
+        flagged, conds = judge(dk, kind)
+        drop = len(flagged) < len(conds)
+        for c, dev in flagged.items():
+            if drop:
+                steps.loc[(steps["condition"] == c) & steps["used"], ["used", "note"]] = [False, "disagrees"]
+                if kind == "single":
+                    bad_groups |= set(dk.loc[dk["condition"] == c, "groups_on"].iloc[0])
+            warnings.append(
+                f"{c}: its E* is {abs(dev):.1f} % {'above' if dev > 0 else 'below'} the other {kind} tests "
+                f"(the group(s) {'deliver less' if dev > 0 else 'deliver more'} bending than commanded: a leaking "
+                f"chamber, a blocked line or a regulator off); "
+                + ("excluded from the average" if drop else "kept: no test of this kind agrees with another"))
+    used = steps[steps["used"]]
+
+    # ---- 4. average single and dual curves per pressure, fit the tanh law -------------------
+    per_kind = used.groupby(["test", key])["e_kpa"].mean().unstack(0)
+    e_mean = per_kind.mean(axis=1)
+    p_fit = e_mean.index.to_numpy(float)
+    e_fit_pts = e_mean.to_numpy(float)
+    if {"single", "dual"} <= set(per_kind.columns):
+        both = per_kind[["single", "dual"]].dropna()
+        if len(both):
+            gap = float(np.median(both["single"] / both["dual"] - 1.0) * 100.0)
+            if abs(gap) > DISAGREE_PCT:
+                warnings.append(
+                    f"the single-group tests give an E* {abs(gap):.1f} % {'above' if gap > 0 else 'below'} the "
+                    "dual-group tests: the averaged E(p) is a compromise between them (the seed saw the same); "
+                    "the dE refinement on tracking absorbs what is common")
+    m = cfg.modulus
+    starts = []
+    if m.law == "tanh":
+        starts.append(np.array([m.a_kpa + m.delta_kpa, m.b_kpa, m.c, m.d_per_bar], float))
+    span = max(float(p_fit.max() - p_fit.min()), 1e-3)
+    pm = 0.5 * float(p_fit.max() + p_fit.min())
+    amp = 0.5 * float(e_fit_pts[0] - e_fit_pts[-1]) if len(e_fit_pts) > 1 else 0.0
+    starts.append(np.array([float(e_fit_pts.mean()), amp / math.tanh(1.0) if amp else 1.0, 2.0 * pm / span, 2.0 / span]))
+    lb = np.array([0.0, -1e5, -20.0, 0.0])
+    ub = np.array([1e5, 1e5, 20.0, 50.0])
+    n = len(p_fit)
+    fit = {"n_points": int(n), "pressures_bar": [float(p_fit.min()), float(p_fit.max())]}
+    e_bar = float(e_fit_pts.mean())
+    ssr_const = float(((e_fit_pts - e_bar) ** 2).sum())
+    flat = ssr_const / n < (FLAT_PCT / 100.0 * e_bar) ** 2
+    best = None
+    if n >= 5 and not flat:
+        for x0 in starts:
+            x0 = np.clip(x0, lb + 1e-9, ub - 1e-9)
+            r = least_squares(lambda x: _tanh(x, p_fit) - e_fit_pts, x0, jac=lambda x: _tanh_jac(x, p_fit),
+                              bounds=(lb, ub), x_scale="jac", method="trf", xtol=1e-10, ftol=1e-10, gtol=1e-10,
+                              max_nfev=5000)
+            if best is None or (r.success and (not best.success or r.cost < best.cost)):
+                best = r
+        ssr_t = float(2.0 * best.cost)
+        # is the tanh law significantly better than a constant? (an F test on 3 extra parameters)
+        F = ((ssr_const - ssr_t) / 3.0) / (ssr_t / (n - 4)) if ssr_t > 0 else float("inf")
+        flat = F < F_FLAT
+    if best is not None and not flat:
+        x = best.x
+        resid = best.fun
+        J = _tanh_jac(x, p_fit)
+        dof = n - 4
+        fit.update(converged=bool(best.success), message=str(best.message), nfev=int(best.nfev),
+                   free=list(PARAMS), law="tanh")
+        if not best.success:
+            warnings.append(f"the E(p) fit did not converge ({best.message}): the parameters are the last iterate")
+        at_bound = [PARAMS[i] for i in range(4) if min(x[i] - lb[i], ub[i] - x[i]) < 1e-6 * (1 + abs(x[i]))]
+        if at_bound:
+            warnings.append(f"the E(p) fit ends on a bound of {', '.join(at_bound)}: the tanh law is stretched "
+                            "to fit these data")
+    elif flat:
+        # E does not vary with p (within the scatter): a constant, written as the tanh law with b = 0
+        x = np.array([e_bar, 0.0, starts[0][2], starts[0][3]])
+        resid = e_fit_pts - e_bar
+        J = np.ones((n, 1))
+        dof = n - 1
+        fit.update(converged=True, message="constant: E* does not vary with pressure", nfev=0, free=["a_kpa"],
+                   law="constant")
+        notes.append(f"E* does not vary with pressure beyond its scatter ({100 * math.sqrt(ssr_const / n) / e_bar:.2g} % "
+                     f"RMS): E = {e_bar:.1f} kPa, written as the tanh law with b = 0 (c and d play no part)")
+    else:
+        # too few steps for four parameters: keep the config's shape, identify the level a
+        shape = starts[0]
+        x = shape.copy()
+        x[0] = float(np.mean(e_fit_pts - shape[1] * np.tanh(shape[2] - shape[3] * p_fit)))
+        resid = _tanh(x, p_fit) - e_fit_pts
+        J = _tanh_jac(x, p_fit)[:, :1]
+        dof = n - 1
+        fit.update(converged=True, message="only a fitted: fewer than 5 pressures", nfev=0, free=["a_kpa"],
+                   law="tanh")
+        warnings.append(f"only {n} identified pressure(s): too few for the four tanh parameters; b, c, d are "
+                        "kept from the config and only a is fitted")
+    s2 = float(resid @ resid / dof) if dof > 0 else float("nan")
+    cov = np.full((4, 4), np.nan)
+    k = J.shape[1]
+    if dof > 0:
+        try:
+            cov_k = s2 * np.linalg.inv(J.T @ J)
+            cov = np.zeros((4, 4)) if k < 4 else cov_k
+            if k < 4:
+                cov[:k, :k] = cov_k
+        except np.linalg.LinAlgError:
+            warnings.append("the E(p) fit's Jacobian is singular: the parameter uncertainties are unknown")
+    sig = np.sqrt(np.clip(np.diag(cov), 0, None)) if np.all(np.isfinite(np.diag(cov))) else np.full(4, np.nan)
+    rms = float(np.sqrt(np.mean(resid**2)))
+    fit.update(rms_kpa=rms, rms_pct=100.0 * rms / float(np.mean(e_fit_pts)), dof=int(dof))
+    if fit["rms_pct"] > FIT_RMS_WARN_PCT:
+        warnings.append(f"the tanh law leaves residuals of {fit['rms_pct']:.1f} % RMS of E: the modulus does not "
+                        "follow a + b tanh(c - d p) over these pressures (or some steps are faulty)")
+
+    # ---- 5. the curve over 0..p_max, its band, positivity -----------------------------------
+    p_max = float(cfg.robot.pressure_max_bar)
+    grid = np.linspace(0.0, p_max, 201)
+    e_grid = _tanh(x, grid)
+    Jg = _tanh_jac(x, grid)
+    band = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", Jg, np.nan_to_num(cov), Jg), 0, None))
+    if not np.all(e_grid > 0):
+        k0 = int(np.argmax(e_grid <= 0))
+        warnings.append(f"the fitted E(p) goes non-positive in 0..{p_max:g} bar (E({grid[k0]:.3g} bar) = "
+                        f"{e_grid[k0]:.4g} kPa): no robot config can use it")
+    if p_fit.min() > 0:
+        notes.append(f"E(p) is identified from {p_fit.min():g} to {p_fit.max():g} bar; below "
+                     f"{p_fit.min():g} bar it is extrapolated (E(0) = {_tanh(x, np.array([0.0]))[0]:.1f} "
+                     f"+/- {band[0]:.1f} kPa)")
+    curve = []
+    for p in p_fit:
+        row = {"pressure_bar": float(p)}
+        for kind in ("single", "dual"):
+            v = per_kind[kind].get(p, np.nan) if kind in per_kind.columns else np.nan
+            row[f"e_{kind}_kpa"] = float(v)
+        row["e_mean_kpa"] = float(e_mean[p])
+        row["e_fit_kpa"] = float(_tanh(x, np.array([p]))[0])
+        Jp = _tanh_jac(x, np.array([p]))[0]
+        row["e_fit_sigma_kpa"] = float(math.sqrt(max(0.0, Jp @ np.nan_to_num(cov) @ Jp)))
+        curve.append(row)
+
+    out = {"law": "tanh", **{k: float(v) for k, v in zip(PARAMS, x)}, "delta_kpa": 0.0,
+           "uncertainty": {k: (float(v) if k in fit["free"] else None) for k, v in zip(PARAMS, sig)},
+           "covariance": cov.tolist(), "fit": fit, "pressure": cfg.modulus.pressure,
+           "e0_kpa": float(e_grid[0]), "e_min_kpa": float(e_grid.min()),
+           "band_max_kpa": float(band.max()),
+           "curve": curve, "steps": _records(steps), "warnings": warnings, "notes": notes}
+    return out
+
+
+def _plane_distance(a, b) -> float:
+    """Distance of two tip positions in (lateral distance from the axis, z): blind to the azimuth,
+    which a rotated tracker frame or an unequal pair of groups changes without changing E*."""
+    return float(math.hypot(math.hypot(a[0], a[1]) - math.hypot(b[0], b[1]), a[2] - b[2]))
+
+
+def _plist(values) -> str:
+    v = [f"{float(x):g}" for x in values]
+    return ", ".join(v) if len(v) <= 6 else ", ".join(v[:3]) + ", ..., " + v[-1]
+
+
+def _records(df: pd.DataFrame) -> list[dict]:
+    out = []
+    for rec in df.to_dict("records"):
+        out.append({k: (None if isinstance(v, float) and not math.isfinite(v) else
+                        (bool(v) if isinstance(v, (bool, np.bool_)) else v)) for k, v in rec.items()})
+    return out
+
+
+def modulus_dict(ident: dict, delta_kpa: float = 0.0, pressure: str = "max") -> dict:
+    """The `modulus:` section of a robot config for an identified law plus an offset."""
+    return {"law": "tanh", "a_kpa": float(ident["a_kpa"]), "b_kpa": float(ident["b_kpa"]),
+            "c": float(ident["c"]), "d_per_bar": float(ident["d_per_bar"]), "delta_kpa": float(delta_kpa),
+            "constant_kpa": None, "pressure": ident.get("pressure", pressure)}
+
+
+def e_curve_kpa(modulus: dict, p_bar) -> np.ndarray:
+    """E(p) [kPa] of a `modulus:` dict (tanh or constant law, with its delta)."""
+    p = np.asarray(p_bar, dtype=float)
+    if modulus.get("law", "tanh") == "constant":
+        return np.full_like(p, float(modulus["constant_kpa"]) + float(modulus.get("delta_kpa", 0.0)))
+    return (float(modulus["a_kpa"]) + float(modulus["b_kpa"]) * np.tanh(float(modulus["c"]) - float(modulus["d_per_bar"]) * p)
+            + float(modulus.get("delta_kpa", 0.0)))
+
+
+# =============================================================================================
+# tracking runs with a given model
+# =============================================================================================
+class TrackingRunner:
+    """Runs tracking experiments of given paths with given robot configs, under one directory.
+
+    Every run uses the same seed (common random numbers: the RMSE as a function of dE is then
+    smooth, not noisy) and the same true robot: on the simulated rig, whose true robot is
+    otherwise the model's config, it is pinned to the nominal robot (unless the experiment or
+    the rig config names one), so that changing the model does not change the robot.
+    """
+
+    def __init__(self, exp, base_dir: Path, true_robot_path, rig_kind, seed, rig_config=None, progress=False):
+        self.exp, self.dir = exp, Path(base_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.rig_kind, self.seed, self.rig_config, self.progress = rig_kind, seed, rig_config, progress
+        rig = copy.deepcopy(dict(exp.rig or {}))
+        if rig_kind == "sim" and not rig.get("robot"):
+            from ..config import load_rig_sim_config
+
+            if load_rig_sim_config(rig_config).robot is None and true_robot_path is not None:
+                rig["robot"] = str(Path(true_robot_path).resolve())
+        self.rig = rig
+        self.runs: list[dict] = []
+
+    def run(self, tag: str, robot_dict: dict, paths) -> dict:
+        """Track `paths` (PathSpec list) with the model `robot_dict`; {path: rmse_mm, ...} + run_dir."""
+        from ..experiments.runner import run_experiment
+        from ..experiments.spec import experiment_from_dict
+
+        cfg_path = self.dir / f"robot.{tag}.yaml"
+        _write_yaml(cfg_path, robot_dict, f"model used by the tracking run '{tag}' of softcli calibrate")
+        d = {"kind": "tracking", "name": f"{self.exp.name}-{tag}", "seed": self.exp.seed,
+             "description": f"softcli calibrate: {tag}", "rig": copy.deepcopy(self.rig),
+             "paths": [p.model_dump(exclude_none=True) for p in paths]}
+        texp = experiment_from_dict(d, f"calibrate tracking '{tag}'")
+        res = run_experiment(texp, None, robot_cfg_path=str(cfg_path), rig_kind=self.rig_kind, out=str(self.dir),
+                             seed=self.seed, progress=self.progress, report=False, rig_config=self.rig_config)
+        if res["status"] != "complete":
+            if res.get("exit_code") == 4:
+                raise HardwareError(f"tracking run {tag} ({res['run_dir']}): {res['summary'].get('reason')}")
+            raise KeyboardInterrupt
+        conds = res["summary"].get("conditions", {})
+        out = {"tag": tag, "run_dir": res["run_dir"], "average_samples": int(texp.average_samples),
+               "rmse_mm": {k: float(v["rmse_mm"]) for k, v in conds.items()},
+               "model_rmse_mm": {k: float(v["model_rmse_mm"]) for k, v in conds.items()},
+               "unreachable_points": {k: int(v["unreachable_points"]) for k, v in conds.items()}}
+        self.runs.append(out)
+        return out
+
+
+def _write_yaml(path: Path, data: dict, comment: str) -> None:
+    import yaml
+
+    from ..experiments.runner import _plain
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = f"# {comment}\n" + yaml.safe_dump(_plain(data), sort_keys=False)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _with_modulus(base: dict, modulus: dict) -> dict:
+    from ..config import robot_config_from_dict
+
+    d = copy.deepcopy(base)
+    d["modulus"] = dict(modulus)
+    eff = dict(d.get("effects") or {})
+    eff.pop("modulus_offset", None)  # absorbed in delta_kpa
+    d["effects"] = eff
+    return robot_config_from_dict(d, "calibrated robot").to_dict()  # validated: E(p) > 0 in range
+
+
+def refine_offset(exp, model_dict: dict, tracker: TrackingRunner, grid=None, evaluations: int = 6,
+                  xatol_kpa: float = 0.5) -> dict:
+    """The seed's dE refinement on `exp.refine_path`: the grid, then bounded Brent around its best.
+
+    model_dict: the robot config (dict) whose modulus is the identified law (its delta_kpa is
+    replaced by each candidate). Returns {"grid": [{delta_kpa, rmse_mm, run_dir}], "search":
+    [...], "best_delta_kpa", "best_rmse_mm", "warnings"}.
+    """
+    from scipy.optimize import minimize_scalar
+
+    from ..config import ConfigError
+
+    if exp.refine_path is None:
+        raise InputError("refine_path: the experiment has no refinement path")
+    grid = sorted({float(g) for g in (exp.refine_delta_kpa if grid is None else grid)}, reverse=True)
+    if not grid:
+        grid = [0.0]
+    warnings: list[str] = []
+    seen: dict[float, dict] = {}
+    name = exp.refine_path.name
+
+    def rmse_at(dE: float) -> float:
+        dE = round(float(dE), 3)
+        if dE in seen:
+            return seen[dE]["rmse_mm"]
+        mod = dict(model_dict["modulus"], delta_kpa=dE)
+        try:
+            robot = _with_modulus(model_dict, mod)
+        except ConfigError:
+            seen[dE] = {"delta_kpa": dE, "rmse_mm": float("inf"), "run_dir": None}
+            warnings.append(f"dE = {dE:g} kPa makes E(p) non-positive in range: not tried")
+            return float("inf")
+        r = tracker.run(f"refine-dE{dE:+g}", robot, [exp.refine_path])
+        seen[dE] = {"delta_kpa": dE, "rmse_mm": r["rmse_mm"][name], "run_dir": r["run_dir"],
+                    "unreachable_points": r["unreachable_points"][name]}
+        return seen[dE]["rmse_mm"]
+
+    grid_rows = []
+    for g in grid:
+        rmse_at(g)
+        grid_rows.append(dict(seen[round(g, 3)]))
+    k = int(np.argmin([r["rmse_mm"] for r in grid_rows]))
+    if not np.isfinite(grid_rows[k]["rmse_mm"]):
+        raise InfeasibleError("dE refinement: no candidate of refine_delta_kpa gives a usable model")
+    step = min(abs(a - b) for a, b in zip(grid, grid[1:])) if len(grid) > 1 else 15.0
+    lo = grid[k + 1] if k + 1 < len(grid) else grid[k] - step
+    hi = grid[k - 1] if k > 0 else grid[k] + step
+    n_before = len(seen)
+    if evaluations > 0:
+        minimize_scalar(rmse_at, bounds=(lo, hi), method="bounded",
+                        options={"xatol": xatol_kpa, "maxiter": int(evaluations)})
+    # The regulator's resolution makes RMSE(dE) jitter by a few 0.01 mm from one dE to the next,
+    # as the commanded pressures round differently: the vertex of a parabola fitted to RMSE^2
+    # over every evaluation in the bracket averages that out, where the single lowest one does not.
+    best_eval = min(seen.values(), key=lambda r: r["rmse_mm"])
+    pts = np.array([(v["delta_kpa"], v["rmse_mm"]) for v in seen.values()
+                    if lo - 1e-9 <= v["delta_kpa"] <= hi + 1e-9 and np.isfinite(v["rmse_mm"])])
+    vertex = None
+    if len(pts) >= 4:
+        c2, c1, c0 = np.polyfit(pts[:, 0], pts[:, 1] ** 2, 2)
+        if c2 > 0 and lo <= -c1 / (2 * c2) <= hi:
+            vertex = float(round(-c1 / (2 * c2), 2))
+            rmse_at(vertex)
+    best = seen[round(vertex, 3)] if vertex is not None else best_eval
+    search = [dict(v) for d, v in seen.items() if d not in {round(g, 3) for g in grid}]
+    if k in (0, len(grid) - 1) and len(grid) > 1 and abs(best["delta_kpa"] - (lo if k == len(grid) - 1 else hi)) < 2 * xatol_kpa:
+        warnings.append(f"the best dE ({best['delta_kpa']:g} kPa) lies at the edge of the search: widen "
+                        "refine_delta_kpa")
+    return {"path": name, "grid": grid_rows, "search": search, "evaluations": len(seen) - n_before + len(grid_rows),
+            "best_delta_kpa": float(best["delta_kpa"]), "best_rmse_mm": float(best["rmse_mm"]),
+            "method": "parabola vertex" if vertex is not None else "lowest evaluation",
+            "lowest_evaluation": {"delta_kpa": float(best_eval["delta_kpa"]), "rmse_mm": float(best_eval["rmse_mm"])},
+            "bounds_kpa": [float(lo), float(hi)], "warnings": warnings}
+
+
+# =============================================================================================
+# noise floor of a tracking run
+# =============================================================================================
+def _find_key(d, key):
+    if isinstance(d, dict):
+        if key in d:
+            return d[key]
+        for v in d.values():
+            r = _find_key(v, key)
+            if r is not None:
+                return r
+    return None
+
+
+def noise_floor(run_dir, condition: str, robot_dict: dict, average_samples: int = 5) -> dict:
+    """What no model can remove from a tracking RMSE [mm], from the run's own data.
+
+    measurement: the tracker scatter of the averaged samples, sqrt(mean over waypoints of
+    sum over axes var / n); quantisation: the tip moves between the commanded pressures and the
+    regulator's resolution (when the run's rig reports one), by the model's forward solve.
+    total = sqrt(measurement^2 + quantisation^2).
+    """
+    import yaml
+
+    from ..config import robot_config_from_dict
+    from ..model import RobotModel
+
+    run_dir = Path(run_dir)
+    log = pd.read_csv(run_dir / "log.csv")
+    log = log[(log["condition"] == condition) & (log["valid"] == 1)]
+    var = []
+    for _, d in log.groupby("point"):
+        d = d.tail(average_samples)
+        if len(d) > 1:
+            var.append(float(d[["x", "y", "z"]].var(ddof=1).sum()) / len(d))
+    meas = math.sqrt(float(np.mean(var))) * 1e3 if var else float("nan")
+    res = None
+    try:
+        meta = yaml.safe_load((run_dir / "run.yaml").read_text())
+        res = _find_key(meta.get("rig", {}), "resolution_bar")
+    except (OSError, yaml.YAMLError):
+        pass
+    quant = 0.0
+    if res:
+        pts = pd.read_csv(run_dir / "points.csv")
+        pts = pts[pts["condition"] == condition]
+        model = RobotModel(robot_config_from_dict(robot_dict))
+        pc = [c for c in pts.columns if c.startswith("p") and c.endswith("_cmd")]
+        P = pts[pc].to_numpy(float)
+        Pr = np.clip(np.round(P / res) * res, 0.0, model.pressure_max_bar)
+        a = model.forward_batch(P).tips
+        b = model.forward_batch(Pr).tips
+        quant = float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1)))) * 1e3
+    return {"total_mm": float(math.hypot(meas, quant)), "measurement_mm": meas, "quantisation_mm": quant,
+            "resolution_bar": float(res) if res else None}
+
+
+# =============================================================================================
+# the whole calibration
+# =============================================================================================
+def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "results", seed: int | None = None,
+              progress: bool = False, write_config: str | None = "configs/robot.calibrated.yaml",
+              rig_config=None, report: bool = False, refine_evaluations: int = 6,
+              exp_path: str | None = None) -> dict:
+    """`softcli calibrate`: bending tests -> E(p) -> dE on the refinement path -> cross-validation.
+
+    exp: a Calibration experiment (or the path of its YAML; exp_path names the file of an
+    experiment object, for run.yaml). robot_cfg_path: the nominal robot (None: configs/robot.yaml),
+    which is what "before" means. write_config: where the calibrated robot config goes (None: not
+    written). rig_config: the rig YAML, as for run_experiment. refine_evaluations: tracking runs
+    of the bounded 1-D dE search after the grid. Returns the calibration dict (also written as
+    calibration.json in the calibration run directory, and, in short, under "calibration" in its
+    summary.json) together with the runner's keys run_dir, status and summary.
+    """
+    from ..config import ConfigError, load_robot_config
+    from ..experiments.runner import _plain, run_experiment, write_atomic
+    from ..experiments.spec import load_experiment
+
+    t0 = time.perf_counter()
+    if isinstance(exp, (str, Path)):
+        exp_path = str(exp)
+        exp = load_experiment(exp)
+    if getattr(exp, "kind", None) != "calibration":
+        raise InputError(f"calibrate: the experiment is of kind {getattr(exp, 'kind', None)!r}, expected 'calibration'")
+    nominal = load_robot_config(robot_cfg_path)
+    nominal_dict = nominal.to_dict()
+
+    # ---- 1. the bending protocol -------------------------------------------------------------
+    res = run_experiment(exp, exp_path, robot_cfg_path=robot_cfg_path, rig_kind=rig_kind, out=out, seed=seed,
+                         progress=progress, report=False, rig_config=rig_config)
+    run_dir = Path(res["run_dir"])
+    if res["status"] != "complete":
+        return res  # interrupted: the runner's result (with its exit code) is all there is
+    t_bend = time.perf_counter() - t0
+    nominal_path = run_dir / "robot.nominal.yaml"
+    _write_yaml(nominal_path, nominal_dict, "the nominal robot softcli calibrate started from")
+
+    # ---- 2. identification -------------------------------------------------------------------
+    try:
+        ident = identify_modulus(pd.read_csv(run_dir / "points.csv"), nominal)
+    except InfeasibleError as e:
+        _dump(run_dir, {"run_dir": str(run_dir), "status": "infeasible", "reason": str(e)})
+        raise
+    warnings = list(ident["warnings"])
+    ident_mod = modulus_dict(ident, 0.0, nominal.modulus.pressure)
+    try:
+        ident_dict = _with_modulus(nominal_dict, ident_mod)
+    except ConfigError as e:  # E(p) <= 0 somewhere in range
+        _dump(run_dir, {"run_dir": str(run_dir), "status": "infeasible", "identification": ident,
+                        "warnings": warnings})
+        raise InfeasibleError(f"calibration: the identified E(p) is not a usable modulus law ({e})") from None
+    # what is known so far survives an interruption of the tracking runs
+    _dump(run_dir, {"run_dir": str(run_dir), "status": "identified", "identification": ident})
+    t_ident = time.perf_counter() - t0 - t_bend
+
+    # ---- 3. tracking before, dE refinement, tracking after -----------------------------------
+    trk = TrackingRunner(exp, run_dir / "tracking", nominal_path, rig_kind, seed, rig_config, progress)
+    paths = ([exp.refine_path] if exp.refine_path is not None else []) + list(exp.validate_paths)
+    before = after = refine = floor = None
+    floors = {}
+    final_mod = ident_mod
+    if paths:
+        before = trk.run("before", nominal_dict, paths)
+    if exp.refine_path is not None:
+        refine = refine_offset(exp, ident_dict, trk, evaluations=refine_evaluations)
+        warnings += refine["warnings"]
+        final_mod = dict(ident_mod, delta_kpa=refine["best_delta_kpa"])
+    else:
+        warnings.append("the experiment has no refine_path: dE is not refined (0)")
+    final_dict = _with_modulus(nominal_dict, final_mod)
+    if paths:
+        after = trk.run("after", final_dict, paths)
+        floors = {pth.name: noise_floor(after["run_dir"], pth.name, final_dict, after["average_samples"])
+                  for pth in paths}
+        floor = floors[paths[0].name]
+
+    # ---- 4. what it comes to -----------------------------------------------------------------
+    rb = before["rmse_mm"] if before else {}
+    ra = after["rmse_mm"] if after else {}
+    reduction = {k: 100.0 * (1.0 - ra[k] / rb[k]) for k in ra if rb.get(k)}
+    if after and exp.refine_path is not None:
+        name = exp.refine_path.name
+        if floor and ra[name] - floor["total_mm"] > 0.5:
+            warnings.append(f"after calibration the {name} RMSE ({ra[name]:.2f} mm) stays "
+                            f"{ra[name] - floor['total_mm']:.2f} mm above the noise floor ({floor['total_mm']:.2f} mm): "
+                            "something besides E(p) is missing from the model (try softcli diagnose)")
+        for k in ra:
+            # at the noise floor the paths differ by their own floors (how the resolution rounds
+            # their pressures): only an excess over the path's own floor is the model's
+            excess = ra[k] - floors[k]["total_mm"]
+            if k != name and ra[name] > 0 and ra[k] / ra[name] - 1.0 > 0.2 and excess > 0.5:
+                warnings.append(f"cross-validation: the {k} RMSE after calibration ({ra[k]:.2f} mm) is "
+                                f"{100 * (ra[k] / ra[name] - 1):+.0f} % above the {name}'s ({ra[name]:.2f} mm) and "
+                                f"{excess:.2f} mm above its noise floor: the calibrated model does not generalise "
+                                "to that path")
+        for k in ra:
+            if k in rb and ra[k] - rb[k] > max(0.1, 0.1 * rb[k]):
+                warnings.append(f"the {k} RMSE is worse after calibration ({rb[k]:.2f} -> {ra[k]:.2f} mm)")
+    written = None
+    if write_config:
+        e_txt = (f"E(p) = {final_mod['a_kpa']:.4g} + {final_mod['b_kpa']:.4g} tanh({final_mod['c']:.4g} - "
+                 f"{final_mod['d_per_bar']:.4g} p) {final_mod['delta_kpa']:+.4g} kPa")
+        _write_yaml(Path(write_config), final_dict,
+                    f"written by softcli calibrate ({run_dir}, {_dt.datetime.now().isoformat(timespec='seconds')}): {e_txt}")
+        written = str(write_config)
+    sigma = ident["uncertainty"]
+    result = {
+        "run_dir": str(run_dir), "status": "complete",
+        "modulus": final_mod,
+        "uncertainty": dict(sigma),
+        "delta_resolution_kpa": 0.5 if refine else None,
+        "identified": {k: ident[k] for k in ("a_kpa", "b_kpa", "c", "d_per_bar", "e0_kpa", "e_min_kpa",
+                                             "band_max_kpa", "fit", "covariance", "curve", "notes")},
+        "steps": ident["steps"],
+        "refine": refine,
+        "rmse_before_mm": rb, "rmse_after_mm": ra, "reduction_pct": reduction,
+        "model_rmse_after_mm": after["model_rmse_mm"] if after else {},
+        "unreachable_before": before["unreachable_points"] if before else {},
+        "noise_floor_mm": floor,
+        "noise_floor_by_path_mm": {k: v["total_mm"] for k, v in floors.items()},
+        "warnings": warnings, "notes": ident["notes"],
+        "runs": {"bending": str(run_dir), "tracking": [r["run_dir"] for r in trk.runs],
+                 "before": before["run_dir"] if before else None, "after": after["run_dir"] if after else None},
+        "config_written": written,
+        "timing_s": {"bending": t_bend, "identification": t_ident, "total": time.perf_counter() - t0},
+    }
+    result["timing_s"]["tracking"] = result["timing_s"]["total"] - t_bend - t_ident
+    result = _plain(result)
+    _dump(run_dir, result)
+    summary = dict(res["summary"])
+    summary["calibration"] = _plain({
+        **{k: final_mod[k] for k in ("a_kpa", "b_kpa", "c", "d_per_bar", "delta_kpa")},
+        "uncertainty": {k: v for k, v in sigma.items()},
+        "fit_rms_kpa": ident["fit"]["rms_kpa"],
+        "rmse_before_mm": rb, "rmse_after_mm": ra, "reduction_pct": reduction,
+        "noise_floor_mm": floor["total_mm"] if floor else None,
+        "warnings": len(warnings), "config_written": written})
+    # the shape softcli.report reads for its E(p) figure: per-step E* and the final law
+    summary["identification"] = _plain({
+        "points": [{k: r[k] for k in ("condition", "test", "pressure_bar", "e_kpa")}
+                   for r in ident["steps"] if r["used"]],
+        "fit": {k: final_mod[k] for k in ("a_kpa", "b_kpa", "c", "d_per_bar", "delta_kpa")}})
+    write_atomic(run_dir / "summary.json", json.dumps(_plain(summary), indent=2))
+    result["summary"] = summary
+    if report:
+        try:
+            from ..report import build_report
+
+            build_report(run_dir)
+        except ImportError:
+            pass
+    return result
+
+
+def _dump(run_dir: Path, data: dict) -> None:
+    from ..experiments.runner import _plain, write_atomic
+
+    write_atomic(Path(run_dir) / "calibration.json", json.dumps(_plain(data), indent=2))
