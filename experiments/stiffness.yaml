@@ -16,7 +16,7 @@ name: stiffness
 description: Weights x gains x configurations -> compliance table
 law: observer
 repeats: 3
-hold_s: 2.0
+hold_s: 3.0
 settle_fraction: 0.5
 configurations:
   - {name: z-p08, pressures_bar: [0.8, 0, 0], axis: z, gains_n_m: [-3, 0, 20, 40], loads_g: [2, 4], load: hanging}
