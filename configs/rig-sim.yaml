@@ -15,7 +15,7 @@ obstacle:                   # a cylinder on a surface, axis along z (PROTOCOLS.m
   enabled: false
   centre_m: [0.04, 0.005]
   radius_m: 0.02
-  z_top_m: 0.085            # its end nearer the clamp; it extends height_m further along +z
+  z_top_m: 0.09             # its end nearer the clamp; it extends height_m further along +z (to 125 mm)
   height_m: 0.035
   mass_g: 15                # light: 44 mN (mu_static m g) starts it sliding
   mu_static: 0.3

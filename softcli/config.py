@@ -442,7 +442,7 @@ class Obstacle(_Model):
     enabled: StrictBool = False
     centre_m: Annotated[list[Finite], AfterValidator(_two)] = Field(default_factory=lambda: [0.04, 0.005])
     radius_m: Length = 0.02
-    z_top_m: Finite = 0.085  # its end nearer the clamp; it extends height_m further along +z
+    z_top_m: Finite = 0.09  # its end nearer the clamp; it extends height_m further along +z
     height_m: Length = 0.035
     mass_g: _num(gt=0, unit="grams") = 15.0
     mu_static: _num(ge=0) = 0.3
