@@ -1,0 +1,1156 @@
+"""`softcli diagnose`: where model and measurement disagree, which effect is missing, and the gap shrink.
+
+Input: any table in the measurement columns of INTERFACES.md (a run's log.csv or points.csv, or a
+file from anywhere) and the robot config. The steps:
+
+1. **Residuals of the nominal model** (the config as it is) at every valid row, and where they live:
+   which axis, which region of pressure space, early or late in each dwell, along or against the
+   direction of motion (`localisation`).
+2. **Noise floor** from the data itself: second differences of repeated samples within a dwell (or,
+   without repeats, of the residual along neighbouring points), robust (MAD), per axis.
+3. **Candidates**: every effect of INTERFACES.md (softcli.analysis.effects), each fitted by
+   scipy's least_squares over its parameters on top of the current model; every evaluation solves
+   the statics of all rows with the batched solver (static effects), or filters the pressures /
+   deflections along `t` first (actuation_lag, viscoelastic_creep, tried only when the data has
+   time and dwells with several samples), or transforms the solved tips (sensor effects).
+4. **Held-out error**: the rows are split by condition (trajectory, bending sweep), or into
+   contiguous blocks; each fold is refitted without its rows (Gauss-Newton steps from the full fit
+   with its Jacobian) and predicts them.
+5. **Selection**: the candidate with the largest held-out improvement is added when it is
+   significant: improvement >= S_MIN noise variances per row, >= Z_MIN times what noise alone
+   could give, a lower BIC, and >= EXPLAIN_MIN of the excess over the noise explained. Greedy:
+   refit jointly, repeat (screening each candidate with the earlier effects held first), drop an
+   earlier effect that the later ones make redundant. Candidates that the chosen one does not beat
+   significantly are named in `ambiguous` (the measured tip orientation settles the tie when the
+   data has it and clearly favours one).
+
+Nominal model + noise gives `verdict: none` and changes nothing.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from . import effects as fx
+
+S_MIN = 0.1        # an effect must cut the held-out mean square error by >= 0.1 noise variances
+Z_MIN = 4.0        # ... significantly (paired over dwells/points)
+EXPLAIN_MIN = 0.2  # ... and explain >= 20 % of the excess over the noise (not nibble at something else)
+MAX_FOLDS = 6
+P_QUANTUM = 1e-4   # bar: measured pressures are solved on this grid (<= 0.005 mm at 100 mm/bar)
+MAX_FIT_ROWS = 20000
+HELDOUT = ("condition", "contiguous")
+
+
+# =============================================================================================
+# the measurements
+# =============================================================================================
+@dataclass
+class Data:
+    source: str
+    n: int
+    G: int
+    P_cmd: np.ndarray            # (n, G) bar
+    P_in: np.ndarray             # (n, G) bar, what the model is given (measured if present)
+    pressure_input: str          # "measured" | "commanded"
+    pos: np.ndarray              # (n, 3) m, NaN where invalid
+    valid: np.ndarray            # (n,) bool
+    t: np.ndarray | None
+    start: np.ndarray            # (n,) bool: first row of a run (time restarted)
+    rest: np.ndarray             # (n,) bool: on start rows, the run began at rest at t = 0
+    block: np.ndarray            # (n,) int: dwell (same command, same run and condition) or point
+    unit: np.ndarray             # (n,) int: condition within a run (cross-validation unit), -1 none
+    unit_names: list
+    target: np.ndarray | None    # (n, G) bar: settled measured pressure of each row's dwell (lag filter)
+    force: np.ndarray | None     # (n, 3) N known tip load
+    quat: np.ndarray | None      # (n, 4) measured orientation
+    dynamic_ok: bool             # time present and dwells with several samples
+    notes: list = field(default_factory=list)
+
+
+def _read_table(data):
+    import pandas as pd
+
+    if isinstance(data, pd.DataFrame):
+        return data.copy(), "data", lambda i: f"row {i}"
+    path = Path(data)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory; give a CSV file (a run's log.csv or points.csv)")
+    try:
+        df = pd.read_csv(path, low_memory=False)
+    except pd.errors.EmptyDataError:
+        raise InputError(f"{path}: empty file (no header, no rows)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: not a readable CSV ({str(e).splitlines()[0]})") from None
+    return df, str(path), lambda i: f"line {i + 2}"
+
+
+def _numeric(df, col, src, where, required=True):
+    import pandas as pd
+
+    s = df[col]
+    v = pd.to_numeric(s, errors="coerce").to_numpy(dtype=float)
+    txt = s.astype(str).str.strip()
+    bad = np.isnan(v) & s.notna().to_numpy() & (txt != "").to_numpy() & (txt.str.lower() != "nan").to_numpy()
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(f"{src}: column {col!r}, {where(i)}: {s.iloc[i]!r} is not a number")
+    if np.isinf(v).any():
+        i = int(np.flatnonzero(np.isinf(v))[0])
+        raise InputError(f"{src}: column {col!r}, {where(i)}: {s.iloc[i]!r} is not finite")
+    if required and np.isnan(v).any():
+        i = int(np.flatnonzero(np.isnan(v))[0])
+        raise InputError(f"{src}: column {col!r}, {where(i)}: empty (every row needs it)")
+    return v
+
+
+def load_measurements(data, n_groups: int, pressure_max_bar: float) -> Data:
+    """Read and check a measurement table; raise InputError (one line) on anything unusable."""
+    df, src, where = _read_table(data)
+    G = int(n_groups)
+    req = [f"p{k + 1}_cmd" for k in range(G)] + ["x", "y", "z"]
+    cols = [str(c).strip() for c in df.columns]
+    df.columns = cols
+    for c in req:
+        if c not in cols:
+            have = ", ".join(cols[:12]) + (", ..." if len(cols) > 12 else "")
+            raise InputError(f"{src}: missing required column {c!r} (need {', '.join(req)}; have {have or 'none'})")
+    if len(df) == 0:
+        raise InputError(f"{src}: no data rows (only a header)")
+    n = len(df)
+    P_cmd = np.column_stack([_numeric(df, f"p{k + 1}_cmd", src, where) for k in range(G)])
+    bad = (P_cmd < 0) | (P_cmd > pressure_max_bar + 1e-9)
+    if bad.any():
+        i, k = np.argwhere(bad)[0]
+        raise InputError(f"{src}: column 'p{k + 1}_cmd', {where(int(i))}: {P_cmd[i, k]:g} bar is outside "
+                         f"0..{pressure_max_bar:g} bar (robot.pressure_max_bar)")
+    pos = np.column_stack([_numeric(df, c, src, where, required=False) for c in "xyz"])
+    valid = np.all(np.isfinite(pos), axis=1)
+    notes = []
+    if "valid" in cols:
+        vv = _numeric(df, "valid", src, where, required=False)
+        valid &= ~(vv == 0)
+    if valid.sum() < 10:
+        raise InputError(f"{src}: only {int(valid.sum())} rows with a valid measured tip (x, y, z); "
+                         "need at least 10 to diagnose")
+    big = np.nanmax(np.abs(pos[valid]))
+    if big > 5.0:
+        raise InputError(f"{src}: columns x, y, z reach {big:g}: they must be in metres (the robot is "
+                         f"{0.115:g} m long)")
+    # measured pressures: the model's input when complete (they carry the regulator's own dynamics
+    # and resolution); commanded otherwise
+    meas_cols = [f"p{k + 1}" for k in range(G)]
+    P_in, pin = P_cmd.copy(), "commanded"
+    if all(c in cols for c in meas_cols):
+        Pm = np.column_stack([_numeric(df, c, src, where, required=False) for c in meas_cols])
+        if np.all(np.isfinite(Pm)):
+            P_in = np.clip(np.round(Pm / P_QUANTUM) * P_QUANTUM, 0.0, pressure_max_bar)
+            pin = "measured"
+        else:
+            notes.append("measured pressures p1.. have gaps: the commanded pressures are used")
+    # time
+    t = None
+    if "t" in cols:
+        tt = _numeric(df, "t", src, where, required=False)
+        if np.all(np.isfinite(tt)):
+            t = tt
+        else:
+            notes.append("column t has gaps: time is not used")
+    start = np.zeros(n, bool)
+    start[0] = True
+    if t is not None:
+        start[1:] = np.diff(t) < -1e-12
+    # condition within a run: the cross-validation unit
+    seg = np.cumsum(start) - 1
+    if "condition" in cols:
+        c = df["condition"].astype(str).to_numpy()
+        keys = [f"{s}:{x}" for s, x in zip(seg, c)]
+        names = list(OrderedDict.fromkeys(keys))
+        idx = {k: i for i, k in enumerate(names)}
+        unit = np.array([idx[k] for k in keys])
+        nseg = int(seg.max()) + 1
+        unit_names = [k.split(":", 1)[1] + (f" (run {k.split(':', 1)[0]})" if nseg > 1 else "") for k in names]
+    else:
+        unit, unit_names = np.full(n, -1), []
+    # blocks: a dwell (one command held in one run and condition), or a single point
+    newb = np.zeros(n, bool)
+    newb[0] = True
+    newb[1:] = start[1:] | (unit[1:] != unit[:-1]) | np.any(np.abs(np.diff(P_cmd, axis=0)) > 1e-9, axis=1)
+    block = np.cumsum(newb) - 1
+    rest = np.zeros(n, bool)
+    dynamic_ok = False
+    if t is not None:
+        ends = np.r_[np.flatnonzero(start)[1:], n]
+        for s0, e in zip(np.flatnonzero(start), ends):
+            dts = np.diff(t[s0:e])
+            dt = float(np.median(dts)) if dts.size else 0.0
+            rest[s0] = dt > 0 and t[s0] <= 1.5 * dt + 1e-9
+        sizes = np.bincount(block)
+        dynamic_ok = bool(valid.sum() >= 100 and np.median(sizes) >= 3 and np.all(np.diff(t)[~start[1:]] >= 0))
+        if not dynamic_ok:
+            notes.append("time is present but without dwells of several samples: lag and creep not tried")
+    target = None
+    if pin == "measured":
+        # where the measured pressure of each row was heading: its dwell's last value when the dwell is
+        # long enough to settle (this carries the regulator's resolution), else the command
+        first = np.r_[0, np.flatnonzero(np.diff(block)) + 1]
+        size = np.diff(np.r_[first, n])
+        last = first + size - 1
+        tb = np.where((size >= 4)[:, None], P_in[last], P_cmd[first])
+        target = tb[block]
+    force = None
+    if all(c in cols for c in ("fx", "fy", "fz")):
+        F = np.column_stack([_numeric(df, c, src, where, required=False) for c in ("fx", "fy", "fz")])
+        F = np.nan_to_num(F)
+        if np.any(F != 0):
+            force = F
+    quat = None
+    if all(c in cols for c in ("qw", "qx", "qy", "qz")):
+        q = np.column_stack([_numeric(df, c, src, where, required=False) for c in ("qw", "qx", "qy", "qz")])
+        ok = np.all(np.isfinite(q), axis=1) & valid
+        if ok.sum() >= 10:
+            q[~ok] = np.nan
+            quat = q
+    return Data(source=src, n=n, G=G, P_cmd=P_cmd, P_in=P_in, pressure_input=pin, pos=pos, valid=valid, t=t,
+                start=start, rest=rest, block=block, unit=unit, unit_names=unit_names, target=target, force=force, quat=quat,
+                dynamic_ok=dynamic_ok, notes=notes)
+
+
+# =============================================================================================
+# the model with effects, evaluated at every row
+# =============================================================================================
+def _quat_to_rot(q):
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
+def _rz(deg):
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _key(d: dict):
+    return tuple(sorted((k, tuple(sorted((kk, tuple(vv) if isinstance(vv, list) else float(vv))
+                                         for kk, vv in v.items()))) for k, v in d.items()))
+
+
+class Evaluator:
+    """Predicted measured tip (and orientation) of every row under a set of effects, with caches."""
+
+    def __init__(self, data: Data, cfg_dict: dict):
+        self.data = data
+        self.cfg_dict = copy.deepcopy(cfg_dict)
+        self.cfg_dict["effects"] = {}
+        self._models: dict = {}
+        self._solves: OrderedDict = OrderedDict()
+        self._max_cached = int(min(48, max(4, 4e8 // (96 * max(data.n, 1)))))  # <= ~400 MB of solves
+        self.solves = 0
+        self.unconverged = 0
+
+    def model(self, static: dict):
+        from ..config import robot_config_from_dict
+        from ..model import RobotModel
+
+        k = _key(static)
+        m = self._models.get(k)
+        if m is None:
+            d = copy.deepcopy(self.cfg_dict)
+            d["effects"] = copy.deepcopy(static)
+            m = RobotModel(robot_config_from_dict(d, "diagnose candidate"))
+            if len(self._models) > 256:
+                self._models.clear()
+            self._models[k] = m
+        return m
+
+    def _solve(self, model, P, rows):
+        """Tips and rotations at the rows `rows` (indices) for pressures P (n, G)."""
+        D = self.data
+        tips = np.full((D.n, 3), np.nan)
+        rots = np.full((D.n, 3, 3), np.nan)
+        if rows.size == 0:
+            return tips, rots
+        if D.force is None:
+            groups = [(None, rows)]
+        else:
+            Fr = D.force[rows]
+            uf, inv = np.unique(Fr, axis=0, return_inverse=True)
+            groups = [(uf[j], rows[inv.ravel() == j]) for j in range(len(uf))]
+        for F, rr in groups:
+            u, inv = np.unique(P[rr], axis=0, return_inverse=True)
+            res = model.forward_batch(u, tip_force=F)
+            self.solves += len(u)
+            self.unconverged += int((~res.converged).sum())
+            inv = inv.ravel()
+            tips[rr] = res.tips[inv]
+            rots[rr] = res.rotations[inv]
+        return tips, rots
+
+    def predict(self, effects: dict, rows: np.ndarray | None = None):
+        """(positions (n, 3) m, rotations (n, 3, 3)) as measured, NaN outside `rows` (bool mask)."""
+        D = self.data
+        st, dy, se = fx.split(effects)
+        mask = D.valid if rows is None else rows
+        dyn = D.t is not None
+        creep = dy.get("viscoelastic_creep")
+        lag = dy.get("actuation_lag") if dyn else None
+        need = np.flatnonzero(np.ones(D.n, bool) if (creep and dyn) else mask)
+        k = (_key(st), None if lag is None else float(lag["tau_s"]),
+             hashlib.blake2b(need.tobytes(), digest_size=12).digest())
+        hit = self._solves.get(k)
+        model = self.model(st)
+        if hit is None:
+            P = D.P_in
+            if lag is not None:
+                P = fx.lag_filter(D.P_in, D.t, D.start, D.rest, float(lag["tau_s"]), D.target)
+                P = np.clip(P, 0.0, model.pressure_max_bar)
+            hit = self._solve(model, P, need)
+            self._solves[k] = hit
+            while len(self._solves) > self._max_cached:
+                self._solves.popitem(last=False)
+        else:
+            self._solves.move_to_end(k)
+        tips, rots = hit
+        if creep and float(creep.get("fraction", 0.0)) != 0.0:
+            rk = ("rest", _key(st))
+            rest = self._solves.get(rk)
+            if rest is None:
+                rest = model.forward_batch(np.zeros((1, D.G))).tips[0]
+                self._solves[rk] = rest
+            d = tips - rest
+            z = fx.creep_filter(d, D.t, D.start, D.rest, float(creep["tau_s"])) if dyn else d
+            tips = rest + d + float(creep["fraction"]) * z
+        if se:
+            off = np.asarray(se.get("sensor_offset", {}).get("offset_mm", [0, 0, 0]), float) * 1e-3
+            Rz = _rz(float(se.get("frame_rotation", {}).get("yaw_deg", 0.0)))
+            tips = tips @ Rz.T + off
+            if "frame_rotation" in se:
+                rots = np.einsum("ij,njk->nik", Rz, rots)
+        return tips, rots
+
+
+# =============================================================================================
+# fits
+# =============================================================================================
+@dataclass
+class Fit:
+    names: tuple
+    x: np.ndarray
+    effects: dict                 # the effective effects (base config's and fitted, exact values)
+    pred: np.ndarray              # (n, 3) m at the fit rows
+    rmse_mm: float
+    rss: float
+    nres: int
+    J: np.ndarray | None = None   # (m, p) Jacobian of the residuals [mm] at x
+    r: np.ndarray | None = None   # residuals [mm] at x
+    heldout: np.ndarray | None = None  # (n, 3) held-out predictions
+    heldout_rmse_mm: float = float("nan")
+    evaluations: int = 0
+
+
+class Fitter:
+    def __init__(self, ev: Evaluator, base_effects: dict, fit_rows: np.ndarray, folds: np.ndarray):
+        self.ev = ev
+        self.base = copy.deepcopy(base_effects)
+        self.rows = fit_rows
+        self.idx = np.flatnonzero(fit_rows)
+        self.folds = folds
+        self.meas = ev.data.pos
+        self.e_min_kpa = None
+
+    # ---- parameter vectors -------------------------------------------------------------------
+    def layout(self, names):
+        sl, i = {}, 0
+        for n in names:
+            s = fx.SPECS[n]
+            sl[n] = slice(i, i + s.size)
+            i += s.size
+        return sl, i
+
+    def bounds(self, names):
+        lo, hi = [], []
+        for n in names:
+            s = fx.SPECS[n]
+            lo += list(s.lower)
+            hi += list(s.upper)
+            if n == "modulus_offset":
+                lo[-1] = max(lo[-1], self._delta_floor())
+        return np.array(lo), np.array(hi)
+
+    def _delta_floor(self):
+        """modulus_offset must keep E(p) > 0 over the pressure range: stay 10 kPa above that."""
+        if self.e_min_kpa is None:
+            from ..config import robot_config_from_dict
+
+            cfg = robot_config_from_dict(self.ev.cfg_dict)
+            self.e_min_kpa = min(cfg.modulus.e_kpa(float(p)) for p in np.linspace(0, cfg.robot.pressure_max_bar, 201))
+        return -(self.e_min_kpa - 10.0)
+
+    def effects_of(self, names, x, exact=True):
+        sl, _ = self.layout(names)
+        eff = copy.deepcopy(self.base)
+        for n in names:
+            eff[n] = fx.SPECS[n].parameters(x[sl[n]], exact=exact)
+        return eff
+
+    def residual(self, names, x, rows=None):
+        rows = self.rows if rows is None else rows
+        pred, _ = self.ev.predict(self.effects_of(names, x), rows)
+        r = ((pred[rows] - self.meas[rows]) * 1e3).ravel()
+        return np.nan_to_num(r, nan=1e3, posinf=1e3, neginf=-1e3), pred
+
+    def jacobian(self, names, x, r0, rows=None, cols=None):
+        lo, hi = self.bounds(names)
+        steps = np.concatenate([fx.SPECS[n].step for n in names])
+        cols = np.arange(x.size) if cols is None else cols
+        J = np.empty((r0.size, len(cols)))
+        for c, j in enumerate(cols):
+            h = steps[j] if x[j] + steps[j] <= hi[j] else -steps[j]
+            xj = x.copy()
+            xj[j] += h
+            J[:, c] = (self.residual(names, xj, rows)[0] - r0) / h
+        return J
+
+    def nominal(self) -> Fit:
+        r, pred = self.residual((), np.zeros(0))
+        f = Fit((), np.zeros(0), copy.deepcopy(self.base), pred, float(np.sqrt(np.mean(r.reshape(-1, 3) ** 2) * 3)),
+                float(r @ r), r.size, r=r)
+        f.heldout = pred
+        f.heldout_rmse_mm = f.rmse_mm
+        return f
+
+    def fit(self, names, x0: np.ndarray, new: str | None = None, only_new: bool = False) -> Fit:
+        """least_squares over the parameters of `names` from x0 (the new effect's starts are tried).
+
+        only_new: the other effects' parameters stay at x0 (a cheap screening fit, no Jacobian kept).
+        """
+        from scipy.optimize import least_squares
+
+        names = tuple(names)
+        lo, hi = self.bounds(names)
+        sl, p = self.layout(names)
+        x0 = np.clip(np.asarray(x0, float), lo, hi)
+        count = [0]
+        if new is not None:
+            best = None
+            for s in fx.SPECS[new].starts:
+                x = x0.copy()
+                x[sl[new]] = s
+                x = np.clip(x, lo, hi)
+                r, _ = self.residual(names, x)
+                count[0] += 1
+                c = float(r @ r)
+                if best is None or c < best[0]:
+                    best = (c, x)
+            x0 = best[1]
+        free = np.arange(p)[sl[new]] if (only_new and new is not None) else np.arange(p)
+        scale = np.concatenate([fx.SPECS[n].scale for n in names])
+        # trf takes only tiny steps from a point on a bound (tip_mass = 0 g): start just inside
+        x0 = x0.copy()
+        x0[free] = np.clip(x0[free], (lo + 0.01 * scale)[free], (hi - 0.01 * scale)[free])
+        cache = {}
+
+        def full(xf):
+            x = x0.copy()
+            x[free] = xf
+            return x
+
+        def fun(xf):
+            count[0] += 1
+            r, _ = self.residual(names, full(xf))
+            cache["x"], cache["r"] = xf.copy(), r
+            return r
+
+        def jac(xf):
+            x = full(xf)
+            r0 = cache["r"] if "x" in cache and np.array_equal(cache["x"], xf) else self.residual(names, x)[0]
+            count[0] += xf.size
+            return self.jacobian(names, x, r0, cols=free)
+
+        sol = least_squares(fun, x0[free], jac=jac, bounds=(lo[free], hi[free]), x_scale=scale[free], method="trf",
+                            ftol=1e-9, xtol=1e-9, gtol=1e-10, max_nfev=40)
+        x = full(sol.x)
+        r, pred = self.residual(names, x)
+        J = None
+        if not only_new:
+            J = self.jacobian(names, x, r)
+            count[0] += 1 + x.size
+        rss = float(r @ r)
+        return Fit(names, x, self.effects_of(names, x), pred, float(np.sqrt(rss / (r.size / 3))), rss, r.size,
+                   J=J, r=r, evaluations=count[0])
+
+    def crossval(self, f: Fit) -> Fit:
+        """Held-out predictions: each fold refitted without its rows (two Gauss-Newton steps from the
+        full fit with its Jacobian; exact for the sensor effects), then predicting them."""
+        if not f.names:
+            f.heldout = f.pred
+            f.heldout_rmse_mm = f.rmse_mm
+            return f
+        lo, hi = self.bounds(f.names)
+        H = np.full((self.ev.data.n, 3), np.nan)
+        fold_of_res = np.repeat(self.folds[self.idx], 3)
+        for k in np.unique(self.folds[self.idx]):
+            tr = fold_of_res != k
+            Jt = f.J[tr]
+            x = f.x.copy()
+            r_tr = f.r[tr]
+            train_rows = self.rows & (self.folds != k)
+            for it in range(2):
+                dx = np.linalg.lstsq(Jt, -r_tr, rcond=1e-10)[0]
+                x = np.clip(x + dx, lo, hi)
+                if it == 0:
+                    r_tr = self.residual(f.names, x, train_rows)[0]
+            rows_k = self.rows & (self.folds == k)
+            pred, _ = self.ev.predict(self.effects_of(f.names, x), rows_k)
+            H[rows_k] = pred[rows_k]
+        f.heldout = H
+        e = ((H - self.meas)[self.rows] * 1e3)
+        f.heldout_rmse_mm = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+        return f
+
+    def start_vector(self, names, prev: Fit):
+        """Parameters of `names`: the previous fit's where it has them, else the base config's, else neutral."""
+        sl, p = self.layout(names)
+        psl, _ = self.layout(prev.names)
+        x = np.zeros(p)
+        for n in names:
+            if n in prev.names:
+                x[sl[n]] = prev.x[psl[n]]
+            elif n in self.base:
+                x[sl[n]] = fx.SPECS[n].vector(self.base[n])
+            else:
+                x[sl[n]] = fx.SPECS[n].neutral()
+        return x
+
+
+# =============================================================================================
+# statistics
+# =============================================================================================
+def _sq_err_mm2(pred, meas, rows):
+    return np.sum(((pred - meas)[rows] * 1e3) ** 2, axis=1)
+
+
+def compare(before: np.ndarray, after: np.ndarray, meas, rows, block, sigma_axis: np.ndarray, k_added: int,
+            rss_before: float, rss_after: float, nres: int) -> dict:
+    """How much `after` improves on `before` on held-out data.
+
+    score: the drop of the mean square error in noise variances; explained: the fraction of the
+    excess over the noise that it removes; z: the improvement over what noise alone could give
+    (if `before` were right, sum(e_b^2 - e_a^2) = sum(2 r d - d^2) with r noise, d the change of
+    prediction: its spread is 2 sqrt(sum sigma^2 d^2)); z_blocks: a paired test over dwells/points
+    (reported); delta_bic: the in-sample BIC change.
+    """
+    sigma2 = float(np.sum(sigma_axis**2))
+    eb = _sq_err_mm2(before, meas, rows)
+    ea = _sq_err_mm2(after, meas, rows)
+    dlt = (after - before)[rows] * 1e3
+    spread = 2.0 * math.sqrt(float(np.sum(dlt**2 * sigma_axis**2)))
+    z = float(np.sum(eb - ea) / spread) if spread > 0 else 0.0
+    zb = paired_z(eb - ea, block[rows])
+    score = float((eb.mean() - ea.mean()) / sigma2)
+    explained = float((eb.mean() - ea.mean()) / max(eb.mean() - sigma2, S_MIN * sigma2))
+    dbic = float(nres * math.log(max(rss_after, 1e-300) / max(rss_before, 1e-300)) + k_added * math.log(nres))
+    return {"score": score, "z": z, "z_blocks": zb, "delta_bic": dbic, "explained": explained,
+            "mse_before": float(eb.mean()), "mse_after": float(ea.mean())}
+
+
+def paired_z(d: np.ndarray, block: np.ndarray) -> float:
+    """Evidence that the per-row differences d are positive, pairing rows by block (dwell or point):
+    the larger of a t statistic of the block means and a Wilcoxon signed-rank z (robust to skew)."""
+    from scipy.stats import rankdata
+
+    ub, inv = np.unique(block, return_inverse=True)
+    db = np.bincount(inv, weights=d) / np.bincount(inv)
+    nb = db.size
+    if nb < 3:
+        return 0.0
+    sd = float(np.std(db, ddof=1))
+    zt = float(np.mean(db) / (sd / math.sqrt(nb))) if sd > 0 else 0.0
+    nz = db[db != 0]
+    m = nz.size
+    zw = 0.0
+    if m >= 3:
+        r = rankdata(np.abs(nz))
+        wp = float(r[nz > 0].sum())
+        zw = (wp - m * (m + 1) / 4) / math.sqrt(m * (m + 1) * (2 * m + 1) / 24)
+    return max(zt, zw)
+
+
+def significant(m: dict) -> bool:
+    if m.get("screened"):
+        return False
+    return (m["score"] >= S_MIN and m["z"] >= Z_MIN and m["delta_bic"] < 0
+            and m.get("explained", 1.0) >= EXPLAIN_MIN)
+
+
+def _mad_sigma(v):
+    med = np.median(v, axis=0)
+    return 1.4826 * np.median(np.abs(v - med), axis=0)
+
+
+def noise_floor(data: Data, resid_mm: np.ndarray) -> tuple[np.ndarray, str, int]:
+    """Per-axis noise RMS [mm] of one row: second differences (robust) of repeated samples in the
+    settled half of each dwell; without repeats, of the residual along neighbouring points."""
+    D = data
+    n = D.n
+    b = D.block
+    first = np.r_[0, np.flatnonzero(np.diff(b)) + 1]
+    size = np.diff(np.r_[first, n])
+    pos_in = np.arange(n) - np.repeat(first, size)
+    length = np.repeat(size, size)
+    i = np.arange(1, n - 1)
+    ok = ((b[i - 1] == b[i]) & (b[i + 1] == b[i]) & D.valid[i - 1] & D.valid[i] & D.valid[i + 1]
+          & (pos_in[i - 1] >= (length[i] - 1) / 2.0))
+    if ok.sum() >= 30:
+        j = i[ok]
+        d2 = (D.pos[j + 1] - 2 * D.pos[j] + D.pos[j - 1]) * 1e3
+        return _mad_sigma(d2) / math.sqrt(6.0), "repeated samples within each dwell (second differences)", int(ok.sum())
+    # neighbouring valid rows of the same condition: second differences of the nominal residual
+    vi = np.flatnonzero(D.valid)
+    u = D.unit[vi]
+    seg = np.cumsum(D.start)[vi]
+    same = (u[2:] == u[1:-1]) & (u[1:-1] == u[:-2]) & (seg[2:] == seg[:-2])
+    R = np.full((n, 3), np.nan)
+    R[D.valid] = resid_mm
+    if same.sum() >= 10:
+        a, m_, c = vi[:-2][same], vi[1:-1][same], vi[2:][same]
+        d2 = R[c] - 2 * R[m_] + R[a]
+        return _mad_sigma(d2) / math.sqrt(6.0), "neighbouring points (second differences of the residual)", int(same.sum())
+    return _mad_sigma(resid_mm), "spread of the residual itself (an upper bound: no repeats in the data)", int(len(resid_mm))
+
+
+def make_folds(data: Data, rows: np.ndarray, heldout: str) -> tuple[np.ndarray, dict]:
+    """Fold of every row: whole conditions (trajectories, sweeps) or contiguous blocks of dwells."""
+    D = data
+    folds = np.full(D.n, -1)
+    units = np.unique(D.unit[rows]) if heldout == "condition" else np.array([])
+    units = units[units >= 0]
+    if heldout == "condition" and units.size >= 2:
+        K = min(MAX_FOLDS, units.size)
+        sizes = {u: int(np.sum(rows & (D.unit == u))) for u in units}
+        load = np.zeros(K)
+        assign = {}
+        for u in sorted(units, key=lambda u: -sizes[u]):
+            k = int(np.argmin(load))
+            assign[u] = k
+            load[k] += sizes[u]
+        for u, k in assign.items():
+            folds[D.unit == u] = k
+        info = {"by": "condition", "folds": K,
+                "units": [[D.unit_names[u] for u in units if assign[u] == k] for k in range(K)]}
+        return folds, info
+    K = 5
+    blocks = np.unique(D.block[rows])
+    edges = np.linspace(0, blocks.size, K + 1).round().astype(int)
+    for k in range(K):
+        sel = np.isin(D.block, blocks[edges[k]:edges[k + 1]])
+        folds[sel] = k
+    why = "" if heldout == "contiguous" else " (fewer than 2 conditions in the data)"
+    return folds, {"by": "contiguous blocks of dwells/points" + why, "folds": K}
+
+
+# =============================================================================================
+# localisation of the disagreement
+# =============================================================================================
+def localise(D: Data, pred: np.ndarray, sigma_axis: np.ndarray, rows: np.ndarray) -> dict:
+    R = (D.pos - pred) * 1e3                  # measured - model [mm]
+    Rv = R[rows]
+    s2 = float(np.sum(sigma_axis**2))
+    out = {}
+    ax = {}
+    for k, a in enumerate("xyz"):
+        rms = float(np.sqrt(np.mean(Rv[:, k] ** 2)))
+        ax[a] = {"rms_mm": rms, "mean_mm": float(np.mean(Rv[:, k])), "noise_mm": float(sigma_axis[k]),
+                 "excess_mm": float(math.sqrt(max(rms**2 - sigma_axis[k] ** 2, 0.0)))}
+    out["axis"] = ax
+    pm = D.P_cmd.max(axis=1)
+    edges = [0.0, 0.5, 1.0, 1.5, np.inf]
+    reg = []
+    for lo_, hi_ in zip(edges[:-1], edges[1:]):
+        sel = rows & (pm >= lo_) & (pm < hi_)
+        if sel.sum() >= 3:
+            e2 = np.sum(R[sel] ** 2, axis=1).mean()
+            reg.append({"max_pressure_bar": [lo_, None if not np.isfinite(hi_) else hi_], "rows": int(sel.sum()),
+                        "rms_mm": float(math.sqrt(e2)), "excess_mm": float(math.sqrt(max(e2 - s2, 0.0)))})
+    out["pressure"] = reg
+    grp = []
+    dom = np.argmax(D.P_cmd, axis=1)
+    for g in range(D.G):
+        sel = rows & (dom == g) & (pm > 0.05)
+        if sel.sum() >= 3:
+            e2 = np.sum(R[sel] ** 2, axis=1).mean()
+            grp.append({"group": g + 1, "rows": int(sel.sum()), "rms_mm": float(math.sqrt(e2))})
+    out["dominant_group"] = grp
+    # early / late in each dwell, and along / against the motion from the previous dwell
+    b = D.block
+    first = np.r_[0, np.flatnonzero(np.diff(b)) + 1]
+    size = np.diff(np.r_[first, D.n])
+    pos_in = np.arange(D.n) - np.repeat(first, size)
+    length = np.repeat(size, size)
+    if np.median(size) >= 3:
+        early = rows & (pos_in < length / 3.0)
+        late = rows & (pos_in >= 2 * length / 3.0)
+        if early.sum() >= 3 and late.sum() >= 3:
+            re_ = float(np.sqrt(np.sum(R[early] ** 2, axis=1).mean()))
+            rl_ = float(np.sqrt(np.sum(R[late] ** 2, axis=1).mean()))
+            out["dwell"] = {"early_rms_mm": re_, "late_rms_mm": rl_, "early_over_late": re_ / max(rl_, 1e-9)}
+    # motion: from the model's steady tip of the previous dwell to this one's. A lag leaves the
+    # measurement behind early in the dwell (early - late residual against the motion); creep keeps
+    # it moving on late (the same sign, spread over the dwell); a static effect shows neither.
+    last = np.r_[first[1:] - 1, D.n - 1]
+    ok = np.all(np.isfinite(pred[last]), axis=1)
+    lagv = []
+    run = np.cumsum(D.start)
+    for j in range(1, len(first)):
+        i0, i1 = first[j], last[j]
+        if run[i0] != run[first[j - 1]] or not (ok[j] and ok[j - 1]):
+            continue
+        sel = np.arange(i0, i1 + 1)
+        sel = sel[rows[sel]]
+        if sel.size == 0:
+            continue
+        v = (pred[i1] - pred[last[j - 1]]) * 1e3
+        nv = float(np.linalg.norm(v))
+        if nv > 1.0 and sel.size >= 4:
+            h = sel.size // 2
+            lagv.append(float((R[sel[:h]].mean(axis=0) - R[sel[h:]].mean(axis=0)) @ (v / nv)))
+    if len(lagv) >= 5:
+        a = np.array(lagv)
+        sd = a.std(ddof=1)
+        out["motion"] = {"early_minus_late_along_motion_mm": float(a.mean()),
+                         "z": float(a.mean() / (sd / math.sqrt(a.size))) if sd > 0 else 0.0, "moves": int(a.size)}
+    out["summary"] = _localisation_text(out, s2)
+    return out
+
+
+def _localisation_text(loc: dict, s2: float) -> str:
+    ax = loc["axis"]
+    exc = {a: v["excess_mm"] for a, v in ax.items()}
+    tot = math.sqrt(sum(e**2 for e in exc.values()))
+    if tot < 0.3 * math.sqrt(s2):
+        return "the residual is at the noise floor on every axis"
+    big = [a for a in "xyz" if exc[a] >= 0.5 * max(exc.values())]
+    parts = [f"mostly in {'/'.join(big)} (excess over noise " + ", ".join(f"{a} {exc[a]:.2f}" for a in "xyz") + " mm)"]
+    means = [a for a in "xyz"
+             if abs(ax[a]["mean_mm"]) > 0.5 * max(ax[a]["rms_mm"], 1e-9) and abs(ax[a]["mean_mm"]) > 0.5 * ax[a]["noise_mm"]]
+    if means:
+        parts.append("a constant bias in " + ", ".join(f"{a} ({ax[a]['mean_mm']:+.2f} mm)" for a in means))
+    reg = loc.get("pressure") or []
+    if len(reg) >= 2:
+        w = max(reg, key=lambda r: r["excess_mm"])
+        lo_ = min(reg, key=lambda r: r["excess_mm"])
+        if w["excess_mm"] > 2 * lo_["excess_mm"] + 0.1:
+            def span(r):
+                a, b = r["max_pressure_bar"]
+                return f"{a:g} bar and above" if b is None else f"{a:g}-{b:g} bar"
+
+            parts.append(f"grows with pressure: largest at max pressure {span(w)} ({w['rms_mm']:.2f} mm RMS), "
+                         f"smallest at {span(lo_)} ({lo_['rms_mm']:.2f} mm)" if reg.index(w) > reg.index(lo_) else
+                         f"largest at max pressure {span(w)} ({w['rms_mm']:.2f} mm RMS), smallest at {span(lo_)} "
+                         f"({lo_['rms_mm']:.2f} mm)")
+    dw = loc.get("dwell")
+    if dw and dw["early_over_late"] > 1.3:
+        parts.append(f"larger early in each dwell ({dw['early_rms_mm']:.2f} vs {dw['late_rms_mm']:.2f} mm late): "
+                     "time-dependent")
+    mo = loc.get("motion")
+    if mo and abs(mo["z"]) > 4 and abs(mo["early_minus_late_along_motion_mm"]) > 0.2:
+        parts.append("depends on the direction of motion: early in a dwell the tip is "
+                     + ("behind" if mo["early_minus_late_along_motion_mm"] < 0 else "ahead of")
+                     + f" where it settles, by {abs(mo['early_minus_late_along_motion_mm']):.2f} mm along the move")
+    return "; ".join(parts)
+
+
+# =============================================================================================
+# figures
+# =============================================================================================
+def _figures(D: Data, before, after, rows, names, cands, sigma_axis, out_dir) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    Rb = (D.pos - before)[rows] * 1e3
+    Ra = (D.pos - after)[rows] * 1e3
+    pm = D.P_cmd.max(axis=1)[rows]
+    label_after = "after: " + (" + ".join(names) if names else "nominal (nothing added)")
+    has_t = D.t is not None
+    if has_t:
+        # one time axis across runs: each run continues where the previous ended
+        run = np.cumsum(D.start) - 1
+        tt = np.empty_like(D.t)
+        offs = 0.0
+        for r in range(run.max() + 1):
+            sel = run == r
+            tt[sel] = D.t[sel] + offs
+            offs = tt[sel].max() + 1.0
+        tt = tt[rows]
+    panels = [("pressure", "before"), ("pressure", "after")] + ([("time", "before"), ("time", "after")] if has_t else [])
+    fig, axes = plt.subplots(3, len(panels), figsize=(3.4 * len(panels) + 0.6, 7.8), dpi=110, squeeze=False)
+    for k, a in enumerate("xyz"):
+        for j, (xk, which) in enumerate(panels):
+            ax = axes[k, j]
+            Rr = Rb if which == "before" else Ra
+            xv = pm if xk == "pressure" else tt
+            ax.plot(xv, Rr[:, k], ".", ms=2.5, alpha=0.6, rasterized=True,
+                    color="0.45" if which == "before" else "tab:blue")
+            ax.axhspan(-2 * sigma_axis[k], 2 * sigma_axis[k], color="tab:green", alpha=0.15, lw=0)
+            rms = float(np.sqrt(np.mean(Rr[:, k] ** 2)))
+            ax.text(0.02, 0.95, f"RMS {rms:.2f} mm", transform=ax.transAxes, va="top", fontsize=8,
+                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8))
+            if k == 0:
+                ax.set_title(("before: nominal model" if which == "before" else label_after), fontsize=9)
+            if j == 0:
+                ax.set_ylabel(f"{a}: measured − model [mm]")
+            if k == 2:
+                ax.set_xlabel("max commanded pressure [bar]" if xk == "pressure" else "time [s] (runs in sequence)")
+    fig.suptitle("tip position residual per axis, before and after (green: ±2σ noise floor; each panel its own scale)",
+                 fontsize=10)
+    fig.tight_layout()
+    p1 = out / "residuals.png"
+    fig.savefig(p1)
+    plt.close(fig)
+    paths = [str(p1)]
+    if cands:
+        fig, ax = plt.subplots(figsize=(7, 0.45 * len(cands) + 1.6), dpi=110)
+        names_c = [c["name"] for c in cands][::-1]
+        vals = [c["heldout_rmse_mm"] for c in cands][::-1]
+        colors = ["tab:blue" if c["significant"] else "0.7" for c in cands][::-1]
+        ax.barh(names_c, vals, color=colors)
+        ax.axvline(cands[0]["heldout_rmse_before_mm"], color="k", ls="--", lw=1, label="nominal model")
+        ax.axvline(math.sqrt(float(np.sum(sigma_axis**2))), color="tab:green", ls=":", lw=1.5, label="noise floor")
+        ax.set_xlabel("held-out RMSE with the effect added [mm]")
+        ax.legend(fontsize=8, loc="lower right")
+        ax.set_title("candidate effects (first round; blue: significant)")
+        fig.tight_layout()
+        p2 = out / "candidates.png"
+        fig.savefig(p2)
+        plt.close(fig)
+        paths.append(str(p2))
+    return paths
+
+
+# =============================================================================================
+# the command
+# =============================================================================================
+def _f(v, nd=4):
+    return None if v is None or not np.isfinite(v) else float(round(float(v), nd))
+
+
+def _orientation_mse_deg2(D: Data, rots: np.ndarray, rows: np.ndarray):
+    if D.quat is None:
+        return None
+    sel = rows & np.all(np.isfinite(D.quat), axis=1) & np.all(np.isfinite(rots.reshape(D.n, 9)), axis=1)
+    if sel.sum() < 10:
+        return None
+    Rm = _quat_to_rot(D.quat[sel])
+    tr = np.einsum("nji,nji->n", rots[sel], Rm)
+    ang = np.degrees(np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0)))
+    e = np.full(D.n, np.nan)
+    e[sel] = ang**2
+    return e
+
+
+def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str = "condition",
+             figures_dir=None, max_effects: int = 3) -> dict:
+    """Find where the model and the measurement disagree, name the missing effect(s), add them.
+
+    data_csv: a CSV path or a pandas DataFrame in INTERFACES.md's measurement columns.
+    robot_config_path: a robot config file, a RobotConfig, or None (configs/robot.yaml).
+    write_config: where to write the refined robot config (YAML), only when an effect is found.
+    heldout: "condition" (whole conditions/trajectories held out; contiguous blocks when the data has
+    fewer than two) or "contiguous". figures_dir: residual figures (PNG) before and after.
+    Returns INTERFACES.md's diagnose JSON (plus noise_floor_mm, localisation, ambiguous, message, ...).
+    """
+    import yaml
+
+    from ..config import RobotConfig, load_robot_config, robot_config_from_dict
+
+    t0 = time.perf_counter()
+    if heldout not in HELDOUT:
+        raise InputError(f"heldout = {heldout!r}: allowed {', '.join(HELDOUT)}")
+    cfg = robot_config_path if isinstance(robot_config_path, RobotConfig) else load_robot_config(robot_config_path)
+    cfg_dict = cfg.to_dict()
+    base_effects = copy.deepcopy(cfg_dict.get("effects") or {})
+    G = len(cfg.chamber_layout())
+    D = load_measurements(data_csv, G, float(cfg.robot.pressure_max_bar))
+    ev = Evaluator(D, cfg_dict)
+    rows = D.valid.copy()
+    if rows.sum() > MAX_FIT_ROWS:
+        keep = np.flatnonzero(rows)[:: int(math.ceil(rows.sum() / MAX_FIT_ROWS))]
+        rows[:] = False
+        rows[keep] = True
+        D.notes.append(f"{int(D.valid.sum())} valid rows: every {int(math.ceil(D.valid.sum() / MAX_FIT_ROWS))}th "
+                       "is fitted (the filters run on all)")
+    if D.t is None:
+        # no time: only the settled half of each dwell (its transients cannot be modelled without t)
+        first = np.r_[0, np.flatnonzero(np.diff(D.block)) + 1]
+        size = np.diff(np.r_[first, D.n])
+        if np.median(size) >= 4:
+            pos_in = np.arange(D.n) - np.repeat(first, size)
+            rows &= pos_in >= np.repeat(size, size) / 2.0
+            D.notes.append("no time column: the settled half of each dwell is fitted")
+    folds, fold_info = make_folds(D, rows, heldout)
+    if np.unique(folds[rows]).size < 2:
+        raise InputError(f"{D.source}: too few dwells or points ({int(rows.sum())} usable rows) to hold any out")
+    fitter = Fitter(ev, base_effects, rows, folds)
+    nominal = fitter.nominal()
+    resid0 = (D.pos - nominal.pred)[rows] * 1e3
+    sigma_axis, noise_src, noise_n = noise_floor(D, resid0)
+    sigma_axis = np.maximum(sigma_axis, 1e-3)
+    sigma2 = float(np.sum(sigma_axis**2))
+    loc_before = localise(D, nominal.pred, sigma_axis, rows)
+
+    pool_all = [n for n in fx.NAMES if not fx.SPECS[n].needs_time or D.dynamic_ok]
+    current = nominal
+    steps, ambiguous = [], []
+    for step in range(max(0, int(max_effects))):
+        pool = [n for n in pool_all if n not in current.names]
+        if step > 0:
+            if current is not nominal and np.mean(_sq_err_mm2(current.heldout, D.pos, rows)) <= sigma2 * (1 + 0.5 * S_MIN):
+                break
+        results = []
+        for n in pool:
+            names = current.names + (n,)
+            x0 = fitter.start_vector(names, current)
+            if step > 0:
+                # screening: the new effect alone on top of the current fit; the joint refit and the
+                # held-out test only for those that help in-sample by at least half the threshold
+                f = fitter.fit(names, x0, new=n, only_new=True)
+                gain = (current.rss - f.rss) / (f.nres / 3) / sigma2
+                if gain < 0.5 * S_MIN:
+                    m = {"score": float(gain), "z": float("nan"), "delta_bic": float("nan"), "screened": True}
+                    results.append((n, f, m))
+                    continue
+                x0 = f.x
+            f = fitter.fit(names, x0, new=None if step > 0 else n)
+            fitter.crossval(f)
+            m = compare(current.heldout, f.heldout, D.pos, rows, D.block, sigma_axis, fx.SPECS[n].size,
+                        current.rss, f.rss, f.nres)
+            results.append((n, f, m))
+        if not results:
+            break
+        results.sort(key=lambda r: -r[2]["score"])
+        table = [{"name": n, "rmse_mm": _f(f.rmse_mm), "score": _f(m["score"]),
+                  "heldout_rmse_mm": _f(f.heldout_rmse_mm), "heldout_rmse_before_mm": _f(current.heldout_rmse_mm),
+                  "z": _f(m["z"], 2), "z_blocks": _f(m.get("z_blocks"), 2), "delta_bic": _f(m["delta_bic"], 1),
+                  "explained": _f(m.get("explained")),
+                  "significant": significant(m),
+                  "parameters": fx.SPECS[n].parameters(f.x[fitter.layout(f.names)[0][n]])}
+                 for n, f, m in results]
+        steps.append({"with": list(current.names), "candidates": table})
+        best_n, best_f, best_m = results[0]
+        if not significant(best_m):
+            break
+        # ties: candidates that explain about as much as the best one
+        ties = []
+        for n, f, m in results[1:]:
+            if not significant(m):
+                continue
+            mp = compare(f.heldout, best_f.heldout, D.pos, rows, D.block, sigma_axis, 0, f.rss, best_f.rss, f.nres)
+            if not significant(mp):  # the best one is not significantly better than this one
+                ties.append((n, f, m, mp))
+        for n, f, m, mp in ties:
+            entry = {"effects": [best_n, n], "heldout_rmse_mm": [_f(best_f.heldout_rmse_mm), _f(f.heldout_rmse_mm)],
+                     "scores": [_f(best_m["score"]), _f(m["score"])],
+                     "parameters": [fx.SPECS[best_n].parameters(best_f.x[fitter.layout(best_f.names)[0][best_n]]),
+                                    fx.SPECS[n].parameters(f.x[fitter.layout(f.names)[0][n]])],
+                     "note": fx.trade_off_note(best_n, n), "resolved_by": None, "chosen": best_n}
+            # the measured tip orientation, when there is one, can tell them apart
+            ob = _orientation_mse_deg2(D, ev.predict(best_f.effects, rows)[1], rows)
+            oc = _orientation_mse_deg2(D, ev.predict(f.effects, rows)[1], rows)
+            if ob is not None and oc is not None:
+                sel = np.isfinite(ob) & np.isfinite(oc)
+                mb, mc = float(np.mean(ob[sel])), float(np.mean(oc[sel]))
+                entry["orientation_rmse_deg"] = [_f(math.sqrt(mb), 3), _f(math.sqrt(mc), 3)]
+                zo = paired_z(oc[sel] - ob[sel], D.block[sel])
+                zo = zo if zo >= Z_MIN else -paired_z(ob[sel] - oc[sel], D.block[sel])
+                if abs(zo) >= Z_MIN and min(mb, mc) <= 0.8 * max(mb, mc):
+                    entry["resolved_by"] = "measured tip orientation"
+                    if mc < mb:
+                        entry["chosen"] = n
+            ambiguous.append(entry)
+        chosen = best_n
+        for e in ambiguous:
+            if e["effects"][0] == best_n and e["resolved_by"] and e["chosen"] != best_n:
+                chosen = e["chosen"]
+        if chosen != best_n:
+            best_n, best_f, best_m = next(r for r in results if r[0] == chosen)
+        steps[-1]["added"] = best_n
+        current = best_f
+        # an earlier effect that the later ones make redundant is dropped
+        if len(current.names) >= 2:
+            for n in list(current.names[:-1]):
+                rest_names = tuple(x for x in current.names if x != n)
+                f = fitter.fit(rest_names, fitter.start_vector(rest_names, current))
+                fitter.crossval(f)
+                m = compare(f.heldout, current.heldout, D.pos, rows, D.block, sigma_axis, fx.SPECS[n].size,
+                            f.rss, current.rss, current.nres)
+                if not significant(m):
+                    steps[-1].setdefault("dropped", []).append(n)
+                    current = f
+
+    found = list(current.names)
+    # the effects in the order added, with their fitted parameters (rounded)
+    sl, _ = fitter.layout(current.names)
+    eff_out = [{"name": n, "parameters": fx.SPECS[n].parameters(current.x[sl[n]])} for n in found]
+    verdict = "effect" if found else "none"
+    after = current if found else nominal
+    loc_after = localise(D, after.pred, sigma_axis, rows) if found else None
+    written = None
+    if write_config is not None and found:
+        d = copy.deepcopy(cfg_dict)
+        eff = copy.deepcopy(base_effects)
+        for e in eff_out:
+            eff[e["name"]] = e["parameters"]
+        d["effects"] = eff
+        refined = robot_config_from_dict(d, "diagnose refined config")
+        wp = Path(write_config)
+        if wp.parent and not wp.parent.exists():
+            wp.parent.mkdir(parents=True, exist_ok=True)
+        header = (f"# Robot config refined by `softcli diagnose` from {D.source}: added "
+                  + ", ".join(found) + f".\n# Held-out RMSE {nominal.heldout_rmse_mm:.3f} -> "
+                  f"{after.heldout_rmse_mm:.3f} mm (noise floor {math.sqrt(sigma2):.3f} mm).\n")
+        wp.write_text(header + yaml.safe_dump(refined.to_dict(), sort_keys=False))
+        written = str(wp)
+    figs = []
+    if figures_dir is not None:
+        figs = _figures(D, nominal.pred, after.pred, rows, found, steps[0]["candidates"] if steps else [],
+                        sigma_axis, figures_dir)
+    cands0 = steps[0]["candidates"] if steps else []
+    unexplained = math.sqrt(max(np.mean(_sq_err_mm2(after.heldout, D.pos, rows)) - sigma2, 0.0))
+    msg = _message(verdict, eff_out, nominal, after, sigma2, ambiguous, loc_before, D, write_config, written,
+                   cands0, unexplained)
+    return _plain({
+        "verdict": verdict,
+        "effects": eff_out,
+        "rmse_before_mm": _f(nominal.rmse_mm),
+        "rmse_after_mm": _f(after.rmse_mm),
+        "heldout_rmse_before_mm": _f(nominal.heldout_rmse_mm),
+        "heldout_rmse_after_mm": _f(after.heldout_rmse_mm),
+        "candidates": [{k: c[k] for k in ("name", "rmse_mm", "score", "heldout_rmse_mm", "z", "delta_bic", "explained",
+                                          "significant", "parameters")} for c in cands0],
+        "config_written": written,
+        "noise_floor_mm": _f(math.sqrt(sigma2)),
+        "unexplained_mm": _f(unexplained),
+        "noise_per_axis_mm": [_f(s) for s in sigma_axis],
+        "noise_source": noise_src,
+        "ambiguous": ambiguous,
+        "localisation": {"before": loc_before, "after": loc_after},
+        "steps": steps,
+        "heldout": fold_info,
+        "rows": int(D.n), "rows_used": int(rows.sum()),
+        "pressure_input": D.pressure_input,
+        "time_effects_tried": bool(D.dynamic_ok),
+        "base_effects": base_effects,
+        "figures": figs,
+        "notes": D.notes + ([f"{ev.unconverged} solves did not converge"] if ev.unconverged else []),
+        "solves": int(ev.solves),
+        "elapsed_s": round(time.perf_counter() - t0, 2),
+        "message": msg,
+    })
+
+
+def _plain(obj):
+    """numpy -> plain Python; non-finite floats -> None (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def report_text(res: dict) -> str:
+    """The human-readable report of a diagnose result (what the CLI prints without --json)."""
+    lines = [res["message"], ""]
+    lines.append(f"noise floor {res['noise_floor_mm']} mm per sample ({res['noise_source']}); "
+                 f"{res['rows_used']} of {res['rows']} rows used; input pressures: {res['pressure_input']}; "
+                 f"held out by {res['heldout']['by']} ({res['heldout']['folds']} folds)")
+    lines.append(f"RMSE before {res['rmse_before_mm']} mm, after {res['rmse_after_mm']} mm; held-out before "
+                 f"{res['heldout_rmse_before_mm']} mm, after {res['heldout_rmse_after_mm']} mm")
+    lines.append("")
+    lines.append("candidates (first round, each on top of the model as configured):")
+    lines.append(f"  {'effect':<20} {'parameters':<44} {'RMSE':>8} {'held-out':>9} {'score':>9} {'z':>7}  ")
+    for c in res["candidates"]:
+        par = ", ".join(f"{k}={v}" for k, v in c["parameters"].items())
+        sc = "" if c["score"] is None else f"{c['score']:.3g}"
+        z = "" if c["z"] is None else f"{c['z']:.1f}"
+        lines.append(f"  {c['name']:<20} {par:<44} {c['rmse_mm'] or float('nan'):>8.3f} "
+                     f"{c['heldout_rmse_mm'] if c['heldout_rmse_mm'] is not None else float('nan'):>9.3f} {sc:>9} {z:>7}"
+                     f"  {'significant' if c['significant'] else ''}")
+    if res["effects"]:
+        lines.append("")
+        lines.append("added: " + "; ".join(f"{e['name']} " + ", ".join(f"{k}={v}" for k, v in e["parameters"].items())
+                                           for e in res["effects"]))
+    for a in res["ambiguous"]:
+        lines.append(f"ambiguous: {a['effects'][0]} vs {a['effects'][1]} (held-out {a['heldout_rmse_mm'][0]} vs "
+                     f"{a['heldout_rmse_mm'][1]} mm)" + (f"; resolved by the {a['resolved_by']}: {a['chosen']}"
+                                                          if a["resolved_by"] else "") + (f" — {a['note']}" if a["note"] else ""))
+    lines.append("where (before): " + res["localisation"]["before"]["summary"])
+    if res["config_written"]:
+        lines.append(f"refined config: {res['config_written']}")
+    for f in res["figures"]:
+        lines.append(f"figure: {f}")
+    for n in res["notes"]:
+        lines.append(f"note: {n}")
+    return "\n".join(lines)
+
+
+def _message(verdict, eff_out, nominal, after, sigma2, ambiguous, loc, D, write_config, written, cands,
+             unexplained) -> str:
+    nf = math.sqrt(sigma2)
+    no_time = "" if D.dynamic_ok else (" (actuation_lag and viscoelastic_creep were not tried: they need a t column "
+                                       "with dwells of several samples)")
+    if verdict == "none":
+        tail = "; nothing changed" + ("; no config written" if write_config is not None else "")
+        if unexplained <= 0.5 * nf:
+            return (f"the model agrees with the measurement to the noise floor that the data shows "
+                    f"(held-out RMSE {nominal.heldout_rmse_mm:.3f} mm, noise floor {nf:.3f} mm); no effect of the "
+                    "library improves it significantly" + tail)
+        best = cands[0] if cands else None
+        b = (f"; the best candidate, {best['name']}, would explain {100 * max(best['explained'] or 0, 0):.0f} % of the "
+             f"excess, too little to name it") if best else ""
+        return (f"the model and the measurement disagree (held-out RMSE {nominal.heldout_rmse_mm:.3f} mm, "
+                f"noise floor {nf:.3f} mm; where: {loc['summary']}), but no effect of the library explains it{b}"
+                + no_time + tail)
+    parts = []
+    for e in eff_out:
+        p = ", ".join(f"{k} = {v}" for k, v in e["parameters"].items())
+        parts.append(f"{e['name']} ({p})")
+    s = (f"{' + '.join(parts)}; held-out RMSE {nominal.heldout_rmse_mm:.3f} -> "
+         f"{after.heldout_rmse_mm:.3f} mm (noise floor {nf:.3f} mm). Where: {loc['summary']}.")
+    for a in ambiguous:
+        if a["resolved_by"]:
+            s += (f" {a['effects'][0]} and {a['effects'][1]} fit the positions about equally; the "
+                  f"{a['resolved_by']} favours {a['chosen']}.")
+        else:
+            s += (f" {a['effects'][0]} and {a['effects'][1]} explain the data about equally well (held-out "
+                  f"{a['heldout_rmse_mm'][0]} vs {a['heldout_rmse_mm'][1]} mm): kept {a['chosen']} by a small "
+                  f"margin" + (f" — {a['note']}" if a["note"] else "") + ".")
+    if unexplained > 0.5 * nf:
+        s += f" {unexplained:.2f} mm RMS of the disagreement remain unexplained{no_time}."
+    if written:
+        s += f" Refined config written to {written}."
+    return s
