@@ -275,6 +275,83 @@ def emulate(
     run_forever(serve(device, backend))
 
 
+@app.command()
+@user_errors
+def report(
+    run_dirs: List[Path] = typer.Argument(..., help="RUN_DIR [RUN_B ...]: one run, or runs to overlay on the first."),
+):
+    """(Re)build the figures, tables and report.md of finished runs, from their recorded data alone."""
+    from .errors import InputError
+    from .report import build_report
+
+    for d in run_dirs:
+        if not (d / "run.yaml").is_file():
+            raise InputError(f"{d}: not a run directory (no run.yaml)")
+    path = build_report(run_dirs[0], others=tuple(run_dirs[1:]))
+    typer.echo(str(path))
+
+
+@app.command()
+@user_errors
+def diagnose(
+    data: Path = typer.Argument(..., help="CSV in the measurement columns of INTERFACES.md (log.csv, points.csv, ...)."),
+    config: Optional[Path] = ConfigOpt,
+    write_config: Optional[Path] = typer.Option(None, "--write-config", help="Write the refined robot config here."),
+    figures: Optional[Path] = typer.Option(None, "--figures", help="Directory for the residual figures."),
+    as_json: bool = JsonOpt,
+):
+    """Find where model and measurement disagree, name the missing effect, add it, show the gap shrink."""
+    from .analysis.diagnose import diagnose as _diagnose
+
+    res = _diagnose(data, config, write_config=write_config, figures_dir=figures)
+    if as_json:
+        _emit_json(res)
+        return
+    from .analysis.diagnose import report_text
+
+    typer.echo(report_text(res))
+
+
+@app.command()
+@user_errors
+def calibrate(
+    experiment: Optional[Path] = typer.Argument(None, help="Calibration experiment (default experiments/calibration.yaml)."),
+    config: Optional[Path] = ConfigOpt,
+    rig: str = typer.Option("sim", "--rig", help="sim (default) or serial."),
+    rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Rig YAML (default configs/rig-sim.yaml or configs/rig-serial.yaml)."),
+    out: Path = typer.Option(Path("results"), "--out", help="Where run directories go."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: the experiment's)."),
+    write_config: Path = typer.Option(Path("configs/robot.calibrated.yaml"), "--write-config", help="Calibrated robot config to write."),
+    no_report: bool = typer.Option(False, "--no-report", help="Skip the figures and report.md."),
+    as_json: bool = JsonOpt,
+):
+    """Bending tests, E(p) identification, Delta E refinement on the circle, cross-validation; writes the calibrated config."""
+    from .analysis.calibration import calibrate as _calibrate
+    from .experiments.spec import load_experiment
+
+    path = experiment if experiment is not None else EXPERIMENTS_DIR / "calibration.yaml"
+    exp = load_experiment(path)
+    res = _calibrate(exp, config, rig, str(out), seed, progress=(not as_json) and sys.stdout.isatty(),
+                     write_config=str(write_config), rig_config=rig_config, report=not no_report,
+                     exp_path=str(path))
+    code = res.pop("exit_code", 0)
+    if as_json:
+        _emit_json(res)
+    else:
+        typer.echo(_summary_table(res))
+        m = res.get("modulus") or {}
+        if m:
+            typer.echo("E(p) = {a_kpa:.2f} + {b_kpa:.2f} tanh({c:.3f} - {d_per_bar:.3f} p) + {delta_kpa:.2f} kPa".format(**m))
+        for path_name, before in (res.get("rmse_before_mm") or {}).items():
+            after = (res.get("rmse_after_mm") or {}).get(path_name)
+            typer.echo(f"RMSE {path_name:8s} {before:.2f} -> {after:.2f} mm")
+        for w in res.get("warnings", []) + res.get("notes", []):
+            typer.echo(f"note: {w}")
+        if res.get("config_written"):
+            typer.echo(f"calibrated config: {res['config_written']}")
+    if code:
+        raise typer.Exit(code)
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):
     if version:

@@ -145,10 +145,11 @@ def dwell(ctx, seconds, cond_id, point, p_cmd, n_avg, ref=None, K=None, force=No
             s = rig.latest()
             if s.frame != last:
                 last = s.frame
-                p_cmd = ctl.step(s.position, s.pressures_bar, s.t)
                 f = force(s.t, s.position) if callable(force) else force
+                # p*_cmd in log.csv is always the command in effect when the sample was taken
                 ctx.log_sample(s, cond_id, point, p_cmd, ref, K, f, extra)
                 got.append(s)
+                p_cmd = ctl.step(s.position, s.pressures_bar, s.t)
             rig.set_pressures(p_cmd)
             rig.wait(dt)
     valid = [x for x in got if x.valid][-n_avg:]

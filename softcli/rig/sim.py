@@ -155,15 +155,13 @@ class SimRig(Rig):
         """Regulators (and the hidden actuation lag) over dt, exactly for piecewise-constant commands."""
         tau_r, tau_a = self.cfg.regulator.tau_s, self._tau_act
         n = 1 if tau_a == 0 else max(1, int(math.ceil(dt / (0.2 * min(tau_a, tau_r or tau_a)))))
+        n = min(n, 2000)  # past that the fast regulator has settled within each substep anyway
         h = dt / n
         ar = math.exp(-h / tau_r) if tau_r > 0 else 0.0
         aa = math.exp(-h / tau_a) if tau_a > 0 else 0.0
-        for _ in range(min(n, 2000)):
+        for _ in range(n):
             self._p_reg = self._p_cmd + (self._p_reg - self._p_cmd) * ar
             self._p_act = self._p_reg + (self._p_act - self._p_reg) * aa if tau_a > 0 else self._p_reg.copy()
-        if n > 2000:  # long waits: the lags have long settled
-            self._p_reg = self._p_cmd.copy()
-            self._p_act = self._p_cmd.copy()
         self._t += dt
 
     def delivered_pressures(self) -> np.ndarray:
