@@ -157,7 +157,8 @@ class RobotModel:
         self._info = np.empty(6)
         self._no_nodes = np.zeros((0, 3))
         self._J = np.zeros((9, 3 + self.n_groups))
-        self._J_mode = None  # (orientation weight, tip load) the stored Jacobian belongs to
+        self._J_mode = None  # the orientation weight the stored Jacobian belongs to
+        self._ik_last = None  # (target, distance left) of the last inverse solve
         if dE:
             # the effect shifts the validated law: it must stay positive over the range too
             e_lo = min(self.cfg.modulus.e_kpa(p) for p in np.linspace(0, self.pressure_max_bar, 201)) + dE
@@ -345,14 +346,19 @@ class RobotModel:
                       self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
                       pos_tol_m, self._J, have_J, self._yL, self._info)
         self._J_mode = mode
-        if not ok and (warm or guess_bar is not None):
+        last = self._ik_last
+        bound = None if last is None else last[1] + float(np.linalg.norm(tp - last[0])) + 1e-4
+        if not ok and (warm or guess_bar is not None) and (bound is None or self._info[1] > bound):
             # a warm start from far away (another load, a jump along the path) can end in a local
-            # minimum: a cold start decides whether the target is really out of reach
+            # minimum: a cold start decides whether the target is really out of reach. Along an
+            # unreachable path it is skipped while the distance obeys the triangle inequality
+            # (d(t2) <= d(t1) + |t2 - t1|), so the nearest-admissible solve stays warm and fast.
             P, m0 = np.full(self.n_groups, 0.1 * BAR * self._gain), np.zeros(3)
             ok = _inverse(tp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain,
                           self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
                           pos_tol_m, self._J, False, self._yL, self._info)
         P_cmd = np.clip(P / (BAR * self._gain), lo, hi)
+        self._ik_last = (tp.copy(), float(self._info[1]))
         if self._info[4] < 1e-6:  # remember only equilibria
             self._ik_P, self._ik_m0 = P_cmd.copy(), m0.copy()
             self._m0 = m0.copy()
@@ -399,6 +405,7 @@ class RobotModel:
         self._m0[:] = 0.0
         self._ik_P[:] = 0.0
         self._ik_m0[:] = 0.0
+        self._ik_last = None
 
 
 def notify(msg: str) -> None:
