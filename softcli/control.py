@@ -115,6 +115,8 @@ class ComplianceController:
         """Aim at p_ref [m] with stiffness gains K_d (3x3 or 3 diag) [N/m]; returns the pressures."""
         K_d = np.diag(np.asarray(K_d, float)) if np.ndim(K_d) == 1 else np.asarray(K_d, float)
         ik = self.model.inverse(p_ref, tip_force=self.known_force)
+        if not ik.converged:  # a warm start left far away (a wild run before): decide cold
+            ik = self.model.inverse(p_ref, tip_force=self.known_force, warm=False)
         if not ik.converged:
             raise InfeasibleError(f"reference {np.round(np.asarray(p_ref) * 1e3, 2).tolist()} mm{where} is "
                                   f"{ik.error_m * 1e3:.2f} mm out of reach")
