@@ -51,13 +51,16 @@ def test_compliance_falls_monotonically_with_the_gain(model):
     assert all(a > b for a, b in zip(slopes, slopes[1:]))
 
 
-def test_seed_law_oscillates_above_the_natural_stiffness_and_the_observer_does_not(model):
+def test_seed_law_is_unstable_above_the_natural_stiffness_and_the_observer_is_not(model):
     k = 20.0  # about four times K_nat laterally at this pose
     seed_res, ctl = hold_under_loads(model, "seed", k, grams=(0, 4))
     obs_res, _ = hold_under_loads(model, "observer", k, grams=(0, 4))
     assert k > np.linalg.eigvalsh(ctl.K_nat)[:2].max()
-    assert seed_res[:, 2].max() > 5e-3  # mm-scale limit cycle
-    assert obs_res[:, 2].max() < 1e-3   # the tracker's noise and a little more
+    # the seed's iteration is unstable there: it leaves the reference even without a load, into a
+    # limit cycle or a run-away to the pressure bounds, whichever the noise starts first
+    seed_off = np.abs(seed_res[:, 1]) + seed_res[:, 2]
+    assert seed_off.max() > 5e-3
+    assert np.abs(obs_res[0, 1]) < 1e-3 and obs_res[:, 2].max() < 1e-3  # noise and a little more
 
 
 def test_indefinite_gain_is_refused_naming_the_smallest_admissible_gain(model):
