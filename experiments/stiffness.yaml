@@ -10,6 +10,9 @@
 # - loads: the seed's 25/50 g (z) and 10/20/30 g (x, y) would ask for 35-200 mm of deflection, far
 #   beyond the pressures' authority (the controller bounds the spring's excursion at 30 mm), so the
 #   loads are scaled to 2/4 g (z) and 1/2/3 g (x, y): < 15 mm at the softest gain.
+# - stiffening gains: with the same loads, k = 10-40 N/m deflect < 1-2 mm, about the regulators'
+#   resolution (0.01 bar ~ 0.5 mm), which biases the slope by up to 60 %; each gain's loads are
+#   therefore scaled by C_nat / C_desired (scale_loads_with_gain: true; points.csv records the load).
 # The seed's gains and loads remain valid input on a stiffer robot.
 kind: stiffness
 name: stiffness
@@ -19,9 +22,9 @@ repeats: 3
 hold_s: 3.0
 settle_fraction: 0.5
 configurations:
-  - {name: z-p08, pressures_bar: [0.8, 0, 0], axis: z, gains_n_m: [-3, 0, 20, 40], loads_g: [2, 4], load: hanging}
-  - {name: z-p10, pressures_bar: [1.0, 0, 0], axis: z, gains_n_m: [-3, 0, 20, 40], loads_g: [2, 4], load: hanging}
-  - {name: x-p1, pressures_bar: [0.5, 0, 0], axis: x, gains_n_m: [-2, 0, 5, 10], loads_g: [1, 2, 3]}
-  - {name: y-p1, pressures_bar: [0.5, 0, 0], axis: y, gains_n_m: [-2, 0, 5, 10], loads_g: [1, 2, 3]}
-  - {name: x-p2, pressures_bar: [0, 0.5, 0], axis: x, gains_n_m: [-2, 0, 5, 10], loads_g: [1, 2, 3]}
-  - {name: y-p2, pressures_bar: [0, 0.5, 0], axis: y, gains_n_m: [-2, 0, 5, 10], loads_g: [1, 2, 3]}
+  - {name: z-p08, pressures_bar: [0.8, 0, 0], axis: z, gains_n_m: [-3, 0, 20, 40], loads_g: [2, 4], load: hanging, scale_loads_with_gain: true}
+  - {name: z-p10, pressures_bar: [1.0, 0, 0], axis: z, gains_n_m: [-3, 0, 20, 40], loads_g: [2, 4], load: hanging, scale_loads_with_gain: true}
+  - {name: x-p1, pressures_bar: [0.5, 0, 0], axis: x, gains_n_m: [-2, 0, 5, 10], loads_g: [1, 2, 3], scale_loads_with_gain: true}
+  - {name: y-p1, pressures_bar: [0.5, 0, 0], axis: y, gains_n_m: [-2, 0, 5, 10], loads_g: [1, 2, 3], scale_loads_with_gain: true}
+  - {name: x-p2, pressures_bar: [0, 0.5, 0], axis: x, gains_n_m: [-2, 0, 5, 10], loads_g: [1, 2, 3], scale_loads_with_gain: true}
+  - {name: y-p2, pressures_bar: [0, 0.5, 0], axis: y, gains_n_m: [-2, 0, 5, 10], loads_g: [1, 2, 3], scale_loads_with_gain: true}

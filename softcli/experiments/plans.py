@@ -218,7 +218,11 @@ def _run_stiffness(cond, ctx):
     rig.set_load(None)
     rig.set_pressures(P)
     base = None
-    for j, g in enumerate([0.0] + list(c.loads_g)):
+    scale = 1.0
+    if c.scale_loads_with_gain:
+        c_nat = np.linalg.inv(0.5 * (ctl.K_nat + ctl.K_nat.T))[ax, ax]
+        scale = max(1.0, c_nat / np.linalg.inv(ctl.expected_stiffness())[ax, ax])
+    for j, g in enumerate([0.0] + [g * scale for g in c.loads_g]):
         if c.load == "hanging":
             load = Load("hanging", grams=g)
         else:

@@ -108,6 +108,9 @@ class StiffnessConfiguration(ConfigModel):
     gains_n_m: list[Gain]
     loads_g: list[Grams]
     load: Literal["pulley", "hanging"] = "pulley"  # pulley: along +axis; hanging: +z (gravity)
+    # stiffening gains shrink the deflection towards the regulators' resolution (0.01 bar ~ 0.5 mm):
+    # scale each gain's loads by C_nat / C_desired (>= 1) so every gain deflects about as much
+    scale_loads_with_gain: StrictBool = False
 
 
 class Stiffness(Common):
