@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..serialize import plain
 from ..errors import InputError
 from . import effects as fx
 
@@ -1035,7 +1036,7 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
     unexplained = math.sqrt(max(np.mean(_sq_err_mm2(after.heldout, D.pos, rows)) - sigma2, 0.0))
     msg = _message(verdict, eff_out, nominal, after, sigma2, ambiguous, loc_before, D, write_config, written,
                    cands0, unexplained)
-    return _plain({
+    return plain({
         "verdict": verdict,
         "effects": eff_out,
         "rmse_before_mm": _f(nominal.rmse_mm),
@@ -1063,23 +1064,6 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
         "elapsed_s": round(time.perf_counter() - t0, 2),
         "message": msg,
     })
-
-
-def _plain(obj):
-    """numpy -> plain Python; non-finite floats -> None (strict JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
 
 
 def report_text(res: dict) -> str:

@@ -350,6 +350,21 @@ def forward(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
 
 
 @njit(cache=True)
+def _exact_jacobian(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn, M, r, A, scale):
+    """One integration with the three m0 tangents: residual r = m(L) - M, its exact Jacobian A."""
+    for d in range(3):
+        for q in range(15):
+            T[d, q] = 0.0
+        T[d, 12 + d] = 1.0
+    integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn)
+    for i in range(3):
+        r[i] = yL[12 + i] - M[i]
+        for d in range(3):
+            A[i, d] = T[d, 12 + i]
+    return _residual(r, scale, yL)
+
+
+@njit(cache=True)
 def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
     """Newton on the unknown base
     moment with the exact Jacobian at the start, then Broyden updates (cheap integrations
@@ -385,18 +400,8 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
     nint = 0
     it = 0
 
-    # exact Jacobian at the start
-    for d in range(3):
-        for q in range(15):
-            T[d, q] = 0.0
-        T[d, 12 + d] = 1.0
-    integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn)
+    res = _exact_jacobian(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn, M, r, A, scale)
     nint += 1
-    for i in range(3):
-        r[i] = yL[12 + i] - M[i]
-        for d in range(3):
-            A[i, d] = T[d, 12 + i]
-    res = _residual(r, scale, yL)
     converged = res < tol
     fresh = True
     while not converged and it < max_iter:
@@ -447,18 +452,9 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
         elif fresh:
             break  # no descent along an exact Newton direction: give up, flagged
         # exact Jacobian at the current point
-        for d in range(3):
-            for q in range(15):
-                T[d, q] = 0.0
-            T[d, 12 + d] = 1.0
-        integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn)
+        res = _exact_jacobian(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn, M, r, A, scale)
         nint += 1
-        for i in range(3):
-            r[i] = yL[12 + i] - M[i]
-            for d in range(3):
-                A[i, d] = T[d, 12 + i]
         fresh = True
-        res = _residual(r, scale, yL)
         converged = res < tol
     if want_C and converged:
         compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn)

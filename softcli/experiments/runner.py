@@ -24,6 +24,7 @@ import yaml
 
 from .. import __version__
 from ..errors import HardwareError, InputError
+from ..serialize import plain
 
 FLUSH_S = 1.0
 
@@ -71,21 +72,6 @@ def _fmt(v):
     if isinstance(v, (np.integer,)):
         return int(v)
     return v
-
-
-def _plain(obj):
-    """numpy -> plain Python, for YAML and JSON."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -233,15 +219,15 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     rig = make_rig(rig_kind, exp, seed, realtime, rig_config)
     meta.update({
         "softcli_version": __version__, "git_commit": git_commit(), "experiment_file": exp_path,
-        "experiment": _plain(exp.model_dump()), "robot": _plain(robot_cfg.to_dict()),
-        "rig": {"kind": rig_kind, **_plain(getattr(getattr(rig, "cfg", None), "model_dump", dict)())},
+        "experiment": plain(exp.model_dump()), "robot": plain(robot_cfg.to_dict()),
+        "rig": {"kind": rig_kind, **plain(getattr(getattr(rig, "cfg", None), "model_dump", dict)())},
         "seed": seed, "start_time": meta.get("start_time") or _dt.datetime.now().isoformat(timespec="seconds"),
         "end_time": None, "status": "running", "finished_conditions": sorted(done),
         "command": " ".join(sys.argv),
     })
     if resume:
         meta.setdefault("resumed", []).append(_dt.datetime.now().isoformat(timespec="seconds"))
-    write_atomic(run_dir / "run.yaml", yaml.safe_dump(_plain(meta), sort_keys=False))
+    write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
     todo = [c for c in plan if c.id not in done]
     bar = Progress(progress, len(todo), sum(c.points for c in todo))
     log, pts = CsvLog(run_dir / "log.csv"), CsvLog(run_dir / "points.csv")
@@ -256,7 +242,7 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
                 pts.flush()
                 done.add(cond.id)
                 meta["finished_conditions"] = [c.id for c in plan if c.id in done]
-                write_atomic(run_dir / "run.yaml", yaml.safe_dump(_plain(meta), sort_keys=False))
+                write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
                 bar.done_condition()
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
@@ -269,9 +255,9 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
         meta["status"] = status
         meta["reason"] = reason
         meta["end_time"] = _dt.datetime.now().isoformat(timespec="seconds")
-        write_atomic(run_dir / "run.yaml", yaml.safe_dump(_plain(meta), sort_keys=False))
+        write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
     summary = plans.summarize(exp, run_dir) if pts.rows or (run_dir / "points.csv").stat().st_size else {}
-    summary = _plain(summary)
+    summary = plain(summary)
     summary["status"] = status
     if reason:
         summary["reason"] = reason
