@@ -263,6 +263,16 @@ def base_force(F, Fn, geo, n0):
 
 
 @njit(cache=True)
+def _loads(P, F, Fn, geo, gfz, gl, elaw, dEdP, lP, n0):
+    """What the pressures and loads of one solve fix before any integration: E, dE/dP, the fluid
+    force and moment, n(0). Returns (E, fz); fills dEdP, lP and n0."""
+    E = modulus(P, elaw, dEdP)
+    fz = fluid_loads(P, gfz, gl, lP)
+    base_force(F, Fn, geo, n0)
+    return E, fz
+
+
+@njit(cache=True)
 def moment_scale(geo, E):
     """Moment [N m] that bends the rod by ~1 rad over its length: the residual's unit."""
     kb = min(geo[_KBT], geo[_KBT + 1])
@@ -375,11 +385,9 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
     """
     G = P.shape[0]
     dEdP = np.empty(G)
-    E = modulus(P, elaw, dEdP)
     lP = np.empty(3)
-    fz = fluid_loads(P, gfz, gl, lP)
     n0 = np.empty(3)
-    base_force(F, Fn, geo, n0)
+    E, fz = _loads(P, F, Fn, geo, gfz, gl, elaw, dEdP, lP, n0)
     scale = moment_scale(geo, E)
     nd = 3
     T = np.zeros((nd, 15))
@@ -516,11 +524,9 @@ def centreline(m0, P, F, Fn, geo, gfz, gl, elaw, N, store):
     """Integrate once at a known solution m0 and store all N+1 nodes (for plots)."""
     G = P.shape[0]
     dEdP = np.empty(G)
-    E = modulus(P, elaw, dEdP)
     lP = np.empty(3)
-    fz = fluid_loads(P, gfz, gl, lP)
     n0 = np.empty(3)
-    base_force(F, Fn, geo, n0)
+    E, fz = _loads(P, F, Fn, geo, gfz, gl, elaw, dEdP, lP, n0)
     yL = np.empty(15)
     z3 = np.zeros((0, 3))
     z1 = np.zeros(0)
@@ -627,11 +633,9 @@ def _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T
     G = P.shape[0]
     nd = 3 + G if tangents else 0
     dEdP = np.empty(G)
-    E = modulus(P, elaw, dEdP)
     lP = np.empty(3)
-    fz = fluid_loads(P, gfz, gl, lP)
     n0 = np.empty(3)
-    base_force(F, Fn, geo, n0)
+    E, fz = _loads(P, F, Fn, geo, gfz, gl, elaw, dEdP, lP, n0)
     dn = np.zeros((nd, 3))
     dE = np.zeros(nd)
     dfz = np.zeros(nd)
