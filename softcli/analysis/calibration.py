@@ -647,7 +647,7 @@ class TrackingRunner:
 def _write_yaml(path: Path, data: dict, comment: str) -> None:
     import yaml
 
-    from ..experiments.runner import _plain
+    from ..serialize import plain as _plain
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -818,7 +818,8 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
     summary.json) together with the runner's keys run_dir, status and summary.
     """
     from ..config import ConfigError, load_robot_config
-    from ..experiments.runner import _plain, run_experiment, write_atomic
+    from ..experiments.runner import run_experiment, write_atomic
+    from ..serialize import plain as _plain
     from ..experiments.spec import load_experiment
 
     t0 = time.perf_counter()
@@ -958,6 +959,7 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
 
 
 def _dump(run_dir: Path, data: dict) -> None:
-    from ..experiments.runner import _plain, write_atomic
+    from ..experiments.runner import write_atomic
+    from ..serialize import plain as _plain
 
     write_atomic(Path(run_dir) / "calibration.json", json.dumps(_plain(data), indent=2))
