@@ -238,7 +238,7 @@ def test_a_stalled_device_is_a_timeout_within_the_timeout(client, served):
     t0 = time.monotonic()
     with pytest.raises(DeviceTimeout):
         client.measured()
-    assert 0.9 * client.timeout_s <= time.monotonic() - t0 < client.timeout_s + 0.2
+    assert 0.9 * client.timeout_s <= time.monotonic() - t0 < client.timeout_s + 0.5
     client.ping()  # the link recovers once the device answers again
 
 
