@@ -10,7 +10,9 @@ observer  reaches K_nat + K_d for any admissible K_d: estimate the external tip 
           the exact compliance as its Jacobian), low-pass it, and command the pose the virtual
           spring asks for under that force: P* = IK(p_r + (K_nat + K_d)^-1 F, tip load F). With
           an exact model the force estimate does not depend on the command, so there is no loop
-          gain to exceed; what is left is the filter and the rig's lags.
+          gain to exceed; what is left is the filter and the rig's lags. Where the spring's
+          target is outside the pressures' authority (idle groups at 0 bar), IK ends at the
+          nearest admissible tip in the metric |K_d| + lambda_min(K_nat) I.
 
 A gain schedule gives K_d per waypoint (region gating, e.g. softening near an obstacle). Gains
 for which K_nat + K_d is not positive definite are refused, naming the smallest admissible gain.
@@ -128,7 +130,9 @@ class ComplianceController:
         self.K_d = K_d
         self.P_ref = ik.pressures_bar.copy()
         self.P_cmd = ik.pressures_bar.copy()
-        self._K_total_inv = np.linalg.inv(0.5 * (self.K_nat + self.K_nat.T) + K_d)
+        K_sym = 0.5 * (self.K_nat + self.K_nat.T)
+        self._K_total_inv = np.linalg.inv(K_sym + K_d)
+        self._miss_metric = np.abs(K_d) + np.linalg.eigvalsh(K_sym)[0] * np.eye(3)
         if self.law == "observer" and np.any(self.F_hat):
             self._observer_command()  # a moving reference keeps the spring's present excursion
         return self.P_cmd
@@ -205,7 +209,13 @@ class ComplianceController:
         if n > self.max_excursion_m:
             dx *= self.max_excursion_m / n
         target = self.p_ref + dx
-        ik = self.model.inverse(target, tip_force=self.known_force + self.F_hat)
+        # a target outside the pressures' authority (a 0 bar group would have to go negative)
+        # ends where the miss costs least in the metric |K_d| + lambda_min(K_nat) I: the axes
+        # given a spring are held first, in proportion to it; no axis counts less than the
+        # robot's own softest stiffness. (The energy metric K_nat + K_d would favour the stiff
+        # axial direction of the rod and give up the very axis the gain was set on.)
+        ik = self.model.inverse(target, tip_force=self.known_force + self.F_hat,
+                                metric=self._miss_metric)
         if ik.converged or ik.error_m < 0.05:  # reached, or the nearest admissible near it
             self.P_cmd = ik.pressures_bar
         return self.P_cmd

@@ -17,6 +17,8 @@ from .config import RobotConfig, load_robot_config
 from .errors import InputError
 
 BAR = 1e5  # Pa
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
 G_ACC = 9.81  # m/s^2, for grams at the edge (MODEL.md: force = m * 9.81e-3 N per gram)
 
 
@@ -157,7 +159,7 @@ class RobotModel:
         self._info = np.empty(6)
         self._no_nodes = np.zeros((0, 3))
         self._J = np.zeros((9, 3 + self.n_groups))
-        self._J_mode = None  # the orientation weight the stored Jacobian belongs to
+        self._J_mode = None  # the orientation weight and error metric the stored Jacobian belongs to
         self._ik_last = None  # (target, distance left) of the last inverse solve
         if dE:
             # the effect shifts the validated law: it must stay positive over the range too
@@ -308,10 +310,34 @@ class RobotModel:
         return np.sqrt(np.clip(w[order], 0.0, None)), V[:, order]
 
     # ---- inverse -----------------------------------------------------------------------------
+    @staticmethod
+    def _metric_root(metric) -> np.ndarray:
+        """Sp with Sp^T Sp proportional to `metric` and smallest singular value 1 (identity if None)."""
+        if metric is None:
+            return _EYE3
+        W = np.asarray(metric, dtype=float)
+        if W.shape != (3, 3) or not np.all(np.isfinite(W)):
+            raise InputError(f"metric: give a finite 3x3 matrix, not shape {W.shape}")
+        lam, V = np.linalg.eigh(0.5 * (W + W.T))
+        if lam[0] <= 1e-12 * max(1.0, abs(lam[-1])):
+            raise InputError(f"metric: must be positive definite (eigenvalues {np.round(lam, 6).tolist()})")
+        return (V * np.sqrt(lam / lam[0])) @ V.T
+
+    def _metric_distance(self, Sp, tp) -> float:
+        """|Sp (tip - tp)| of the last solve (the kernel's info holds it in metres)."""
+        if Sp is _EYE3:
+            return float(self._info[1])
+        return float(np.linalg.norm(Sp @ (self._yL[0:3] - tp)))
+
     def inverse(self, target_m, orientation=None, *, orientation_weight: float = 1.0,
                 tip_force=None, tip_moment=None, warm: bool = True, guess_bar=None,
-                pos_tol_m: float = 1e-8, bounds_bar=None) -> InverseResult:
-        """Pressures within bounds that put the tip at target_m (and near `orientation`)."""
+                pos_tol_m: float = 1e-8, bounds_bar=None, metric=None) -> InverseResult:
+        """Pressures within bounds that put the tip at target_m (and near `orientation`).
+
+        `metric` (3x3 symmetric positive definite, e.g. a stiffness [N/m]) decides only where an
+        unreachable target ends: at the admissible tip nearest in e^T metric e instead of in metres.
+        A reachable target is reached either way.
+        """
         from .core.kernels import inverse as _inverse
 
         tp = np.asarray(target_m, dtype=float).reshape(-1)
@@ -328,6 +354,7 @@ class RobotModel:
                 raise InputError(f"bounds_bar = {lo.tolist()}..{hi.tolist()}: must lie in "
                                  f"0..{self.pressure_max_bar:g} bar with lower <= upper")
         lo_pa, hi_pa = lo * BAR, hi * BAR  # bounds on commanded pressure
+        Sp = self._metric_root(metric)
         if orientation is None:
             tR, wR = np.eye(3), 0.0
         else:
@@ -340,25 +367,31 @@ class RobotModel:
         else:
             P, m0 = np.full(self.n_groups, 0.1 * BAR), np.zeros(3)
         P = P * self._gain  # the kernel works in delivered pressure
-        mode = wR  # the Jacobian hardly depends on a (changing) tip load: keep it across loads
+        # the Jacobian hardly depends on a (changing) tip load: keep it across loads, not across
+        # orientation weights or metrics (its rows are in their units)
+        mode = (wR, None if Sp is _EYE3 else Sp.tobytes())
         have_J = bool(warm and guess_bar is None and self._J_mode == mode)
-        ok = _inverse(tp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain, self.geo,
+        ok = _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain, self.geo,
                       self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
                       pos_tol_m, self._J, have_J, self._yL, self._info)
         self._J_mode = mode
+        # the distance the kernel minimised (in the metric) obeys the triangle inequality in it
+        dist = self._metric_distance(Sp, tp)
         last = self._ik_last
-        bound = None if last is None else last[1] + float(np.linalg.norm(tp - last[0])) + 1e-4
-        if not ok and (warm or guess_bar is not None) and (bound is None or self._info[1] > bound):
+        bound = (None if last is None or last[2] != mode[1]
+                 else last[1] + float(np.linalg.norm(Sp @ (tp - last[0]))) + 1e-4)
+        if not ok and (warm or guess_bar is not None) and (bound is None or dist > bound):
             # a warm start from far away (another load, a jump along the path) can end in a local
             # minimum: a cold start decides whether the target is really out of reach. Along an
             # unreachable path it is skipped while the distance obeys the triangle inequality
             # (d(t2) <= d(t1) + |t2 - t1|), so the nearest-admissible solve stays warm and fast.
             P, m0 = np.full(self.n_groups, 0.1 * BAR * self._gain), np.zeros(3)
-            ok = _inverse(tp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain,
+            ok = _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain,
                           self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
                           pos_tol_m, self._J, False, self._yL, self._info)
+            dist = self._metric_distance(Sp, tp)
         P_cmd = np.clip(P / (BAR * self._gain), lo, hi)
-        self._ik_last = (tp.copy(), float(self._info[1]))
+        self._ik_last = (tp.copy(), dist, mode[1])
         if self._info[4] < 1e-6:  # remember only equilibria
             self._ik_P, self._ik_m0 = P_cmd.copy(), m0.copy()
             self._m0 = m0.copy()

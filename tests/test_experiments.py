@@ -49,11 +49,17 @@ def test_holding_rmse_falls_with_the_gain_and_is_at_the_noise_floor_without_load
     assert all(v < 0.3 + 1.0 for v in s["0g"]["rmse_mm"].values())
 
 
-def test_stiffness_test_is_monotonic_and_reaches_the_desired_stiffness(tmp_path):
-    d = {"kind": "stiffness", "name": "s", "repeats": 1, "hold_s": 2.0,
-         "configurations": [{"name": "x", "pressures_bar": [0.5, 0, 0], "axis": "x",
-                             "gains_n_m": [-2, 0, 5], "loads_g": [1, 2, 3]}]}
-    s = run(d, tmp_path)["configurations"]["x"]
-    assert s["monotonic"]
-    for g in s["gains"].values():
-        assert abs(g["achieved_over_expected"] - 1) < 0.10
+def test_default_stiffness_file_is_monotonic_and_within_10_percent_of_K_nat_plus_K_d(tmp_path):
+    """Every configuration and gain of experiments/stiffness.yaml (one repeat): including the gains
+    above K_nat on their axis (k_z = 40 against ~7 N/m, k = 10 against ~4 N/m), at poses where two
+    groups sit at 0 bar and the spring asks some of them to go negative."""
+    d = yaml.safe_load((ROOT / "experiments" / "stiffness.yaml").read_text())
+    d["repeats"] = 1
+    s = run(d, tmp_path)["configurations"]
+    assert set(s) == {c["name"] for c in d["configurations"]}
+    ratios = {(c, g): v["achieved_over_expected"] for c, cs in s.items() for g, v in cs["gains"].items()}
+    assert len(ratios) == sum(len(c["gains_n_m"]) for c in d["configurations"])
+    for cs in s.values():
+        assert cs["monotonic"]
+    bad = {k: round(r, 3) for k, r in ratios.items() if not abs(r - 1) < 0.10}
+    assert not bad, bad

@@ -78,3 +78,31 @@ def test_narrower_bounds_are_respected(ikmodel):
     tip = ikmodel.forward([0.9, 0.0, 0.0], warm=False).tip
     r = ikmodel.inverse(tip, warm=False, bounds_bar=([0, 0, 0], [0.5, 2, 2]))
     assert not r.converged and r.pressures_bar[0] <= 0.5 + 1e-12
+
+
+def test_a_metric_leaves_reachable_targets_alone_and_picks_the_nearest_miss_in_it(ikmodel):
+    from softcli.errors import InputError
+
+    W = np.diag([1.0, 1.0, 25.0])  # a z error costs 5x as much as a lateral one
+    tip = ikmodel.forward([0.6, 0.1, 0.3], warm=False).tip
+    r = ikmodel.inverse(tip, warm=False, metric=W)
+    assert r.converged and r.error_m < 1e-6
+
+    target = np.array([0.0, 0.03, 0.11])  # out of reach (the test above)
+    plain = ikmodel.inverse(target, warm=False)
+    r = ikmodel.inverse(target, warm=False, metric=W)
+    assert not r.converged and np.all(r.pressures_bar >= 0)
+
+    def cost(tips):
+        e = np.atleast_2d(tips) - target
+        return np.einsum("ij,jk,ik->i", e, W, e)
+
+    g = np.linspace(0, 2, 21)
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    b = ikmodel.forward_batch(grid)
+    assert cost(r.tip)[0] <= cost(b.tips[b.converged]).min() + 1e-12
+    assert abs(r.tip[2] - target[2]) < abs(plain.tip[2] - target[2])  # z is held first
+    assert r.error_m >= plain.error_m - 1e-9  # at a larger distance in metres
+    for bad in (np.eye(2), np.diag([1.0, 1.0, -1.0]), np.full((3, 3), np.nan)):
+        with pytest.raises(InputError, match="metric"):
+            ikmodel.inverse(target, metric=bad)

@@ -623,10 +623,11 @@ def _box_step(H, g, lam, x, lo, hi, dx):
 
 
 @njit(cache=True)
-def _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r, J):
+def _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r, J):
     """Residuals of the inverse problem at (m0, P), and with `tangents` their exact Jacobian.
 
-    r[0:3] = m(L) - M (equilibrium), r[3:6] = tip position error, r[6:9] = wR*L*vee(skew(tR^T R))
+    r[0:3] = m(L) - M (equilibrium), r[3:6] = Sp (tip - tp), the tip position error in the metric
+    Sp^T Sp (Sp = I: metres), r[6:9] = wR*L*vee(skew(tR^T R))
     (orientation, only when wR > 0). J = dr/d(m0, P), one integration with 3+G tangents; without
     tangents the integration costs a tenth of that. Returns E [Pa].
     """
@@ -654,10 +655,16 @@ def _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T
     integrate(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, np.zeros((0, 15)), Fn)
     for i in range(3):
         r[i] = yL[12 + i] - M[i]
-        r[3 + i] = yL[i] - tp[i]
+        a = 0.0
+        for j in range(3):
+            a += Sp[i, j] * (yL[j] - tp[j])
+        r[3 + i] = a
         for d in range(nd):
             J[i, d] = Tn[d, 12 + i]
-            J[3 + i, d] = Tn[d, i]
+            a = 0.0
+            for j in range(3):
+                a += Sp[i, j] * Tn[d, j]
+            J[3 + i, d] = a
     if wR > 0.0:
         sc = wR * geo[_L]
         Em = np.empty((3, 3))
@@ -688,7 +695,7 @@ def _ik_merit(r, nr, L, scale):
 
 
 @njit(cache=True)
-def inverse(tp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max_iter, pos_tol, J, have_J, yL, info):
+def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max_iter, pos_tol, J, have_J, yL, info):
     """Bounded inverse statics: group pressures P [Pa] in [lo, hi] that put the tip at tp.
 
     Unknowns (m0, P) together. The equilibrium rows are eliminated exactly from the linearised
@@ -699,7 +706,10 @@ def inverse(tp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max
     P, m0 and J are the warm start on entry and the answer on exit. An unreachable target ends
     at the nearest admissible point found (a stationary point of the bounded least squares),
     solved to equilibrium, with converged = False. With wR > 0 the orientation tR is matched in
-    least squares with weight wR (1 rad of error counts as wR*L metres).
+    least squares with weight wR (1 rad of error counts as wR*L metres). The tip error is measured
+    as |Sp (tip - tp)|: Sp = I is metres; another Sp (smallest singular value 1, so that
+    |Sp e| < pos_tol implies |e| < pos_tol) chooses which nearest admissible point an unreachable
+    target ends at.
     info = [converged, tip error m, orientation error rad, iterations, equilibrium residual,
     exact Jacobians].
     """
@@ -721,7 +731,7 @@ def inverse(tp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max
     for g in range(G):
         P[g] = min(max(P[g], lo[g]), hi[g])
     fresh = not have_J
-    E = _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, fresh, yL, T, r, J)
+    E = _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, fresh, yL, T, r, J)
     nexact = 1 if fresh else 0
     lam = 0.0
     it = 0
@@ -768,7 +778,7 @@ def inverse(tp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max
         if not ok:
             if fresh:
                 break
-            E = _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+            E = _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
             nexact += 1
             fresh = True
             continue
@@ -803,7 +813,7 @@ def inverse(tp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max
             for g in range(G):
                 a += X[i, 1 + g] * (Pt[g] - P[g])
             mt[i] = m0[i] - a
-        Et = _ik_eval(mt, Pt, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, False, yt, T, rt, Jt)
+        Et = _ik_eval(mt, Pt, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, False, yt, T, rt, Jt)
         phit = _ik_merit(rt, nr, L, moment_scale(geo, Et))
         if np.isfinite(phit) and phit < phi:
             # Broyden update J += (dr - J s) (W s)^T / (s^T W s), W weighting m0 in units of
@@ -847,13 +857,13 @@ def inverse(tp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max
             slow = dp > 0.2 * dp_prev
             dp_prev = dp
             if slow and not fresh:
-                E = _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+                E = _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
                 nexact += 1
                 fresh = True
             else:
                 fresh = False
         elif not fresh:
-            E = _ik_eval(m0, P, F, M, Fn, tp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+            E = _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
             nexact += 1
             fresh = True
         else:

@@ -146,13 +146,14 @@ def pressures_figure(run):
     suffix = "" if measured else "_cmd"
     for i, (name, axis, spec, d) in enumerate(cfgs):
         ax = fig.add_subplot(r, c, i + 1)
-        big = float(np.nanmax(run.col(d, "load_g")))
-        t0 = 0.0
-        for j, (k, cond) in enumerate(_first_repeat_conditions(d).items()):
+        t0, labelled = 0.0, False
+        for k, cond in _first_repeat_conditions(d).items():
             lg = _log_of(run, cond)
-            pts = d[(d["condition"] == cond) & (run.col(d, "load_g") == big)]
+            pts = d[d["condition"] == cond]
             if not len(lg) or not len(pts):
                 continue
+            loads = run.col(pts, "load_g")  # per gain: its loads may be scaled with the gain
+            pts = pts[loads == np.nanmax(loads)]
             seg = lg[lg["point"] == int(pts["point"].iloc[0])]
             t = run.col(seg, "t")
             if not len(t):
@@ -160,16 +161,18 @@ def pressures_figure(run):
             tt = t - t[0] + t0
             for g in range(run.groups):
                 ax.plot(tt, run.col(seg, f"p{g + 1}{suffix}"), color=pressure_colour(g), lw=pressure_lw(g, 1.2),
-                        label=f"p{g + 1}" if j == 0 else None)
+                        label=None if labelled else f"p{g + 1}")
+            labelled = True
             ax.axvline(t0, color="0.5", lw=0.7, ls=":")
-            ax.text(t0 + 0.02 * (t[-1] - t[0] + 1e-9), 0.98, f"k={k:g}", transform=ax.get_xaxis_transform(),
+            ax.text(t0 + 0.02 * (t[-1] - t[0] + 1e-9), 0.98, f"k={k:g}\n{np.nanmax(loads):.3g} g", transform=ax.get_xaxis_transform(),
                     fontsize=7, va="top")
             t0 = tt[-1] + 0.05 * (t[-1] - t[0] + 1e-9)
-        ax.set_xlabel(f"time under {big:g} g, one segment per gain k_{axis} [s]")
+        ax.set_xlabel(f"time, one segment per gain k_{axis} [s]")
         ax.set_ylabel("measured pressure [bar]" if measured else "commanded pressure [bar]")
         ax.set_ylim(bottom=0)
         ax.set_title(_cfg_title(name, axis, spec), fontsize=8.5)
-        ax.legend(loc="center right", fontsize=7)
+        if labelled:
+            ax.legend(loc="center right", fontsize=7)
     fig.suptitle(f"Directional stiffness — {run.title}: chamber pressures under the largest load per gain "
                  f"(p1 red, p2 blue, p3 green; first repeat)")
     fig.tight_layout()
