@@ -54,6 +54,8 @@ def test_a_bad_experiment_is_refused_before_anything_moves(tmp_path):
     bad["paths"][0]["radius_m"] = -0.03
     with pytest.raises(ConfigError, match="radius_m = -0.03"):
         experiment_from_dict(bad)
+    with pytest.raises(ConfigError, match=r"filter_tau_s = -0.1: must be in \[0, 10\] \(s\)"):
+        experiment_from_dict({**copy.deepcopy(TRACK), "filter_tau_s": -0.1})
     stiff = {"kind": "stiffness", "name": "s", "repeats": 1, "hold_s": 0.5,
              "configurations": [{"name": "x", "pressures_bar": [0.5, 0, 0], "axis": "x", "gains_n_m": [-8], "loads_g": [2]}]}
     with pytest.raises(InputError, match="k_x = -8 N/m.*smallest admissible"):

@@ -203,7 +203,7 @@ def _run_calibration(cond, ctx):
 
 
 def _controller(ctx, p_ref, K, where=""):
-    ctl = ComplianceController(ctx.model, law=ctx.exp.law)
+    ctl = ComplianceController(ctx.model, law=ctx.exp.law, filter_tau_s=ctx.exp.filter_tau_s)
     P = ctl.set_reference(p_ref, K, where)
     return ctl, P
 
@@ -291,7 +291,7 @@ def _track_with_controller(ctx, cond, pts, schedule, load, region=None, extra_fn
     """Follow waypoints with the compliance controller; one points.csv row per waypoint."""
     exp, rig, model = ctx.exp, ctx.rig, ctx.model
     model.reset()
-    ctl = ComplianceController(model, law=exp.law)
+    ctl = ComplianceController(model, law=exp.law, filter_tau_s=exp.filter_tau_s)
     rig.set_load(load)
     for i, q in enumerate(pts):
         K = schedule.at(i)

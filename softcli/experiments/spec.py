@@ -71,6 +71,8 @@ class Common(ConfigModel):
     average_samples: integer(1, 1000) = 5  # tracker samples averaged for a steady-state point
     control_rate_hz: number(gt=0, le=20000, unit="Hz") = 1000.0
     law: Literal["observer", "seed"] = "observer"
+    # observer law: time constant of the tip-force estimate's low-pass filter
+    filter_tau_s: number(ge=0, le=10, unit="s") = 0.15
 
     @field_validator("rig", mode="before")
     @classmethod
