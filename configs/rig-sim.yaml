@@ -17,7 +17,7 @@ obstacle:                   # a cylinder on a surface, axis along z (PROTOCOLS.m
   radius_m: 0.02
   z_top_m: 0.09             # its end nearer the clamp; it extends height_m further along +z (to 125 mm)
   height_m: 0.035
-  mass_g: 15                # light: 44 mN (mu_static m g) starts it sliding
+  mass_g: 17                # light: 50 mN (mu_static m g) starts it sliding
   mu_static: 0.3
   mu_kinetic: 0.25
   contact_stiffness_n_m2: 2.0e4

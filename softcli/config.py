@@ -444,7 +444,7 @@ class Obstacle(_Model):
     radius_m: Length = 0.02
     z_top_m: Finite = 0.09  # its end nearer the clamp; it extends height_m further along +z
     height_m: Length = 0.035
-    mass_g: _num(gt=0, unit="grams") = 15.0
+    mass_g: _num(gt=0, unit="grams") = 17.0
     mu_static: _num(ge=0) = 0.3
     mu_kinetic: _num(ge=0) = 0.25
     contact_stiffness_n_m2: _num(gt=0, unit="N per m of penetration per m of rod") = 2.0e4

@@ -38,6 +38,17 @@ def test_region_gated_softening_spares_the_obstacle_that_plain_tracking_pushes(t
     assert s["circle-region"]["rmse_outside_region_mm"] < s["circle-full"]["rmse_outside_region_mm"]
 
 
+def test_region_gating_on_the_square_helix_spares_the_obstacle(tmp_path):
+    """The square helix's corners reach furthest into the cylinder (4 of its 15 turns here)."""
+    d = yaml.safe_load((ROOT / "experiments" / "avoidance-helix.yaml").read_text())
+    d["runs"] = [r for r in d["runs"] if r["path"]["shape"] == "square_helix"]
+    d["runs"][0]["path"]["turns"] = 4
+    d["strategies"] = ["none", "region"]
+    s = run(d, tmp_path)["conditions"]
+    assert s["square-helix-none"]["obstacle_displacement_mm"] > 5.0
+    assert s["square-helix-region"]["obstacle_displacement_mm"] < 1.0
+
+
 def test_holding_rmse_falls_with_the_gain_and_is_at_the_noise_floor_without_load(tmp_path):
     d = yaml.safe_load((ROOT / "experiments" / "holding-line.yaml").read_text())
     d.update(repeats=1, loads_g=[0, 10], gains_n_m=[[0, 0, 0], [2.5, 0, 0], [5, 0, 0]])
