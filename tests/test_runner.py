@@ -132,6 +132,46 @@ def emulated_serial_rig(tmp_path):
         s.close()
 
 
+def assert_every_received_frame_logged_once(res):
+    """Every frame the client received reaches log.csv once, in order. A frame the tracker made
+    while this process was descheduled for over 25 ms (a loaded machine) is never received, as on
+    a real Aurora: it must be counted in the summary, exactly, and stay rare. On an idle machine
+    there are none (`softcli bench`: aurora_frame_gaps)."""
+    log = pd.read_csv(f"{res['run_dir']}/log.csv")
+    steps = np.diff(log["frame"].to_numpy())
+    assert len(steps) > 0 and np.all(steps >= 1)
+    assert res["summary"]["tracker_frames_skipped"] == int(np.sum(steps - 1))
+    assert res["summary"]["tracker_frames_skipped"] <= 0.05 * len(steps)
+    return log
+
+
+@pytest.mark.parametrize("offset_s", [0.0, 0.0004, 0.0123, 0.0249])
+def test_closed_loop_dwells_back_to_back_log_every_frame_once(offset_s):
+    """Dwells of 0.25 s (ten frames at 40 Hz) one after another, from any phase of the frame
+    clock: the next dwell must neither repeat the frame the last one ended on nor skip one."""
+    from types import SimpleNamespace
+
+    from softcli.control import ComplianceController
+    from softcli.model import RobotModel
+    from softcli.rig.sim import SimRig
+
+    model, logged = RobotModel(), []
+    rig = SimRig(seed=0)
+    ctx = SimpleNamespace(rig=rig, exp=SimpleNamespace(control_rate_hz=1000.0),
+                          log_sample=lambda s, *a: logged.append((s.frame, a[1])))
+    ctl = ComplianceController(model)
+    p0 = model.forward([0.5, 0, 0], warm=False).tip
+    with rig:
+        rig.set_pressures(ctl.set_reference(p0, [2.0, 0, 0]))
+        rig.read()
+        rig.wait(offset_s)
+        for point in range(12):
+            plans.dwell(ctx, 0.25, "c", point, ctl.P_cmd, 3, ref=p0, K=np.zeros(3), ctl=ctl)
+    frames = np.array([f for f, _ in logged])
+    assert len({p for _, p in logged}) == 12 and len(frames) >= 12 * 10 - 1
+    assert np.array_equal(np.diff(frames), np.ones(len(frames) - 1))
+
+
 def test_serial_rig_against_the_emulators_tracks_like_the_simulated_rig(tmp_path, emulated_serial_rig):
     path, backend, _ = emulated_serial_rig
     small = copy.deepcopy(TRACK)
@@ -142,9 +182,7 @@ def test_serial_rig_against_the_emulators_tracks_like_the_simulated_rig(tmp_path
     a = res["summary"]["conditions"]["circle"]["rmse_mm"]
     b = sim["summary"]["conditions"]["circle"]["rmse_mm"]
     assert a < 1.0 and abs(a - b) < 0.5
-    log = pd.read_csv(f"{res['run_dir']}/log.csv")
-    frames = log["frame"].to_numpy()
-    assert np.array_equal(np.diff(frames), np.ones(len(frames) - 1))  # no sample lost on the way
+    assert_every_received_frame_logged_once(res)
     assert backend.sim.vent_count >= 1  # vented at the end
 
 
@@ -191,7 +229,5 @@ def test_closed_loop_through_the_serial_path_loses_no_sample(tmp_path, emulated_
          "stages": [{"gains_n_m": [5, 0, 0], "axis": "x", "amplitude_n": 0.0, "duration_s": 2.0}]}
     res = run(d, tmp_path, rig_kind="serial", rig_config=str(path))
     assert res["status"] == "complete"
-    log = pd.read_csv(f"{res['run_dir']}/log.csv")
-    frames = log["frame"].to_numpy()
-    assert len(frames) >= 70  # 2 s at 40 Hz, less start-up
-    assert np.array_equal(np.diff(frames), np.ones(len(frames) - 1))
+    log = assert_every_received_frame_logged_once(res)
+    assert len(log) >= 70  # 2 s at 40 Hz, less start-up

@@ -140,15 +140,15 @@ def dwell(ctx, seconds, cond_id, point, p_cmd, n_avg, ref=None, K=None, force=No
                 break
     else:
         dt = 1.0 / ctx.exp.control_rate_hz
-        last = None
         while rig.time() < t_end - 1e-9 or sum(x.valid for x in got[-n_avg:]) < n_avg:
-            s = rig.latest()
-            if s.frame != last:
-                last = s.frame
+            new = rig.fresh()  # every frame once, across dwells too
+            for s in new:
                 f = force(s.t, s.position) if callable(force) else force
                 # p*_cmd in log.csv is always the command in effect when the sample was taken
                 ctx.log_sample(s, cond_id, point, p_cmd, ref, K, f, extra)
                 got.append(s)
+            if new:
+                s = new[-1]
                 p_cmd = ctl.step(s.position, s.pressures_bar, s.t)
             rig.set_pressures(p_cmd)
             rig.wait(dt)

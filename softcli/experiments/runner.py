@@ -261,6 +261,8 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     summary["status"] = status
     if reason:
         summary["reason"] = reason
+    if rig_kind != "sim":  # every received sample is in log.csv; these the tracker made unseen
+        summary["tracker_frames_skipped"] = rig.frames_skipped
     write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
     if report:
         try:

@@ -69,6 +69,12 @@ class Rig(abc.ABC):
     pressure_max_bar: float = 2.0
     name: str = "rig"
 
+    @property
+    def frames_skipped(self) -> int:
+        """Tracker frames made while nobody was reading (a reader late by more than a frame):
+        a real tracker does not keep them. 0 where every frame is delivered (the simulated rig)."""
+        return 0
+
     # ---- lifecycle ---------------------------------------------------------------------------
     def open(self) -> "Rig":
         return self
@@ -120,6 +126,22 @@ class Rig(abc.ABC):
     @abc.abstractmethod
     def read(self) -> Sample:
         """The next tracker sample (waits for the next frame: 40 Hz on the Aurora)."""
+
+    def latest(self) -> Sample:
+        """The most recent sample without waiting for a new one (once the first has arrived)."""
+        return self.read()
+
+    _handed_frame: int | None = None  # the newest frame read() or fresh() has handed out
+
+    def fresh(self) -> list[Sample]:
+        """The samples measured since the last read() or fresh(), oldest first; [] while no new
+        frame has come. A fast control loop calls it every tick: it sees each frame exactly
+        once, never waits for one, and never gets one twice."""
+        s = self.latest()
+        if s.frame == self._handed_frame:
+            return []
+        self._handed_frame = s.frame
+        return [s]
 
     @abc.abstractmethod
     def wait(self, seconds: float) -> None:

@@ -92,6 +92,10 @@ class SerialRig(Rig):
                 except Exception:
                     pass
 
+    @property
+    def frames_skipped(self) -> int:
+        return 0 if self.aurora is None else int(self.aurora.frames_dropped)
+
     # ---- actuation and sensing -------------------------------------------------------------------
     def time(self) -> float:
         return time.monotonic() - self._t0
@@ -138,6 +142,15 @@ class SerialRig(Rig):
             if self._latest is not None:
                 return self._attach(self._latest)
         return self.read()
+
+    def fresh(self) -> list[Sample]:
+        """Every sample received since the last read() or fresh(), oldest first (no waiting)."""
+        self._raise_pending()
+        with self._cv:
+            got = list(self._queue)
+            self._queue.clear()
+        self._feed_watchdog()
+        return [self._attach(s) for s in got]
 
     def _feed_watchdog(self) -> None:
         if time.monotonic() - self._last_cmd_time > self.cfg.teensy.watchdog_ms / 3000.0:

@@ -133,7 +133,9 @@ class SimRig(Rig):
         rate = self.cfg.tracker.rate_hz
         nxt = (math.floor(self._t * rate + 1e-9) + 1) / rate
         self.wait(nxt - self._t)
-        return self.latest()
+        s = self.latest()
+        self._handed_frame = s.frame
+        return s
 
     def latest(self) -> Sample:
         """The most recent tracker frame (no waiting): what a fast control loop sees."""
