@@ -101,7 +101,8 @@ class ComplianceController:
     """Virtual-spring stiffness control about a reference tip position, warm-started, >= 1 kHz."""
 
     def __init__(self, model, law: str = "observer", filter_tau_s: float = 0.15,
-                 known_force=None, max_excursion_m: float = 0.03):
+                 known_force=None, max_excursion_m: float = 0.03,
+                 force_damping_m_per_n: float = 0.05, max_force_step_n: float = 0.05):
         if law not in LAWS:
             raise InputError(f"law = {law!r}: allowed {', '.join(LAWS)}")
         self.model = model
@@ -110,6 +111,9 @@ class ComplianceController:
         self.known_force = np.zeros(3) if known_force is None else np.asarray(known_force, float)
         self.F_hat = np.zeros(3)
         self.max_excursion_m = float(max_excursion_m)
+        self.force_damping_m_per_n = float(force_damping_m_per_n)
+        self.near_m = 2e-3  # mismatch below which the force estimate takes plain Gauss-Newton steps
+        self.max_force_step_n = float(max_force_step_n)
         self._t_last = None
         self.p_ref = None
 
@@ -160,31 +164,50 @@ class ComplianceController:
     def estimate_force(self, p_meas, pressures, iterations: int = 3, f_max_n: float = 1.0) -> np.ndarray:
         """External tip force that explains the measured tip at these pressures (model-based).
 
-        Damped Newton on forward(P, F).tip = p_meas with the exact compliance as Jacobian: each
-        step moves the predicted tip by at most 5 mm and must reduce the mismatch, and |F| stays
-        below f_max_n. A rod pulled straight by a large force barely moves any further, so a
-        plain Newton step would run away to absurd forces there.
+        Gauss-Newton on forward(P, F).tip = p_meas with the exact compliance as Jacobian. Along
+        the rod's axis the
+        tip is about a hundred times stiffer than sideways; far from the answer (mismatch above
+        2 mm) the mismatch is mostly geometric (a 50 mm sideways swing lifts the tip by 6 mm),
+        and a plain step reads its axial part as a large axial force: under a sudden 20 g
+        sideways load the estimate went to a near-buckling -0.9 N and IK under that force let
+        the robot go. So far away the steps are damped (Levenberg-Marquardt, mu =
+        force_damping_m_per_n = 0.05 m/N: the axial part gets ~1 % of a plain step, sideways
+        ~95 %); near the answer they are plain, so the estimate is unbiased. Each step moves the
+        predicted tip by at most 5 mm and the force by at most max_force_step_n, must lower the
+        mismatch, and |F - F_known| stays below f_max_n.
         """
         F = self.known_force + self.F_hat
         P = np.clip(np.asarray(pressures, float), 0.0, self.model.pressure_max_bar)
         fr = self.model.forward(P, tip_force=F, compliance=True)
         if not fr.converged:
             return self.F_hat
-        r = p_meas - fr.tip
+
+        def cost(F_, tip):
+            return float(np.sum((p_meas - tip) ** 2))
+
+        J = cost(F, fr.tip)
         for _ in range(iterations):
-            if np.linalg.norm(r) < 1e-6:
+            r = p_meas - fr.tip
+            if np.linalg.norm(r) < 1e-7:
                 break
             Cff = 0.5 * (fr.compliance[:3, :3] + fr.compliance[:3, :3].T)
             step_p = r * min(1.0, 5e-3 / np.linalg.norm(r))
-            dF = np.linalg.solve(Cff, step_p)
+            # far from the answer the mismatch is mostly geometric (a large sideways swing
+            # lifts the tip), and an undamped step would read its part along the stiff axis as
+            # an axial force: damp hard there; near it, plain Gauss-Newton
+            mu2 = self.force_damping_m_per_n ** 2 if np.linalg.norm(r) > self.near_m else 0.0
+            dF = np.linalg.solve(Cff @ Cff + mu2 * np.eye(3), Cff @ step_p)
+            nd = np.linalg.norm(dF)
+            if nd > self.max_force_step_n:
+                dF *= self.max_force_step_n / nd
             for _half in range(6):
                 F_try = F + dF
                 n = np.linalg.norm(F_try - self.known_force)
                 if n > f_max_n:
                     F_try = self.known_force + (F_try - self.known_force) * (f_max_n / n)
                 ft = self.model.forward(P, tip_force=F_try, compliance=True)
-                if ft.converged and np.linalg.norm(p_meas - ft.tip) < np.linalg.norm(r):
-                    F, fr, r = F_try, ft, p_meas - ft.tip
+                if ft.converged and cost(F_try, ft.tip) < J:
+                    F, fr, J = F_try, ft, cost(F_try, ft.tip)
                     break
                 dF = dF / 2
             else:

@@ -82,3 +82,28 @@ def test_gain_schedule_gates_regions():
     s = GainSchedule(default=(0, 0, 0), regions=[(35, 65, (-3, -3, 0))])
     assert np.allclose(np.diag(s.at(34)), 0) and np.allclose(np.diag(s.at(35)), [-3, -3, 0])
     assert np.allclose(np.diag(s.at(65)), [-3, -3, 0]) and np.allclose(np.diag(s.at(66)), 0)
+
+
+def test_a_sudden_large_sideways_load_is_read_as_sideways_not_as_a_buckling_axial_force(model):
+    """20 g pulled along +x at the start of the holding line (k_x = 5): the tip swings 50 mm at
+    once. Its lift along the rod is geometry, not an axial force; read as one, the estimate went to
+    a near-buckling compressive force (-0.9 N) and IK under that force let the robot go."""
+    rig = SimRig(seed=0)
+    ctl = ComplianceController(model)
+    p_ref = np.array([-0.035, 0.0, 0.12])
+    true_F = np.array([20 * 9.81e-3, 0.0, 0.0])
+    with rig:
+        rig.set_pressures(ctl.set_reference(p_ref, [5.0, 0, 0]))
+        rig.wait(0.5)
+        rig.set_load(Load("pulley", grams=20, direction=(1, 0, 0)))
+        worst_axial, tips = 0.0, []
+        for _ in range(2000):
+            s = rig.latest()
+            rig.set_pressures(ctl.step(s.position, rig.measured_pressures(), rig.time()))
+            rig.wait(0.001)
+            worst_axial = max(worst_axial, abs(ctl.F_hat[2]))
+            tips.append(s.position)
+    assert np.linalg.norm(ctl.F_hat - true_F) < 0.1 * np.linalg.norm(true_F)
+    assert worst_axial < 0.1
+    # the spring holds: the tip ends nearer the reference than the 50 mm swing of the first frames
+    assert np.linalg.norm(tips[-1] - p_ref) < 0.6 * max(np.linalg.norm(t - p_ref) for t in tips[:100])
