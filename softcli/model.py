@@ -390,6 +390,16 @@ class RobotModel:
                           self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
                           pos_tol_m, self._J, False, self._yL, self._info)
             dist = self._metric_distance(Sp, tp)
+        lo_k, hi_k = lo_pa * self._gain, hi_pa * self._gain
+        at_bound = (P <= lo_k + 1e-6) | (P >= hi_k - 1e-6)
+        if not ok and dist < 1e-6 and at_bound.any():
+            # within a micrometre but stopped on a bound that the answer lies just inside of
+            # (e.g. two groups at 1e-5 bar): start once more with those groups 0.01 bar inside
+            P = np.where(at_bound, np.clip(P, lo_k + 1e3 * self._gain, hi_k - 1e3 * self._gain), P)
+            ok = _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_k, hi_k, self.geo, self.gfz,
+                          self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4, pos_tol_m,
+                          self._J, False, self._yL, self._info)
+            dist = self._metric_distance(Sp, tp)
         P_cmd = np.clip(P / (BAR * self._gain), lo, hi)
         self._ik_last = (tp.copy(), dist, mode[1])
         if self._info[4] < 1e-6:  # remember only equilibria

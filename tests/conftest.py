@@ -5,9 +5,18 @@ kernels themselves are compiled once per machine (numba cache=True).
 """
 import copy
 import math
+import os
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# The suite is reproducible: hypothesis draws the same examples on every run and machine, so CI
+# cannot fail on a draw nobody saw. HYPOTHESIS_PROFILE=explore draws new ones each run (do that
+# when changing a solver or a parser).
+settings.register_profile("default", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 from softcli.config import default_robot_dict, robot_config_from_dict
 from softcli.model import RobotModel

@@ -106,3 +106,14 @@ def test_a_metric_leaves_reachable_targets_alone_and_picks_the_nearest_miss_in_i
     for bad in (np.eye(2), np.diag([1.0, 1.0, -1.0]), np.full((3, 3), np.nan)):
         with pytest.raises(InputError, match="metric"):
             ikmodel.inverse(target, metric=bad)
+
+
+@pytest.mark.parametrize("p", [(0.62, 1e-5, 1e-5), (1e-5, 0.575, 1e-5), (1e-5, 1e-5, 0.64),
+                               (1.19921875, 0.125, 6e-8)])
+def test_a_target_just_inside_a_bound_is_reached_from_a_cold_start(ikmodel, p):
+    """Groups a hair above 0 bar: a cold solve used to stop on the bound 0.3 um short and say
+    'not converged' (found by hypothesis and a 3000-point sweep)."""
+    tip = ikmodel.forward(p, warm=False).tip
+    r = ikmodel.inverse(tip, warm=False)
+    assert r.converged and r.error_m < 1e-8
+    assert np.abs(r.pressures_bar - np.array(p)).max() < 1e-4

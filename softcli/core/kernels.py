@@ -872,6 +872,12 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol,
                 break
             lam = 1e-3 if lam == 0.0 else lam * 8.0
     res_m = _residual(r, moment_scale(geo, E), yL)
+    if not converged and res_m < tol:
+        # the loop can stop on a step that already met the tolerances (stationary, or the
+        # iteration limit) before its top checked them: check the point it ended at
+        perr = np.sqrt(r[3] ** 2 + r[4] ** 2 + r[5] ** 2)
+        oerr = np.sqrt(r[6] ** 2 + r[7] ** 2 + r[8] ** 2) / (wR * L) if wR > 0.0 else 0.0
+        converged = perr < pos_tol and (wR == 0.0 or oerr < 1e-7)
     if not converged and not res_m < tol:
         # leave the answer in equilibrium, whatever the iteration left
         C = np.empty((6, 6))
