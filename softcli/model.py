@@ -323,6 +323,12 @@ class RobotModel:
             raise InputError(f"metric: must be positive definite (eigenvalues {np.round(lam, 6).tolist()})")
         return (V * np.sqrt(lam / lam[0])) @ V.T
 
+    def _inside_bounds(self, P, lo_k, hi_k):
+        """P with the groups at a bound moved 0.01 bar inside, or None if none is at one."""
+        at = (P <= lo_k + 1e-6) | (P >= hi_k - 1e-6)
+        step = 1e3 * self._gain  # 0.01 bar in kernel units
+        return np.where(at, np.clip(P, lo_k + step, hi_k - step), P) if at.any() else None
+
     def _metric_distance(self, Sp, tp) -> float:
         """|Sp (tip - tp)| of the last solve (the kernel's info holds it in metres)."""
         if Sp is _EYE3:
@@ -391,11 +397,11 @@ class RobotModel:
                           pos_tol_m, self._J, False, self._yL, self._info)
             dist = self._metric_distance(Sp, tp)
         lo_k, hi_k = lo_pa * self._gain, hi_pa * self._gain
-        at_bound = (P <= lo_k + 1e-6) | (P >= hi_k - 1e-6)
-        if not ok and dist < 1e-6 and at_bound.any():
-            # within a micrometre but stopped on a bound that the answer lies just inside of
-            # (e.g. two groups at 1e-5 bar): start once more with those groups 0.01 bar inside
-            P = np.where(at_bound, np.clip(P, lo_k + 1e3 * self._gain, hi_k - 1e3 * self._gain), P)
+        # within a micrometre but stopped on a bound that the answer lies just inside of (e.g.
+        # two groups at 1e-5 bar): start once more with those groups 0.01 bar inside
+        inside = self._inside_bounds(P, lo_k, hi_k) if not ok and dist < 1e-6 else None
+        if inside is not None:
+            P = inside
             ok = _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_k, hi_k, self.geo, self.gfz,
                           self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4, pos_tol_m,
                           self._J, False, self._yL, self._info)
