@@ -377,9 +377,14 @@ class RobotModel:
         # orientation weights or metrics (its rows are in their units)
         mode = (wR, None if Sp is _EYE3 else Sp.tobytes())
         have_J = bool(warm and guess_bar is None and self._J_mode == mode)
-        ok = _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain, self.geo,
-                      self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
-                      pos_tol_m, self._J, have_J, self._yL, self._info)
+        lo_k, hi_k = lo_pa * self._gain, hi_pa * self._gain
+
+        def solve(P, m0, have_J):  # P and m0: start on entry, answer on exit
+            return _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_k, hi_k, self.geo, self.gfz,
+                            self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4, pos_tol_m,
+                            self._J, have_J, self._yL, self._info)
+
+        ok = solve(P, m0, have_J)
         self._J_mode = mode
         # the distance the kernel minimised (in the metric) obeys the triangle inequality in it
         dist = self._metric_distance(Sp, tp)
@@ -392,19 +397,14 @@ class RobotModel:
             # unreachable path it is skipped while the distance obeys the triangle inequality
             # (d(t2) <= d(t1) + |t2 - t1|), so the nearest-admissible solve stays warm and fast.
             P, m0 = np.full(self.n_groups, 0.1 * BAR * self._gain), np.zeros(3)
-            ok = _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_pa * self._gain, hi_pa * self._gain,
-                          self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4,
-                          pos_tol_m, self._J, False, self._yL, self._info)
+            ok = solve(P, m0, False)
             dist = self._metric_distance(Sp, tp)
-        lo_k, hi_k = lo_pa * self._gain, hi_pa * self._gain
         # within a micrometre but stopped on a bound that the answer lies just inside of (e.g.
         # two groups at 1e-5 bar): start once more with those groups 0.01 bar inside
         inside = self._inside_bounds(P, lo_k, hi_k) if not ok and dist < 1e-6 else None
         if inside is not None:
             P = inside
-            ok = _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_k, hi_k, self.geo, self.gfz,
-                          self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4, pos_tol_m,
-                          self._J, False, self._yL, self._info)
+            ok = solve(P, m0, False)
             dist = self._metric_distance(Sp, tp)
         P_cmd = np.clip(P / (BAR * self._gain), lo, hi)
         self._ik_last = (tp.copy(), dist, mode[1])
