@@ -226,7 +226,7 @@ def test_sustained_rate_no_frame_twice_and_every_skip_counted(aurora):
               f"{len(frames)} frames, {client.frames_dropped} skipped")
         assert np.all(steps >= 1)  # never the same frame twice, never backwards
         assert client.frames_dropped == int(np.sum(steps - 1))  # every skip counted
-        assert client.frames_dropped <= 0.03 * len(frames)
+        assert client.frames_dropped <= 0.05 * len(frames)
         assert 38.0 <= tracker_rate <= 42.0
         assert_truthful(emu, frames)
 

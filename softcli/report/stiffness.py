@@ -73,7 +73,7 @@ def deflection_figure(run):
         ax.set_xlabel("load [g]")
         ax.set_ylabel(f"deflection along {axis} [mm]")
         ax.set_title(_cfg_title(name, axis, spec), fontsize=8.5)
-        ax.legend(loc="upper left", fontsize=7)
+        ax.legend(loc="lower right", fontsize=7)  # the lines fan out from the origin upwards
     fig.suptitle(f"Directional stiffness — {run.title}: deflection–load lines per gain "
                  f"(dots: repeats, lines: least-squares fit)")
     fig.tight_layout()
