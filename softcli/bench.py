@@ -67,7 +67,7 @@ def control_step(model, p_ref, K_d, p_meas):
 
     F_d = K_d (p_m - p_r); dp = C_ff F_d; p* = p_r - dp; P* = IK(p*). Returns the pressures.
     """
-    fr = model.forward(model._ik_P, compliance=True)
+    fr = model.forward(model.last_ik_pressures_bar, compliance=True)
     F_d = K_d @ (p_meas - p_ref)
     target = p_ref - fr.compliance[:3, :3] @ F_d
     return model.inverse(target).pressures_bar

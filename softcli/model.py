@@ -7,7 +7,6 @@ returns plain result objects. Nothing here is on the hot path but a few array co
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,11 +14,10 @@ import numpy as np
 
 from .config import RobotConfig, load_robot_config
 from .errors import InputError
+from .units import BAR, G_ACC
 
-BAR = 1e5  # Pa
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
-G_ACC = 9.81  # m/s^2, for grams at the edge (MODEL.md: force = m * 9.81e-3 N per gram)
 
 
 @dataclass
@@ -176,7 +174,8 @@ class RobotModel:
         return cls(load_robot_config(path), steps=steps)
 
     # ---- edges: units and validation -------------------------------------------------------
-    def _pressures_pa(self, pressures_bar) -> np.ndarray:
+    def pressures_pa(self, pressures_bar) -> np.ndarray:
+        """Delivered pressures [Pa] of commanded ones [bar], validated (count, 0..p_max, finite)."""
         # plain-float checks: on the hot path this costs less than one numpy reduction
         p = np.array(pressures_bar, dtype=float).ravel()
         vals = p.tolist()
@@ -202,7 +201,7 @@ class RobotModel:
     def modulus_kpa(self, pressures_bar) -> float:
         from .core.kernels import modulus
 
-        return modulus(self._pressures_pa(pressures_bar), self.elaw, np.empty(self.n_groups)) / 1e3
+        return modulus(self.pressures_pa(pressures_bar), self.elaw, np.empty(self.n_groups)) / 1e3
 
     # ---- forward -----------------------------------------------------------------------------
     def forward(self, pressures_bar, tip_force=None, tip_moment=None, *, warm: bool = True,
@@ -214,7 +213,7 @@ class RobotModel:
         """
         from .core.kernels import centreline as _centreline, forward as _forward
 
-        P = self._pressures_pa(pressures_bar)
+        P = self.pressures_pa(pressures_bar)
         F, M = self._tip_load(tip_force, tip_moment)
         if node_forces is None:
             Fn = self._no_nodes
@@ -433,7 +432,7 @@ class RobotModel:
         if Pb.shape[1] != self.n_groups:
             raise InputError(f"pressure sets have {Pb.shape[1]} columns; this robot has {self.n_groups} groups")
         for row in (0, int(np.argmax(Pb.max(axis=1))), int(np.argmin(Pb.min(axis=1)))):
-            self._pressures_pa(Pb[row])  # validates the extremes with a clear message
+            self.pressures_pa(Pb[row])  # validates the extremes with a clear message
         bad = ~np.isfinite(Pb) | (Pb < 0) | (Pb > self.pressure_max_bar + 1e-12)
         if bad.any():
             r, c = np.argwhere(bad)[0]
@@ -449,6 +448,11 @@ class RobotModel:
                self.elaw, self.steps, self.tol, self.max_iter, nch, tips, Rs, m0s, conv)
         return BatchResult(tips=tips, rotations=Rs.reshape(B, 3, 3), converged=conv)
 
+    @property
+    def last_ik_pressures_bar(self) -> np.ndarray:
+        """The pressures [bar] of the last inverse solve (the warm start of the next one)."""
+        return self._ik_P.copy()
+
     def reset(self) -> None:
         """Forget the warm starts (next solves start from zero)."""
         self._m0[:] = 0.0
@@ -456,6 +460,3 @@ class RobotModel:
         self._ik_m0[:] = 0.0
         self._ik_last = None
 
-
-def notify(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..control import ComplianceController, GainSchedule, check_gains, natural_stiffness
+from ..units import G_ACC
 from ..errors import InputError
 from ..geometry import bending_angle_deg, quat_to_rot
 from ..rig.base import Load
@@ -20,7 +21,6 @@ from .paths import make_path
 from .runner import Condition
 
 AXES = "xyz"
-G_ACC = 9.81
 
 
 # =============================================================================================
@@ -34,7 +34,7 @@ def build(exp, model) -> list[Condition]:
 
 def _check_pressures(model, p, where):
     try:
-        model._pressures_pa(p)
+        model.pressures_pa(p)
     except InputError as e:
         raise InputError(f"{where}: {e}") from None
 

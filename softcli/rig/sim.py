@@ -24,11 +24,11 @@ import time as _time
 import numpy as np
 
 from ..config import RigSimConfig, load_rig_sim_config, load_robot_config, robot_config_from_dict
+from ..units import G_ACC
 from ..geometry import exp_so3, rot_to_quat, rot_z
 from ..model import RobotModel
 from .base import Load, Rig, Sample
 
-G_ACC = 9.81
 STATIC_EFFECTS = ("modulus_offset", "chamber_rotation", "tip_mass", "regulator_gain")
 
 
