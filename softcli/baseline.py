@@ -7,7 +7,7 @@ problem on the unknown base moment m(0) is solved with
 
 * the timing baseline that ``softcli bench`` prints next to the numba core;
 * an independent check of that core.  For this reason it is written from
-  MODEL.md (the physics contract, /work/shared/design/MODEL.md) alone and imports
+  docs/model.md (the physics and its conventions) alone and imports
   nothing else from softcli.  No numba.
 
 Conventions (MODEL.md, Rucker & Webster): base frame with +z from the base to
