@@ -818,7 +818,8 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
     summary.json) together with the runner's keys run_dir, status and summary.
     """
     from ..config import ConfigError, load_robot_config
-    from ..experiments.runner import run_experiment, write_atomic
+    from ..experiments.runner import run_experiment
+    from ..serialize import write_atomic
     from ..serialize import plain as _plain
     from ..experiments.spec import load_experiment
 
@@ -959,7 +960,6 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
 
 
 def _dump(run_dir: Path, data: dict) -> None:
-    from ..experiments.runner import write_atomic
-    from ..serialize import plain as _plain
+    from ..serialize import plain as _plain, write_atomic
 
     write_atomic(Path(run_dir) / "calibration.json", json.dumps(_plain(data), indent=2))

@@ -16,9 +16,9 @@ from ..control import ComplianceController, GainSchedule, check_gains, natural_s
 from ..units import G_ACC
 from ..errors import InputError
 from ..geometry import bending_angle_deg, quat_to_rot
-from ..rig.base import Load
+from ..rig.base import Load, MovableObstacle, TruthSource
 from .paths import make_path
-from .runner import Condition
+from .runtypes import Condition
 
 AXES = "xyz"
 
@@ -328,12 +328,12 @@ def _run_avoidance(cond, ctx):
     regions = [(first + k, last + k, soft) for k in range(0, len(pts), period)]
     schedule = {"none": GainSchedule(), "full": GainSchedule(default=soft),
                 "region": GainSchedule(regions=regions)}[strat]
-    if hasattr(rig, "place_obstacle"):
+    if isinstance(rig, MovableObstacle):
         rig.place_obstacle(run.obstacle.centre_m, run.obstacle.radius_m, run.obstacle.height_m)
     x0 = np.array(run.obstacle.centre_m, float)
 
     def obstacle_state():
-        t = rig.truth() if hasattr(rig, "truth") else {}
+        t = rig.truth() if isinstance(rig, TruthSource) else {}
         ox, oy = t.get("obstacle_x", np.nan), t.get("obstacle_y", np.nan)
         return {"obstacle_x": ox, "obstacle_y": oy, "obstacle_shift_mm": np.hypot(ox - x0[0], oy - x0[1]) * 1e3,
                 "contact_n": t.get("contact_n", np.nan), "penetration_mm": t.get("penetration_mm", np.nan),

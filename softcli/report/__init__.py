@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..serialize import write_atomic
 from .base import Plot
 from .rundata import Run, load_run
 
@@ -84,9 +85,7 @@ def build_report(run_dir, others=()) -> Path:
         _render(compare_plots(run, other_runs), figdir, cmade, cfailed)
     text = markdown.report(run, made, failed, other_runs, cmade, cfailed)
     out = run.dir / "report.md"
-    tmp = out.with_name("report.md.tmp")
-    tmp.write_text(text)
-    tmp.replace(out)
+    write_atomic(out, text)
     for p, why in failed + cfailed:
         print(f"softcli report: figure {p.name} not drawn: {why}", file=sys.stderr)
     return out

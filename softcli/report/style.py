@@ -6,7 +6,6 @@ Pressures: p1 red, p2 blue, p3 green (thesis), wherever they are drawn.
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -18,6 +17,8 @@ if "matplotlib.pyplot" not in sys.modules:  # headless whatever the environment 
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+
+from ..serialize import atomic_path  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402,F401  (registers the 3d projection)
 
 DPI = 100
@@ -79,16 +80,14 @@ def new_figure(w: float = 12, h: float = 8) -> Figure:
 
 def save(fig: Figure, path: Path) -> int:
     """PNG at ~100 dpi, no metadata that varies (same data, same bytes); under 300 KB."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
     dpi = DPI
-    for _ in range(4):
-        fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
-        size = tmp.stat().st_size
-        if size <= MAX_BYTES:
-            break
-        dpi = int(dpi * 0.8)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        for _ in range(4):
+            fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
+            size = tmp.stat().st_size
+            if size <= MAX_BYTES:
+                break
+            dpi = int(dpi * 0.8)
     return size
 
 

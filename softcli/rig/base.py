@@ -3,15 +3,23 @@
 Experiments never talk to a port: they get a Rig. Every Rig is a context manager that vents on
 every way out — success, error, Ctrl-C, a lost device — and closes; `vent()` must be safe to
 call repeatedly and after a fault.
+
+What only some rigs can do is a capability, a `typing.Protocol` checked with `isinstance` (as
+bluesky's `Readable`/`Movable`), never a rig's name: `TruthSource` (a simulation knows the true
+tip and contact), `MovableObstacle` (an obstacle a plan can place), `ScriptedLoads` (known loads
+and scripted force profiles: the simulated rig applies them, the serial rig asks the operator).
 """
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from ..errors import InputError
+
+__all__ = ["Sample", "Load", "Rig", "TruthSource", "MovableObstacle", "ScriptedLoads"]
 
 
 @dataclass
@@ -173,3 +181,30 @@ class Rig(abc.ABC):
         last = got[-1]
         return Sample(t=last.t, position=pos, quaternion=q, valid=True, frame=last.frame,
                       rms_mm=last.rms_mm, pressures_bar=last.pressures_bar, flags=f"mean of {len(got)}")
+
+
+# ---- capabilities ---------------------------------------------------------------------------------
+@runtime_checkable
+class TruthSource(Protocol):
+    """A rig that knows the truth behind its measurement (a simulation): the true tip, the
+    obstacle's place, contact force and penetration. Logged beside the measurement, never fed
+    to a controller. A truth source delivers every tracker frame (none is skipped unseen)."""
+
+    def truth(self) -> dict:
+        """Column -> value of what is true now (x_true, ..., obstacle_x, contact_n, penetration_mm)."""
+
+
+@runtime_checkable
+class MovableObstacle(Protocol):
+    """A rig with an obstacle a plan can put at a known place before a condition."""
+
+    def place_obstacle(self, centre_m, radius_m: float, height_m: float) -> None:
+        """Put the cylinder (back) at centre_m (x, y) with the given radius and height [m]."""
+
+
+@runtime_checkable
+class ScriptedLoads(Protocol):
+    """A rig on which a plan can apply a known `Load` (a weight, a pulley, a scripted profile)."""
+
+    def set_load(self, load: Load | None) -> None:
+        """Apply (simulated) or announce to the operator (hardware) the load; None removes it."""

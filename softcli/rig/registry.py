@@ -1,0 +1,74 @@
+"""The rigs an experiment can run on (`--rig NAME`): one registry entry each, found by name.
+
+RIGS maps a name to a `RigEntry`: a one-line help and a factory that builds the rig from the
+experiment's `rig:` overrides, the seed, the realtime flag and the rig YAML. The built-in
+entries import their rig class lazily (no numba for `softcli --help`); a new rig is its class
+in its own file under rig/ plus one `register_rig(...)` line here. What a rig can do beyond the
+`Rig` interface is read from its capabilities (`rig.base.TruthSource`, ...), never its name.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from ..errors import InputError
+
+__all__ = ["RigEntry", "RIGS", "register_rig", "make_rig", "rig_names"]
+
+
+@dataclass(frozen=True)
+class RigEntry:
+    """One `--rig` choice. make(overrides, seed, realtime, rig_config) -> an unopened Rig."""
+
+    name: str
+    help: str
+    make: Callable
+
+
+RIGS: dict[str, RigEntry] = {}
+
+
+def register_rig(name: str, make: Callable, help: str) -> RigEntry:
+    if name in RIGS:
+        raise ValueError(f"rig {name!r} is registered twice")
+    RIGS[name] = entry = RigEntry(name, help, make)
+    return entry
+
+
+def rig_names() -> list[str]:
+    return list(RIGS)
+
+
+def make_rig(name: str, overrides: dict | None = None, seed: int | None = None, realtime: bool = False,
+             rig_config=None):
+    """The rig `--rig name` means, built (not opened)."""
+    entry = RIGS.get(name)
+    if entry is None:
+        raise InputError(f"--rig {name!r}: allowed {', '.join(RIGS)}")
+    return entry.make(overrides or {}, seed, realtime, rig_config)
+
+
+def _make_sim(overrides, seed, realtime, rig_config):
+    from ..config import RigSimConfig, load_rig_sim_config, model_from_dict
+    from .sim import SimRig
+
+    base = load_rig_sim_config(rig_config).to_dict()
+    for key, val in overrides.items():
+        if isinstance(val, dict) and isinstance(base.get(key), dict) and key != "effects":
+            base[key].update(val)
+        else:
+            base[key] = val
+    cfg = model_from_dict(RigSimConfig, base, "rig-sim (with the experiment's rig: overrides)")
+    # the simulated rig's true robot is its own (rig-sim `robot:`, default configs/robot.yaml),
+    # never the model under test: otherwise a model would always agree with its "measurement"
+    return SimRig(cfg, seed=seed, realtime=realtime)
+
+
+def _make_serial(overrides, seed, realtime, rig_config):
+    from .serial_rig import SerialRig
+
+    return SerialRig.from_config(rig_config)
+
+
+register_rig("sim", _make_sim, "the simulated rig (configs/rig-sim.yaml plus the experiment's rig: overrides)")
+register_rig("serial", _make_serial, "the Aurora tracker and Teensy regulators (configs/rig-serial.yaml)")
