@@ -242,12 +242,17 @@ def _experiment_command(name: str, kind: str | None, default: str | None, doc: s
     app.command(name)(user_errors(command))
 
 
+def _kind_commands() -> None:
+    """One command per registered experiment kind that declares one (experiments/kinds/)."""
+    from .experiments.kinds import declarations  # read from the kind files, not imported: --help stays fast
+
+    for kind in declarations():
+        if kind["command"]:
+            _experiment_command(kind["command"], kind["name"], kind["default_file"], kind["help"])
+
+
 _experiment_command("run", None, None, "Run any experiment file; dispatches on its `kind:`.")
-_experiment_command("track", "tracking", "tracking.yaml", "Trajectory tracking (circle, square, heart, ...).")
-_experiment_command("stiffness-test", "stiffness", "stiffness.yaml", "Directional loading: weights x gains x configurations -> compliance table.")
-_experiment_command("hold", "holding", "holding-line.yaml", "Trajectory holding under external load with stiffening gains.")
-_experiment_command("avoid", "avoidance", "avoidance.yaml", "Obstacle avoidance by region-gated softening.")
-_experiment_command("interact", "interaction", "interaction.yaml", "Active interaction: scripted or live perturbations at a fixed pose.")
+_kind_commands()
 
 
 @app.command()
@@ -329,7 +334,9 @@ def calibrate(
     from .analysis.calibration import calibrate as _calibrate
     from .experiments.spec import load_experiment
 
-    path = experiment if experiment is not None else EXPERIMENTS_DIR / "calibration.yaml"
+    from .experiments.kinds import get_kind
+
+    path = experiment if experiment is not None else EXPERIMENTS_DIR / get_kind("calibration").default_file
     exp = load_experiment(path)
     res = _calibrate(exp, config, rig, str(out), seed, progress=(not as_json) and sys.stdout.isatty(),
                      write_config=str(write_config), rig_config=rig_config, report=not no_report,

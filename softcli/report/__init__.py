@@ -20,22 +20,17 @@ from pathlib import Path
 from ..errors import InputError
 from ..serialize import write_atomic
 from .base import Plot
-from .rundata import Run, load_run
+from .rundata import Run, kind_of_run, load_run
 
 __all__ = ["build_report", "load_run", "plots_for", "compare_plots", "Run", "Plot"]
 
 
-def _kind_module(kind: str):
-    import importlib
-
-    return importlib.import_module(f"{__name__}.{kind}")
-
-
 def plots_for(run: Run) -> list[Plot]:
     """The figures of one run (builders; call .build() for a matplotlib Figure)."""
-    if not len(run.points) and not (run.kind == "interaction" and len(run.log)):
-        return []  # nothing steady was recorded (interaction figures come from log.csv)
-    return _kind_module(run.kind).plots(run)
+    kind = kind_of_run(run)
+    if not len(run.points) and not (kind.plots_from_log and len(run.log)):
+        return []  # nothing steady was recorded (some kinds draw from log.csv alone)
+    return kind.plots(run)
 
 
 def compare_plots(run: Run, others: list[Run]) -> list[Plot]:

@@ -8,9 +8,10 @@ import numpy as np
 from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.patches import Circle
 
-from .base import Plot, md_table, slug
+from .base import Plot, md_table, run_labels, slug
 from .rundata import fmt
-from .style import CONTOUR, DESIRED, MEASURED, OBSTACLE, new_figure, pressure_colour, pressure_lw, shade_region
+from .style import (CONTOUR, DESIRED, MEASURED, OBSTACLE, new_figure, pressure_colour, pressure_lw, run_colour,
+                    shade_region)
 
 SWEPT = "#d9f0d3"  # light green: the area the robot's cross-section swept
 STRATEGY_COLOURS = {"none": "#444444", "region": "#1f77b4", "full": "#ff7f0e"}
@@ -245,3 +246,48 @@ def tables(run):
             "outside the softened region.\n\n"
             + md_table(["condition", "strategy", "obstacle moved [mm]", "obstacle final (x, y) [mm]",
                         "max contact [N]", "max penetration [mm]", "RMSE outside region [mm]", "RMSE [mm]"], rows))
+
+
+# ----------------------------------------------------------------------------- comparison of runs
+def avoidance_figure(runs, path, strategies):
+
+    labs = run_labels(runs)
+    n = len(strategies)
+    fig = new_figure(min(12, 4.1 * n + 0.4), 4.8)
+    for i, strat in enumerate(strategies):
+        ax = fig.add_subplot(1, n, i + 1)
+        first = True
+        for j, (r, lab) in enumerate(zip(runs, labs)):
+            for p, spec, sts in _runs(r):
+                if p != path:
+                    continue
+                for s, cond, d in sts:
+                    if s != strat:
+                        continue
+                    ref, m = r.xyz(d, "_ref"), r.xyz(d, "")
+                    c0, c1, rad, _ = _obstacle(r, spec, d)
+                    if first:
+                        ax.plot(ref[:, 0], ref[:, 1], label="desired", **DESIRED)
+                        ax.add_patch(Circle(c0, rad, fill=False, ec="k", ls="--", lw=1.0, label="obstacle, initial"))
+                        first = False
+                    ax.add_patch(Circle(c1, rad, fill=False, ec=run_colour(j), lw=1.2))
+                    ax.plot(m[:, 0], m[:, 1], color=run_colour(j), lw=1.2, label=f"{lab} (obstacle final: same colour)")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.autoscale_view()
+        ax.set_title(f"{path} — {strat}", fontsize=8.5)
+        ax.legend(fontsize=6.5, loc="lower left")
+    fig.suptitle(f"Comparison — obstacle avoidance, {path}: measured paths and final obstacle per run")
+    fig.tight_layout()
+    return fig
+
+
+def compare_plots(runs):
+    out = []
+    for p, spec, sts in _runs(runs[0]):
+        strategies = [s for s, _, _ in sts]
+        out.append(Plot(f"compare-avoidance-{slug(p)}", f"{p}: measured paths and the obstacle's final position, "
+                                                        f"per strategy, one colour per run.",
+                        lambda p=p, s=strategies: avoidance_figure(runs, p, s)))
+    return out

@@ -1,4 +1,4 @@
-"""What a kind module hands the report: named, captioned figure builders."""
+"""What a kind's report hands the report builder: named, captioned figure builders, tables, labels."""
 from __future__ import annotations
 
 import re
@@ -8,6 +8,8 @@ from typing import Callable
 import matplotlib
 
 from .style import STYLE
+
+__all__ = ["Plot", "slug", "md_table", "run_labels"]
 
 
 @dataclass
@@ -47,3 +49,13 @@ def md_table(headers, rows, align=None) -> str:
            "| " + " | ".join("---:" if a == "r" else ":---:" if a == "c" else "---" for a in align) + " |"]
     out += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
     return "\n".join(out) + "\n"
+
+
+def run_labels(runs) -> list[str]:
+    """One legend label per run: its directory name, numbered when two runs share one."""
+    out, seen = [], {}
+    for r in runs:
+        n = r.name
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n} #{seen[n]}")
+    return out

@@ -5,9 +5,9 @@ import math
 
 import numpy as np
 
-from .base import Plot, md_table
+from .base import Plot, md_table, run_labels
 from .rundata import fmt
-from .style import P_COLOURS, Z_LABEL, new_figure, z_down
+from .style import P_COLOURS, Z_LABEL, new_figure, run_colour, z_down
 
 # dual tests get the mix of their two groups' colours (12: red+blue = purple, ...)
 _DUAL = {"12": "#7b3294", "23": "#008b8b", "31": "#b8860b", "13": "#b8860b"}
@@ -273,3 +273,30 @@ def tables(run):
         out += "\nFit: " + ", ".join(f"{k} = {fmt(v, 5)}" for k, v in fit.items()
                                      if not isinstance(v, (list, dict))) + "\n"
     return out + "\n"
+
+
+# ----------------------------------------------------------------------------- comparison of runs
+def calibration_figure(runs):
+    labs = run_labels(runs)
+    fig = new_figure(12, 4.8)
+    kinds = ("single", "dual")
+    for i, kind in enumerate(kinds):
+        ax = fig.add_subplot(1, 2, i + 1)
+        for j, (r, lab) in enumerate(zip(runs, labs)):
+            for n, (cond, test, groups, d) in enumerate(t for t in _tests(r) if t[1] == kind):
+                e = r.col(d, "theta_deg") - r.col(d, "theta_model_deg")
+                ax.plot(r.col(d, "pressure_bar"), e, "o-", color=run_colour(j), lw=0.9, ms=2.5,
+                        alpha=0.8, label=lab if n == 0 else None)
+        ax.axhline(0, color="k", lw=0.7)
+        ax.set_xlabel("chamber pressure [bar]")
+        ax.set_ylabel("bending angle, measured − model [deg]")
+        ax.set_title(f"{kind}-chamber tests (every test of a run in its colour)")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Comparison — bending calibration: model error, {len(runs)} runs")
+    fig.tight_layout()
+    return fig
+
+
+def compare_plots(runs):
+    return [Plot("compare-calibration", "Bending angle error (measured − each run's model) per pressure.",
+                 lambda: calibration_figure(runs))]

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Plot, md_table, slug
+from .base import Plot, md_table, run_labels, slug
 from .modelviews import centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt, fmt_p, stars
-from .style import DESIRED, new_figure, pressure_colour, pressure_lw, series_colours, views
+from .style import (DESIRED, Z_LABEL, new_figure, pressure_colour, pressure_lw, run_colour, series_colours, views,
+                    z_down)
 
 KCOLS = ("kx", "ky", "kz")
 
@@ -308,3 +309,46 @@ def tables(run):
                 ["load", "a", "b", "mean a [mm]", "mean b [mm]", "t", "df", "p", ""], wrows,
                 align=["l", "l", "l", "r", "r", "r", "r", "r", "c"]))
     return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------- comparison of runs
+def holding_figure(runs, path):
+    labs = run_labels(runs)
+    fig = new_figure(12, 4.6)
+    axt = fig.add_subplot(1, 2, 1)
+    axs = fig.add_subplot(1, 2, 2)
+    first = True
+    for j, (r, lab) in enumerate(zip(runs, labs)):
+        H = Holding(r)
+        if path not in H.paths:
+            continue
+        load = max(H.loads(path))
+        gains = H.gains(path, load)
+        for K, ls in zip([gains[0], gains[-1]] if len(gains) > 1 else gains, ("-", "--")):
+            _, ref, m = H.mean_path(H.sel(path, load, K))
+            if first:
+                axt.plot(ref[:, 0], ref[:, 1], label="desired", **dict(DESIRED, color="k"))
+                axs.plot(ref[:, 0], ref[:, 2], label="desired", **dict(DESIRED, color="k"))
+                first = False
+            axt.plot(m[:, 0], m[:, 1], color=run_colour(j), ls=ls, lw=1.2, label=f"{lab}, {load:g} g, {H.label(K)}")
+            axs.plot(m[:, 0], m[:, 2], color=run_colour(j), ls=ls, lw=1.2)
+    axt.set_xlabel("x [mm]")
+    axt.set_ylabel("y [mm]")
+    axt.set_aspect("equal", adjustable="datalim")
+    axt.set_title("top view (x-y), largest load: lowest (solid) and highest (dashed) gain")
+    axt.legend(fontsize=6.5, loc="best")
+    axs.set_xlabel("x [mm]")
+    axs.set_ylabel(Z_LABEL)
+    z_down(axs, "y")
+    axs.set_title("side view (x-z)")
+    fig.suptitle(f"Comparison — trajectory holding, {path}: {len(runs)} runs")
+    fig.tight_layout()
+    return fig
+
+
+def compare_plots(runs):
+    out = []
+    for p in Holding(runs[0]).paths:
+        out.append(Plot(f"compare-holding-{slug(p)}", f"{p}: measured paths of every run at the largest load.",
+                        lambda p=p: holding_figure(runs, p)))
+    return out

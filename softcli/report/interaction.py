@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Plot, md_table
+from .base import Plot, md_table, run_labels
 from .rundata import AXES, fmt
-from .style import AXIS_COLOURS, new_figure, note, pressure_colour, pressure_lw
+from .style import AXIS_COLOURS, new_figure, note, pressure_colour, pressure_lw, run_colour
 
 
 def _stages(run):
@@ -120,3 +120,31 @@ def tables(run):
     return ("Per stage: the gain, the push, and the compliance seen along the pushed axis.\n\n"
             + md_table(["stage", "K", "axis", "push amplitude [N]", "max displacement [mm]",
                         "compliance [mm/N]", "expected [mm/N]", "measured / expected"], rows))
+
+
+# ----------------------------------------------------------------------------- comparison of runs
+def interaction_figure(runs):
+    labs = run_labels(runs)
+    st0 = _stages(runs[0])
+    n = max(1, len(st0))
+    fig = new_figure(12, 4.2)
+    for i, (cond, axis, K, pt, lg) in enumerate(st0):
+        ax = fig.add_subplot(1, n, i + 1)
+        for j, (r, lab) in enumerate(zip(runs, labs)):
+            d = r.log[r.log["condition"] == cond]
+            t = r.col(d, "t")
+            if len(t):
+                ax.plot(t - t[0], (r.col(d, axis) - r.col(d, f"{axis}_ref")) * 1e3, color=run_colour(j), lw=1.0,
+                        label=lab)
+        ax.set_xlabel("time in the stage [s]")
+        ax.set_ylabel(f"tip displacement {axis} − {axis}_ref [mm]")
+        ax.set_title(f"{cond}: push ±{axis}", fontsize=8.5)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.suptitle(f"Comparison — active interaction: displacement along the pushed axis, {len(runs)} runs")
+    fig.tight_layout()
+    return fig
+
+
+def compare_plots(runs):
+    return [Plot("compare-interaction", "Displacement along the pushed axis over each stage, one line per run.",
+                 lambda: interaction_figure(runs))]

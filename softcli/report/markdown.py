@@ -2,10 +2,9 @@
 from __future__ import annotations
 
 from .base import md_table
+from .rundata import kind_of_run
 
-KIND_TITLES = {"tracking": "Trajectory tracking", "calibration": "Bending calibration",
-               "stiffness": "Directional stiffness", "interaction": "Active interaction",
-               "holding": "Trajectory holding under load", "avoidance": "Obstacle avoidance"}
+__all__ = ["report"]
 
 
 def _provenance(run) -> str:
@@ -44,12 +43,11 @@ def _figures(made, failed) -> str:
 
 
 def report(run, made, failed, others=(), cmade=(), cfailed=()) -> str:
-    from . import _kind_module
-
+    kind = kind_of_run(run)
     status = run.status
     badge = {"complete": "complete", "interrupted": "**interrupted**",
              "running": "**incomplete (still running or crashed)**"}
-    lines = [f"# {KIND_TITLES.get(run.kind, run.kind)}: {run.title}", "",
+    lines = [f"# {kind.title}: {run.title}", "",
              f"Run `{run.name}`, status: {badge.get(status, status)}."]
     reason = run.meta.get("reason") or run.summary.get("reason")
     if reason:
@@ -60,7 +58,7 @@ def report(run, made, failed, others=(), cmade=(), cfailed=()) -> str:
     body = ""
     if len(run.points):
         try:
-            body = _kind_module(run.kind).tables(run)
+            body = kind.tables(run)
         except Exception as e:  # noqa: BLE001
             body = f"(the summary tables could not be written: {type(e).__name__}: {e})\n"
     else:

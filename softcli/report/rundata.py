@@ -17,7 +17,8 @@ import yaml
 
 from ..errors import InputError
 
-KINDS = ("tracking", "calibration", "stiffness", "interaction", "holding", "avoidance")
+__all__ = ["Run", "load_run", "kind_of_run", "fmt", "fmt_p", "stars", "AXES"]
+
 AXES = "xyz"
 
 
@@ -58,9 +59,12 @@ class Run:
             raise InputError(f"{ry}: not valid YAML{where}") from None
         if not isinstance(meta, dict) or not isinstance(meta.get("experiment"), dict):
             raise InputError(f"{ry}: no `experiment:` mapping (the experiment as run)")
+        from ..experiments.kinds import all_kinds
+
         kind = meta["experiment"].get("kind")
-        if kind not in KINDS:
-            raise InputError(f"{ry}: experiment.kind = {kind!r}: allowed {', '.join(KINDS)}")
+        kinds = all_kinds()
+        if kind not in kinds:
+            raise InputError(f"{ry}: experiment.kind = {kind!r}: allowed {', '.join(kinds)}")
         self.meta = meta
         self.exp = meta["experiment"]
         self.kind = kind
@@ -168,6 +172,13 @@ class Run:
 
     def xyz(self, df: pd.DataFrame, suffix: str = "", scale: float = 1e3) -> np.ndarray:
         return np.column_stack([self.col(df, f"{a}{suffix}") for a in AXES]) * scale
+
+
+def kind_of_run(run: Run):
+    """The registered experiment kind of a loaded run (its figures, tables, comparison metrics)."""
+    from ..experiments.kinds import get_kind
+
+    return get_kind(run.kind)
 
 
 def load_run(run_dir) -> Run:

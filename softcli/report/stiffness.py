@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from .base import Plot, md_table
+from .base import Plot, md_table, run_labels
 from .rundata import fmt
-from .style import new_figure, pressure_colour, pressure_lw, series_colours
+from .style import new_figure, pressure_colour, pressure_lw, run_colour, series_colours
 
 
 def _configs(run):
@@ -278,3 +278,34 @@ def tables(run):
                    ["configuration", "axis", "gain [N/m]", "compliance [mm/g]", "expected [mm/g]",
                     "achieved / expected", "r²", "repeat std [mm/g]", "monotonic in k"], rows))
     return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------- comparison of runs
+def stiffness_figure(runs):
+    labs = run_labels(runs)
+    cfgs = _configs(runs[0])
+    n = max(1, len(cfgs))
+    cols = 3 if n > 4 else n
+    rows = int(np.ceil(n / cols))
+    fig = new_figure(12, min(8, 1.2 + 3.2 * rows))
+    for i, (name, axis, spec, d) in enumerate(cfgs):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        for j, (r, lab) in enumerate(zip(runs, labs)):
+            if "configuration" not in r.points.columns:
+                continue
+            dd = r.points[r.points["configuration"].astype(str) == name]
+            g = _gains(dd) if len(dd) else []
+            v = [_gsum(r, name, k).get("compliance_mm_per_g") for k in g]
+            ax.plot(g, [np.nan if x is None else x for x in v], "o-", color=run_colour(j), lw=1.3, label=lab)
+        ax.set_xlabel(f"gain k_{axis} [N/m]")
+        ax.set_ylabel(f"compliance along {axis} [mm/g]")
+        ax.set_title(name, fontsize=8.5)
+        ax.legend(fontsize=6.5)
+    fig.suptitle(f"Comparison — directional stiffness: compliance per gain, {len(runs)} runs")
+    fig.tight_layout()
+    return fig
+
+
+def compare_plots(runs):
+    return [Plot("compare-stiffness", "Compliance per gain for every configuration, one line per run.",
+                 lambda: stiffness_figure(runs))]

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Plot, slug
+from .base import Plot, run_labels, slug
 from .modelviews import N_ELLIPSOIDS, N_SNAPSHOTS, centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt
-from .style import DESIRED, MEASURED, MODEL, new_figure, pressure_lines, views
+from .style import DESIRED, MEASURED, MODEL, Z_LABEL, new_figure, pressure_lines, run_colour, views, z_down
 
 
 def _cond_stats(run, cond):
@@ -139,3 +139,60 @@ def tables(run):
     return ("Tip position error per path (measured vs desired; model = the IK solution the pressures came from).\n\n"
             + md_table(["path", "points", "RMSE [mm]", "RMSE vs model [mm]", "max error [mm]",
                         "unreachable points"], rows))
+
+
+# ----------------------------------------------------------------------------- comparison of runs
+def common_conditions(runs):
+    common = None
+    for r in runs:
+        c = r.conditions()
+        common = c if common is None else [x for x in common if x in c]
+    return common or []
+
+
+def path_overlay_figure(runs, cond, title):
+    """Top and side views of the measured path of `cond` in each run, plus error along the path."""
+    labs = run_labels(runs)
+    fig = new_figure(12, 4.6)
+    axt = fig.add_subplot(1, 3, 1)
+    axs = fig.add_subplot(1, 3, 2)
+    axe = fig.add_subplot(1, 3, 3)
+    r0 = runs[0]
+    d0 = r0.points[r0.points["condition"] == cond]
+    ref = r0.xyz(d0, "_ref")
+    axt.plot(ref[:, 0], ref[:, 1], label="desired", **DESIRED)
+    axs.plot(ref[:, 0], ref[:, 2], label="desired", **DESIRED)
+    for j, (r, lab) in enumerate(zip(runs, labs)):
+        d = r.points[r.points["condition"] == cond]
+        m = r.xyz(d, "")
+        kw = dict(color=run_colour(j), lw=1.2, marker="o", ms=2)
+        axt.plot(m[:, 0], m[:, 1], label=lab, **kw)
+        axs.plot(m[:, 0], m[:, 2], label=lab, **kw)
+        e = np.linalg.norm(m - r.xyz(d, "_ref"), axis=1)
+        axe.plot(r.col(d, "point"), e, color=run_colour(j), lw=1.2, label=lab)
+    axt.set_xlabel("x [mm]")
+    axt.set_ylabel("y [mm]")
+    axt.set_aspect("equal", adjustable="datalim")
+    axt.set_title("top view (x-y)")
+    axt.legend(fontsize=7, loc="best")
+    axs.set_xlabel("x [mm]")
+    axs.set_ylabel(Z_LABEL)
+    z_down(axs, "y")
+    axs.set_title("side view (x-z)")
+    axe.set_xlabel("waypoint index [–]")
+    axe.set_ylabel("tip error |measured − desired| [mm]")
+    axe.set_ylim(bottom=0)
+    axe.set_title("error along the path")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def compare_plots(runs):
+    """Overlays of every run's measured path, per condition all runs share."""
+    out = []
+    for c in common_conditions(runs):
+        out.append(Plot(f"compare-tracking-{slug(c)}",
+                        f"{c}: measured paths of every run over the desired one, and the error along the path.",
+                        lambda c=c: path_overlay_figure(runs, c, f"Comparison — tracking {c}: {len(runs)} runs")))
+    return out

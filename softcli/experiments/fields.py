@@ -1,0 +1,89 @@
+"""The building blocks of experiment files: typed numbers, waypoint paths and the fields every kind has.
+
+Each kind's own model (experiments/kinds/<kind>.py) subclasses `Common`; every field has the unit
+in its name and the default of PROTOCOLS.md.
+"""
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, Field, StrictBool, field_validator
+
+from ..config import ConfigModel, Invalid, integer, model_from_dict, number
+
+__all__ = ["Pos", "NonNeg", "Real", "Grams", "Gain", "list_of", "Vec2", "Vec3", "Gains3", "PathSpec",
+           "Common", "Field", "StrictBool", "integer", "number"]
+
+Pos = number(gt=0)
+NonNeg = number(ge=0)
+Real = number()
+Grams = number(ge=0, unit="grams")
+Gain = number(unit="N/m")
+
+
+def list_of(n):
+    """A validator: the list has exactly n items."""
+    def check(v):
+        if len(v) != n:
+            raise Invalid(f"must be a list of {n} numbers")
+        return v
+    return AfterValidator(check)
+
+
+Vec2 = Annotated[list[Real], list_of(2)]
+Vec3 = Annotated[list[Real], list_of(3)]
+Gains3 = Annotated[list[Gain], list_of(3)]
+
+
+class PathSpec(ConfigModel):
+    """A waypoint path (softcli.experiments.paths.make_path); `shape` picks the generator."""
+
+    name: str
+    shape: Literal["circle", "square", "heart", "line", "cylindrical_helix", "square_helix"]
+    radius_m: Pos | None = None
+    half_side_m: Pos | None = None
+    half_length_m: Pos | None = None
+    width_m: Pos | None = None
+    height_m: Pos | None = None
+    z_m: Real | None = None
+    z0_m: Real | None = None
+    n: integer(2, 100000) | None = None
+    points_per_turn: integer(4, 10000) | None = None
+    turns: integer(1, 1000) | None = None
+    rise_per_turn_m: NonNeg | None = None
+    centre_xy: Vec2 | None = None
+    start_deg: Real | None = None  # circles and cylindrical helices
+    start: Literal["corner", "mid"] | Real | None = None  # squares: a corner, mid-side, or degrees
+    plane: Literal["xy", "xz"] | None = None
+    axis: Literal["x", "y"] | None = None
+    back_and_forth: StrictBool | None = None
+
+    def args(self) -> dict:
+        d = self.model_dump(exclude_none=True)
+        d.pop("name")
+        return d
+
+
+class Common(ConfigModel):
+    """The fields of every experiment file (settling, averaging, control rate, law, rig overrides)."""
+
+    kind: str
+    name: str
+    description: str = ""
+    seed: integer(0, 2**31 - 1) = 0
+    rig: dict = Field(default_factory=dict)  # overrides of configs/rig-sim.yaml for this experiment
+    dwell_s: NonNeg = 0.3  # settle time at each waypoint / condition
+    average_samples: integer(1, 1000) = 5  # tracker samples averaged for a steady-state point
+    control_rate_hz: number(gt=0, le=20000, unit="Hz") = 1000.0
+    law: Literal["observer", "seed"] = "observer"
+    # observer law: time constant of the tip-force estimate's low-pass filter
+    filter_tau_s: number(ge=0, le=10, unit="s") = 0.15
+
+    @field_validator("rig", mode="before")
+    @classmethod
+    def _rig_overrides(cls, v: Any) -> Any:
+        from ..config import RigSimConfig
+
+        if v:
+            model_from_dict(RigSimConfig, v, "rig")  # same rules as configs/rig-sim.yaml
+        return v or {}

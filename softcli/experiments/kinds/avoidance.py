@@ -1,0 +1,115 @@
+"""Obstacle avoidance (PROTOCOLS.md): region-gated softening against none and full-path softening."""
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numpy as np
+
+from ...config import ConfigModel
+from ...control import GainSchedule
+from ...rig.base import MovableObstacle, TruthSource
+from ..fields import Common, Field, Gains3, PathSpec, Pos, Vec2, integer, list_of
+from ..paths import make_path
+from ..runtypes import Condition
+from ..steps import rmse_mm_between, track_with_controller
+from .base import ExperimentKind, register
+
+__all__ = ["ObstacleSpec", "AvoidanceRun", "Avoidance", "AvoidanceKind"]
+
+
+class ObstacleSpec(ConfigModel):
+    centre_m: Vec2
+    radius_m: Pos = 0.02
+    height_m: Pos = 0.035
+
+
+class AvoidanceRun(ConfigModel):
+    path: PathSpec
+    obstacle: ObstacleSpec
+    region_points: Annotated[list[integer(0, 10**7)], list_of(2)]  # first, last waypoint softened
+    region_period: integer(1, 10**7) | None = None  # repeat the region every N points (helices: one turn)
+
+
+class Avoidance(Common):
+    kind: Literal["avoidance"]
+    runs: list[AvoidanceRun]
+    softening_n_m: Gains3 = Field(default_factory=lambda: [-3.0, -3.0, 0.0])
+    strategies: list[Literal["none", "region", "full"]] = Field(default_factory=lambda: ["none", "region", "full"])
+
+
+@register
+class AvoidanceKind(ExperimentKind):
+    name = "avoidance"
+    title = "Obstacle avoidance"
+    spec = Avoidance
+    command = "avoid"
+    default_file = "avoidance.yaml"
+    help = "Obstacle avoidance by region-gated softening."
+    order = 6
+
+    def build(self, exp, model):
+        out = []
+        for run in exp.runs:
+            n = len(make_path(run.path.args()))
+            for strat in exp.strategies:
+                out.append(Condition(id=f"{run.path.name}-{strat}", label=f"avoid {run.path.name} ({strat})",
+                                     params={"run": run, "strategy": strat}, points=n))
+        return out
+
+    def execute(self, cond, ctx):
+        exp, rig = ctx.exp, ctx.rig
+        run, strat = cond.params["run"], cond.params["strategy"]
+        pts = make_path(run.path.args())
+        soft = tuple(exp.softening_n_m)
+        first, last = run.region_points
+        period = run.region_period or len(pts)
+        regions = [(first + k, last + k, soft) for k in range(0, len(pts), period)]
+        schedule = {"none": GainSchedule(), "full": GainSchedule(default=soft),
+                    "region": GainSchedule(regions=regions)}[strat]
+        if isinstance(rig, MovableObstacle):
+            rig.place_obstacle(run.obstacle.centre_m, run.obstacle.radius_m, run.obstacle.height_m)
+        x0 = np.array(run.obstacle.centre_m, float)
+
+        def obstacle_state():
+            t = rig.truth() if isinstance(rig, TruthSource) else {}
+            ox, oy = t.get("obstacle_x", np.nan), t.get("obstacle_y", np.nan)
+            return {"obstacle_x": ox, "obstacle_y": oy, "obstacle_shift_mm": np.hypot(ox - x0[0], oy - x0[1]) * 1e3,
+                    "contact_n": t.get("contact_n", np.nan), "penetration_mm": t.get("penetration_mm", np.nan),
+                    "strategy": strat}
+
+        in_region = np.array([any(a <= i <= b for a, b, _ in regions) for i in range(len(pts))])
+        track_with_controller(ctx, cond, pts, schedule, None, region=in_region, extra_fn=obstacle_state)
+
+    def summarize(self, exp, pts, run_dir):
+        out = {}
+        for cond, df in pts.groupby("condition", sort=False):
+            outside = df[df["in_region"] == 0]
+            out[cond] = {"strategy": str(df["strategy"].iloc[0]),
+                         "obstacle_displacement_mm": float(np.nanmax(df["obstacle_shift_mm"])),
+                         "max_contact_n": float(np.nanmax(df["contact_n"])),
+                         "max_penetration_mm": float(np.nanmax(df["penetration_mm"])),
+                         "rmse_outside_region_mm": rmse_mm_between(outside, "", "_ref"), "rmse_mm": rmse_mm_between(df, "", "_ref")}
+        return {"conditions": out}
+
+
+    # ---- its report (figures in softcli/report/avoidance.py) ----------------------------------------
+    def plots(self, run):
+        from ...report import avoidance as figures
+
+        return figures.plots(run)
+
+    def tables(self, run):
+        from ...report import avoidance as figures
+
+        return figures.tables(run)
+
+    def compare_plots(self, runs):
+        from ...report import avoidance as figures
+
+        return figures.compare_plots(runs)
+
+    def compare_metrics(self, run):
+        s = run.summary
+        c = s.get("conditions") or {}
+        return [("obstacle moved [mm]", {n: v.get("obstacle_displacement_mm") for n, v in c.items()}),
+                ("RMSE outside region [mm]", {n: v.get("rmse_outside_region_mm") for n, v in c.items()})]

@@ -1,0 +1,124 @@
+"""Active interaction (PROTOCOLS.md): a fixed pose, a gain per stage, a scripted push (sim) or a finger."""
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from ...config import ConfigModel
+from ...rig.base import Load
+from ..fields import Common, Field, Gains3, NonNeg, Pos, Real
+from ..runtypes import Condition
+from ..steps import AXES, check_gains_at, check_pressures, dwell, start_controller
+from .base import ExperimentKind, register
+
+__all__ = ["Stage", "Interaction", "InteractionKind", "push_profile"]
+
+
+class Stage(ConfigModel):
+    """One interaction stage: a gain and a scripted push (sim) / a finger (hardware)."""
+
+    gains_n_m: Gains3
+    axis: Literal["x", "y", "z"]
+    amplitude_n: Real = 0.03
+    duration_s: Pos = 8.0
+
+
+class Interaction(Common):
+    kind: Literal["interaction"]
+    pressures_bar: list[NonNeg] = Field(default_factory=lambda: [0.5, 0.0, 0.0])
+    stages: list[Stage]
+
+
+def push_profile(axis: int, amplitude_n: float, duration_s: float, t0: float):
+    """Scripted finger: +push, release, -push, release, each a quarter of the stage (smooth ramps)."""
+    q = duration_s / 4
+
+    def f(t):
+        tau = t - t0
+        out = np.zeros(3)
+        if 0 <= tau < duration_s:
+            phase = int(tau // q)
+            sign = (1, 0, -1, 0)[min(phase, 3)]
+            ramp = min(1.0, (tau % q) / (0.2 * q), (q - tau % q) / (0.2 * q))
+            out[axis] = sign * amplitude_n * ramp
+        return out
+
+    return f
+
+
+@register
+class InteractionKind(ExperimentKind):
+    name = "interaction"
+    title = "Active interaction"
+    spec = Interaction
+    command = "interact"
+    default_file = "interaction.yaml"
+    help = "Active interaction: scripted or live perturbations at a fixed pose."
+    order = 4
+    plots_from_log = True  # its figures come from log.csv
+
+    def build(self, exp, model):
+        check_pressures(model, exp.pressures_bar, "pressures_bar")
+        out = []
+        for i, st in enumerate(exp.stages):
+            check_gains_at(model, exp.pressures_bar, st.gains_n_m, f" at stage {i + 1}")
+            out.append(Condition(id=f"stage{i + 1}-{st.axis}", label=f"interaction K={st.gains_n_m} push ±{st.axis}",
+                                 params={"stage": st}, points=1))
+        return out
+
+    def execute(self, cond, ctx):
+        exp, rig, model = ctx.exp, ctx.rig, ctx.model
+        st = cond.params["stage"]
+        ax = AXES.index(st.axis)
+        p_ref = model.forward(exp.pressures_bar, warm=False).tip
+        ctl, P = start_controller(ctx, p_ref, st.gains_n_m)
+        rig.set_load(None)
+        rig.set_pressures(P)
+        rig.wait(0.5)
+        prof = push_profile(ax, st.amplitude_n, st.duration_s, rig.time())
+        rig.set_load(Load("profile", profile=prof))
+        mean, valid = dwell(ctx, st.duration_s, cond.id, 0, P, 1, ref=p_ref, K=np.diag(st.gains_n_m),
+                            force=lambda t, p: prof(t), ctl=ctl)
+        rig.set_load(None)
+        ctx.points.write({"condition": cond.id, "point": 0, "axis": st.axis, "kx": st.gains_n_m[0], "ky": st.gains_n_m[1],
+                          "kz": st.gains_n_m[2], "amplitude_n": st.amplitude_n,
+                          "expected_mm_per_n": np.linalg.inv(ctl.expected_stiffness())[ax, ax] * 1e3})
+        ctx.progress.advance_point()
+
+    def summarize(self, exp, pts, run_dir):
+        import pandas as pd
+
+        log = pd.read_csv(run_dir / "log.csv")
+        out = {}
+        for cond, df in log.groupby("condition", sort=False):
+            ax = cond.split("-")[-1]
+            d = df[ax] - df[f"{ax}_ref"]
+            f = df[f"f{ax}"]
+            slope = float(np.polyfit(f, d, 1)[0] * 1e3) if f.abs().max() > 0 else float("nan")
+            out[cond] = {"max_displacement_mm": float(d.abs().max() * 1e3), "compliance_mm_per_n": slope,
+                         "expected_mm_per_n": float(pts.loc[pts["condition"] == cond, "expected_mm_per_n"].iloc[0])}
+        return {"stages": out}
+
+
+    # ---- its report (figures in softcli/report/interaction.py) ----------------------------------------
+    def plots(self, run):
+        from ...report import interaction as figures
+
+        return figures.plots(run)
+
+    def tables(self, run):
+        from ...report import interaction as figures
+
+        return figures.tables(run)
+
+    def compare_plots(self, runs):
+        from ...report import interaction as figures
+
+        return figures.compare_plots(runs)
+
+    def compare_metrics(self, run):
+        s = run.summary
+        c = s.get("stages") or {}
+        return [("compliance [mm/N]", {n: v.get("compliance_mm_per_n") for n, v in c.items()}),
+                ("max displacement [mm]", {n: v.get("max_displacement_mm") for n, v in c.items()})]

@@ -1,0 +1,144 @@
+"""Directional stiffness (PROTOCOLS.md): known loads x gains x configurations under the compliance controller."""
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from ...config import ConfigModel
+from ...rig.base import Load
+from ...units import G_ACC
+from ..fields import Common, Gain, Grams, NonNeg, Pos, StrictBool, integer, number
+from ..runtypes import Condition
+from ..steps import AXES, check_gains_at, check_pressures, dwell, pressure_columns, start_controller, xyz_columns
+from .base import ExperimentKind, register
+
+__all__ = ["StiffnessConfiguration", "Stiffness", "StiffnessKind"]
+
+
+class StiffnessConfiguration(ConfigModel):
+    name: str
+    pressures_bar: list[NonNeg]
+    axis: Literal["x", "y", "z"]
+    gains_n_m: list[Gain]
+    loads_g: list[Grams]
+    load: Literal["pulley", "hanging"] = "pulley"  # pulley: along +axis; hanging: +z (gravity)
+    # stiffening gains shrink the deflection towards the regulators' resolution (0.01 bar ~ 0.5 mm):
+    # scale each gain's loads by C_nat / C_desired (>= 1) so every gain deflects about as much
+    scale_loads_with_gain: StrictBool = False
+
+
+class Stiffness(Common):
+    kind: Literal["stiffness"]
+    configurations: list[StiffnessConfiguration]
+    repeats: integer(1, 100) = 3
+    hold_s: Pos = 2.0  # control loop time under each load
+    settle_fraction: number(gt=0, lt=1) = 0.5  # the mean of the last part of each hold is the deflection
+
+
+@register
+class StiffnessKind(ExperimentKind):
+    name = "stiffness"
+    title = "Directional stiffness"
+    spec = Stiffness
+    command = "stiffness-test"
+    default_file = "stiffness.yaml"
+    help = "Directional loading: weights x gains x configurations -> compliance table."
+    order = 3
+
+    def build(self, exp, model):
+        out = []
+        for c in exp.configurations:
+            check_pressures(model, c.pressures_bar, f"configuration {c.name}")
+            ax = AXES.index(c.axis)
+            for k in c.gains_n_m:
+                K = np.zeros(3)
+                K[ax] = k
+                check_gains_at(model, c.pressures_bar, K, f" at configuration {c.name} (p = {c.pressures_bar} bar)")
+                for rep in range(exp.repeats):
+                    out.append(Condition(id=f"{c.name}-k{k:g}-r{rep + 1}", label=f"{c.name} k_{c.axis}={k:g} #{rep + 1}",
+                                         params={"cfg": c, "gain": k, "axis": ax, "repeat": rep + 1},
+                                         points=len(c.loads_g) + 1))
+        return out
+
+    def execute(self, cond, ctx):
+        exp, rig, model = ctx.exp, ctx.rig, ctx.model
+        c, ax, k = cond.params["cfg"], cond.params["axis"], cond.params["gain"]
+        K = np.zeros(3)
+        K[ax] = k
+        p_ref = model.forward(c.pressures_bar, warm=False).tip
+        ctl, P = start_controller(ctx, p_ref, K)
+        rig.set_load(None)
+        rig.set_pressures(P)
+        base = None
+        scale = 1.0
+        if c.scale_loads_with_gain:
+            c_nat = np.linalg.inv(0.5 * (ctl.K_nat + ctl.K_nat.T))[ax, ax]
+            scale = max(1.0, c_nat / np.linalg.inv(ctl.expected_stiffness())[ax, ax])
+        for j, g in enumerate([0.0] + [g * scale for g in c.loads_g]):
+            if c.load == "hanging":
+                load = Load("hanging", grams=g)
+            else:
+                d = np.zeros(3)
+                d[ax] = 1.0
+                load = Load("pulley", grams=g, direction=tuple(d))
+            rig.set_load(load)
+            f = load.force(p_ref, 0.0, G_ACC)
+            n_avg = max(exp.average_samples, int(exp.hold_s * exp.settle_fraction * 40))
+            mean, valid = dwell(ctx, exp.hold_s, cond.id, j, P, n_avg, ref=p_ref, K=np.diag(K), force=f, ctl=ctl)
+            if base is None:
+                base = mean
+            d = (mean - base) * 1e3
+            ctx.points.write({"condition": cond.id, "point": j, "configuration": c.name, "axis": c.axis, "gain_n_m": k,
+                              "repeat": cond.params["repeat"], "load_g": g, "deflection_mm": d[ax],
+                              "dx_mm": d[0], "dy_mm": d[1], "dz_mm": d[2], **xyz_columns("", mean), **pressure_columns(ctl.P_cmd),
+                              "expected_mm_per_g": np.linalg.inv(ctl.expected_stiffness())[ax, ax] * 9.81,
+                              "natural_mm_per_g": np.linalg.inv(0.5 * (ctl.K_nat + ctl.K_nat.T))[ax, ax] * 9.81})
+            ctx.progress.advance_point()
+        rig.set_load(None)
+
+    def summarize(self, exp, pts, run_dir):
+        from ...analysis.metrics import compliance_slope, variation_ratio_pct
+
+        out = {}
+        for (cfg, k), df in pts.groupby(["configuration", "gain_n_m"], sort=False):
+            slopes = [compliance_slope(r["load_g"], r["deflection_mm"] * 1e-3)[0] for _, r in df.groupby("repeat")]
+            pooled = compliance_slope(df["load_g"], df["deflection_mm"] * 1e-3)
+            out.setdefault(cfg, {})[f"{k:g}"] = {
+                "gain_n_m": float(k), "compliance_mm_per_g": pooled[0], "r2": pooled[2],
+                "repeat_std_mm_per_g": float(np.std(slopes, ddof=1)) if len(slopes) > 1 else float("nan"),
+                "expected_mm_per_g": float(df["expected_mm_per_g"].iloc[0]),
+                "achieved_over_expected": pooled[0] / float(df["expected_mm_per_g"].iloc[0])}
+        for cfg, rows in out.items():
+            base = rows.get("0", {}).get("compliance_mm_per_g")
+            for r in rows.values():
+                r["variation_ratio_pct"] = variation_ratio_pct(r["compliance_mm_per_g"], base) if base else float("nan")
+            ks = sorted(rows.values(), key=lambda r: r["gain_n_m"])
+            rows_monotonic = all(a["compliance_mm_per_g"] > b["compliance_mm_per_g"] for a, b in zip(ks, ks[1:]))
+            out[cfg] = {"gains": rows, "monotonic": bool(rows_monotonic)}
+        return {"configurations": out}
+
+
+    # ---- its report (figures in softcli/report/stiffness.py) ----------------------------------------
+    def plots(self, run):
+        from ...report import stiffness as figures
+
+        return figures.plots(run)
+
+    def tables(self, run):
+        from ...report import stiffness as figures
+
+        return figures.tables(run)
+
+    def compare_plots(self, runs):
+        from ...report import stiffness as figures
+
+        return figures.compare_plots(runs)
+
+    def compare_metrics(self, run):
+        s = run.summary
+        rows = {}
+        for cfg, v in (s.get("configurations") or {}).items():
+            for g, r in (v.get("gains") or {}).items():
+                rows[f"{cfg} k={g}"] = r.get("compliance_mm_per_g")
+        return [("compliance [mm/g]", rows)]

@@ -1,0 +1,113 @@
+"""The steps plans are made of: dwell and log, follow waypoints under the compliance controller, columns.
+
+Shared by the experiment kinds (experiments/kinds/); each takes the Context a plan gets and never
+touches a device or a file any other way.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..control import ComplianceController, check_gains, natural_stiffness
+from ..errors import InputError
+from ..units import G_ACC
+
+__all__ = ["AXES", "check_pressures", "check_gains_at", "dwell", "mean_quaternion", "xyz_columns",
+           "pressure_columns", "start_controller", "track_with_controller", "rmse_mm_between"]
+
+AXES = "xyz"
+
+
+def check_pressures(model, p, where):
+    try:
+        model.pressures_pa(p)
+    except InputError as e:
+        raise InputError(f"{where}: {e}") from None
+
+
+def check_gains_at(model, pressures, K, where):
+    fr = model.forward(pressures, compliance=True, warm=False)
+    check_gains(natural_stiffness(fr.compliance), np.diag(K), where)
+
+
+def dwell(ctx, seconds, cond_id, point, p_cmd, n_avg, ref=None, K=None, force=None, ctl=None, extra=None):
+    """Hold for `seconds` (open loop, or closing the loop with `ctl` at the control rate),
+    logging every tracker sample; returns (mean position of the last n_avg valid samples, samples)."""
+    rig = ctx.rig
+    got = []
+    t_end = rig.time() + seconds
+    if ctl is None:
+        rig.set_pressures(p_cmd)
+        while True:
+            s = rig.read()
+            ctx.log_sample(s, cond_id, point, p_cmd, ref, K, force, extra)
+            got.append(s)
+            if s.t >= t_end - 1e-9 and sum(x.valid for x in got) >= n_avg:
+                break
+    else:
+        dt = 1.0 / ctx.exp.control_rate_hz
+        while rig.time() < t_end - 1e-9 or sum(x.valid for x in got[-n_avg:]) < n_avg:
+            new = rig.fresh()  # every frame once, across dwells too
+            for s in new:
+                f = force(s.t, s.position) if callable(force) else force
+                # p*_cmd in log.csv is always the command in effect when the sample was taken
+                ctx.log_sample(s, cond_id, point, p_cmd, ref, K, f, extra)
+                got.append(s)
+            if new:
+                s = new[-1]
+                p_cmd = ctl.step(s.position, s.pressures_bar, s.t)
+            rig.set_pressures(p_cmd)
+            rig.wait(dt)
+    valid = [x for x in got if x.valid][-n_avg:]
+    mean = np.mean([x.position for x in valid], axis=0) if valid else np.full(3, np.nan)
+    return mean, valid
+
+
+def mean_quaternion(samples):
+    q = np.array([s.quaternion for s in samples])
+    q = q * np.sign(q @ q[0])[:, None]
+    m = q.mean(axis=0)
+    return m / np.linalg.norm(m)
+
+
+def xyz_columns(prefix, v):
+    return {f"x{prefix}": v[0], f"y{prefix}": v[1], f"z{prefix}": v[2]}
+
+
+def pressure_columns(p, suffix="_cmd"):
+    return {f"p{i + 1}{suffix}": x for i, x in enumerate(p)}
+
+
+def start_controller(ctx, p_ref, K, where=""):
+    ctl = ComplianceController(ctx.model, law=ctx.exp.law, filter_tau_s=ctx.exp.filter_tau_s)
+    P = ctl.set_reference(p_ref, K, where)
+    return ctl, P
+
+
+def track_with_controller(ctx, cond, pts, schedule, load, region=None, extra_fn=None):
+    """Follow waypoints with the compliance controller; one points.csv row per waypoint."""
+    exp, rig, model = ctx.exp, ctx.rig, ctx.model
+    model.reset()
+    ctl = ComplianceController(model, law=exp.law, filter_tau_s=exp.filter_tau_s)
+    rig.set_load(load)
+    for i, q in enumerate(pts):
+        K = schedule.at(i)
+        P = ctl.set_reference(q, np.diag(K), f" at waypoint {i}")
+        if i == 0:
+            rig.set_pressures(P)
+        force = None if load is None else (lambda t, p: load.force(p, t, G_ACC))
+        mean, _ = dwell(ctx, exp.dwell_s, cond.id, i, P, exp.average_samples, ref=q, K=K, force=force, ctl=ctl)
+        row = {"condition": cond.id, "point": i, **xyz_columns("_ref", q), **xyz_columns("", mean), "kx": K[0, 0], "ky": K[1, 1],
+               "kz": K[2, 2], "error_mm": np.linalg.norm(mean - q) * 1e3, **pressure_columns(ctl.P_cmd),
+               "in_region": int(region is not None and bool(region[i]))}
+        if extra_fn:
+            row.update(extra_fn())
+        ctx.points.write(row)
+        ctx.progress.advance_point()
+    rig.set_load(None)
+
+
+def rmse_mm_between(df, a, b):
+    d = df[[f"x{a}", f"y{a}", f"z{a}"]].to_numpy() - df[[f"x{b}", f"y{b}", f"z{b}"]].to_numpy()
+    d = d[np.all(np.isfinite(d), axis=1)]
+    return float(np.sqrt((d**2).sum(axis=1).mean()) * 1e3) if len(d) else float("nan")
+
