@@ -331,7 +331,7 @@ def calibrate(
     as_json: bool = JsonOpt,
 ):
     """Bending tests, E(p) identification, Delta E refinement on the circle, cross-validation; writes the calibrated config."""
-    from .analysis.calibration import calibrate as _calibrate
+    from .experiments.calibrate import calibrate as _calibrate
     from .experiments.spec import load_experiment
 
     from .experiments.kinds import get_kind

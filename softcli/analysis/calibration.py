@@ -1,6 +1,8 @@
-"""Calibration of the modulus law E(p) (PROTOCOLS.md, "Bending calibration"; thesis 4.2.2, Eq. 23-25).
+"""Calibration's analysis: the modulus law E(p) from recorded bending tests (PROTOCOLS.md, "Bending
+calibration"; thesis 4.2.2, Eq. 23-25), and the noise floor of a recorded tracking run.
 
-Three stages, each callable on its own:
+Pure functions of recorded data; the runs themselves (bending run, dE refinement, tracking
+before and after: `softcli calibrate`) are orchestrated by softcli.experiments.calibrate.
 
 identify_modulus(points, robot_cfg)
     Per bending-test step, E* = argmin_E (theta_model(E, p) - theta_m)^2 (Eq. 23), solved by a
@@ -10,36 +12,31 @@ identify_modulus(points, robot_cfg)
     covariance s^2 (J^T J)^-1. What goes wrong is said, not hidden: missing readings,
     non-monotonic or saturating angles, tests that disagree, a fit that does not converge, an
     E(p) that goes non-positive.
-refine_offset(exp, model_dict, runner)
-    The seed's refinement: track `exp.refine_path` with E(p) + dE for dE on the grid
-    `exp.refine_delta_kpa`, then a short bounded 1-D search (scipy minimize_scalar) around the
-    best grid point; dE is the vertex of a parabola fitted to RMSE^2 over those evaluations.
-calibrate(exp, ...)
-    The whole of `softcli calibrate`: bending run, identification, refinement, tracking before
-    and after on the circle and the validation paths, noise floor, calibrated config written.
+modulus_dict, e_curve_kpa, robot_with_modulus
+    The identified law as a config's `modulus:` section, its curve, a robot config using it.
+noise_floor(run_dir, condition, robot_dict)
+    What no model can remove from a tracking run's RMSE (tracker scatter, regulator resolution).
 
 The bending angle is folded (acos of the tip tangent's z component, 0..180 deg) while a soft
 robot at 2 bar bends past 180 deg; each step is therefore solved on both branches (theta_m and
 360 - theta_m) and the branch whose model tip is nearer the measured tip is kept (without tip
 positions: the branch whose E* continues the previous step's). Bends up to ~350 deg are followed;
-E cannot be
-identified at p = 0 (nothing bends): those steps are skipped and E(0) is the fitted curve's
+E cannot be identified at p = 0 (nothing bends): those steps are skipped and E(0) is the fitted curve's
 extrapolation from the lowest step.
 """
 from __future__ import annotations
 
 import copy
-import datetime as _dt
-import json
 import math
-import os
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from ..errors import HardwareError, InfeasibleError, InputError
+from ..errors import InfeasibleError, InputError
+
+__all__ = ["identify_modulus", "modulus_dict", "e_curve_kpa", "robot_with_modulus", "noise_floor", "PARAMS",
+           "E_BOUNDS_KPA"]
 
 E_BOUNDS_KPA = (20.0, 2000.0)  # the search interval of E* (the seed's robot: ~190-260 kPa)
 SCAN_FACTOR = 1.25  # geometric step of the bracketing scan of E from stiff to soft
@@ -251,19 +248,40 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
     used or why not), `warnings` (plain sentences), `notes`. Raises InfeasibleError only when no
     step can be identified.
     """
-    from scipy.optimize import least_squares
-
     cfg = _as_config(robot_cfg)
+    warnings: list[str] = []
+    notes: list[str] = []
+    steps = _modulus_per_step(points, cfg)
+    _note_skipped_steps(steps, warnings, notes)
+    _exclude_faulty_angles(steps, warnings)
+    _check_bending_planes(steps, warnings)
+    if not steps["used"].any():
+        raise InfeasibleError("calibration: no bending step identifies E (" +
+                              ("; ".join(warnings) if warnings else "no step with a measurable bending angle") + ")")
+    _exclude_disagreeing_tests(steps, warnings)
+    per_kind, e_mean = _average_single_and_dual(steps[steps["used"]], warnings)
+    p_fit, e_fit_pts = e_mean.index.to_numpy(float), e_mean.to_numpy(float)
+    x, resid, J, dof, fit = _fit_tanh_law(p_fit, e_fit_pts, cfg.modulus, warnings, notes)
+    cov, sig = _parameter_covariance(resid, J, dof, warnings)
+    _judge_fit_residuals(fit, resid, e_fit_pts, dof, warnings)
+    e_grid, band, curve = _fitted_curve(x, cov, cfg, p_fit, per_kind, e_mean, warnings, notes)
+    out = {"law": "tanh", **{k: float(v) for k, v in zip(PARAMS, x)}, "delta_kpa": 0.0,
+           "uncertainty": {k: (float(v) if k in fit["free"] else None) for k, v in zip(PARAMS, sig)},
+           "covariance": cov.tolist(), "fit": fit, "pressure": cfg.modulus.pressure,
+           "e0_kpa": float(e_grid[0]), "e_min_kpa": float(e_grid.min()),
+           "band_max_kpa": float(band.max()),
+           "curve": curve, "steps": _records(steps), "warnings": warnings, "notes": notes}
+    return out
+
+
+def _modulus_per_step(points: pd.DataFrame, cfg) -> pd.DataFrame:
+    """E* per step, on both branches of the folded angle; one row per step, `used` or a `note` why not."""
     cm = _ConstantModulus(cfg)
     G = cm.G
     df = _step_table(points, G)
     mean_law = cfg.modulus.pressure == "mean"
-    warnings: list[str] = []
-    notes: list[str] = []
     rows = []
     far_m = max(TIP_MISS_M, 0.1 * cfg.robot.length_m)
-
-    # ---- 1. E* per step, both branches of the folded angle ----------------------------------
     for cond, d in df.groupby("condition", sort=False):
         d = d.sort_values("pressure_bar", kind="stable")
         prev_e = None
@@ -311,7 +329,11 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
                     prev_e = s[0]
             row["groups_on"] = tuple(int(g) for g in np.flatnonzero(P > 0))
             rows.append(row)
-    steps = pd.DataFrame(rows)
+    return pd.DataFrame(rows)
+
+
+def _note_skipped_steps(steps: pd.DataFrame, warnings: list, notes: list) -> None:
+    """Say which steps could not be identified (p = 0, no reading, too small an angle, out of bounds)."""
     n_zero = int((steps["note"].str.startswith("p = 0")).sum())
     if n_zero:
         notes.append(f"{n_zero} step(s) at p = 0 skipped: nothing bends, so E is unidentifiable there; "
@@ -326,7 +348,9 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
         warnings.append(f"{cond}: at p = {_plist(d['pressure_bar'])} bar {d['note'].iloc[0]} "
                         f"(E* outside {E_BOUNDS_KPA[0]:g}..{E_BOUNDS_KPA[1]:g} kPa); those steps are skipped")
 
-    # ---- 2. per test: non-monotonic and saturating angles ------------------------------------
+
+def _exclude_faulty_angles(steps: pd.DataFrame, warnings: list) -> None:
+    """Per test: non-monotonic and saturating angles, and tips far from the model, leave the fit."""
     for cond, d in steps.groupby("condition", sort=False):
         idx = d.index[d["used"]]
         if len(idx) == 0:
@@ -368,7 +392,10 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
                         "the bending plane (the robot bends past a full turn, carries a load the model lacks, or "
                         "the angle reading is wrong); those steps are skipped")
     steps.loc[far, ["used", "note"]] = [False, "tip far from the model"]
-    # the bending plane: the angle and E* do not depend on it, but where it points says something
+
+
+def _check_bending_planes(steps: pd.DataFrame, warnings: list) -> None:
+    """The angle and E* do not depend on the bending plane, but where it points says something."""
     plane = steps[steps["used"]].groupby("condition", sort=False)["plane_error_deg"].median().dropna()
     if len(plane) >= 2:
         common = float(np.median(plane))
@@ -381,12 +408,10 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
                 warnings.append(f"{cond}: bends {az - common:+.0f} deg off the plane of the other tests: its groups "
                                 "deliver unequal bending (a leaking chamber, a blocked line or a regulator off)")
 
-    used = steps[steps["used"]]
-    if used.empty:
-        raise InfeasibleError("calibration: no bending step identifies E (" +
-                              ("; ".join(warnings) if warnings else "no step with a measurable bending angle") + ")")
 
-    # ---- 3. tests that disagree with the others of their kind -------------------------------
+def _exclude_disagreeing_tests(steps: pd.DataFrame, warnings: list) -> None:
+    """Tests whose E* disagrees with the others of their kind leave the average."""
+    used = steps[steps["used"]]
     # A weak group (a leaking chamber, a blocked line) shows in its single test and in both dual
     # tests that use it: the singles are judged first against their median (robust to one bad
     # group), the duals that use a flagged group are put aside, the rest judged among themselves.
@@ -426,13 +451,13 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
                 f"(the group(s) {'deliver less' if dev > 0 else 'deliver more'} bending than commanded: a leaking "
                 f"chamber, a blocked line or a regulator off); "
                 + ("excluded from the average" if drop else "kept: no test of this kind agrees with another"))
-    used = steps[steps["used"]]
 
-    # ---- 4. average single and dual curves per pressure, fit the tanh law -------------------
+
+def _average_single_and_dual(used: pd.DataFrame, warnings: list):
+    """E* per pressure of the single and the dual tests (columns), and their mean."""
+    key = "p_scalar_bar"
     per_kind = used.groupby(["test", key])["e_kpa"].mean().unstack(0)
     e_mean = per_kind.mean(axis=1)
-    p_fit = e_mean.index.to_numpy(float)
-    e_fit_pts = e_mean.to_numpy(float)
     if {"single", "dual"} <= set(per_kind.columns):
         both = per_kind[["single", "dual"]].dropna()
         if len(both):
@@ -442,7 +467,14 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
                     f"the single-group tests give an E* {abs(gap):.1f} % {'above' if gap > 0 else 'below'} the "
                     "dual-group tests: the averaged E(p) is a compromise between them (the seed saw the same); "
                     "the dE refinement on tracking absorbs what is common")
-    m = cfg.modulus
+    return per_kind, e_mean
+
+
+def _fit_tanh_law(p_fit, e_fit_pts, m, warnings: list, notes: list):
+    """E(p) = a + b tanh(c - d p) by least squares (or a constant, or only a): x, residuals,
+    the Jacobian of the free parameters, degrees of freedom, and what the fit did."""
+    from scipy.optimize import least_squares
+
     starts = []
     if m.law == "tanh":
         starts.append(np.array([m.a_kpa + m.delta_kpa, m.b_kpa, m.c, m.d_per_bar], float))
@@ -505,6 +537,11 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
                    law="tanh")
         warnings.append(f"only {n} identified pressure(s): too few for the four tanh parameters; b, c, d are "
                         "kept from the config and only a is fitted")
+    return x, resid, J, dof, fit
+
+
+def _parameter_covariance(resid, J, dof, warnings: list):
+    """s^2 (J^T J)^-1 over the free parameters, padded to 4 x 4; and the 1-sigma of each."""
     s2 = float(resid @ resid / dof) if dof > 0 else float("nan")
     cov = np.full((4, 4), np.nan)
     k = J.shape[1]
@@ -517,13 +554,20 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
         except np.linalg.LinAlgError:
             warnings.append("the E(p) fit's Jacobian is singular: the parameter uncertainties are unknown")
     sig = np.sqrt(np.clip(np.diag(cov), 0, None)) if np.all(np.isfinite(np.diag(cov))) else np.full(4, np.nan)
+    return cov, sig
+
+
+def _judge_fit_residuals(fit: dict, resid, e_fit_pts, dof, warnings: list) -> None:
+    """Record the fit's RMS residual; warn when the tanh law does not describe the data."""
     rms = float(np.sqrt(np.mean(resid**2)))
     fit.update(rms_kpa=rms, rms_pct=100.0 * rms / float(np.mean(e_fit_pts)), dof=int(dof))
     if fit["rms_pct"] > FIT_RMS_WARN_PCT:
         warnings.append(f"the tanh law leaves residuals of {fit['rms_pct']:.1f} % RMS of E: the modulus does not "
                         "follow a + b tanh(c - d p) over these pressures (or some steps are faulty)")
 
-    # ---- 5. the curve over 0..p_max, its band, positivity -----------------------------------
+
+def _fitted_curve(x, cov, cfg, p_fit, per_kind, e_mean, warnings: list, notes: list):
+    """The law over 0..p_max with its 1-sigma band (positivity checked), and per identified pressure."""
     p_max = float(cfg.robot.pressure_max_bar)
     grid = np.linspace(0.0, p_max, 201)
     e_grid = _tanh(x, grid)
@@ -548,14 +592,7 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
         Jp = _tanh_jac(x, np.array([p]))[0]
         row["e_fit_sigma_kpa"] = float(math.sqrt(max(0.0, Jp @ np.nan_to_num(cov) @ Jp)))
         curve.append(row)
-
-    out = {"law": "tanh", **{k: float(v) for k, v in zip(PARAMS, x)}, "delta_kpa": 0.0,
-           "uncertainty": {k: (float(v) if k in fit["free"] else None) for k, v in zip(PARAMS, sig)},
-           "covariance": cov.tolist(), "fit": fit, "pressure": cfg.modulus.pressure,
-           "e0_kpa": float(e_grid[0]), "e_min_kpa": float(e_grid.min()),
-           "band_max_kpa": float(band.max()),
-           "curve": curve, "steps": _records(steps), "warnings": warnings, "notes": notes}
-    return out
+    return e_grid, band, curve
 
 
 def _plane_distance(a, b) -> float:
@@ -594,70 +631,13 @@ def e_curve_kpa(modulus: dict, p_bar) -> np.ndarray:
 
 
 # =============================================================================================
-# tracking runs with a given model
+# a robot config with a given modulus law
 # =============================================================================================
-class TrackingRunner:
-    """Runs tracking experiments of given paths with given robot configs, under one directory.
-
-    Every run uses the same seed (common random numbers: the RMSE as a function of dE is then
-    smooth, not noisy) and the same true robot: on the simulated rig, whose true robot is
-    otherwise the model's config, it is pinned to the nominal robot (unless the experiment or
-    the rig config names one), so that changing the model does not change the robot.
-    """
-
-    def __init__(self, exp, base_dir: Path, true_robot_path, rig_kind, seed, rig_config=None, progress=False):
-        self.exp, self.dir = exp, Path(base_dir)
-        self.dir.mkdir(parents=True, exist_ok=True)
-        self.rig_kind, self.seed, self.rig_config, self.progress = rig_kind, seed, rig_config, progress
-        rig = copy.deepcopy(dict(exp.rig or {}))
-        if rig_kind == "sim" and not rig.get("robot"):
-            from ..config import load_rig_sim_config
-
-            if load_rig_sim_config(rig_config).robot is None and true_robot_path is not None:
-                rig["robot"] = str(Path(true_robot_path).resolve())
-        self.rig = rig
-        self.runs: list[dict] = []
-
-    def run(self, tag: str, robot_dict: dict, paths) -> dict:
-        """Track `paths` (PathSpec list) with the model `robot_dict`; {path: rmse_mm, ...} + run_dir."""
-        from ..experiments.runner import run_experiment
-        from ..experiments.spec import experiment_from_dict
-
-        cfg_path = self.dir / f"robot.{tag}.yaml"
-        _write_yaml(cfg_path, robot_dict, f"model used by the tracking run '{tag}' of softcli calibrate")
-        d = {"kind": "tracking", "name": f"{self.exp.name}-{tag}", "seed": self.exp.seed,
-             "description": f"softcli calibrate: {tag}", "rig": copy.deepcopy(self.rig),
-             "paths": [p.model_dump(exclude_none=True) for p in paths]}
-        texp = experiment_from_dict(d, f"calibrate tracking '{tag}'")
-        res = run_experiment(texp, None, robot_cfg_path=str(cfg_path), rig_kind=self.rig_kind, out=str(self.dir),
-                             seed=self.seed, progress=self.progress, report=False, rig_config=self.rig_config)
-        if res["status"] != "complete":
-            if res.get("exit_code") == 4:
-                raise HardwareError(f"tracking run {tag} ({res['run_dir']}): {res['summary'].get('reason')}")
-            raise KeyboardInterrupt
-        conds = res["summary"].get("conditions", {})
-        out = {"tag": tag, "run_dir": res["run_dir"], "average_samples": int(texp.average_samples),
-               "rmse_mm": {k: float(v["rmse_mm"]) for k, v in conds.items()},
-               "model_rmse_mm": {k: float(v["model_rmse_mm"]) for k, v in conds.items()},
-               "unreachable_points": {k: int(v["unreachable_points"]) for k, v in conds.items()}}
-        self.runs.append(out)
-        return out
 
 
-def _write_yaml(path: Path, data: dict, comment: str) -> None:
-    import yaml
-
-    from ..serialize import plain as _plain
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = f"# {comment}\n" + yaml.safe_dump(_plain(data), sort_keys=False)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def _with_modulus(base: dict, modulus: dict) -> dict:
+def robot_with_modulus(base: dict, modulus: dict) -> dict:
+    """The robot config dict `base` with the modulus law `modulus` (validated: a ConfigError if
+    E(p) <= 0 somewhere in range); a modulus_offset effect is dropped, delta_kpa carries it."""
     from ..config import robot_config_from_dict
 
     d = copy.deepcopy(base)
@@ -666,81 +646,6 @@ def _with_modulus(base: dict, modulus: dict) -> dict:
     eff.pop("modulus_offset", None)  # absorbed in delta_kpa
     d["effects"] = eff
     return robot_config_from_dict(d, "calibrated robot").to_dict()  # validated: E(p) > 0 in range
-
-
-def refine_offset(exp, model_dict: dict, tracker: TrackingRunner, grid=None, evaluations: int = 6,
-                  xatol_kpa: float = 0.5) -> dict:
-    """The seed's dE refinement on `exp.refine_path`: the grid, then bounded Brent around its best.
-
-    model_dict: the robot config (dict) whose modulus is the identified law (its delta_kpa is
-    replaced by each candidate). Returns {"grid": [{delta_kpa, rmse_mm, run_dir}], "search":
-    [...], "best_delta_kpa", "best_rmse_mm", "warnings"}.
-    """
-    from scipy.optimize import minimize_scalar
-
-    from ..config import ConfigError
-
-    if exp.refine_path is None:
-        raise InputError("refine_path: the experiment has no refinement path")
-    grid = sorted({float(g) for g in (exp.refine_delta_kpa if grid is None else grid)}, reverse=True)
-    if not grid:
-        grid = [0.0]
-    warnings: list[str] = []
-    seen: dict[float, dict] = {}
-    name = exp.refine_path.name
-
-    def rmse_at(dE: float) -> float:
-        dE = round(float(dE), 3)
-        if dE in seen:
-            return seen[dE]["rmse_mm"]
-        mod = dict(model_dict["modulus"], delta_kpa=dE)
-        try:
-            robot = _with_modulus(model_dict, mod)
-        except ConfigError:
-            seen[dE] = {"delta_kpa": dE, "rmse_mm": float("inf"), "run_dir": None}
-            warnings.append(f"dE = {dE:g} kPa makes E(p) non-positive in range: not tried")
-            return float("inf")
-        r = tracker.run(f"refine-dE{dE:+g}", robot, [exp.refine_path])
-        seen[dE] = {"delta_kpa": dE, "rmse_mm": r["rmse_mm"][name], "run_dir": r["run_dir"],
-                    "unreachable_points": r["unreachable_points"][name]}
-        return seen[dE]["rmse_mm"]
-
-    grid_rows = []
-    for g in grid:
-        rmse_at(g)
-        grid_rows.append(dict(seen[round(g, 3)]))
-    k = int(np.argmin([r["rmse_mm"] for r in grid_rows]))
-    if not np.isfinite(grid_rows[k]["rmse_mm"]):
-        raise InfeasibleError("dE refinement: no candidate of refine_delta_kpa gives a usable model")
-    step = min(abs(a - b) for a, b in zip(grid, grid[1:])) if len(grid) > 1 else 15.0
-    lo = grid[k + 1] if k + 1 < len(grid) else grid[k] - step
-    hi = grid[k - 1] if k > 0 else grid[k] + step
-    n_before = len(seen)
-    if evaluations > 0:
-        minimize_scalar(rmse_at, bounds=(lo, hi), method="bounded",
-                        options={"xatol": xatol_kpa, "maxiter": int(evaluations)})
-    # The regulator's resolution makes RMSE(dE) jitter by a few 0.01 mm from one dE to the next,
-    # as the commanded pressures round differently: the vertex of a parabola fitted to RMSE^2
-    # over every evaluation in the bracket averages that out, where the single lowest one does not.
-    best_eval = min(seen.values(), key=lambda r: r["rmse_mm"])
-    pts = np.array([(v["delta_kpa"], v["rmse_mm"]) for v in seen.values()
-                    if lo - 1e-9 <= v["delta_kpa"] <= hi + 1e-9 and np.isfinite(v["rmse_mm"])])
-    vertex = None
-    if len(pts) >= 4:
-        c2, c1, c0 = np.polyfit(pts[:, 0], pts[:, 1] ** 2, 2)
-        if c2 > 0 and lo <= -c1 / (2 * c2) <= hi:
-            vertex = float(round(-c1 / (2 * c2), 2))
-            rmse_at(vertex)
-    best = seen[round(vertex, 3)] if vertex is not None else best_eval
-    search = [dict(v) for d, v in seen.items() if d not in {round(g, 3) for g in grid}]
-    if k in (0, len(grid) - 1) and len(grid) > 1 and abs(best["delta_kpa"] - (lo if k == len(grid) - 1 else hi)) < 2 * xatol_kpa:
-        warnings.append(f"the best dE ({best['delta_kpa']:g} kPa) lies at the edge of the search: widen "
-                        "refine_delta_kpa")
-    return {"path": name, "grid": grid_rows, "search": search, "evaluations": len(seen) - n_before + len(grid_rows),
-            "best_delta_kpa": float(best["delta_kpa"]), "best_rmse_mm": float(best["rmse_mm"]),
-            "method": "parabola vertex" if vertex is not None else "lowest evaluation",
-            "lowest_evaluation": {"delta_kpa": float(best_eval["delta_kpa"]), "rmse_mm": float(best_eval["rmse_mm"])},
-            "bounds_kpa": [float(lo), float(hi)], "warnings": warnings}
 
 
 # =============================================================================================
@@ -798,168 +703,3 @@ def noise_floor(run_dir, condition: str, robot_dict: dict, average_samples: int 
         quant = float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1)))) * 1e3
     return {"total_mm": float(math.hypot(meas, quant)), "measurement_mm": meas, "quantisation_mm": quant,
             "resolution_bar": float(res) if res else None}
-
-
-# =============================================================================================
-# the whole calibration
-# =============================================================================================
-def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "results", seed: int | None = None,
-              progress: bool = False, write_config: str | None = "configs/robot.calibrated.yaml",
-              rig_config=None, report: bool = False, refine_evaluations: int = 6,
-              exp_path: str | None = None) -> dict:
-    """`softcli calibrate`: bending tests -> E(p) -> dE on the refinement path -> cross-validation.
-
-    exp: a Calibration experiment (or the path of its YAML; exp_path names the file of an
-    experiment object, for run.yaml). robot_cfg_path: the nominal robot (None: configs/robot.yaml),
-    which is what "before" means. write_config: where the calibrated robot config goes (None: not
-    written). rig_config: the rig YAML, as for run_experiment. refine_evaluations: tracking runs
-    of the bounded 1-D dE search after the grid. Returns the calibration dict (also written as
-    calibration.json in the calibration run directory, and, in short, under "calibration" in its
-    summary.json) together with the runner's keys run_dir, status and summary.
-    """
-    from ..config import ConfigError, load_robot_config
-    from ..experiments.runner import run_experiment
-    from ..serialize import write_atomic
-    from ..serialize import plain as _plain
-    from ..experiments.spec import load_experiment
-
-    t0 = time.perf_counter()
-    if isinstance(exp, (str, Path)):
-        exp_path = str(exp)
-        exp = load_experiment(exp)
-    if getattr(exp, "kind", None) != "calibration":
-        raise InputError(f"calibrate: the experiment is of kind {getattr(exp, 'kind', None)!r}, expected 'calibration'")
-    nominal = load_robot_config(robot_cfg_path)
-    nominal_dict = nominal.to_dict()
-
-    # ---- 1. the bending protocol -------------------------------------------------------------
-    res = run_experiment(exp, exp_path, robot_cfg_path=robot_cfg_path, rig_kind=rig_kind, out=out, seed=seed,
-                         progress=progress, report=False, rig_config=rig_config)
-    run_dir = Path(res["run_dir"])
-    if res["status"] != "complete":
-        return res  # interrupted: the runner's result (with its exit code) is all there is
-    t_bend = time.perf_counter() - t0
-    nominal_path = run_dir / "robot.nominal.yaml"
-    _write_yaml(nominal_path, nominal_dict, "the nominal robot softcli calibrate started from")
-
-    # ---- 2. identification -------------------------------------------------------------------
-    try:
-        ident = identify_modulus(pd.read_csv(run_dir / "points.csv"), nominal)
-    except InfeasibleError as e:
-        _dump(run_dir, {"run_dir": str(run_dir), "status": "infeasible", "reason": str(e)})
-        raise
-    warnings = list(ident["warnings"])
-    ident_mod = modulus_dict(ident, 0.0, nominal.modulus.pressure)
-    try:
-        ident_dict = _with_modulus(nominal_dict, ident_mod)
-    except ConfigError as e:  # E(p) <= 0 somewhere in range
-        _dump(run_dir, {"run_dir": str(run_dir), "status": "infeasible", "identification": ident,
-                        "warnings": warnings})
-        raise InfeasibleError(f"calibration: the identified E(p) is not a usable modulus law ({e})") from None
-    # what is known so far survives an interruption of the tracking runs
-    _dump(run_dir, {"run_dir": str(run_dir), "status": "identified", "identification": ident})
-    t_ident = time.perf_counter() - t0 - t_bend
-
-    # ---- 3. tracking before, dE refinement, tracking after -----------------------------------
-    trk = TrackingRunner(exp, run_dir / "tracking", nominal_path, rig_kind, seed, rig_config, progress)
-    paths = ([exp.refine_path] if exp.refine_path is not None else []) + list(exp.validate_paths)
-    before = after = refine = floor = None
-    floors = {}
-    final_mod = ident_mod
-    if paths:
-        before = trk.run("before", nominal_dict, paths)
-    if exp.refine_path is not None:
-        refine = refine_offset(exp, ident_dict, trk, evaluations=refine_evaluations)
-        warnings += refine["warnings"]
-        final_mod = dict(ident_mod, delta_kpa=refine["best_delta_kpa"])
-    else:
-        warnings.append("the experiment has no refine_path: dE is not refined (0)")
-    final_dict = _with_modulus(nominal_dict, final_mod)
-    if paths:
-        after = trk.run("after", final_dict, paths)
-        floors = {pth.name: noise_floor(after["run_dir"], pth.name, final_dict, after["average_samples"])
-                  for pth in paths}
-        floor = floors[paths[0].name]
-
-    # ---- 4. what it comes to -----------------------------------------------------------------
-    rb = before["rmse_mm"] if before else {}
-    ra = after["rmse_mm"] if after else {}
-    reduction = {k: 100.0 * (1.0 - ra[k] / rb[k]) for k in ra if rb.get(k)}
-    if after and exp.refine_path is not None:
-        name = exp.refine_path.name
-        if floor and ra[name] - floor["total_mm"] > 0.5:
-            warnings.append(f"after calibration the {name} RMSE ({ra[name]:.2f} mm) stays "
-                            f"{ra[name] - floor['total_mm']:.2f} mm above the noise floor ({floor['total_mm']:.2f} mm): "
-                            "something besides E(p) is missing from the model (try softcli diagnose)")
-        for k in ra:
-            # at the noise floor the paths differ by their own floors (how the resolution rounds
-            # their pressures): only an excess over the path's own floor is the model's
-            excess = ra[k] - floors[k]["total_mm"]
-            if k != name and ra[name] > 0 and ra[k] / ra[name] - 1.0 > 0.2 and excess > 0.5:
-                warnings.append(f"cross-validation: the {k} RMSE after calibration ({ra[k]:.2f} mm) is "
-                                f"{100 * (ra[k] / ra[name] - 1):+.0f} % above the {name}'s ({ra[name]:.2f} mm) and "
-                                f"{excess:.2f} mm above its noise floor: the calibrated model does not generalise "
-                                "to that path")
-        for k in ra:
-            if k in rb and ra[k] - rb[k] > max(0.1, 0.1 * rb[k]):
-                warnings.append(f"the {k} RMSE is worse after calibration ({rb[k]:.2f} -> {ra[k]:.2f} mm)")
-    written = None
-    if write_config:
-        e_txt = (f"E(p) = {final_mod['a_kpa']:.4g} + {final_mod['b_kpa']:.4g} tanh({final_mod['c']:.4g} - "
-                 f"{final_mod['d_per_bar']:.4g} p) {final_mod['delta_kpa']:+.4g} kPa")
-        _write_yaml(Path(write_config), final_dict,
-                    f"written by softcli calibrate ({run_dir}, {_dt.datetime.now().isoformat(timespec='seconds')}): {e_txt}")
-        written = str(write_config)
-    sigma = ident["uncertainty"]
-    result = {
-        "run_dir": str(run_dir), "status": "complete",
-        "modulus": final_mod,
-        "uncertainty": dict(sigma),
-        "delta_resolution_kpa": 0.5 if refine else None,
-        "identified": {k: ident[k] for k in ("a_kpa", "b_kpa", "c", "d_per_bar", "e0_kpa", "e_min_kpa",
-                                             "band_max_kpa", "fit", "covariance", "curve", "notes")},
-        "steps": ident["steps"],
-        "refine": refine,
-        "rmse_before_mm": rb, "rmse_after_mm": ra, "reduction_pct": reduction,
-        "model_rmse_after_mm": after["model_rmse_mm"] if after else {},
-        "unreachable_before": before["unreachable_points"] if before else {},
-        "noise_floor_mm": floor,
-        "noise_floor_by_path_mm": {k: v["total_mm"] for k, v in floors.items()},
-        "warnings": warnings, "notes": ident["notes"],
-        "runs": {"bending": str(run_dir), "tracking": [r["run_dir"] for r in trk.runs],
-                 "before": before["run_dir"] if before else None, "after": after["run_dir"] if after else None},
-        "config_written": written,
-        "timing_s": {"bending": t_bend, "identification": t_ident, "total": time.perf_counter() - t0},
-    }
-    result["timing_s"]["tracking"] = result["timing_s"]["total"] - t_bend - t_ident
-    result = _plain(result)
-    _dump(run_dir, result)
-    summary = dict(res["summary"])
-    summary["calibration"] = _plain({
-        **{k: final_mod[k] for k in ("a_kpa", "b_kpa", "c", "d_per_bar", "delta_kpa")},
-        "uncertainty": {k: v for k, v in sigma.items()},
-        "fit_rms_kpa": ident["fit"]["rms_kpa"],
-        "rmse_before_mm": rb, "rmse_after_mm": ra, "reduction_pct": reduction,
-        "noise_floor_mm": floor["total_mm"] if floor else None,
-        "warnings": len(warnings), "config_written": written})
-    # the shape softcli.report reads for its E(p) figure: per-step E* and the final law
-    summary["identification"] = _plain({
-        "points": [{k: r[k] for k in ("condition", "test", "pressure_bar", "e_kpa")}
-                   for r in ident["steps"] if r["used"]],
-        "fit": {k: final_mod[k] for k in ("a_kpa", "b_kpa", "c", "d_per_bar", "delta_kpa")}})
-    write_atomic(run_dir / "summary.json", json.dumps(_plain(summary), indent=2))
-    result["summary"] = summary
-    if report:
-        try:
-            from ..report import build_report
-
-            build_report(run_dir)
-        except ImportError:
-            pass
-    return result
-
-
-def _dump(run_dir: Path, data: dict) -> None:
-    from ..serialize import plain as _plain, write_atomic
-
-    write_atomic(Path(run_dir) / "calibration.json", json.dumps(_plain(data), indent=2))
