@@ -18,7 +18,7 @@ from softcli.analysis.calibration import e_curve_kpa, identify_modulus, modulus_
 from softcli.config import default_robot_dict, load_robot_config, robot_config_from_dict
 from softcli.errors import InfeasibleError
 from softcli.experiments.calibrate import TrackingRunner, calibrate, refine_offset
-from softcli.experiments.plans import calibration_tests
+from softcli.experiments.kinds.calibration import calibration_tests
 from softcli.experiments.runner import run_experiment
 from softcli.experiments.spec import experiment_from_dict
 from softcli.model import RobotModel

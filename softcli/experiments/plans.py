@@ -12,11 +12,10 @@ from __future__ import annotations
 
 from ..errors import InputError
 from .kinds import get_kind
-from .kinds.calibration import calibration_tests
 from .runtypes import Condition
 from .steps import dwell
 
-__all__ = ["build", "execute", "summarize", "kind_of", "dwell", "calibration_tests"]
+__all__ = ["build", "execute", "summarize", "kind_of", "dwell"]
 
 
 def kind_of(name):
