@@ -13,6 +13,8 @@ from typing import List, Optional, Tuple
 
 import typer
 
+__all__ = ["app", "main", "user_errors"]
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,

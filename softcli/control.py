@@ -26,6 +26,9 @@ import numpy as np
 
 from .errors import InfeasibleError, InputError
 
+__all__ = ["LAWS", "natural_stiffness", "smallest_admissible_gain", "check_gains", "GainSchedule",
+           "ComplianceController"]
+
 LAWS = ("seed", "observer")
 
 

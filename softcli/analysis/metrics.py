@@ -14,6 +14,9 @@ import warnings
 
 import numpy as np
 
+__all__ = ["NAN", "rmse", "rmse_mm", "noise_floor_rmse", "compliance_slope", "variation_ratio",
+           "variation_ratio_pct", "welch_pairs", "settling_time", "penetration"]
+
 NAN = float("nan")
 
 

@@ -1,1 +1,3 @@
-"""Experiments: plans (what to do, validated from YAML) executed by one run engine (runner.py)."""
+"""Experiments: kinds (what to do, validated from YAML; experiments/kinds/) executed by one run engine (runner.py)."""
+
+__all__: list[str] = []

@@ -21,6 +21,9 @@ import numpy as np
 
 from ..errors import InputError
 
+__all__ = ["circle", "square", "heart", "line", "cylindrical_helix", "square_helix", "path_length", "SHAPES",
+           "make_path"]
+
 _HEART_GRID = 2**15  # parameter intervals of the heart's arc-length table (2**10 is too coarse for 1e-6)
 
 

@@ -1,5 +1,8 @@
+"""`python -m softcli.report RUN_DIR [OTHER ...]`."""
 import sys
 
 from . import main
+
+__all__: list[str] = []
 
 sys.exit(main())

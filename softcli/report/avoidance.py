@@ -13,6 +13,9 @@ from .rundata import fmt
 from .style import (CONTOUR, DESIRED, MEASURED, OBSTACLE, new_figure, pressure_colour, pressure_lw, run_colour,
                     shade_region)
 
+__all__ = ["SWEPT", "STRATEGY_COLOURS", "STRATEGY_NAMES", "top_figure", "metrics_figure", "pressures_figure",
+           "plots", "tables", "avoidance_figure", "compare_plots"]
+
 SWEPT = "#d9f0d3"  # light green: the area the robot's cross-section swept
 STRATEGY_COLOURS = {"none": "#444444", "region": "#1f77b4", "full": "#ff7f0e"}
 STRATEGY_NAMES = {"none": "no regulation (k = 0)", "region": "region-gated softening", "full": "full-path softening"}

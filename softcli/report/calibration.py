@@ -9,6 +9,9 @@ from .base import Plot, md_table, run_labels
 from .rundata import fmt
 from .style import P_COLOURS, Z_LABEL, new_figure, run_colour, z_down
 
+__all__ = ["test_colour", "unfold", "angles_figure", "tips_figure", "modulus_figure", "refinement_figure", "plots",
+           "tables", "calibration_figure", "compare_plots"]
+
 # dual tests get the mix of their two groups' colours (12: red+blue = purple, ...)
 _DUAL = {"12": "#7b3294", "23": "#008b8b", "31": "#b8860b", "13": "#b8860b"}
 

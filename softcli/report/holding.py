@@ -10,6 +10,9 @@ from .rundata import fmt, fmt_p, stars
 from .style import (DESIRED, Z_LABEL, new_figure, pressure_colour, pressure_lw, run_colour, series_colours, views,
                     z_down)
 
+__all__ = ["KCOLS", "summary_label", "Holding", "paths_figure", "rmse_figure", "pressures_figure",
+           "centreline_plot", "ellipsoid_plot", "plots", "tables", "holding_figure", "compare_plots"]
+
 KCOLS = ("kx", "ky", "kz")
 
 

@@ -7,6 +7,8 @@ from .base import Plot, md_table, run_labels
 from .rundata import AXES, fmt
 from .style import AXIS_COLOURS, new_figure, note, pressure_colour, pressure_lw, run_colour
 
+__all__ = ["time_figure", "compliance_figure", "plots", "tables", "interaction_figure", "compare_plots"]
+
 
 def _stages(run):
     out = []

@@ -16,6 +16,9 @@ import numpy as np
 
 from .style import DESIRED, MEASURED, Z_LABEL, equal_3d, new_figure, note, series_colours, z_down
 
+__all__ = ["N_SNAPSHOTS", "N_ELLIPSOIDS", "pick_indices", "nice_floor", "solve_snapshots", "centreline_figure",
+           "ellipsoid_figure"]
+
 N_SNAPSHOTS = 8
 N_ELLIPSOIDS = 12
 
@@ -127,6 +130,9 @@ def ellipsoid_figure(run, title, pressures, centres_mm, idx, path_mm=None, force
     pressures: (k, G) recorded commanded pressures; centres_mm: (k, 3) where to draw them (the
     measured tips). gains: (k, 3) diagonal K_d [N/m] to also draw the commanded closed-loop
     compliance (K_nat + K_d)^-1 of the compliance controller beside the natural one.
+
+    One function (~90 lines) because the three views draw the same ellipsoids with shared
+    scaling, colours and legend; split, each part would need all of them passed in.
     """
     from ..model import RobotModel
 

@@ -10,6 +10,9 @@ from .base import Plot, md_table, run_labels
 from .rundata import fmt
 from .style import new_figure, pressure_colour, pressure_lw, run_colour, series_colours
 
+__all__ = ["deflection_figure", "compliance_figure", "pressures_figure", "settling_figure", "plots", "tables",
+           "stiffness_figure", "compare_plots"]
+
 
 def _configs(run):
     """[(name, axis, spec dict, points DataFrame)] in recorded order."""

@@ -17,9 +17,14 @@ if "matplotlib.pyplot" not in sys.modules:  # headless whatever the environment 
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from mpl_toolkits.mplot3d import Axes3D  # noqa: E402,F401  (registers the 3d projection)
 
 from ..serialize import atomic_path  # noqa: E402
-from mpl_toolkits.mplot3d import Axes3D  # noqa: E402,F401  (registers the 3d projection)
+
+__all__ = ["DPI", "MAX_BYTES", "P_COLOURS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE",
+           "Z_LABEL", "STYLE", "pressure_colour", "pressure_lw", "series_colours", "RUN_COLOURS", "run_colour",
+           "new_figure", "save", "z_down", "min_span", "equal_3d", "views", "pressure_lines", "shade_region",
+           "ellipse_2d", "note"]
 
 DPI = 100
 MAX_BYTES = 300 * 1024

@@ -8,6 +8,9 @@ from .modelviews import N_ELLIPSOIDS, N_SNAPSHOTS, centreline_figure, ellipsoid_
 from .rundata import fmt
 from .style import DESIRED, MEASURED, MODEL, Z_LABEL, new_figure, pressure_lines, run_colour, views, z_down
 
+__all__ = ["path_figure", "pressures_figure", "errors_figure", "centreline_plot", "ellipsoid_plot", "plots",
+           "tables", "common_conditions", "path_overlay_figure", "compare_plots"]
+
 
 def _cond_stats(run, cond):
     s = (run.summary.get("conditions") or {}).get(cond) or {}

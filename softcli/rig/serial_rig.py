@@ -20,6 +20,8 @@ from .aurora import AuroraClient
 from .base import Load, Rig, Sample
 from .teensy import TeensyClient
 
+__all__ = ["SerialRig"]
+
 
 class SerialRig(Rig):
     name = "serial"
