@@ -317,8 +317,8 @@ def _write_calibrated_config(write_config, run_dir: Path, tracked: Tracked) -> s
     m = tracked.final_mod
     e_txt = (f"E(p) = {m['a_kpa']:.4g} + {m['b_kpa']:.4g} tanh({m['c']:.4g} - "
              f"{m['d_per_bar']:.4g} p) {m['delta_kpa']:+.4g} kPa")
-    write_robot_yaml(Path(write_config), tracked.final_dict,
-                     f"written by softcli calibrate ({run_dir}, {_dt.datetime.now().isoformat(timespec='seconds')}): {e_txt}")
+    when = _dt.datetime.now().isoformat(timespec="seconds")
+    write_robot_yaml(Path(write_config), tracked.final_dict, f"written by softcli calibrate ({run_dir}, {when}): {e_txt}")
     return str(write_config)
 
 

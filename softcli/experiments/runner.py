@@ -84,8 +84,8 @@ def _open_run_dir(exp, out, resume) -> tuple[Path, dict, set]:
         run_dir = Path(resume)
         meta = yaml.safe_load((run_dir / "run.yaml").read_text())
         if meta.get("experiment", {}).get("name") != exp.name:
-            raise InputError(f"--resume {resume}: that run is of experiment {meta.get('experiment', {}).get('name')!r}, "
-                             f"not {exp.name!r}")
+            ran = meta.get("experiment", {}).get("name")
+            raise InputError(f"--resume {resume}: that run is of experiment {ran!r}, not {exp.name!r}")
         return run_dir, meta, set(meta.get("finished_conditions", []))
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(out) / f"{stamp}-{exp.name}"

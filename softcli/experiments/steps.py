@@ -96,8 +96,8 @@ def track_with_controller(ctx, cond, pts, schedule, load, region=None, extra_fn=
             rig.set_pressures(P)
         force = None if load is None else (lambda t, p: load.force(p, t, G_ACC))
         mean, _ = dwell(ctx, exp.dwell_s, cond.id, i, P, exp.average_samples, ref=q, K=K, force=force, ctl=ctl)
-        row = {"condition": cond.id, "point": i, **xyz_columns("_ref", q), **xyz_columns("", mean), "kx": K[0, 0], "ky": K[1, 1],
-               "kz": K[2, 2], "error_mm": np.linalg.norm(mean - q) * 1e3, **pressure_columns(ctl.P_cmd),
+        row = {"condition": cond.id, "point": i, **xyz_columns("_ref", q), **xyz_columns("", mean),
+               "kx": K[0, 0], "ky": K[1, 1], "kz": K[2, 2], "error_mm": np.linalg.norm(mean - q) * 1e3, **pressure_columns(ctl.P_cmd),
                "in_region": int(region is not None and bool(region[i]))}
         if extra_fn:
             row.update(extra_fn())

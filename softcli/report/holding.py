@@ -7,8 +7,8 @@ import numpy as np
 from .base import Plot, md_table, run_labels, slug
 from .modelviews import centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt, fmt_p, stars
-from .style import (DESIRED, Z_LABEL, new_figure, pressure_colour, pressure_lw, run_colour, series_colours, views,
-                    z_down)
+from .style import (DESIRED, label_top_and_side, new_figure, pressure_colour, pressure_lw, run_colour, series_colours,
+                    views)
 
 __all__ = ["KCOLS", "summary_label", "Holding", "paths_figure", "rmse_figure", "pressures_figure",
            "centreline_plot", "ellipsoid_plot", "plots", "tables", "holding_figure", "compare_plots"]
@@ -335,15 +335,7 @@ def holding_figure(runs, path):
                 first = False
             axt.plot(m[:, 0], m[:, 1], color=run_colour(j), ls=ls, lw=1.2, label=f"{lab}, {load:g} g, {H.label(K)}")
             axs.plot(m[:, 0], m[:, 2], color=run_colour(j), ls=ls, lw=1.2)
-    axt.set_xlabel("x [mm]")
-    axt.set_ylabel("y [mm]")
-    axt.set_aspect("equal", adjustable="datalim")
-    axt.set_title("top view (x-y), largest load: lowest (solid) and highest (dashed) gain")
-    axt.legend(fontsize=6.5, loc="best")
-    axs.set_xlabel("x [mm]")
-    axs.set_ylabel(Z_LABEL)
-    z_down(axs, "y")
-    axs.set_title("side view (x-z)")
+    label_top_and_side(axt, axs, "top view (x-y), largest load: lowest (solid) and highest (dashed) gain", 6.5)
     fig.suptitle(f"Comparison — trajectory holding, {path}: {len(runs)} runs")
     fig.tight_layout()
     return fig

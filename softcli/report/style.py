@@ -23,7 +23,7 @@ from ..serialize import atomic_path  # noqa: E402
 
 __all__ = ["DPI", "MAX_BYTES", "P_COLOURS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE",
            "Z_LABEL", "STYLE", "pressure_colour", "pressure_lw", "series_colours", "RUN_COLOURS", "run_colour",
-           "new_figure", "save", "z_down", "min_span", "equal_3d", "views", "pressure_lines", "shade_region",
+           "new_figure", "save", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines", "shade_region",
            "ellipse_2d", "note"]
 
 DPI = 100
@@ -191,6 +191,19 @@ def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_s
         z_down(axs, "y")
         axs.set_title(title_side)
     return ax3, axt, axs
+
+
+def label_top_and_side(axt, axs, title_top: str = "top view (x-y)", legend_size: float = 7) -> None:
+    """Labels, equal aspect, legend and titles of a top (x-y) and a side (x-z) view drawn by hand."""
+    axt.set_xlabel("x [mm]")
+    axt.set_ylabel("y [mm]")
+    axt.set_aspect("equal", adjustable="datalim")
+    axt.set_title(title_top)
+    axt.legend(fontsize=legend_size, loc="best")
+    axs.set_xlabel("x [mm]")
+    axs.set_ylabel(Z_LABEL)
+    z_down(axs, "y")
+    axs.set_title("side view (x-z)")
 
 
 def pressure_lines(ax, x, P, labels=None, ls="-", lw=1.3, alpha=1.0, suffix=""):

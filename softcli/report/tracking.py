@@ -6,7 +6,7 @@ import numpy as np
 from .base import Plot, run_labels, slug
 from .modelviews import N_ELLIPSOIDS, N_SNAPSHOTS, centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt
-from .style import DESIRED, MEASURED, MODEL, Z_LABEL, new_figure, pressure_lines, run_colour, views, z_down
+from .style import DESIRED, MEASURED, MODEL, label_top_and_side, new_figure, pressure_lines, run_colour, views
 
 __all__ = ["path_figure", "pressures_figure", "errors_figure", "centreline_plot", "ellipsoid_plot", "plots",
            "tables", "common_conditions", "path_overlay_figure", "compare_plots"]
@@ -173,15 +173,7 @@ def path_overlay_figure(runs, cond, title):
         axs.plot(m[:, 0], m[:, 2], label=lab, **kw)
         e = np.linalg.norm(m - r.xyz(d, "_ref"), axis=1)
         axe.plot(r.col(d, "point"), e, color=run_colour(j), lw=1.2, label=lab)
-    axt.set_xlabel("x [mm]")
-    axt.set_ylabel("y [mm]")
-    axt.set_aspect("equal", adjustable="datalim")
-    axt.set_title("top view (x-y)")
-    axt.legend(fontsize=7, loc="best")
-    axs.set_xlabel("x [mm]")
-    axs.set_ylabel(Z_LABEL)
-    z_down(axs, "y")
-    axs.set_title("side view (x-z)")
+    label_top_and_side(axt, axs)
     axe.set_xlabel("waypoint index [–]")
     axe.set_ylabel("tip error |measured − desired| [mm]")
     axe.set_ylim(bottom=0)

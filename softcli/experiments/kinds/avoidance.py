@@ -12,7 +12,7 @@ from ..fields import Common, Field, Gains3, PathSpec, Pos, Vec2, integer, list_o
 from ..paths import make_path
 from ..runtypes import Condition
 from ..steps import rmse_mm_between, track_with_controller
-from .base import ExperimentKind, register
+from .base import ExperimentKind, metrics_per_row, register
 
 __all__ = ["ObstacleSpec", "AvoidanceRun", "Avoidance", "AvoidanceKind"]
 
@@ -46,6 +46,7 @@ class AvoidanceKind(ExperimentKind):
     default_file = "avoidance.yaml"
     help = "Obstacle avoidance by region-gated softening."
     order = 6
+    figures = "softcli.report.avoidance"  # its plots, tables and overlays
 
     def build(self, exp, model):
         out = []
@@ -88,28 +89,12 @@ class AvoidanceKind(ExperimentKind):
                          "obstacle_displacement_mm": float(np.nanmax(df["obstacle_shift_mm"])),
                          "max_contact_n": float(np.nanmax(df["contact_n"])),
                          "max_penetration_mm": float(np.nanmax(df["penetration_mm"])),
-                         "rmse_outside_region_mm": rmse_mm_between(outside, "", "_ref"), "rmse_mm": rmse_mm_between(df, "", "_ref")}
+                         "rmse_outside_region_mm": rmse_mm_between(outside, "", "_ref"),
+                         "rmse_mm": rmse_mm_between(df, "", "_ref")}
         return {"conditions": out}
 
-
-    # ---- its report (figures in softcli/report/avoidance.py) ----------------------------------------
-    def plots(self, run):
-        from ...report import avoidance as figures
-
-        return figures.plots(run)
-
-    def tables(self, run):
-        from ...report import avoidance as figures
-
-        return figures.tables(run)
-
-    def compare_plots(self, runs):
-        from ...report import avoidance as figures
-
-        return figures.compare_plots(runs)
-
     def compare_metrics(self, run):
-        s = run.summary
-        c = s.get("conditions") or {}
-        return [("obstacle moved [mm]", {n: v.get("obstacle_displacement_mm") for n, v in c.items()}),
-                ("RMSE outside region [mm]", {n: v.get("rmse_outside_region_mm") for n, v in c.items()})]
+        return metrics_per_row(run.summary.get("conditions"), {
+            "obstacle moved [mm]": "obstacle_displacement_mm",
+            "RMSE outside region [mm]": "rmse_outside_region_mm",
+        })

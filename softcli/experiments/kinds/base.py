@@ -14,18 +14,22 @@ its propagators in one registry). It declares:
   -> summary.json's metrics from the recorded data alone;
 - the report: plots(run) -> [report.base.Plot], tables(run) -> Markdown, compare_metrics(run)
   -> [(metric name with unit, {row: value})] put side by side by `softcli report A B`, and
-  optionally compare_plots(runs) -> [Plot] beyond the common summary figure.
+  optionally compare_plots(runs) -> [Plot] beyond the common summary figure. A kind whose
+  figure code is long declares `figures`, the module (e.g. "softcli.report.tracking") whose
+  plots(run), tables(run) and compare_plots(runs) are then its own.
 
 `register` refuses a kind that leaves any of these out, naming what is missing.
 """
 from __future__ import annotations
 
+import importlib
 from typing import ClassVar
 
-__all__ = ["ExperimentKind", "KindError", "register", "REGISTERED", "REQUIRED_DECLARATIONS", "REQUIRED_HOOKS"]
+__all__ = ["ExperimentKind", "KindError", "register", "metrics_per_row", "REGISTERED", "REQUIRED_DECLARATIONS", "REQUIRED_HOOKS"]
 
 REQUIRED_DECLARATIONS = ("name", "title", "spec", "help")
 REQUIRED_HOOKS = ("build", "execute", "summarize", "plots", "tables", "compare_metrics")
+FIGURE_HOOKS = ("plots", "tables")  # a declared `figures` module provides these
 
 
 class KindError(TypeError):
@@ -44,6 +48,8 @@ class ExperimentKind:
     order: ClassVar[int] = 100  # where it is listed (CLI help, error messages); then by name
     # figures drawn from log.csv alone (a run without steady-state points still has them)
     plots_from_log: ClassVar[bool] = False
+    # the module of its figures (plots, tables, compare_plots), imported when a report asks
+    figures: ClassVar[str | None] = None
 
     def build(self, exp, model) -> list:
         raise NotImplementedError
@@ -55,16 +61,29 @@ class ExperimentKind:
         raise NotImplementedError
 
     def plots(self, run) -> list:
-        raise NotImplementedError
+        return self._figures().plots(run)
 
     def tables(self, run) -> str:
-        raise NotImplementedError
+        return self._figures().tables(run)
 
     def compare_metrics(self, run) -> list:
         raise NotImplementedError
 
     def compare_plots(self, runs) -> list:
-        return []
+        module = self._figures() if self.figures else None
+        return module.compare_plots(runs) if hasattr(module, "compare_plots") else []
+
+    def _figures(self):
+        if not self.figures:
+            raise NotImplementedError(f"experiment kind {self.name!r}: no figures module and no plots()/tables()")
+        return importlib.import_module(self.figures)
+
+
+def metrics_per_row(rows: dict | None, metrics: dict[str, str]) -> list[tuple[str, dict]]:
+    """compare_metrics for a summary section of one dict per row (condition, stage, ...):
+    metrics maps the metric's name with unit to its key in each row."""
+    rows = rows or {}
+    return [(label, {n: v.get(key) for n, v in rows.items()}) for label, key in metrics.items()]
 
 
 REGISTERED: dict[str, ExperimentKind] = {}
@@ -73,7 +92,8 @@ REGISTERED: dict[str, ExperimentKind] = {}
 def missing(cls) -> list[str]:
     """What `cls` leaves out of what a kind must declare and implement."""
     out = [a for a in REQUIRED_DECLARATIONS if not getattr(cls, a, None)]
-    out += [f"{h}()" for h in REQUIRED_HOOKS if getattr(cls, h, None) is getattr(ExperimentKind, h)]
+    out += [f"{h}()" for h in REQUIRED_HOOKS if getattr(cls, h, None) is getattr(ExperimentKind, h)
+            and not (h in FIGURE_HOOKS and getattr(cls, "figures", None))]
     spec = getattr(cls, "spec", None)
     if spec is not None and "kind" not in getattr(spec, "model_fields", {}):
         out.append("spec with a `kind` field")

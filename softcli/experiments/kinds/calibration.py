@@ -13,7 +13,7 @@ from ...geometry import bending_angle_deg, quat_to_rot
 from ..fields import Common, Field, NonNeg, PathSpec, Pos, Real, StrictBool, integer
 from ..runtypes import Condition
 from ..steps import dwell, mean_quaternion, pressure_columns, xyz_columns
-from .base import ExperimentKind, register
+from .base import ExperimentKind, metrics_per_row, register
 
 __all__ = ["Calibration", "CalibrationKind", "calibration_tests"]
 
@@ -46,8 +46,10 @@ class CalibrationKind(ExperimentKind):
     spec = Calibration
     command = None
     default_file = "calibration.yaml"
-    help = "Bending tests, E(p) identification, Delta E refinement on the circle, cross-validation; writes the calibrated config."
+    help = ("Bending tests, E(p) identification, Delta E refinement on the circle, cross-validation; "
+            "writes the calibrated config.")
     order = 2
+    figures = "softcli.report.calibration"  # its plots, tables and overlays
 
     def build(self, exp, model):
         steps = np.arange(exp.pressure_start_bar, exp.pressure_stop_bar + 1e-9, exp.pressure_step_bar)
@@ -71,8 +73,9 @@ class CalibrationKind(ExperimentKind):
             mean, valid = dwell(ctx, exp.dwell_s, cond.id, i, P, exp.average_samples)
             theta = bending_angle_deg(quat_to_rot(mean_quaternion(valid))) if valid else np.nan
             fr = model.forward(P)
-            ctx.points.write({"condition": cond.id, "point": i, "test": test, "groups": "".join(str(g + 1) for g in groups),
-                              "pressure_bar": p, **pressure_columns(P), **xyz_columns("", mean), **xyz_columns("_model", fr.tip),
+            ctx.points.write({"condition": cond.id, "point": i, "test": test,
+                              "groups": "".join(str(g + 1) for g in groups), "pressure_bar": p, **pressure_columns(P),
+                              **xyz_columns("", mean), **xyz_columns("_model", fr.tip),
                               "theta_deg": theta, "theta_model_deg": fr.bending_angle_deg})
             ctx.progress.advance_point()
 
@@ -80,27 +83,11 @@ class CalibrationKind(ExperimentKind):
         out = {}
         for cond, df in pts.groupby("condition", sort=False):
             e = df["theta_deg"] - df["theta_model_deg"]
-            out[cond] = {"angle_rmse_deg": float(np.sqrt(np.nanmean(e**2))), "max_angle_deg": float(df["theta_deg"].max())}
+            out[cond] = {"angle_rmse_deg": float(np.sqrt(np.nanmean(e**2))),
+                         "max_angle_deg": float(df["theta_deg"].max())}
         return {"conditions": out}
 
-
-    # ---- its report (figures in softcli/report/calibration.py) ----------------------------------------
-    def plots(self, run):
-        from ...report import calibration as figures
-
-        return figures.plots(run)
-
-    def tables(self, run):
-        from ...report import calibration as figures
-
-        return figures.tables(run)
-
-    def compare_plots(self, runs):
-        from ...report import calibration as figures
-
-        return figures.compare_plots(runs)
-
     def compare_metrics(self, run):
-        s = run.summary
-        c = s.get("conditions") or {}
-        return [("angle RMSE [deg]", {n: v.get("angle_rmse_deg") for n, v in c.items()})]
+        return metrics_per_row(run.summary.get("conditions"), {
+            "angle RMSE [deg]": "angle_rmse_deg",
+        })

@@ -47,6 +47,7 @@ class HoldingKind(ExperimentKind):
     default_file = "holding-line.yaml"
     help = "Trajectory holding under external load with stiffening gains."
     order = 5
+    figures = "softcli.report.holding"  # its plots, tables and overlays
 
     def build(self, exp, model):
         out = []
@@ -54,7 +55,8 @@ class HoldingKind(ExperimentKind):
             n = len(make_path(p.args()))
             for g, K, rep in itertools.product(exp.loads_g, exp.gains_n_m, range(exp.repeats)):
                 ks = "-".join(f"{k:g}" for k in K)
-                out.append(Condition(id=f"{p.name}-{g:g}g-k{ks}-r{rep + 1}", label=f"hold {p.name} {g:g} g K={K} #{rep + 1}",
+                out.append(Condition(id=f"{p.name}-{g:g}g-k{ks}-r{rep + 1}",
+                                     label=f"hold {p.name} {g:g} g K={K} #{rep + 1}",
                                      params={"path": p, "grams": g, "K": K, "repeat": rep + 1}, points=n))
         return out
 
@@ -76,26 +78,10 @@ class HoldingKind(ExperimentKind):
                 per_gain[label] = [rmse_mm_between(r, "", "_ref") for _, r in d2.groupby("repeat")]
             out.setdefault(path, {})[f"{g:g}g"] = {
                 "rmse_mm": {k: float(np.mean(v)) for k, v in per_gain.items()},
-                "rmse_std_mm": {k: float(np.std(v, ddof=1)) if len(v) > 1 else float("nan") for k, v in per_gain.items()},
+                "rmse_std_mm": {k: float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")
+                                for k, v in per_gain.items()},
                 "welch": welch_pairs(per_gain)}
         return {"paths": out}
-
-
-    # ---- its report (figures in softcli/report/holding.py) ----------------------------------------
-    def plots(self, run):
-        from ...report import holding as figures
-
-        return figures.plots(run)
-
-    def tables(self, run):
-        from ...report import holding as figures
-
-        return figures.tables(run)
-
-    def compare_plots(self, runs):
-        from ...report import holding as figures
-
-        return figures.compare_plots(runs)
 
     def compare_metrics(self, run):
         s = run.summary

@@ -10,7 +10,7 @@ from ...rig.base import Load
 from ..fields import Common, Field, Gains3, NonNeg, Pos, Real
 from ..runtypes import Condition
 from ..steps import AXES, check_gains_at, check_pressures, dwell, start_controller
-from .base import ExperimentKind, register
+from .base import ExperimentKind, metrics_per_row, register
 
 __all__ = ["Stage", "Interaction", "InteractionKind", "push_profile"]
 
@@ -56,6 +56,7 @@ class InteractionKind(ExperimentKind):
     default_file = "interaction.yaml"
     help = "Active interaction: scripted or live perturbations at a fixed pose."
     order = 4
+    figures = "softcli.report.interaction"  # its plots, tables and overlays
     plots_from_log = True  # its figures come from log.csv
 
     def build(self, exp, model):
@@ -81,8 +82,8 @@ class InteractionKind(ExperimentKind):
         mean, valid = dwell(ctx, st.duration_s, cond.id, 0, P, 1, ref=p_ref, K=np.diag(st.gains_n_m),
                             force=lambda t, p: prof(t), ctl=ctl)
         rig.set_load(None)
-        ctx.points.write({"condition": cond.id, "point": 0, "axis": st.axis, "kx": st.gains_n_m[0], "ky": st.gains_n_m[1],
-                          "kz": st.gains_n_m[2], "amplitude_n": st.amplitude_n,
+        ctx.points.write({"condition": cond.id, "point": 0, "axis": st.axis,
+                          "kx": st.gains_n_m[0], "ky": st.gains_n_m[1], "kz": st.gains_n_m[2], "amplitude_n": st.amplitude_n,
                           "expected_mm_per_n": np.linalg.inv(ctl.expected_stiffness())[ax, ax] * 1e3})
         ctx.progress.advance_point()
 
@@ -100,25 +101,8 @@ class InteractionKind(ExperimentKind):
                          "expected_mm_per_n": float(pts.loc[pts["condition"] == cond, "expected_mm_per_n"].iloc[0])}
         return {"stages": out}
 
-
-    # ---- its report (figures in softcli/report/interaction.py) ----------------------------------------
-    def plots(self, run):
-        from ...report import interaction as figures
-
-        return figures.plots(run)
-
-    def tables(self, run):
-        from ...report import interaction as figures
-
-        return figures.tables(run)
-
-    def compare_plots(self, runs):
-        from ...report import interaction as figures
-
-        return figures.compare_plots(runs)
-
     def compare_metrics(self, run):
-        s = run.summary
-        c = s.get("stages") or {}
-        return [("compliance [mm/N]", {n: v.get("compliance_mm_per_n") for n, v in c.items()}),
-                ("max displacement [mm]", {n: v.get("max_displacement_mm") for n, v in c.items()})]
+        return metrics_per_row(run.summary.get("stages"), {
+            "compliance [mm/N]": "compliance_mm_per_n",
+            "max displacement [mm]": "max_displacement_mm",
+        })

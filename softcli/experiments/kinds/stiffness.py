@@ -45,6 +45,7 @@ class StiffnessKind(ExperimentKind):
     default_file = "stiffness.yaml"
     help = "Directional loading: weights x gains x configurations -> compliance table."
     order = 3
+    figures = "softcli.report.stiffness"  # its plots, tables and overlays
 
     def build(self, exp, model):
         out = []
@@ -56,7 +57,8 @@ class StiffnessKind(ExperimentKind):
                 K[ax] = k
                 check_gains_at(model, c.pressures_bar, K, f" at configuration {c.name} (p = {c.pressures_bar} bar)")
                 for rep in range(exp.repeats):
-                    out.append(Condition(id=f"{c.name}-k{k:g}-r{rep + 1}", label=f"{c.name} k_{c.axis}={k:g} #{rep + 1}",
+                    out.append(Condition(id=f"{c.name}-k{k:g}-r{rep + 1}",
+                                         label=f"{c.name} k_{c.axis}={k:g} #{rep + 1}",
                                          params={"cfg": c, "gain": k, "axis": ax, "repeat": rep + 1},
                                          points=len(c.loads_g) + 1))
         return out
@@ -91,7 +93,8 @@ class StiffnessKind(ExperimentKind):
             d = (mean - base) * 1e3
             ctx.points.write({"condition": cond.id, "point": j, "configuration": c.name, "axis": c.axis, "gain_n_m": k,
                               "repeat": cond.params["repeat"], "load_g": g, "deflection_mm": d[ax],
-                              "dx_mm": d[0], "dy_mm": d[1], "dz_mm": d[2], **xyz_columns("", mean), **pressure_columns(ctl.P_cmd),
+                              "dx_mm": d[0], "dy_mm": d[1], "dz_mm": d[2], **xyz_columns("", mean),
+                              **pressure_columns(ctl.P_cmd),
                               "expected_mm_per_g": np.linalg.inv(ctl.expected_stiffness())[ax, ax] * 9.81,
                               "natural_mm_per_g": np.linalg.inv(0.5 * (ctl.K_nat + ctl.K_nat.T))[ax, ax] * 9.81})
             ctx.progress.advance_point()
@@ -117,23 +120,6 @@ class StiffnessKind(ExperimentKind):
             rows_monotonic = all(a["compliance_mm_per_g"] > b["compliance_mm_per_g"] for a, b in zip(ks, ks[1:]))
             out[cfg] = {"gains": rows, "monotonic": bool(rows_monotonic)}
         return {"configurations": out}
-
-
-    # ---- its report (figures in softcli/report/stiffness.py) ----------------------------------------
-    def plots(self, run):
-        from ...report import stiffness as figures
-
-        return figures.plots(run)
-
-    def tables(self, run):
-        from ...report import stiffness as figures
-
-        return figures.tables(run)
-
-    def compare_plots(self, runs):
-        from ...report import stiffness as figures
-
-        return figures.compare_plots(runs)
 
     def compare_metrics(self, run):
         s = run.summary

@@ -9,7 +9,7 @@ from ..fields import Common, PathSpec
 from ..paths import make_path
 from ..runtypes import Condition
 from ..steps import dwell, pressure_columns, rmse_mm_between, xyz_columns
-from .base import ExperimentKind, register
+from .base import ExperimentKind, metrics_per_row, register
 
 __all__ = ["Tracking", "TrackingKind"]
 
@@ -28,6 +28,7 @@ class TrackingKind(ExperimentKind):
     default_file = "tracking.yaml"
     help = "Trajectory tracking (circle, square, heart, ...)."
     order = 1
+    figures = "softcli.report.tracking"  # its plots, tables and overlays
 
     def build(self, exp, model):
         return [Condition(id=p.name, label=f"track {p.name}", params={"path": p},
@@ -41,7 +42,8 @@ class TrackingKind(ExperimentKind):
             ik = model.inverse(q)
             mean, _ = dwell(ctx, exp.dwell_s, cond.id, i, ik.pressures_bar, exp.average_samples, ref=q)
             ctx.points.write({"condition": cond.id, "point": i, **xyz_columns("_ref", q), **xyz_columns("", mean),
-                              **xyz_columns("_model", ik.tip), **pressure_columns(ik.pressures_bar), "reachable": int(ik.converged),
+                              **xyz_columns("_model", ik.tip), **pressure_columns(ik.pressures_bar),
+                              "reachable": int(ik.converged),
                               "ik_error_mm": ik.error_m * 1e3, "error_mm": np.linalg.norm(mean - q) * 1e3,
                               "model_error_mm": np.linalg.norm(mean - ik.tip) * 1e3})
             ctx.progress.advance_point()
@@ -54,25 +56,8 @@ class TrackingKind(ExperimentKind):
                          "max_error_mm": float(df["error_mm"].max())}
         return {"conditions": out}
 
-
-    # ---- its report (figures in softcli/report/tracking.py) ----------------------------------------
-    def plots(self, run):
-        from ...report import tracking as figures
-
-        return figures.plots(run)
-
-    def tables(self, run):
-        from ...report import tracking as figures
-
-        return figures.tables(run)
-
-    def compare_plots(self, runs):
-        from ...report import tracking as figures
-
-        return figures.compare_plots(runs)
-
     def compare_metrics(self, run):
-        s = run.summary
-        c = s.get("conditions") or {}
-        return [("RMSE [mm]", {n: v.get("rmse_mm") for n, v in c.items()}),
-                ("RMSE vs model [mm]", {n: v.get("model_rmse_mm") for n, v in c.items()})]
+        return metrics_per_row(run.summary.get("conditions"), {
+            "RMSE [mm]": "rmse_mm",
+            "RMSE vs model [mm]": "model_rmse_mm",
+        })
