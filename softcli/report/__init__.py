@@ -18,23 +18,19 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..serialize import write_atomic
 from .base import Plot
-from .rundata import Run, load_run
+from .rundata import Run, kind_of_run, load_run
 
 __all__ = ["build_report", "load_run", "plots_for", "compare_plots", "Run", "Plot"]
 
 
-def _kind_module(kind: str):
-    import importlib
-
-    return importlib.import_module(f"{__name__}.{kind}")
-
-
 def plots_for(run: Run) -> list[Plot]:
     """The figures of one run (builders; call .build() for a matplotlib Figure)."""
-    if not len(run.points) and not (run.kind == "interaction" and len(run.log)):
-        return []  # nothing steady was recorded (interaction figures come from log.csv)
-    return _kind_module(run.kind).plots(run)
+    kind = kind_of_run(run)
+    if not len(run.points) and not (kind.plots_from_log and len(run.log)):
+        return []  # nothing steady was recorded (some kinds draw from log.csv alone)
+    return kind.plots(run)
 
 
 def compare_plots(run: Run, others: list[Run]) -> list[Plot]:
@@ -84,9 +80,7 @@ def build_report(run_dir, others=()) -> Path:
         _render(compare_plots(run, other_runs), figdir, cmade, cfailed)
     text = markdown.report(run, made, failed, other_runs, cmade, cfailed)
     out = run.dir / "report.md"
-    tmp = out.with_name("report.md.tmp")
-    tmp.write_text(text)
-    tmp.replace(out)
+    write_atomic(out, text)
     for p, why in failed + cfailed:
         print(f"softcli report: figure {p.name} not drawn: {why}", file=sys.stderr)
     return out

@@ -6,7 +6,6 @@ Pressures: p1 red, p2 blue, p3 green (thesis), wherever they are drawn.
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -19,6 +18,13 @@ import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402,F401  (registers the 3d projection)
+
+from ..serialize import atomic_path  # noqa: E402
+
+__all__ = ["DPI", "MAX_BYTES", "P_COLOURS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE",
+           "Z_LABEL", "STYLE", "pressure_colour", "pressure_lw", "series_colours", "RUN_COLOURS", "run_colour",
+           "new_figure", "save", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines", "shade_region",
+           "ellipse_2d", "note"]
 
 DPI = 100
 MAX_BYTES = 300 * 1024
@@ -79,16 +85,14 @@ def new_figure(w: float = 12, h: float = 8) -> Figure:
 
 def save(fig: Figure, path: Path) -> int:
     """PNG at ~100 dpi, no metadata that varies (same data, same bytes); under 300 KB."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
     dpi = DPI
-    for _ in range(4):
-        fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
-        size = tmp.stat().st_size
-        if size <= MAX_BYTES:
-            break
-        dpi = int(dpi * 0.8)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        for _ in range(4):
+            fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
+            size = tmp.stat().st_size
+            if size <= MAX_BYTES:
+                break
+            dpi = int(dpi * 0.8)
     return size
 
 
@@ -187,6 +191,19 @@ def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_s
         z_down(axs, "y")
         axs.set_title(title_side)
     return ax3, axt, axs
+
+
+def label_top_and_side(axt, axs, title_top: str = "top view (x-y)", legend_size: float = 7) -> None:
+    """Labels, equal aspect, legend and titles of a top (x-y) and a side (x-z) view drawn by hand."""
+    axt.set_xlabel("x [mm]")
+    axt.set_ylabel("y [mm]")
+    axt.set_aspect("equal", adjustable="datalim")
+    axt.set_title(title_top)
+    axt.legend(fontsize=legend_size, loc="best")
+    axs.set_xlabel("x [mm]")
+    axs.set_ylabel(Z_LABEL)
+    z_down(axs, "y")
+    axs.set_title("side view (x-z)")
 
 
 def pressure_lines(ax, x, P, labels=None, ls="-", lw=1.3, alpha=1.0, suffix=""):
