@@ -3,7 +3,13 @@
 It speaks the subset of the NDI Combined API that the client uses (INIT, COMM, PHSR, PHF, PINIT,
 PENA, TSTART, TSTOP, TX, BX, BEEP, VER and RESET in place of a serial break, which a pty cannot
 carry), checks command CRCs, answers ERRORxx where a tracker would, and injects faults on demand, so
-the client's bring-up, rates and failure paths can be tested without the hardware. Replies are built
+the client's bring-up, rates and failure paths can be tested without the hardware; clients nobody
+here wrote (ndicapi, scikit-surgerynditracker) drive it too.
+
+Baud rate, as on the tracker: it powers up at 9600 baud; after COMM it answers OKAY at the old rate
+and from then on hears only a client whose line is set to the new rate (the pty's shared termios
+tells the rate the client set), until RESET. Bytes sent at another rate are noise to it: they are
+dropped unanswered and counted in `garbled_bytes`. Replies are built
 with the same ndi.format_* functions the parsers invert; the tests also check them against
 hand-written layouts, so a shared mistake does not go unseen.
 
@@ -33,6 +39,7 @@ _PHSR_FILTERS = {  # PHSR reply option -> which handles (by port status)
     0x03: lambda s: s & ndi.PORT_INITIALIZED and not s & ndi.PORT_ENABLED,
     0x04: lambda s: bool(s & ndi.PORT_ENABLED),
 }
+FREEZE_TAG = " AURORA Rev 008"  # a firmware whose Combined API has TX and BX (as read after "Freeze Tag:")
 FAULT_KINDS = ("missing", "out_of_volume", "corrupt_crc", "stall", "error", "vanish")
 
 
@@ -40,14 +47,16 @@ class AuroraEmulator:
     """PtyServer handler: feed(bytes) in, replies out through the `write` given to bind()."""
 
     def __init__(self, pose_source, rate_hz: float = 40.0, handles=(0x0A,), clock=time.monotonic,
-                 rms_mm: float = 0.05):
+                 rms_mm: float = 0.05, freeze_tag: str = FREEZE_TAG):
         if not rate_hz > 0 or not handles:
             raise InputError("AuroraEmulator needs rate_hz > 0 and at least one handle")
         self.pose_source, self.rate_hz, self.clock, self.rms_mm = pose_source, float(rate_hz), clock, rms_mm
         self.handles = tuple(int(h) for h in handles)
+        self.freeze_tag = str(freeze_tag)
+        self.garbled_bytes = 0  # bytes heard while the client's line rate differed from ours
         self.commands: list[str] = []  # every command received (CRC stripped): the tests read it
         self.last_exception: BaseException | None = None  # from pose_source, answered as ERROR1A
-        self._write, self._vanish = None, None
+        self._write, self._vanish, self._line_baud = None, None, None
         self._lock = threading.Lock()
         self._buffer = bytearray()
         self._t0 = clock()
@@ -58,9 +67,10 @@ class AuroraEmulator:
         self._stall_until = -math.inf
         self._power_on()
 
-    def bind(self, write, vanish=None) -> "AuroraEmulator":
-        """Where replies go (PtyServer.write) and how to make the port vanish (PtyServer.close)."""
-        self._write, self._vanish = write, vanish
+    def bind(self, write, vanish=None, line_baud=None) -> "AuroraEmulator":
+        """Where replies go (PtyServer.write), how to make the port vanish (PtyServer.close) and
+        how to read the rate the client's line is set to (PtyServer.line_baud; None: not checked)."""
+        self._write, self._vanish, self._line_baud = write, vanish, line_baud
         return self
 
     def _power_on(self) -> None:
@@ -151,6 +161,11 @@ class AuroraEmulator:
     def feed(self, data: bytes) -> None:
         """Bytes from the client: answer each CR-terminated command (none while stalled)."""
         with self._lock:
+            client_baud = None if self._line_baud is None else self._line_baud()
+            if client_baud is not None and client_baud != self.baud:
+                self.garbled_bytes += len(data)  # framing errors on a real line: nothing to answer
+                self._buffer.clear()
+                return
             self._buffer += data
             while (end := self._buffer.find(b"\r")) >= 0:
                 line = bytes(self._buffer[:end])
@@ -275,7 +290,10 @@ class AuroraEmulator:
         return "1"
 
     def _cmd_ver(self, args: str) -> str:
-        return f"softcli Aurora emulator\nreply option {args or '0'}\nno hardware"
+        # the layout of a tracker's VER:0 reply; clients read the "Freeze Tag:" line to tell the
+        # firmware (scikit-surgerynditracker picks TX over BX by it)
+        return (f"Aurora Control Unit (softcli emulator, no hardware)\nFreeze Tag:{self.freeze_tag}\n"
+                f"Freeze Date: 01/01/2026\nReply Option: {args or '0'}\n")
 
     _HANDLERS = {
         "INIT": _cmd_init, "RESET": _cmd_reset, "COMM": _cmd_comm, "PHSR": _cmd_phsr, "PHF": _cmd_phf,
@@ -289,5 +307,5 @@ def serve_aurora(pose_source, **kw) -> tuple[PtyServer, AuroraEmulator]:
     to make the port vanish (or emulator.inject("vanish"))."""
     emulator = AuroraEmulator(pose_source, **kw)
     server = PtyServer(emulator, name="aurora")
-    emulator.bind(server.write, vanish=server.close)
+    emulator.bind(server.write, vanish=server.close, line_baud=server.line_baud)
     return server.start(), emulator

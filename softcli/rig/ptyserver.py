@@ -9,8 +9,13 @@ from __future__ import annotations
 
 import os
 import select
+import termios
 import threading
 import tty
+
+# termios speed constants -> baud (what a client's tcsetattr, e.g. pyserial's baudrate, left on the line)
+_SPEEDS = {getattr(termios, f"B{b}"): b for b in (9600, 19200, 38400, 57600, 115200, 230400, 921600)
+           if hasattr(termios, f"B{b}")}
 
 
 class PtyServer:
@@ -41,6 +46,18 @@ class PtyServer:
                 except OSError:
                     return
                 view = view[n:]
+
+    def line_baud(self) -> int | None:
+        """The baud rate the client last set on its end (a pty shares one termios between its ends:
+        the speed carries no bytes, but it tells whether both sides would agree on a real line).
+        None where the speed is not a standard rate or the port is closed."""
+        with self._lock:
+            if self.master is None:
+                return None
+            try:
+                return _SPEEDS.get(termios.tcgetattr(self.master)[5])
+            except termios.error:
+                return None
 
     def _run(self) -> None:
         while not self._stop.is_set():
