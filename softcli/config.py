@@ -338,8 +338,37 @@ def _render(err: dict) -> str:
     return f"{_dotted(loc)}{shown}: {rule}".replace("\n", " ")
 
 
+MAX_YAML_NODES = 100_000  # a config or experiment file has hundreds; aliases may not expand past this
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate keys (the later one would silently win)."""
+    """SafeLoader that refuses duplicate keys (the later one would silently win) and documents
+    whose aliases expand past MAX_YAML_NODES (a "billion laughs" file would otherwise take minutes
+    and gigabytes in whatever walks the data next)."""
+
+    def compose_document(self):
+        node = super().compose_document()
+        sizes: dict[int, int] = {}
+
+        def expanded(n) -> int:  # nodes after expanding every alias; shared nodes counted once each use
+            if id(n) in sizes:
+                return sizes[id(n)]
+            sizes[id(n)] = 1  # a recursive alias counts once: it cannot be expanded at all
+            if isinstance(n, yaml.SequenceNode):
+                total = 1 + sum(expanded(c) for c in n.value)
+            elif isinstance(n, yaml.MappingNode):
+                total = 1 + sum(expanded(k) + expanded(v) for k, v in n.value)
+            else:
+                total = 1
+            sizes[id(n)] = total
+            if total > MAX_YAML_NODES:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"aliases expand to more than {MAX_YAML_NODES} values (refused)", n.start_mark)
+            return total
+
+        if node is not None:
+            expanded(node)
+        return node
 
     def construct_mapping(self, node, deep=False):
         seen = set()

@@ -4,7 +4,11 @@
 - a run directory exactly as INTERFACES.md: run.yaml (provenance, status, finished conditions),
   log.csv (every tracker sample), points.csv (one row per steady-state point), summary.json;
 - data flushed as it is measured (at most ~1 s lost in a crash), resume from the first
-  unfinished condition, progress on a terminal and silence otherwise.
+  unfinished condition, progress on a terminal and silence otherwise;
+- integrity (experiments.integrity): one process per run (run.lock), a resume only of the same
+  experiment on the same configs (fingerprint), torn CSV tails trimmed, an unfinished condition's
+  rows set aside so each condition has exactly its points, SIGTERM/SIGHUP ended as Ctrl-C, a full
+  disk ended cleanly, and run.yaml never `complete` before summary.json is written.
 Plans (softcli.experiments.kinds, dispatched by softcli.experiments.plans) never touch a device or
 a file directly: they get a Context (experiments.runtypes). The engine returns a finished run
 directory and then calls its subscribers with the result (as bluesky's RunEngine.subscribe):
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -23,16 +28,19 @@ from typing import Callable, Iterable
 import yaml
 
 from .. import __version__
-from ..errors import HardwareError, InputError
+from ..errors import HardwareError, InfeasibleError, InputError
 from ..rig.base import TruthSource
 from ..rig.registry import make_rig
 from ..serialize import plain, write_atomic
 from . import plans
+from .integrity import (RunLock, SignalInterrupt, check_same_experiment, fingerprint, is_disk_full, log_clock_end,
+                        repair_torn_tail, set_aside_unfinished, signals_as_interrupts)
 from .runtypes import Condition, Context, CsvLog, Progress
 
 __all__ = ["run_experiment", "report_subscriber", "git_commit", "Condition", "Context", "CsvLog", "Progress"]
 
 Subscriber = Callable[[dict], None]  # called with the result of a finished run
+FRAME_GAP_S = 0.025  # a resumed part's clock starts one tracker frame (40 Hz) after the last sample
 
 
 def git_commit() -> str | None:
@@ -64,47 +72,101 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     robot_cfg = load_robot_config(robot_cfg_path)
     model = RobotModel(robot_cfg)
     plan = plans.build(exp, model)  # refused before anything moves or any directory is made
-    run_dir, meta, done = _open_run_dir(exp, out, resume)
+    if seed is not None and not 0 <= seed < 2**32:
+        raise InputError(f"--seed = {seed}: allowed 0 to {2**32 - 1}")
+    meta = _read_run(resume, exp) if resume else {}
     seed = meta.get("seed", seed) if resume else seed
     seed = exp.seed if seed is None else seed
     rig = make_rig(rig_kind, exp.rig, seed, realtime, rig_config)
-    _record_provenance(meta, exp, exp_path, robot_cfg, rig_kind, rig, seed, done, resumed=bool(resume))
-    write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
-    status, reason, pts_rows = _execute_conditions(plan, done, meta, run_dir, rig, model, exp, progress)
-    summary = _write_summary(exp, run_dir, rig, status, reason, pts_rows)
-    result = _result(run_dir, status, reason, summary)
+    as_run = _as_run(exp, robot_cfg, rig_kind, rig)
+    if resume:
+        check_same_experiment(meta, as_run, resume)
+    run_dir = Path(resume) if resume else _new_run_dir(out, exp.name)
+    lock = RunLock(run_dir)
+    try:
+        lock.acquire()
+        done, clock = _prepare_resume(run_dir, meta) if resume else (set(), None)
+        _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume))
+        write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
+    except BaseException:
+        lock.release()
+        if not resume:  # a run that failed at start-up leaves no directory behind
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
+    try:
+        with signals_as_interrupts():
+            outcome = _execute_conditions(plan, done, meta, run_dir, rig, model, exp, progress, clock)
+            summary = _finish(exp, run_dir, rig, meta, outcome)
+    finally:
+        lock.release()
+    result = _result(run_dir, outcome, summary)
     for callback in [*subscribers, *([report_subscriber] if report else [])]:
         callback(result)
     return result
 
 
-def _open_run_dir(exp, out, resume) -> tuple[Path, dict, set]:
-    """The run directory: the one being resumed (its run.yaml and finished conditions), or a new one."""
-    if resume:
-        run_dir = Path(resume)
-        meta = yaml.safe_load((run_dir / "run.yaml").read_text())
-        if meta.get("experiment", {}).get("name") != exp.name:
-            raise InputError(f"--resume {resume}: that run is of experiment {meta.get('experiment', {}).get('name')!r}, "
-                             f"not {exp.name!r}")
-        return run_dir, meta, set(meta.get("finished_conditions", []))
+def _read_run(resume, exp) -> dict:
+    """run.yaml of the run to resume, checked to be a run of this experiment."""
+    run_dir = Path(resume)
+    if not run_dir.is_dir():
+        raise InputError(f"--resume {resume}: no such directory")
+    if not (run_dir / "run.yaml").is_file():
+        raise InputError(f"--resume {resume}: not a run directory (no run.yaml)")
+    from ..config import read_yaml
+
+    meta = read_yaml(run_dir / "run.yaml")
+    if not isinstance(meta, dict):
+        raise InputError(f"--resume {resume}: run.yaml is not a run record")
+    if (meta.get("experiment") or {}).get("name") != exp.name:
+        raise InputError(f"--resume {resume}: that run is of experiment {(meta.get('experiment') or {}).get('name')!r}, "
+                         f"not {exp.name!r}")
+    return meta
+
+
+def _new_run_dir(out, name) -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(out) / f"{stamp}-{exp.name}"
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: is a file, not a directory")
+    run_dir = out / f"{stamp}-{name}"
     k = 1
     while run_dir.exists():
         k += 1
-        run_dir = Path(out) / f"{stamp}-{exp.name}-{k}"
-    run_dir.mkdir(parents=True)
-    return run_dir, {}, set()
+        run_dir = out / f"{stamp}-{name}-{k}"
+    try:
+        run_dir.mkdir(parents=True)
+    except OSError as e:
+        raise InputError(f"--out {out}: cannot make the run directory there ({e.strerror or e})") from None
+    return run_dir
 
 
-def _record_provenance(meta, exp, exp_path, robot_cfg, rig_kind, rig, seed, done, resumed) -> None:
+def _prepare_resume(run_dir: Path, meta: dict) -> set:
+    """Make the directory safe to append to: torn tails trimmed, the unfinished conditions' rows
+    set aside (kept in partial/). Returns the finished conditions and (t, frame) of the last sample."""
+    done = set(meta.get("finished_conditions") or [])
+    attempt = len(meta.get("resumed") or []) + 1
+    repairs = [r for r in (repair_torn_tail(run_dir / n) for n in ("log.csv", "points.csv")) if r]
+    moved = set_aside_unfinished(run_dir, done, attempt)
+    if repairs:
+        meta.setdefault("repairs", []).extend(repairs)
+    if moved:
+        meta.setdefault("set_aside", []).append({"attempt": attempt, "rows": moved})
+    return done, log_clock_end(run_dir)
+
+
+def _as_run(exp, robot_cfg, rig_kind, rig) -> dict:
+    """The experiment, robot and rig exactly as run.yaml records them (and resume compares)."""
+    return {"experiment": plain(exp.model_dump()), "robot": plain(robot_cfg.to_dict()),
+            "rig": {"kind": rig_kind, **plain(getattr(getattr(rig, "cfg", None), "model_dump", dict)())}}
+
+
+def _record_provenance(meta, exp_path, as_run, seed, done, resumed) -> None:
     now = _dt.datetime.now().isoformat(timespec="seconds")
     meta.update({
         "softcli_version": __version__, "git_commit": git_commit(), "experiment_file": exp_path,
-        "experiment": plain(exp.model_dump()), "robot": plain(robot_cfg.to_dict()),
-        "rig": {"kind": rig_kind, **plain(getattr(getattr(rig, "cfg", None), "model_dump", dict)())},
+        **as_run, "fingerprint": fingerprint(*as_run.values()),
         "seed": seed, "start_time": meta.get("start_time") or now,
-        "end_time": None, "status": "running", "finished_conditions": sorted(done),
+        "end_time": None, "status": "running", "reason": None, "finished_conditions": sorted(done),
         "command": " ".join(sys.argv),
     })
     if resumed:
@@ -112,14 +174,17 @@ def _record_provenance(meta, exp, exp_path, robot_cfg, rig_kind, rig, seed, done
 
 
 def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: Path, rig, model, exp,
-                        progress: bool) -> tuple[str, str | None, int]:
+                        progress: bool, clock: tuple[float, int] | None = None) -> dict:
     """Run the unfinished conditions inside the rig (vented on every way out); run.yaml records
-    each finished one. Returns (status, reason, points.csv rows written now)."""
+    each finished one. Returns the outcome: status, reason, exit code, points.csv rows written now."""
     todo = [c for c in plan if c.id not in done]
     bar = Progress(progress, len(todo), sum(c.points for c in todo))
     log, pts = CsvLog(run_dir / "log.csv"), CsvLog(run_dir / "points.csv")
     ctx = Context(rig, model, exp, log, pts, bar, truth=isinstance(rig, TruthSource))
-    status, reason = "complete", None
+    if clock is not None:  # a resumed part continues the run's clock, one frame after its last sample
+        ctx.t_offset, ctx.frame_offset = clock[0] + FRAME_GAP_S, clock[1] + 1
+    outcome = {"status": "complete", "reason": None, "exit_code": 0}
+    error = None
     try:
         with rig:
             for cond in todo:
@@ -131,38 +196,92 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
                 meta["finished_conditions"] = [c.id for c in plan if c.id in done]
                 write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
                 bar.done_condition()
+    except SignalInterrupt as e:
+        outcome = _stopped(f"terminated by {e.name}", e.exit_code)
     except KeyboardInterrupt:
-        status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
+        outcome = _stopped("interrupted by the user (Ctrl-C)", 130)
     except HardwareError as e:
-        status, reason = "interrupted", f"hardware fault: {e}"
+        outcome = _stopped(f"hardware fault: {e}", 4)
+    except InfeasibleError as e:
+        outcome = _stopped(f"infeasible: {e}", 3)
+    except OSError as e:
+        if not is_disk_full(e):
+            raise
+        outcome = _stopped(f"disk full: {e.strerror or e} (data up to the last flush is kept)", 4)
+    except BaseException as e:  # anything else: still vented (the rig's exit), recorded, then raised
+        error = e
+        raise
     finally:
         bar.stop()
-        log.close()
-        pts.close()
-        meta["status"] = status
-        meta["reason"] = reason
+        _close_quietly(log, pts)
+        meta["vented"] = getattr(rig, "vented", None)
         meta["end_time"] = _dt.datetime.now().isoformat(timespec="seconds")
+        if outcome["status"] != "complete" or error is not None:
+            meta["status"] = "interrupted"
+            meta["reason"] = outcome["reason"] or f"error: {error}"
+            _write_record(run_dir, meta)
+    outcome["points_rows"] = pts.rows
+    return outcome
+
+
+def _stopped(reason: str, code: int) -> dict:
+    return {"status": "interrupted", "reason": reason, "exit_code": code}
+
+
+def _close_quietly(*logs) -> None:
+    """Close the logs; on a full disk the last buffered rows are lost, never the file."""
+    for log in logs:
+        try:
+            log.close()
+        except OSError as e:
+            if not is_disk_full(e):
+                raise
+
+
+def _write_record(run_dir: Path, meta: dict) -> bool:
+    """run.yaml, atomically; False (and a line on stderr) when the disk cannot take it."""
+    try:
         write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
-    return status, reason, pts.rows
+        return True
+    except OSError as e:
+        if not is_disk_full(e):
+            raise
+        print(f"softcli: could not update {run_dir / 'run.yaml'}: {e.strerror or e}", file=sys.stderr, flush=True)
+        return False
 
 
-def _write_summary(exp, run_dir: Path, rig, status: str, reason: str | None, pts_rows: int) -> dict:
-    """summary.json: the kind's metrics from the recorded CSVs, the status, and what the rig lost."""
-    has_points = pts_rows or (run_dir / "points.csv").stat().st_size
-    summary = plain(plans.summarize(exp, run_dir) if has_points else {})
-    summary["status"] = status
-    if reason:
-        summary["reason"] = reason
+def _finish(exp, run_dir: Path, rig, meta: dict, outcome: dict) -> dict:
+    """summary.json first, then run.yaml's status: a run is never `complete` without a summary."""
+    has_points = outcome["points_rows"] or ((run_dir / "points.csv").is_file() and (run_dir / "points.csv").stat().st_size)
+    try:
+        summary = plain(plans.summarize(exp, run_dir) if has_points else {})
+    except OSError as e:
+        if not is_disk_full(e):
+            raise
+        summary = {}
+    summary["status"] = outcome["status"]
+    if outcome["reason"]:
+        summary["reason"] = outcome["reason"]
     if not isinstance(rig, TruthSource):  # a simulation delivers every frame; a real tracker may not
         summary["tracker_frames_skipped"] = rig.frames_skipped
-    write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
+    try:
+        write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
+    except OSError as e:
+        if not is_disk_full(e):
+            raise
+        print(f"softcli: could not write {run_dir / 'summary.json'}: {e.strerror or e}", file=sys.stderr, flush=True)
+        return summary
+    if outcome["status"] == "complete":
+        meta["status"], meta["reason"] = "complete", None
+        if not _write_record(run_dir, meta):
+            outcome.update(_stopped("disk full: run.yaml could not be marked complete", 4))
+            summary["status"], summary["reason"] = outcome["status"], outcome["reason"]
     return summary
 
 
-def _result(run_dir: Path, status: str, reason: str | None, summary: dict) -> dict:
-    result = {"run_dir": str(run_dir), "status": status, "summary": summary}
-    if status != "complete" and reason and reason.startswith("hardware"):
-        result["exit_code"] = 4
-    elif status != "complete":
-        result["exit_code"] = 130
+def _result(run_dir: Path, outcome: dict, summary: dict) -> dict:
+    result = {"run_dir": str(run_dir), "status": outcome["status"], "summary": summary}
+    if outcome["exit_code"]:
+        result["exit_code"] = outcome["exit_code"]
+        result["reason"] = outcome["reason"]
     return result

@@ -118,17 +118,19 @@ class Context:
         self.log, self.points, self.progress = log, points, progress
         self.truth = truth
         self.G = model.n_groups
+        # a resumed run continues the recorded clock: log.csv's t and frame never go back
+        self.t_offset, self.frame_offset = 0.0, 0
 
     def log_sample(self, s, condition: str, point: int, p_cmd, ref=None, K=None, force=None, extra=None):
         """One log.csv row in the measurement columns of INTERFACES.md (plus what is known)."""
-        row = {"t": s.t, "condition": condition, "point": point}
+        row = {"t": s.t + self.t_offset, "condition": condition, "point": point}
         for i, p in enumerate(np.asarray(p_cmd, float)):
             row[f"p{i + 1}_cmd"] = p
         pm = s.pressures_bar if s.pressures_bar is not None else np.full(self.G, np.nan)
         for i, p in enumerate(pm):
             row[f"p{i + 1}"] = p
         row.update(x=s.position[0], y=s.position[1], z=s.position[2], qw=s.quaternion[0], qx=s.quaternion[1],
-                   qy=s.quaternion[2], qz=s.quaternion[3], valid=int(bool(s.valid)), frame=s.frame)
+                   qy=s.quaternion[2], qz=s.quaternion[3], valid=int(bool(s.valid)), frame=s.frame + self.frame_offset)
         f = np.zeros(3) if force is None else force
         row.update(fx=f[0], fy=f[1], fz=f[2])
         r = np.full(3, np.nan) if ref is None else ref

@@ -106,11 +106,14 @@ class Rig(abc.ABC):
         self._safe_shutdown()
         return False  # never swallow the reason we are leaving
 
+    vented: bool | None = None  # after the context exits: whether vent() went through
+
     def _safe_shutdown(self) -> None:
         try:
             self.vent()
+            self.vented = True
         except Exception:  # the device may be gone: venting is best effort, closing must happen
-            pass
+            self.vented = False
         finally:
             try:
                 self.close()

@@ -1,0 +1,275 @@
+"""Run integrity: what keeps a run directory true across crashes, signals, full disks and resumes.
+
+The runner calls these; each is a small rule with a reason:
+- RunLock: one process drives one run (on hardware, two would drive one rig). `run.lock` holds
+  the pid; a lock whose pid is dead is stale and taken over, with a message.
+- fingerprint / first_difference: a resume must continue the experiment that was measured, on
+  the same robot and rig config, so run.yaml keeps a hash of them and names the first key that
+  differs.
+- repair_torn_tail: a crash (SIGKILL, power, a full disk) can leave half a CSV row; appending to
+  it would glue the next row on. The partial line is cut off, and the cut is reported.
+- set_aside_unfinished: rows of a condition that was not finished are moved to partial/ (kept,
+  never counted), so after any interruption each condition has exactly its points.
+- signals_as_interrupts: SIGTERM and SIGHUP end a run as Ctrl-C does (vent, `interrupted`).
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import errno
+import hashlib
+import json
+import os
+import signal
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+
+__all__ = ["RunLock", "SignalInterrupt", "fingerprint", "first_difference", "check_same_experiment",
+           "repair_torn_tail", "set_aside_unfinished", "log_clock_end", "signals_as_interrupts",
+           "is_disk_full", "LOCK_NAME", "PARTIAL_DIR"]
+
+LOCK_NAME = "run.lock"
+PARTIAL_DIR = "partial"
+CSV_FILES = ("log.csv", "points.csv")
+
+
+def _note(msg: str) -> None:
+    print(f"softcli: {msg}", file=sys.stderr, flush=True)
+
+
+# ---- one process per run ----------------------------------------------------------------------
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+class RunLock:
+    """`run.lock` in the run directory, holding the pid of the process that drives the run."""
+
+    def __init__(self, run_dir: Path):
+        self.path = Path(run_dir) / LOCK_NAME
+        self.held = False
+
+    def acquire(self) -> "RunLock":
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                pid = self._holder()
+                if pid is not None and pid != os.getpid() and _alive(pid):
+                    raise InputError(f"{self.path.parent}: run in progress (pid {pid}); "
+                                     f"wait for it or stop it before resuming") from None
+                _note(f"note: stale lock of pid {pid} (not running) in {self.path.parent} taken over")
+                with contextlib.suppress(FileNotFoundError):
+                    self.path.unlink()
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{os.getpid()}\n")
+            self.held = True
+            return self
+        raise InputError(f"{self.path}: could not take the run lock")
+
+    def _holder(self) -> int | None:
+        try:
+            return int(self.path.read_text().split()[0])
+        except (OSError, ValueError, IndexError):
+            return None
+
+    def release(self) -> None:
+        if self.held:
+            self.held = False
+            with contextlib.suppress(OSError):
+                if self._holder() == os.getpid():
+                    self.path.unlink()
+
+    def __enter__(self) -> "RunLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+# ---- the same experiment on resume ------------------------------------------------------------
+def fingerprint(*parts) -> str:
+    """sha256 of the canonical JSON of the parts (the experiment, the robot, the rig as run)."""
+    text = json.dumps(parts, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def first_difference(a, b, where: str = "") -> str | None:
+    """Dotted path (list items as [i]) of the first place where a and b differ, or None."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if k not in a or k not in b:
+                return f"{where}.{k}".lstrip(".")
+            d = first_difference(a[k], b[k], f"{where}.{k}")
+            if d:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = first_difference(x, y, f"{where}[{i}]")
+            if d:
+                return d
+        return None if len(a) == len(b) else f"{where}[{min(len(a), len(b))}]"
+    return None if a == b else (where.lstrip(".") or "<top>")
+
+
+def _at(obj, dotted: str):
+    import re
+
+    for name, idx in re.findall(r"([^.\[\]]+)|\[(\d+)\]", dotted):
+        try:
+            obj = obj[int(idx)] if idx else obj[name]
+        except (KeyError, IndexError, TypeError):
+            return "<absent>"
+    return obj
+
+
+def check_same_experiment(meta: dict, now: dict, run_dir) -> None:
+    """Refuse to resume `run_dir` if the experiment, robot or rig config differ from those recorded.
+
+    `now` maps the run.yaml keys ("experiment", "robot", "rig") to what this process would run."""
+    recorded = {k: meta.get(k) for k in now}
+    if meta.get("fingerprint") and meta["fingerprint"] == fingerprint(*(now[k] for k in now)):
+        return
+    key = first_difference(recorded, now)
+    if key is None:
+        return
+    raise InputError(f"--resume {run_dir}: {key} = {_at(now, key)!r} differs from the run's {_at(recorded, key)!r}; "
+                     f"resume with the experiment and configs as they were, or start a new run")
+
+
+# ---- CSV files that a crash left behind -------------------------------------------------------
+def repair_torn_tail(path: Path) -> str | None:
+    """Cut a partial last line (no newline at the end) off `path`; returns what was done, or None."""
+    path = Path(path)
+    if not path.is_file() or path.stat().st_size == 0:
+        return None
+    with path.open("rb+") as f:
+        size = f.seek(0, os.SEEK_END)
+        f.seek(size - 1)
+        if f.read(1) == b"\n":
+            return None
+        # walk back to the last newline
+        pos, chunk = size, 4096
+        cut = 0
+        while pos > 0:
+            start = max(0, pos - chunk)
+            f.seek(start)
+            buf = f.read(pos - start)
+            i = buf.rfind(b"\n")
+            if i >= 0:
+                cut = start + i + 1
+                break
+            pos = start
+        f.truncate(cut)
+        f.flush()
+        os.fsync(f.fileno())
+    what = f"{path.name}: trimmed a torn last line ({size - cut} bytes)"
+    _note(what)
+    return what
+
+
+def set_aside_unfinished(run_dir: Path, finished: set, attempt: int) -> dict:
+    """Move the rows of conditions not in `finished` out of log.csv and points.csv into
+    partial/attempt-<k>-<file> (kept, not in any metric). Returns {file: rows moved}."""
+    run_dir = Path(run_dir)
+    moved = {}
+    for name in CSV_FILES:
+        src = run_dir / name
+        if not src.is_file() or src.stat().st_size == 0:
+            continue
+        keep_tmp = src.with_suffix(".csv.tmp")
+        aside_rows = []
+        with src.open(newline="") as fin, keep_tmp.open("w", newline="") as fkeep:
+            reader = csv.reader(fin)
+            header = next(reader, None)
+            if header is None:
+                continue
+            writer = csv.writer(fkeep)
+            writer.writerow(header)
+            ci = header.index("condition") if "condition" in header else None
+            for row in reader:
+                if ci is None or (len(row) > ci and row[ci] in finished):
+                    writer.writerow(row)
+                else:
+                    aside_rows.append(row)
+            fkeep.flush()
+            os.fsync(fkeep.fileno())
+        if aside_rows:
+            (run_dir / PARTIAL_DIR).mkdir(exist_ok=True)
+            with (run_dir / PARTIAL_DIR / f"attempt-{attempt}-{name}").open("w", newline="") as fa:
+                w = csv.writer(fa)
+                w.writerow(header)
+                w.writerows(aside_rows)
+            os.replace(keep_tmp, src)
+            moved[name] = len(aside_rows)
+        else:
+            keep_tmp.unlink()
+    return moved
+
+
+def log_clock_end(run_dir: Path) -> tuple[float, int]:
+    """(last t, last frame) in log.csv: a resumed part continues the run's clock from there."""
+    path = Path(run_dir) / "log.csv"
+    if not path.is_file() or path.stat().st_size == 0:
+        return 0.0, 0
+    with path.open(newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None) or []
+        last = None
+        for last in reader:
+            pass
+    if last is None:
+        return 0.0, 0
+    row = dict(zip(header, last))
+
+    def num(key, cast):
+        try:
+            return cast(float(row.get(key, "") or 0))
+        except ValueError:
+            return cast(0)
+    return num("t", float), num("frame", int)
+
+
+# ---- signals and full disks -------------------------------------------------------------------
+class SignalInterrupt(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where the run is, so it ends as Ctrl-C does."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+        self.exit_code = 128 + signum
+        super().__init__(self.name)
+
+
+@contextlib.contextmanager
+def signals_as_interrupts(signals=(signal.SIGTERM, signal.SIGHUP)):
+    """Within the block, the given signals raise SignalInterrupt (main thread only)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise SignalInterrupt(signum)
+
+    previous = {s: signal.signal(s, handler) for s in signals}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    return isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
