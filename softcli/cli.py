@@ -49,8 +49,48 @@ def user_errors(fn):
             _fail(str(e), e.exit_code)
         except KeyboardInterrupt:
             _fail("interrupted", 130)
+        except OSError as e:  # a file or directory the user named: unwritable, missing, a file, full
+            import errno
+
+            where = e.filename if e.filename is not None else "file system"
+            _fail(f"{where}: {e.strerror or e}", 4 if e.errno in (errno.ENOSPC, errno.EDQUOT) else 2)
 
     return wrapper
+
+
+def main() -> None:
+    """The `softcli` entry point: the app, with the parser's usage errors as one line like every
+    other error (`softcli: error: ...`, exit 2) instead of a box."""
+    # the parser's exception classes, whether typer vendors click (>= 0.16) or imports it
+    click_classes = {c.__name__: c for c in typer.BadParameter.__mro__}
+    usage_error, click_exception = click_classes["UsageError"], click_classes["ClickException"]
+    try:
+        code = app(prog_name="softcli", standalone_mode=False)
+    except usage_error as e:
+        msg = " ".join(e.format_message().split())
+        cmd = f" (see `{e.ctx.command_path} --help`)" if getattr(e, "ctx", None) is not None else ""
+        typer.echo(f"softcli: error: {msg}{cmd}", err=True)
+        sys.exit(2)
+    except typer.Abort:
+        typer.echo("softcli: error: interrupted", err=True)
+        sys.exit(130)
+    except click_exception as e:
+        typer.echo(f"softcli: error: {' '.join(e.format_message().split())}", err=True)
+        sys.exit(e.exit_code)
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+def _check_writable(directory: Path, what: str) -> None:
+    """Refuse at once, in one line, a directory that cannot take a file (before any work)."""
+    import tempfile
+
+    from .errors import InputError
+
+    try:
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".softcli-probe-"):
+            pass
+    except OSError as e:
+        raise InputError(f"{directory}: {what} is not writable ({e.strerror or e})") from None
 
 
 def _numbers(values: List[str], what: str, count: Optional[int] = None) -> List[float]:
@@ -76,7 +116,10 @@ def _model(config: Optional[Path], steps: Optional[int] = None):
 
 
 def _emit_json(obj) -> None:
-    sys.stdout.write(json.dumps(obj) + "\n")
+    """Strict JSON on stdout: a non-finite number is null, never NaN or Infinity."""
+    from .serialize import plain
+
+    sys.stdout.write(json.dumps(plain(obj), allow_nan=False) + "\n")
 
 
 @app.command(context_settings=NUMERIC_ARGS)
@@ -133,7 +176,17 @@ def ik(
     """Inverse statics: pressures within bounds that put the tip at X Y Z (exit 3 if unreachable)."""
     t = _numbers(target, "target", 3)
     model = _model(config, steps)
-    r = model.inverse(t, tip_force=force, warm=False)
+    import numpy as np
+
+    with np.errstate(all="ignore"):  # a target or load far out of range: judged below, not warned about
+        r = model.inverse(t, tip_force=force, warm=False)
+    finite = all(np.all(np.isfinite(v)) for v in (r.pressures_bar, r.tip, r.error_m))
+    if not finite or r.error_m > 1e3:
+        from .errors import InfeasibleError
+
+        load = "" if force is None else f" under a tip force of ({', '.join(f'{x:g}' for x in force)}) N"
+        raise InfeasibleError(f"inverse solve did not converge for target ({', '.join(f'{x:g}' for x in t)}) m{load}: "
+                              f"no finite equilibrium found; the target or load is far outside what this robot can do")
     if as_json:
         _emit_json(r.to_json())
     else:
@@ -195,8 +248,6 @@ def _summary_table(result: dict) -> str:
     console = Console(width=110, record=True)
     with console.capture() as cap:
         console.print(table)
-        if summ.get("reason"):
-            console.print(f"[bold red]{summ['reason']}")
     return cap.get()
 
 
@@ -219,7 +270,15 @@ def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, 
     else:
         typer.echo(_summary_table(res))
     if code:
-        raise typer.Exit(code)
+        _stopped_run(res, code)
+
+
+def _stopped_run(res: dict, code: int) -> None:
+    """Why a run stopped: once, on stderr, with how to continue it."""
+    reason = res.get("reason") or res.get("summary", {}).get("reason") or res.get("status")
+    again = "" if code == 3 else f" (continue with --resume {res['run_dir']})"
+    typer.echo(f"softcli: run stopped: {reason}; data kept in {res['run_dir']}{again}", err=True)
+    raise typer.Exit(code)
 
 
 def _experiment_command(name: str, kind: str | None, default: str | None, doc: str):
@@ -292,6 +351,7 @@ def report(
     for d in run_dirs:
         if not (d / "run.yaml").is_file():
             raise InputError(f"{d}: not a run directory (no run.yaml)")
+    _check_writable(run_dirs[0], "the report's run directory")
     path = build_report(run_dirs[0], others=tuple(run_dirs[1:]))
     typer.echo(str(path))
 
@@ -366,7 +426,3 @@ def _root(version: bool = typer.Option(False, "--version", help="Print the versi
 
         typer.echo(f"softcli {__version__}")
         raise typer.Exit(0)
-
-
-def main() -> None:  # pragma: no cover
-    app()

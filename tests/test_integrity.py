@@ -199,7 +199,7 @@ def test_resume_refuses_an_edited_experiment_naming_the_key(tmp_path):
     r = cli("run", f, "--resume", rd)
     assert r.returncode == 2
     assert "paths[0].radius_m" in r.stderr or "paths.0.radius_m" in r.stderr, r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+    assert len(error_lines(r.stderr)) == 1
     assert meta(rd)["experiment"]["paths"][0]["radius_m"] == 0.03  # the record is untouched
 
 
@@ -237,7 +237,7 @@ def test_a_billion_laughs_file_is_refused_in_under_a_second(tmp_path, where):
     r = cli(*args, timeout=60)
     elapsed = time.monotonic() - t0
     assert r.returncode == 2
-    assert "aliases" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "aliases" in r.stderr and len(error_lines(r.stderr)) == 1
     assert elapsed < 5.0  # the process, imports included; the refusal itself is milliseconds
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
@@ -252,10 +252,15 @@ def cli_without_root_powers(*args):
                           text=True, cwd=REPO, env=ENV, timeout=180)
 
 
+def error_lines(stderr: str) -> list:
+    """stderr without the one-time note that the kernels are being compiled (a cold cache)."""
+    return [x for x in stderr.strip().splitlines() if "compiling the solver kernels" not in x]
+
+
 def assert_one_line_error(r, code=2):
     assert r.returncode == code, (r.returncode, r.stdout, r.stderr)
     assert "Traceback" not in r.stderr and "Traceback" not in r.stdout
-    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert len(error_lines(r.stderr)) == 1, r.stderr
 
 
 def test_out_that_is_a_file_is_one_line(tmp_path):
@@ -369,10 +374,10 @@ def test_the_interruption_reason_goes_to_stderr_once(tmp_path):
 
 def test_diagnose_warns_of_duplicate_columns_and_pressures_above_the_limit(tmp_path):
     csv = tmp_path / "d.csv"
-    rows = ["p1_cmd,p2_cmd,p3_cmd,x,y,z,x"]
+    rows = ["p1_cmd,p2_cmd,p3_cmd,p1,p2,p3,x,y,z,x"]
     for i in range(30):
-        p = 0.1 * (i % 10)
-        rows.append(f"{p},{0.0},{2.5 if i == 3 else 0.0},0,0,0.115,0")
+        p = 0.1 * (i % 10)  # measured p3 overshoots the limit once (a regulator spike)
+        rows.append(f"{p},0,0,{p},0,{2.5 if i == 3 else 0.0},0,0,0.115,0")
     csv.write_text("\n".join(rows) + "\n")
     r = cli("diagnose", csv)
     assert "Traceback" not in r.stderr

@@ -28,7 +28,7 @@ from ..errors import InputError
 
 __all__ = ["RunLock", "SignalInterrupt", "fingerprint", "first_difference", "check_same_experiment",
            "repair_torn_tail", "set_aside_unfinished", "log_clock_end", "signals_as_interrupts",
-           "is_disk_full", "LOCK_NAME", "PARTIAL_DIR"]
+           "is_disk_full", "SpaceReserve", "LOCK_NAME", "PARTIAL_DIR"]
 
 LOCK_NAME = "run.lock"
 PARTIAL_DIR = "partial"
@@ -269,6 +269,28 @@ def signals_as_interrupts(signals=(signal.SIGTERM, signal.SIGHUP)):
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+
+
+class SpaceReserve:
+    """A few kilobytes held in the run directory (`.reserve`) from the start, given back when the
+    disk fills, so that run.yaml can still be marked `interrupted` and the summary written."""
+
+    def __init__(self, run_dir: Path, nbytes: int = 64 * 1024):
+        self.path = Path(run_dir) / ".reserve"
+        self.nbytes = nbytes
+
+    def hold(self) -> "SpaceReserve":
+        with contextlib.suppress(OSError):  # no room even for this: nothing to give back later
+            fd = os.open(self.path, os.O_CREAT | os.O_WRONLY | os.O_TRUNC, 0o644)
+            try:
+                os.posix_fallocate(fd, 0, self.nbytes)
+            finally:
+                os.close(fd)
+        return self
+
+    def release(self) -> None:
+        with contextlib.suppress(OSError):
+            self.path.unlink()
 
 
 def is_disk_full(exc: BaseException) -> bool:

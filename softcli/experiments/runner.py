@@ -34,7 +34,7 @@ from ..rig.registry import make_rig
 from ..serialize import plain, write_atomic
 from . import plans
 from .integrity import (RunLock, SignalInterrupt, check_same_experiment, fingerprint, is_disk_full, log_clock_end,
-                        repair_torn_tail, set_aside_unfinished, signals_as_interrupts)
+                        repair_torn_tail, set_aside_unfinished, signals_as_interrupts, SpaceReserve)
 from .runtypes import Condition, Context, CsvLog, Progress
 
 __all__ = ["run_experiment", "report_subscriber", "git_commit", "Condition", "Context", "CsvLog", "Progress"]
@@ -53,7 +53,9 @@ def git_commit() -> str | None:
 
 
 def report_subscriber(result: dict) -> None:
-    """Build figures/ and report.md of the finished run (softcli.report)."""
+    """Build figures/ and report.md of the finished run (softcli.report); not on a full disk."""
+    if str(result.get("reason") or "").startswith("disk full"):
+        return
     from ..report import build_report
 
     build_report(result["run_dir"])
@@ -82,22 +84,25 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     if resume:
         check_same_experiment(meta, as_run, resume)
     run_dir = Path(resume) if resume else _new_run_dir(out, exp.name)
-    lock = RunLock(run_dir)
+    lock, reserve = RunLock(run_dir), SpaceReserve(run_dir)
     try:
         lock.acquire()
+        reserve.hold()
         done, clock = _prepare_resume(run_dir, meta) if resume else (set(), None)
         _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume))
         write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
     except BaseException:
         lock.release()
+        reserve.release()
         if not resume:  # a run that failed at start-up leaves no directory behind
             shutil.rmtree(run_dir, ignore_errors=True)
         raise
     try:
         with signals_as_interrupts():
-            outcome = _execute_conditions(plan, done, meta, run_dir, rig, model, exp, progress, clock)
+            outcome = _execute_conditions(plan, done, meta, run_dir, rig, model, exp, progress, clock, reserve)
             summary = _finish(exp, run_dir, rig, meta, outcome)
     finally:
+        reserve.release()
         lock.release()
     result = _result(run_dir, outcome, summary)
     for callback in [*subscribers, *([report_subscriber] if report else [])]:
@@ -174,7 +179,7 @@ def _record_provenance(meta, exp_path, as_run, seed, done, resumed) -> None:
 
 
 def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: Path, rig, model, exp,
-                        progress: bool, clock: tuple[float, int] | None = None) -> dict:
+                        progress: bool, clock: tuple[float, int] | None = None, reserve=None) -> dict:
     """Run the unfinished conditions inside the rig (vented on every way out); run.yaml records
     each finished one. Returns the outcome: status, reason, exit code, points.csv rows written now."""
     todo = [c for c in plan if c.id not in done]
@@ -208,6 +213,8 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
         if not is_disk_full(e):
             raise
         outcome = _stopped(f"disk full: {e.strerror or e} (data up to the last flush is kept)", 4)
+        if reserve is not None:
+            reserve.release()  # room for run.yaml and summary.json
     except BaseException as e:  # anything else: still vented (the rig's exit), recorded, then raised
         error = e
         raise

@@ -24,6 +24,7 @@ import time as _time
 import numpy as np
 
 from ..config import RigSimConfig, load_rig_sim_config, load_robot_config, robot_config_from_dict
+from ..errors import InfeasibleError
 from ..units import G_ACC
 from ..geometry import exp_so3, rot_to_quat, rot_z
 from ..model import RobotModel
@@ -182,6 +183,13 @@ class SimRig(Rig):
             r = self.model.forward(P, tip_force=F)
         else:
             r = self._solve_contact(P, F)
+        if not r.converged and np.any(F):
+            r = self.model.forward(P, tip_force=F, warm=False)  # a cold start, with load continuation
+            if not r.converged:  # never a number for a load the rod cannot carry: stop the run
+                what = f"{self.load.grams:g} g ({self.load.kind})" if self.load.kind != "profile" else "scripted"
+                raise InfeasibleError(
+                    f"the simulated robot cannot carry the tip load {what}, |F| = {np.linalg.norm(F):.3g} N, "
+                    f"at p = {np.round(P, 3).tolist()} bar: its statics do not converge (residual {r.residual:.3g})")
         if not r.converged:  # keep the last good pose rather than report a wrong one
             return self._tip, self._R
         return r.tip, r.rotation
