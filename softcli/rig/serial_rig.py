@@ -78,8 +78,9 @@ class SerialRig(Rig):
                 self._cv.notify_all()
 
     def vent(self) -> None:
-        if self.teensy is not None:
-            self.teensy.vent()  # never raises: it is called on every way out
+        if self.teensy is not None and not self.teensy.vent():  # vent() itself never raises
+            raise HardwareError("VENT not confirmed by the pressure controller "
+                                "(its watchdog vents it within its timeout)")
 
     def close(self) -> None:
         self._stop.set()

@@ -272,7 +272,8 @@ class TeensyClient:
         """Vent, then release the port. Idempotent and silent on a dead device."""
         if self._ser is None:
             return
-        self.vent()
+        if not getattr(self, "_vent_tried", False):  # vented (or tried: said once) since the last SET
+            self.vent()
         ser, self._ser = self._ser, None
         try:
             ser.close()
@@ -299,6 +300,7 @@ class TeensyClient:
         tick sends a fresh setpoint, or the runner vents.
         """
         sent = self._clamp(pressures_bar)
+        self._vent_tried = False  # pressurised again: the next exit must vent
         self._command(format_set(sent), "OK")
         self.last_sent_bar = sent
         return sent
@@ -325,6 +327,7 @@ class TeensyClient:
         if self._ser is None:
             log.debug("teensy %s: vent with the port closed; nothing to do", self.port)
             return False
+        self._vent_tried = True
         try:
             self._query("VENT", "OK")
             return True
