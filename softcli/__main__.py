@@ -1,6 +1,6 @@
 """`python -m softcli`: the command line (cli.py)."""
-from .cli import app
+from .cli import main
 
 __all__: list[str] = []
 
-app(prog_name="softcli")
+main()
