@@ -1,0 +1,385 @@
+"""Runs a sweep's tasks in-process or on Dask, and owns what every sweep must get right.
+
+- the same rows whichever way it runs: a task is a pure function of its Task (models restart
+  cold at each chunk), and rows carry no timings;
+- finished tasks written as they finish (softcli.sweep.store), rerunning skips them;
+- SIGINT / SIGTERM stop cleanly: pending tasks are cancelled, what is finished is kept, sweep.yaml
+  says `interrupted`, and KeyboardInterrupt is raised (the CLI exits 130);
+- a task that raises is recorded with its error and the sweep goes on; at the end, after every
+  file is written, InfeasibleError (exit 3) lists the failed tasks;
+- a progress bar on a terminal (tasks done, items per second, time to go), silence otherwise.
+
+Dask: the default is a LocalCluster with one single-threaded worker process per core; with an
+address, an existing cluster (`dask scheduler` + `dask worker`s, dask-jobqueue, dask-kubernetes).
+Each worker imports softcli and loads the compiled solver kernels from numba's cache (see
+docs/sweep.md); inside a task numba's thread pool is held to one thread, one task per core.
+"""
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import hashlib
+import json
+import logging
+import os
+import platform
+import signal
+import sys
+import threading
+import time
+import traceback
+import uuid
+from pathlib import Path
+
+from . import adapters
+from .adapters import InfeasibleError, InputError
+from .kinds import Plan, Task, TaskOutput, kind_module
+from .store import Store, read_results
+
+__all__ = ["run_sweep", "load_sweep", "execute", "fingerprint", "versions", "worker_info"]
+
+WINDOW_PER_WORKER = 3     # tasks in flight per worker thread (keeps workers fed, interrupts quick)
+POLL_S = 0.25
+
+
+# ------------------------------------------------------------------------------------ the file
+def load_sweep(path: str | Path) -> Plan:
+    """A sweep file validated and planned; any mistake is one InputError line."""
+    from .kinds import KINDS
+
+    path = Path(path)
+    data = adapters.read_yaml(path)
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a mapping with a `task:` key ({', '.join(KINDS)})")
+    task = data.get("task")
+    if task not in KINDS:
+        raise InputError(f"{path}: task = {task!r}: allowed {', '.join(KINDS)}")
+    data.setdefault("name", path.stem)
+    return kind_module(task).load(data, str(path), path.resolve().parent)
+
+
+def fingerprint(plan: Plan) -> str:
+    """What the rows depend on: the validated file and the resolved inputs (robots, experiments)."""
+    blob = json.dumps(adapters.plain({"spec": plan.spec, "inputs": plan.fingerprint_inputs,
+                                      "tasks": [t.id for t in plan.tasks]}), sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def versions() -> dict:
+    out = {"softcli": adapters.softcli_version(), "python": platform.python_version()}
+    for mod in ("numpy", "numba", "pandas", "pyarrow", "dask", "distributed"):
+        try:
+            out[mod] = __import__(mod).__version__
+        except Exception:
+            out[mod] = None
+    return out
+
+
+# ---------------------------------------------------------------------------------- the worker
+def execute(task: Task):
+    """Run one task: ("ok", TaskOutput) or ("error", "Type: message", traceback). Never raises."""
+    try:
+        import numba
+
+        numba.set_num_threads(1)  # one task per core: no nested parallelism in forward_batch
+    except Exception:
+        pass
+    try:
+        return ("ok", kind_module(task.kind).run(task))
+    except Exception as e:  # recorded, and the sweep goes on
+        msg = " ".join(f"{type(e).__name__}: {e}".split())
+        return ("error", msg, traceback.format_exc())
+
+
+def worker_info() -> dict:
+    """What a worker runs: versions, host, numba cache dir; loads the kernels (warm-up)."""
+    t0 = time.perf_counter()
+    cfg = adapters.robot_config(adapters.default_robot_dict(None), "warm-up")
+    adapters.robot_model(cfg).forward([0.1] + [0.0] * (len(cfg.chamber_layout()) - 1), compliance=True)
+    return {"host": platform.node(), "pid": os.getpid(), "versions": versions(),
+            "numba_cache_dir": adapters.numba_cache_dir(), "warm_up_s": round(time.perf_counter() - t0, 3)}
+
+
+# -------------------------------------------------------------------------------- stopping
+class Stop:
+    """Set by SIGINT/SIGTERM. While `raise_now` (an in-process task runs) the signal interrupts it."""
+
+    def __init__(self):
+        self.requested = False
+        self.signal = None
+        self.raise_now = False
+
+
+@contextlib.contextmanager
+def _signals(stop: Stop):
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        again = stop.requested
+        stop.requested = True
+        stop.signal = signal.Signals(signum).name
+        if again or stop.raise_now:
+            raise KeyboardInterrupt
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+# ------------------------------------------------------------------------------- executors
+class InProcess:
+    """Tasks one after another in this process (`--scheduler none`): no Dask at all."""
+
+    description = {"kind": "none", "workers": 1}
+
+    def __init__(self):
+        self.workers = []
+
+    def run(self, tasks, stop: Stop):
+        for task in tasks:
+            if stop.requested:
+                return
+            stop.raise_now = True
+            try:
+                res = execute(task)
+            except KeyboardInterrupt:
+                return
+            finally:
+                stop.raise_now = False
+            if stop.requested and res[0] != "ok":
+                return  # interrupted inside the task: not a failure of the task
+            yield task, res
+
+    def close(self):
+        pass
+
+
+class DaskExecutor:
+    """Tasks on a Dask cluster: a LocalCluster (address None) or an existing scheduler."""
+
+    def __init__(self, address: str | None, workers: int | None):
+        from distributed import Client, LocalCluster
+
+        self.cluster = None
+        if address is None:
+            n = int(workers or os.cpu_count() or 1)
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                        dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+            self.description = {"kind": "LocalCluster", "address": self.cluster.scheduler_address,
+                                "workers": n, "threads_per_worker": 1}
+        else:
+            try:
+                self.client = Client(address, timeout="15s")
+            except (OSError, TimeoutError) as e:
+                raise InputError(f"--scheduler {address}: cannot connect ({' '.join(str(e).split())[:160]})") from None
+            if workers:
+                self.client.wait_for_workers(int(workers), timeout=60)
+            self.description = {"kind": "scheduler", "address": address}
+        self.nthreads = sum(self.client.nthreads().values()) or 1
+        self.description["worker_threads"] = self.nthreads
+        self.workers = self._warm_up()
+        self.description["workers"] = len(self.workers)
+
+    def _warm_up(self) -> list[dict]:
+        """One warm-up task per worker: import softcli, load the kernels, report versions."""
+        addrs = list(self.client.nthreads())
+        futs = [self.client.submit(worker_info, workers=[a], allow_other_workers=False, pure=False) for a in addrs]
+        infos = self.client.gather(futs)
+        mine = adapters.softcli_version()
+        for a, info in zip(addrs, infos):
+            info["address"] = a
+            theirs = info["versions"]["softcli"]
+            if theirs != mine:
+                raise InputError(f"worker {a} runs softcli {theirs}, this client {mine}: install the same version")
+        return infos
+
+    def run(self, tasks, stop: Stop):
+        from distributed import wait
+
+        nonce = uuid.uuid4().hex[:8]
+        todo = list(tasks)[::-1]
+        pending = {}
+        window = WINDOW_PER_WORKER * self.nthreads
+        try:
+            while todo or pending:
+                while todo and len(pending) < window and not stop.requested:
+                    t = todo.pop()
+                    f = self.client.submit(execute, t, key=f"softcli-sweep-{t.id}-{nonce}", pure=False)
+                    pending[f] = t
+                if stop.requested:
+                    return
+                try:
+                    done, _ = wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    continue
+                for f in done:
+                    t = pending.pop(f)
+                    try:
+                        res = f.result()
+                    except Exception as e:  # the worker died (KilledWorker) or could not unpickle
+                        res = ("error", " ".join(f"{type(e).__name__}: {e}".split()), "")
+                    f.release()
+                    yield t, res
+                    if stop.requested:
+                        return
+        finally:
+            for f in pending:
+                f.cancel()
+
+    def close(self):
+        with contextlib.suppress(Exception):
+            self.client.close(timeout=10)
+        if self.cluster is not None:
+            with contextlib.suppress(Exception):
+                self.cluster.close(timeout=20)
+
+
+# -------------------------------------------------------------------------------- progress
+class Bar:
+    """rich progress on a terminal: tasks done, items per second, time to go. Silent otherwise."""
+
+    def __init__(self, enabled: bool, n_tasks: int, n_items: int, unit: str, label: str):
+        self.items, self.unit, self.t0 = 0, unit, time.perf_counter()
+        self.p = None
+        if enabled and sys.stderr.isatty():
+            from rich.console import Console
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                       TimeRemainingColumn)
+
+            self.p = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                              TextColumn("tasks  {task.fields[rate]}"), TimeRemainingColumn(),
+                              console=Console(stderr=True), transient=False)
+            self.p.start()
+            self.tid = self.p.add_task(label, total=n_tasks, rate=f"0 {unit}/s")
+
+    def advance(self, items: int):
+        self.items += items
+        if self.p is not None:
+            rate = self.items / max(time.perf_counter() - self.t0, 1e-9)
+            self.p.update(self.tid, advance=1, rate=f"{rate:,.0f} {self.unit}/s" if rate >= 10 else f"{rate:.2f} {self.unit}/s")
+
+    def stop(self):
+        if self.p is not None:
+            self.p.stop()
+
+
+# ------------------------------------------------------------------------------------ the run
+def _now() -> str:
+    return _dt.datetime.now().isoformat(timespec="seconds")
+
+
+def run_sweep(path, scheduler: str | None = None, workers: int | None = None, out: str = "results",
+              progress: bool = True) -> Path:
+    """Run (or resume) the sweep of file `path`; returns its directory <out>/<name>.
+
+    scheduler: None = a LocalCluster (workers = `workers` or the number of cores), "none" = in this
+    process without Dask, anything else = the address of a running Dask scheduler.
+    Raises InputError (exit 2) for a bad file, InfeasibleError (exit 3) when tasks failed (after
+    writing everything), KeyboardInterrupt (exit 130) when SIGINT/SIGTERM stopped it.
+    """
+    if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
+        raise InputError(f"--workers {workers}: must be an integer >= 1")
+    plan = load_sweep(path)
+    fp = fingerprint(plan)
+    store = Store(Path(out) / plan.name)
+    prev = store.open(fp)
+    done = store.done()
+    todo = [t for t in plan.tasks if t.id not in done]
+    meta = {
+        "sweep_file": str(path), "name": plan.name, "task": plan.kind, "fingerprint": fp,
+        "sweep": plan.spec, "versions": versions(), "git_commit": adapters.git_commit(),
+        "command": " ".join(sys.argv), "scheduler": None, "workers": None,
+        "start_time": prev.get("start_time") or _now(), "end_time": None, "status": "running",
+        "tasks": {"total": len(plan.tasks), "done": len(done & {t.id for t in plan.tasks}), "failed": 0,
+                  "skipped_finished": len(plan.tasks) - len(todo)},
+        "unit": plan.unit, "failed": [], "runs": list(prev.get("runs", [])),
+    }
+    this_run = {"start": _now(), "end": None, "tasks_run": 0, "status": "running"}
+    meta["runs"].append(this_run)
+    store.write_meta(meta)
+    stop = Stop()
+    failed: list[dict] = []
+    ex = None
+    t_run = time.perf_counter()
+    items_run = 0
+    bar = None
+    try:
+        with _signals(stop):
+            if todo:
+                ex = InProcess() if scheduler == "none" else DaskExecutor(scheduler, workers)
+            else:
+                ex = InProcess()
+            meta["scheduler"] = ex.description
+            meta["workers"] = ex.workers
+            meta["numba_cache_dir"] = adapters.numba_cache_dir()
+            store.write_meta(meta)
+            bar = Bar(progress, len(todo), sum(t.items for t in todo), plan.unit, plan.name)
+            t_run = time.perf_counter()
+            for task, res in ex.run(todo, stop):
+                if res[0] == "ok":
+                    out_: TaskOutput = res[1]
+                    store.write(task.id, out_.rows, out_.files)
+                    meta["tasks"]["done"] += 1
+                    items_run += task.items
+                else:
+                    failed.append({"task": task.id, "params": adapters.plain(task.params), "error": res[1],
+                                   "traceback": res[2]})
+                    meta["tasks"]["failed"] = len(failed)
+                    meta["failed"] = [{k: f[k] for k in ("task", "params", "error")} for f in failed]
+                this_run["tasks_run"] += 1
+                bar.advance(task.items)
+                store.write_meta(meta)
+    except KeyboardInterrupt:
+        stop.requested = True
+        stop.signal = stop.signal or "SIGINT"
+    finally:
+        if bar is not None:
+            bar.stop()
+        if ex is not None:
+            ex.close()
+    elapsed = time.perf_counter() - t_run
+    this_run["elapsed_s"] = round(elapsed, 3)
+    this_run["items_per_s"] = round(items_run / elapsed, 3) if elapsed > 0 and items_run else None
+    if failed:
+        (store.root / "failed.yaml").write_text(_yaml(failed))
+    if stop.requested:
+        return _finish(store, meta, this_run, "interrupted", raise_=KeyboardInterrupt(
+            f"sweep {plan.name} interrupted by {stop.signal}: finished tasks kept in {store.root}"))
+    table = read_results(store.root)
+    meta["rows"] = int(len(table))
+    try:
+        meta["summary"] = plan.summary(table, plan) if (plan.summary and len(table)) else {}
+    except Exception as e:  # a summary must not lose the sweep
+        meta["summary"] = {"error": f"{type(e).__name__}: {e}"}
+    if plan.figures and len(table):
+        try:
+            meta["figures"] = [os.path.relpath(p, store.root) for p in plan.figures(table, store.root / "figures", plan)]
+        except Exception as e:
+            meta["figures_error"] = f"{type(e).__name__}: {e}"
+    if failed:
+        first = failed[0]
+        return _finish(store, meta, this_run, "failed", raise_=InfeasibleError(
+            f"sweep {plan.name}: {len(failed)} of {len(plan.tasks)} tasks failed (first: {first['task']}: "
+            f"{first['error'][:200]}); they are listed in {store.meta_path}; rerun to retry them"))
+    return _finish(store, meta, this_run, "complete")
+
+
+def _yaml(obj) -> str:
+    import yaml
+
+    return yaml.safe_dump(adapters.plain(obj), sort_keys=False)
+
+
+def _finish(store: Store, meta: dict, this_run: dict, status: str, raise_=None) -> Path:
+    meta["status"] = this_run["status"] = status
+    meta["end_time"] = this_run["end"] = _now()
+    store.write_meta(meta)
+    if raise_ is not None:
+        raise raise_
+    return store.root
