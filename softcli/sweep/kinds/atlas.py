@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from pandas.api.types import is_bool_dtype, is_numeric_dtype
 from pydantic import Field
 
 from .. import adapters
@@ -224,7 +225,7 @@ def figures(df, out_dir: Path, plan: Plan) -> list[str]:
     if len(first):
         paths.append(_slices(plt, first, out_dir / "atlas-slices.png", title))
         paths.append(_ellipses(plt, first, out_dir / "atlas-ellipsoids.png", title))
-    design = [c for c in var_cols if c not in LOAD_KEYS and np.issubdtype(df[c].dtype, np.number)]
+    design = [c for c in var_cols if c not in LOAD_KEYS and is_numeric_dtype(df[c]) and not is_bool_dtype(df[c])]
     for c in design:
         paths.append(_stiffness_range(plt, df, c, var_cols, out_dir / f"atlas-stiffness-vs-{c.replace('.', '-')}.png"))
     return [str(p) for p in paths]
