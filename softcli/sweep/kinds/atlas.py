@@ -89,7 +89,10 @@ def _variant_robot(base: dict, point: dict, source: str) -> tuple[dict, list, li
 def load(data: dict, source: str, base_dir: Path) -> Plan:
     spec = validate(AtlasSpec, data, source)
     robot_path = _resolve(spec.robot, base_dir)
-    base = adapters.default_robot_dict(robot_path)
+    try:
+        base = adapters.default_robot_dict(robot_path)
+    except adapters.InputError as e:
+        raise adapters.InputError(f"{source}: robot = {spec.robot!r}: {e}") from None
     p_axes = parse_axes(f"{source}: pressures", spec.pressures)
     v_axes = parse_axes(f"{source}: axes", spec.axes)
     n_groups = len(base["chambers"]["groups"])

@@ -172,7 +172,10 @@ def load(data: dict, source: str, base_dir: Path) -> Plan:
     if spec.robot:
         p = Path(spec.robot)
         p = base_dir / p if not p.is_absolute() and not p.exists() and (base_dir / p).exists() else p
-        robot = adapters.default_robot_dict(str(p))
+        try:
+            robot = adapters.default_robot_dict(str(p))
+        except adapters.InputError as e:
+            raise adapters.InputError(f"{source}: robot = {spec.robot!r}: {e}") from None
     tasks = []
     draws = [_draw(spec, i) for i in range(spec.datasets)]
     for i, hidden in enumerate(draws):  # every hidden set must be one the simulated rig accepts

@@ -60,8 +60,14 @@ def _resolve(path: str, base_dir: Path) -> Path:
 def load(data: dict, source: str, base_dir: Path) -> Plan:
     spec = validate(ExperimentSweep, data, source)
     exp_path = _resolve(spec.experiment, base_dir)
-    base = adapters.experiment_dict(exp_path)
-    robot = adapters.default_robot_dict(str(_resolve(spec.robot, base_dir))) if spec.robot else None
+    if not exp_path.is_file():
+        raise adapters.InputError(f"{source}: experiment = {spec.experiment!r}: file not found "
+                                  f"(looked in the working directory and in {base_dir})")
+    try:
+        base = adapters.experiment_dict(exp_path)
+        robot = adapters.default_robot_dict(str(_resolve(spec.robot, base_dir))) if spec.robot else None
+    except adapters.InputError as e:
+        raise adapters.InputError(f"{source}: {e}") from None
     points = expand(parse_axes(f"{source}: axes", spec.axes), spec.seed)
     tasks, exps = [], []
     for i, point in enumerate(points):
