@@ -177,6 +177,33 @@ def test_resume_after_sigkill_neither_duplicates_nor_loses_rows(tmp_path):
     pd.testing.assert_frame_equal(df, fresh)
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_and_sigint_stop_cleanly_keeping_finished_tasks(tmp_path, sig):
+    f = write(tmp_path, SMALL_ATLAS.format(name="stopped", n=400, chunk=40))
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen([sys.executable, "-m", "softcli.sweep", str(f), "--scheduler", "none", "--out", str(out),
+                             "--no-progress"], env=env, cwd=tmp_path, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    rows = out / "stopped" / "rows"
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and proc.poll() is None:
+            if rows.is_dir() and len(list(rows.glob("*.parquet"))) >= 2:
+                break
+            time.sleep(0.01)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        stop_group(proc, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert err.strip().count("\n") == 0 and "interrupted" in err
+    meta = yaml.safe_load((out / "stopped" / "sweep.yaml").read_text())
+    assert meta["status"] == "interrupted" and meta["end_time"]
+    kept = len(list(rows.glob("*.parquet")))
+    assert meta["tasks"]["done"] == kept and 2 <= kept < meta["tasks"]["total"]
+
+
 def test_a_task_that_raises_is_recorded_the_sweep_goes_on_and_a_rerun_retries_it(tmp_path, monkeypatch):
     f = write(tmp_path, SMALL_ATLAS.format(name="flaky", n=7, chunk=5))
     real = atlas.solve_chunk

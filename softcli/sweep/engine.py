@@ -167,9 +167,13 @@ class DaskExecutor:
 
         self.cluster = None
         if address is None:
+            import dask
+
             n = int(workers or os.cpu_count() or 1)
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+            # the workers' statistical profiler samples every thread every 10 ms: not needed here
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
             self.description = {"kind": "LocalCluster", "address": self.cluster.scheduler_address,
                                 "workers": n, "threads_per_worker": 1}
