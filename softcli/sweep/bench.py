@@ -7,9 +7,11 @@ through run_sweep into a temporary directory and reads the time its tasks took f
 from the first task submitted to the last part written, after the cluster started and every
 worker loaded the kernels (cluster start-up is reported apart). Medians of `repeats` runs.
 Reported: poses/s per configuration, the speed-up and per-core efficiency of N workers over 1,
-and the overhead per task of Dask over the in-process loop at this chunk size,
-(T_1 worker - T_in-process) / tasks. The load average before and after is printed with them:
-on a shared machine, measure when it is low.
+the overhead per task of Dask over the in-process loop at this chunk size,
+(T_1 worker - T_in-process) / tasks, and the utilisation: the tasks' own CPU time over elapsed
+time x workers (1.0 = every worker computed all the time; less = the workers waited, for the
+scheduler or for a CPU that other processes held). The load average before and after is
+printed with them: on a shared machine, measure when it is low.
 """
 from __future__ import annotations
 
@@ -48,7 +50,9 @@ def measure(sweep: Path, scheduler, workers, out: Path) -> dict:
     wall = time.perf_counter() - t0
     meta = yaml.safe_load((root / "sweep.yaml").read_text())
     run = meta["runs"][-1]
+    n = meta["scheduler"].get("worker_threads", 1)
     return {"elapsed_s": run["elapsed_s"], "poses_per_s": run["items_per_s"], "wall_s": round(wall, 3),
+            "task_cpu_s": run["task_cpu_s"], "utilisation": round(run["task_cpu_s"] / (run["elapsed_s"] * n), 3),
             "startup_s": round(wall - run["elapsed_s"], 3), "tasks": meta["tasks"]["total"], "poses": meta["rows"]}
 
 
@@ -79,10 +83,13 @@ def main(argv=None) -> int:
                 if not a.json:
                     r = runs[name][-1]
                     print(f"  {name:12s} {r['poses']} poses {r['elapsed_s']:7.2f} s  {r['poses_per_s']:9.0f} poses/s"
-                          f"  (start-up {r['startup_s']:.1f} s)  load {_load()[0]}", file=sys.stderr)
+                          f"  cpu/elapsed per worker {r['utilisation']:.2f}  (start-up {r['startup_s']:.1f} s)  load {_load()[0]}",
+                          file=sys.stderr)
     med = {name: {"poses_per_s": statistics.median(r["poses_per_s"] for r in rs),
                   "elapsed_s": statistics.median(r["elapsed_s"] for r in rs),
                   "startup_s": statistics.median(r["startup_s"] for r in rs),
+                  "task_cpu_s": statistics.median(r["task_cpu_s"] for r in rs),
+                  "utilisation": statistics.median(r["utilisation"] for r in rs),
                   "tasks": rs[0]["tasks"], "poses": rs[0]["poses"]} for name, rs in runs.items()}
     res["median"] = med
     res["load_after"] = _load()

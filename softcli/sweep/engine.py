@@ -77,18 +77,23 @@ def versions() -> dict:
 
 # ---------------------------------------------------------------------------------- the worker
 def execute(task: Task):
-    """Run one task: ("ok", TaskOutput) or ("error", "Type: message", traceback). Never raises."""
+    """Run one task: ("ok", TaskOutput, cpu_s) or ("error", "Type: message", traceback, cpu_s).
+
+    Never raises. cpu_s is the CPU time of the task's thread: with the elapsed time it tells a
+    starved worker (a busy machine) from an idle one (a slow scheduler)."""
     try:
         import numba
 
         numba.set_num_threads(1)  # one task per core: no nested parallelism in forward_batch
     except Exception:
         pass
+    c0 = time.thread_time()
     try:
-        return ("ok", kind_module(task.kind).run(task))
+        out = kind_module(task.kind).run(task)
+        return ("ok", out, time.thread_time() - c0)
     except Exception as e:  # recorded, and the sweep goes on
         msg = " ".join(f"{type(e).__name__}: {e}".split())
-        return ("error", msg, traceback.format_exc())
+        return ("error", msg, traceback.format_exc(), time.thread_time() - c0)
 
 
 def worker_info() -> dict:
@@ -227,7 +232,7 @@ class DaskExecutor:
                     try:
                         res = f.result()
                     except Exception as e:  # the worker died (KilledWorker) or could not unpickle
-                        res = ("error", " ".join(f"{type(e).__name__}: {e}".split()), "")
+                        res = ("error", " ".join(f"{type(e).__name__}: {e}".split()), "", 0.0)
                     f.release()
                     yield t, res
                     if stop.requested:
@@ -312,6 +317,7 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
     ex = None
     t_run = time.perf_counter()
     items_run = 0
+    cpu_s = 0.0
     bar = None
     try:
         with _signals(stop):
@@ -337,6 +343,7 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
                     meta["tasks"]["failed"] = len(failed)
                     meta["failed"] = [{k: f[k] for k in ("task", "params", "error")} for f in failed]
                 this_run["tasks_run"] += 1
+                cpu_s += res[-1]
                 bar.advance(task.items)
                 store.write_meta(meta)
     except KeyboardInterrupt:
@@ -350,6 +357,7 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
     elapsed = time.perf_counter() - t_run
     this_run["elapsed_s"] = round(elapsed, 3)
     this_run["items_per_s"] = round(items_run / elapsed, 3) if elapsed > 0 and items_run else None
+    this_run["task_cpu_s"] = round(cpu_s, 3)  # summed over tasks: / (elapsed_s x workers) = utilisation
     if failed:
         (store.root / "failed.yaml").write_text(_yaml(failed))
     if stop.requested:
