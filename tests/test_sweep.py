@@ -291,3 +291,13 @@ def test_detection_threshold_of_a_sharp_step_lies_at_the_step():
                        "error_tip_mass": np.nan})
     thr = diagnose_study.thresholds(df, ["tip_mass"])["tip_mass"]["0.3"]["threshold"]
     assert 0.85 < thr < 1.15
+
+
+def test_detection_threshold_of_a_noisy_logistic_comes_back():
+    rng = np.random.default_rng(3)
+    m = np.exp(rng.uniform(np.log(0.05), np.log(20), 400))
+    p = 1 / (1 + np.exp(-3.0 * (np.log(m) - np.log(0.5))))  # 50 % at 0.5
+    df = pd.DataFrame({"noise_mm": 0.3, "hidden_tip_mass": m, "named_tip_mass": rng.random(400) < p,
+                       "error_tip_mass": np.nan})
+    thr = diagnose_study.thresholds(df, ["tip_mass"])["tip_mass"]["0.3"]["threshold"]
+    assert 0.4 < thr < 0.62

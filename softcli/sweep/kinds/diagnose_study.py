@@ -282,12 +282,15 @@ def _logistic_threshold(m, y, level):
     xm, xs = x.mean(), x.std() or 1.0
     z = (x - xm) / xs
 
-    def nll(t):
+    def nll(t):  # negative log-likelihood (a whisper of ridge keeps a separable set finite)
         a, b = t
         s = a + b * z
-        return float(np.sum(np.logaddexp(0, s) - y * s) + 1e-3 * (a * a + b * b))
+        p = 0.5 * (1 + np.tanh(0.5 * s))
+        r = p - y
+        val = float(np.sum(np.logaddexp(0, s) - y * s) + 1e-3 * (a * a + b * b))
+        return val, np.array([r.sum() + 2e-3 * a, (r * z).sum() + 2e-3 * b])
 
-    a, b = minimize(nll, [0.0, 1.0], method="Nelder-Mead").x
+    a, b = minimize(nll, [0.0, 1.0], jac=True, method="BFGS").x
     if b <= 0:
         return None
     zt = (math.log(level / (1 - level)) - a) / b
