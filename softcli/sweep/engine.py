@@ -187,8 +187,14 @@ class DaskExecutor:
                 self.client = Client(address, timeout="15s")
             except (OSError, TimeoutError) as e:
                 raise InputError(f"--scheduler {address}: cannot connect ({' '.join(str(e).split())[:160]})") from None
-            if workers:
-                self.client.wait_for_workers(int(workers), timeout=60)
+            need = int(workers or 1)
+            try:
+                self.client.wait_for_workers(need, timeout=60)
+            except TimeoutError:
+                n = len(self.client.nthreads())
+                self.client.close()
+                raise InputError(f"--scheduler {address}: {n} worker(s) connected within 60 s, "
+                                 f"{need} needed; start `dask worker {address}`") from None
             self.description = {"kind": "scheduler", "address": address}
         self.nthreads = sum(self.client.nthreads().values()) or 1
         self.description["worker_threads"] = self.nthreads
