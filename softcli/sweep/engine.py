@@ -40,6 +40,7 @@ __all__ = ["run_sweep", "load_sweep", "execute", "fingerprint", "versions", "wor
 
 WINDOW_PER_WORKER = 3     # tasks in flight per worker thread (keeps workers fed, interrupts quick)
 POLL_S = 0.25
+META_EVERY_S = 1.0        # sweep.yaml is rewritten at most this often while tasks finish
 
 
 # ------------------------------------------------------------------------------------ the file
@@ -324,6 +325,7 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
     t_run = time.perf_counter()
     items_run = 0
     cpu_s = 0.0
+    last_meta = time.monotonic()
     bar = None
     try:
         with _signals(stop):
@@ -351,7 +353,9 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
                 this_run["tasks_run"] += 1
                 cpu_s += res[-1]
                 bar.advance(task.items)
-                store.write_meta(meta)
+                if res[0] != "ok" or time.monotonic() - last_meta >= META_EVERY_S:
+                    store.write_meta(meta)  # parts are the record of progress; this is a summary
+                    last_meta = time.monotonic()
     except KeyboardInterrupt:
         stop.requested = True
         stop.signal = stop.signal or "SIGINT"
