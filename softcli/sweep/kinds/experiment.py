@@ -11,7 +11,7 @@
     report: false                    # build each run's figures and report.md (slower)
 
 Each point of the axes is one run on the simulated rig (a task), kept as runs/<task>/ (the run
-directory of INTERFACES.md), and one row: the swept values, `run_dir`, `status` and every number
+directory the experiment runner writes), and one row: the swept values, `run_dir`, `status` and every number
 of the run's summary.json, flattened to dotted columns (conditions.circle.rmse_mm, ...).
 """
 from __future__ import annotations
