@@ -421,6 +421,26 @@ def calibrate(
     if code:
         raise typer.Exit(code)
 
+@app.command()
+@user_errors
+def sweep(
+    sweep_file: Path = typer.Argument(..., metavar="SWEEP", help="Sweep YAML (task: atlas | experiment | diagnose-study; see experiments/sweeps/)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler ADDRESS of an existing cluster, or 'none' to run in-process (default: a local cluster)."),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Workers of the local cluster (default: one per core)."),
+    out: Path = typer.Option(Path("results"), "--out", help="Where the sweep directory goes."),
+    as_json: bool = JsonOpt,
+):
+    """Many solves or runs at once on Dask: workspace/compliance atlases, experiment grids, diagnose studies."""
+    from .sweep import run_sweep
+
+    path = run_sweep(sweep_file, scheduler=scheduler, workers=workers, out=str(out),
+                     progress=(not as_json) and sys.stderr.isatty())
+    if as_json:
+        _emit_json({"sweep_dir": str(path)})
+    else:
+        typer.echo(str(path))
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):
     if version:
