@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = ["machine_string", "circle", "control_step", "rig_figures", "run_bench", "format_table"]
+
 
 def machine_string() -> str:
     cpu = platform.processor() or platform.machine()

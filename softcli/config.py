@@ -12,7 +12,17 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import yaml
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
-                      ValidationError, field_validator, model_serializer, model_validator)
+                      ValidationError, create_model, field_validator, model_serializer, model_validator)
+
+from .effects import EFFECTS, Parameter
+
+__all__ = ["ConfigError", "Invalid", "ConfigModel", "number", "integer", "Finite",
+           "Angle", "Length", "NonNegLength", "Vec3", "Robot", "Group", "Chambers", "Modulus", "Solver",
+           "EFFECT_MODELS", "EffectsModel", "EFFECT_PARAMETERS", "validate_effects", "RobotConfig",
+           "model_from_dict", "read_yaml", "load_config", "robot_config_from_dict", "load_robot_config",
+           "default_robot_dict", "RIG_SIM_PATH", "Tracker", "Regulator", "Obstacle", "RigSimConfig",
+           "load_rig_sim_config", "RIG_SERIAL_PATH", "AuroraPort", "TeensyPort", "RigSerialConfig",
+           "load_rig_serial_config", "DEFAULT_PATH", "E_GRID_POINTS"]
 
 DEFAULT_PATH = Path(__file__).resolve().parents[1] / "configs" / "robot.yaml"
 E_GRID_POINTS = 401  # pressures (endpoints included) at which E(p) > 0 is checked
@@ -26,7 +36,7 @@ class ConfigError(Exception):
 _NO_VALUE = object()
 
 
-class _Invalid(ValueError):
+class Invalid(ValueError):
     """A broken rule. Raised by a field's own check (no path): the user's input is shown. Raised by a
     model check: `path` is relative to that model and `value` is shown if given."""
 
@@ -38,7 +48,7 @@ class _Invalid(ValueError):
 # ----------------------------------------------------------------------------- field types
 def _not_bool(v: Any) -> Any:
     if isinstance(v, bool):
-        raise _Invalid("must be a number, not true/false")
+        raise Invalid("must be a number, not true/false")
     return v
 
 
@@ -50,25 +60,25 @@ def _bounds_text(gt=None, ge=None, lt=None, le=None) -> str:
     return f"{lo[2]} {lo[0]:g}" if lo else f"{hi[2]} {hi[0]:g}" if hi else "finite"
 
 
-def _num(gt=None, ge=None, lt=None, le=None, unit: str | None = None):
+def number(gt=None, ge=None, lt=None, le=None, unit: str | None = None):
     """A finite float within the given bounds (bools are refused)."""
     rule = "must be " + _bounds_text(gt, ge, lt, le) + (f" ({unit})" if unit else "")
 
     def check(v: float) -> float:
         if not math.isfinite(v):
-            raise _Invalid("must be a finite number" + (f" ({unit})" if unit else ""))
+            raise Invalid("must be a finite number" + (f" ({unit})" if unit else ""))
         if not ((gt is None or v > gt) and (ge is None or v >= ge)
                 and (lt is None or v < lt) and (le is None or v <= le)):
-            raise _Invalid(rule)
+            raise Invalid(rule)
         return v
 
     return Annotated[float, BeforeValidator(_not_bool), AfterValidator(check)]
 
 
-def _int(lo: int, hi: int):
+def integer(lo: int, hi: int):
     def check(v: int) -> int:
         if not lo <= v <= hi:
-            raise _Invalid(f"must be an integer in [{lo}, {hi}]")
+            raise Invalid(f"must be an integer in [{lo}, {hi}]")
         return v
 
     return Annotated[int, BeforeValidator(_not_bool), AfterValidator(check)]
@@ -76,19 +86,20 @@ def _int(lo: int, hi: int):
 
 def _three(v: list) -> list:
     if len(v) != 3:
-        raise _Invalid("must be a list of 3 numbers")
+        raise Invalid("must be a list of 3 numbers")
     return v
 
 
-Finite = _num()
-Angle = _num(unit="degrees")
-Length = _num(gt=0, unit="metres")
-NonNegLength = _num(ge=0, unit="metres")
+Finite = number()
+Angle = number(unit="degrees")
+Length = number(gt=0, unit="metres")
+NonNegLength = number(ge=0, unit="metres")
 Vec3 = Annotated[list[Finite], AfterValidator(_three)]
 
 
-class _Model(BaseModel):
-    """Base: unknown keys are errors that list the allowed keys."""
+class ConfigModel(BaseModel):
+    """Base of every config section softcli reads (robot, rigs, experiment files): unknown keys are
+    errors that list the allowed keys, so every YAML file is validated and worded one way."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -98,29 +109,29 @@ class _Model(BaseModel):
         if isinstance(data, dict):
             for key in data:
                 if key not in cls.model_fields:
-                    raise _Invalid(f"unknown key; allowed keys: {', '.join(cls.model_fields)}", (key,))
+                    raise Invalid(f"unknown key; allowed keys: {', '.join(cls.model_fields)}", (key,))
         return data
 
 
 # ----------------------------------------------------------------------------- sections
-class Robot(_Model):
+class Robot(ConfigModel):
     length_m: Length = 0.115
     outer_radius_m: Length = 0.0115
     lumen_radius_m: NonNegLength = 0.005
-    density_kg_m3: _num(gt=0, unit="kg/m^3") = 1070.0
-    poisson_ratio: _num(ge=0, le=0.5) = 0.5
+    density_kg_m3: number(gt=0, unit="kg/m^3") = 1070.0
+    poisson_ratio: number(ge=0, le=0.5) = 0.5
     gravity_m_s2: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 9.81])
-    pressure_max_bar: _num(gt=0, le=10, unit="bar, gauge") = 2.0
+    pressure_max_bar: number(gt=0, le=10, unit="bar, gauge") = 2.0
 
     @model_validator(mode="after")
     def _lumen_inside(self) -> "Robot":
         if self.lumen_radius_m >= self.outer_radius_m:
-            raise _Invalid(f"must be >= 0 and < robot.outer_radius_m = {self.outer_radius_m:g} (metres)",
+            raise Invalid(f"must be >= 0 and < robot.outer_radius_m = {self.outer_radius_m:g} (metres)",
                            ("lumen_radius_m",), self.lumen_radius_m)
         return self
 
 
-class Group(_Model):
+class Group(ConfigModel):
     """One pressure group: its chambers sit at angle_deg + each offset (from +x towards +y)."""
 
     angle_deg: Angle
@@ -133,14 +144,14 @@ class Group(_Model):
         return {k: v for k, v in handler(self).items() if v is not None}
 
 
-class Chambers(_Model):
+class Chambers(ConfigModel):
     radius_m: Length = 0.00225
     distance_m: NonNegLength = 0.00825
     groups: list[Group] = Field(default_factory=lambda: [
         Group(angle_deg=a, offsets_deg=[-40.0, 0.0, 40.0]) for a in (0.0, 120.0, 240.0)])
 
 
-class Modulus(_Model):
+class Modulus(ConfigModel):
     """E(p) = a + b*tanh(c - d*p) + delta [kPa, p in bar], or constant_kpa + delta."""
 
     law: Literal["tanh", "constant"] = "tanh"
@@ -149,13 +160,13 @@ class Modulus(_Model):
     c: Finite = 1.414
     d_per_bar: Finite = 1.113
     delta_kpa: Finite = 0.0
-    constant_kpa: _num(gt=0, unit="kPa") | None = None
+    constant_kpa: number(gt=0, unit="kPa") | None = None
     pressure: Literal["max", "mean"] = "max"
 
     @model_validator(mode="after")
     def _constant_given(self) -> "Modulus":
         if self.law == "constant" and self.constant_kpa is None:
-            raise _Invalid("must be > 0 (kPa) when modulus.law is constant", ("constant_kpa",), None)
+            raise Invalid("must be > 0 (kPa) when modulus.law is constant", ("constant_kpa",), None)
         return self
 
     def e_kpa(self, p_bar: float) -> float:
@@ -170,67 +181,45 @@ class Modulus(_Model):
         return self.e_kpa(0.0 if p.size == 0 else float(p.max() if self.pressure == "max" else p.mean()))
 
 
-class Solver(_Model):
-    steps: _int(4, 10000) = 24
-    tol: _num(gt=0, le=1e-3) = 1e-9
-    max_iter: _int(1, 1000) = 50
+class Solver(ConfigModel):
+    steps: integer(4, 10000) = 24
+    tol: number(gt=0, le=1e-3) = 1e-9
+    max_iter: integer(1, 1000) = 50
     shearable: StrictBool = True
     extensible: StrictBool = True
 
 
 # ----------------------------------------------------------------------------- effects
-class _SensorOffset(_Model):
-    offset_mm: Vec3
+def _parameter_type(p: Parameter):
+    """The field type of one effect parameter, from its rule in the registry (softcli.effects)."""
+    one = number(**p.rule, unit=p.unit)
+    if p.size == 1:
+        return one
+    if p.size == 3:
+        return Annotated[list[one], AfterValidator(_three)]
+    raise TypeError(f"parameter {p.name}: size {p.size} has no config type")
 
 
-class _FrameRotation(_Model):
-    yaw_deg: Angle
+EFFECT_MODELS: dict[str, type] = {
+    name: create_model("".join(w.title() for w in name.split("_")), __base__=ConfigModel,
+                       **{p.name: (_parameter_type(p), ...) for p in spec.parameters})
+    for name, spec in EFFECTS.items()}
 
-
-class _ModulusOffset(_Model):
-    delta_kpa: Finite
-
-
-class _ChamberRotation(_Model):
-    angle_deg: Angle
-
-
-class _RegulatorGain(_Model):
-    gain: _num(gt=0)
-
-
-class _TipMass(_Model):
-    grams: _num(ge=0, unit="grams")
-
-
-class _ActuationLag(_Model):
-    tau_s: _num(gt=0, unit="seconds")
-
-
-class _ViscoelasticCreep(_Model):
-    tau_s: _num(gt=0, unit="seconds")
-    fraction: _num(ge=0, lt=1)
-
-
-class _Effects(_Model):
-    """The vocabulary of INTERFACES.md, "Names of model effects"."""
-
-    sensor_offset: _SensorOffset | None = None
-    frame_rotation: _FrameRotation | None = None
-    modulus_offset: _ModulusOffset | None = None
-    chamber_rotation: _ChamberRotation | None = None
-    regulator_gain: _RegulatorGain | None = None
-    tip_mass: _TipMass | None = None
-    actuation_lag: _ActuationLag | None = None
-    viscoelastic_creep: _ViscoelasticCreep | None = None
-
+EffectsModel = create_model(
+    "Effects", __base__=ConfigModel, __doc__="The vocabulary of INTERFACES.md, \"Names of model effects\".",
+    **{name: (model | None, None) for name, model in EFFECT_MODELS.items()})
 
 EFFECT_PARAMETERS: dict[str, tuple[str, ...]] = {
-    name: tuple(f.annotation.__args__[0].model_fields) for name, f in _Effects.model_fields.items()}
+    name: tuple(p.name for p in spec.parameters) for name, spec in EFFECTS.items()}
+
+
+def validate_effects(v: Any) -> dict:
+    """An `effects:` mapping checked against the registry, as plain dicts (absent effects left out)."""
+    return EffectsModel.model_validate({} if v is None else v).model_dump(exclude_none=True)
 
 
 # ----------------------------------------------------------------------------- the config
-class RobotConfig(_Model):
+class RobotConfig(ConfigModel):
     robot: Robot = Field(default_factory=Robot)
     chambers: Chambers = Field(default_factory=Chambers)
     modulus: Modulus = Field(default_factory=Modulus)
@@ -240,7 +229,7 @@ class RobotConfig(_Model):
     @field_validator("effects", mode="before")
     @classmethod
     def _known_effects(cls, v: Any) -> Any:
-        return _Effects.model_validate({} if v is None else v).model_dump(exclude_none=True)
+        return validate_effects(v)
 
     def _group_geometry(self, group: Group) -> tuple[float, float]:
         """(distance_m, radius_m) of the chambers of `group`."""
@@ -269,7 +258,7 @@ class RobotConfig(_Model):
                 angle = group.angle_deg + group.offsets_deg[ci]
                 # a solid section (lumen 0) only needs the chamber inside the outer circle
                 if d + r > outer + _EPS_M or (lumen > 0 and d - r < lumen - _EPS_M):
-                    raise _Invalid(
+                    raise Invalid(
                         f"the chamber ({d_key} = {d * 1e3:g} mm, {r_key} = {r * 1e3:g} mm, spanning "
                         f"{(d - r) * 1e3:g}..{(d + r) * 1e3:g} mm) must lie inside the solid annulus "
                         f"robot.lumen_radius_m..robot.outer_radius_m = {lumen * 1e3:g}..{outer * 1e3:g} mm",
@@ -277,7 +266,7 @@ class RobotConfig(_Model):
                 for gj, cj, angle_j, xj, yj, rj in placed:
                     gap = math.hypot(x - xj, y - yj)
                     if gap < r + rj - _EPS_M:
-                        raise _Invalid(
+                        raise Invalid(
                             f"the chamber at {angle:g} deg overlaps chamber {cj} of chambers.groups[{gj}] at "
                             f"{angle_j:g} deg (centres {gap * 1e3:.3g} mm apart, radii sum "
                             f"{(r + rj) * 1e3:.3g} mm); chambers must not overlap", where, group.offsets_deg[ci])
@@ -290,7 +279,7 @@ class RobotConfig(_Model):
         for p in np.linspace(0.0, p_max, E_GRID_POINTS):
             e = self.modulus.e_kpa(float(p))
             if not e > 0:
-                raise _Invalid(f"E(p) must be > 0 kPa for every p in 0..{p_max:g} bar (robot.pressure_max_bar), "
+                raise Invalid(f"E(p) must be > 0 kPa for every p in 0..{p_max:g} bar (robot.pressure_max_bar), "
                                f"but E({p:.4g} bar) = {e:.4g} kPa", ("modulus",))
         return self
 
@@ -328,7 +317,7 @@ def _show(v: Any) -> str:
 def _render(err: dict) -> str:
     """One ValidationError line as `dotted.field = value: rule`."""
     cause = err.get("ctx", {}).get("error")
-    if isinstance(cause, _Invalid):
+    if isinstance(cause, Invalid):
         loc, rule = tuple(err["loc"]) + cause.path, cause.rule
         value = cause.value if cause.path else err.get("input", _NO_VALUE)
     else:
@@ -416,27 +405,27 @@ RIG_SIM_PATH = Path(__file__).resolve().parents[1] / "configs" / "rig-sim.yaml"
 
 def _two(v: list) -> list:
     if len(v) != 2:
-        raise _Invalid("must be a list of 2 numbers")
+        raise Invalid("must be a list of 2 numbers")
     return v
 
 
-class Tracker(_Model):
+class Tracker(ConfigModel):
     """The simulated Aurora: frame rate, white noise, dropouts."""
 
-    rate_hz: _num(gt=0, le=1000, unit="Hz") = 40.0
-    noise_mm: _num(ge=0, unit="mm RMS per axis") = 0.3
-    noise_deg: _num(ge=0, unit="degrees RMS per axis") = 0.1
-    dropout: _num(ge=0, lt=1, unit="probability per sample") = 0.0
+    rate_hz: number(gt=0, le=1000, unit="Hz") = 40.0
+    noise_mm: number(ge=0, unit="mm RMS per axis") = 0.3
+    noise_deg: number(ge=0, unit="degrees RMS per axis") = 0.1
+    dropout: number(ge=0, lt=1, unit="probability per sample") = 0.0
 
 
-class Regulator(_Model):
+class Regulator(ConfigModel):
     """The simulated pressure regulators: first-order lag and resolution."""
 
-    tau_s: _num(ge=0, unit="seconds") = 0.03
-    resolution_bar: _num(ge=0, unit="bar") = 0.01
+    tau_s: number(ge=0, unit="seconds") = 0.03
+    resolution_bar: number(ge=0, unit="bar") = 0.01
 
 
-class Obstacle(_Model):
+class Obstacle(ConfigModel):
     """A cylinder standing on a surface, axis along z, that the robot can push (PROTOCOLS.md)."""
 
     enabled: StrictBool = False
@@ -444,13 +433,13 @@ class Obstacle(_Model):
     radius_m: Length = 0.02
     z_top_m: Finite = 0.09  # its end nearer the clamp; it extends height_m further along +z
     height_m: Length = 0.035
-    mass_g: _num(gt=0, unit="grams") = 17.0
-    mu_static: _num(ge=0) = 0.3
-    mu_kinetic: _num(ge=0) = 0.25
-    contact_stiffness_n_m2: _num(gt=0, unit="N per m of penetration per m of rod") = 2.0e4
+    mass_g: number(gt=0, unit="grams") = 17.0
+    mu_static: number(ge=0) = 0.3
+    mu_kinetic: number(ge=0) = 0.25
+    contact_stiffness_n_m2: number(gt=0, unit="N per m of penetration per m of rod") = 2.0e4
 
 
-class RigSimConfig(_Model):
+class RigSimConfig(ConfigModel):
     """configs/rig-sim.yaml: the simulated rig's own "true" robot, its hidden effects and physics."""
 
     robot: str | None = None  # the true robot's config file; null: configs/robot.yaml
@@ -458,12 +447,12 @@ class RigSimConfig(_Model):
     tracker: Tracker = Field(default_factory=Tracker)
     regulator: Regulator = Field(default_factory=Regulator)
     obstacle: Obstacle = Field(default_factory=Obstacle)
-    seed: _int(0, 2**31 - 1) = 0
+    seed: integer(0, 2**31 - 1) = 0
 
     @field_validator("effects", mode="before")
     @classmethod
     def _known_effects(cls, v: Any) -> Any:
-        return _Effects.model_validate({} if v is None else v).model_dump(exclude_none=True)
+        return validate_effects(v)
 
     def to_dict(self) -> dict:
         return self.model_dump()
@@ -473,51 +462,41 @@ def load_rig_sim_config(path: str | Path | None = None) -> RigSimConfig:
     return load_config(path, RigSimConfig, RIG_SIM_PATH)
 
 
-# ----------------------------------------------------------------------------- shared with other configs
-# The building blocks above, for the experiment files (softcli.experiments.spec): one way to
-# validate and to word an error across every YAML file softcli reads.
-ConfigModel = _Model
-number = _num
-integer = _int
-Invalid = _Invalid
-EffectsModel = _Effects
-
-
 # ----------------------------------------------------------------------------- the serial rig
 RIG_SERIAL_PATH = Path(__file__).resolve().parents[1] / "configs" / "rig-serial.yaml"
 
 
 def _four_by_four(v: list) -> list:
     if len(v) != 4 or any(len(r) != 4 for r in v):
-        raise _Invalid("must be a 4x4 matrix (list of 4 rows of 4 numbers)")
+        raise Invalid("must be a 4x4 matrix (list of 4 rows of 4 numbers)")
     m = np.asarray(v, float)
     if not np.allclose(m[3], [0, 0, 0, 1]) or not np.allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-6):
-        raise _Invalid("must be a rigid transform: orthonormal rotation block, last row 0 0 0 1")
+        raise Invalid("must be a rigid transform: orthonormal rotation block, last row 0 0 0 1")
     return v
 
 
-class AuroraPort(_Model):
+class AuroraPort(ConfigModel):
     port: str = "/dev/ttyUSB0"
-    baud: _int(9600, 1228739) = 115200
-    timeout_s: _num(gt=0, le=10, unit="seconds") = 0.5
+    baud: integer(9600, 1228739) = 115200
+    timeout_s: number(gt=0, le=10, unit="seconds") = 0.5
     mode: Literal["tx", "bx"] = "tx"
-    max_missing_frames: _int(1, 100000) = 20
+    max_missing_frames: integer(1, 100000) = 20
 
 
-class TeensyPort(_Model):
+class TeensyPort(ConfigModel):
     port: str = "/dev/ttyACM0"
-    baud: _int(9600, 12000000) = 115200
-    timeout_s: _num(gt=0, le=10, unit="seconds") = 0.2
-    watchdog_ms: _int(50, 5000) = 500
+    baud: integer(9600, 12000000) = 115200
+    timeout_s: number(gt=0, le=10, unit="seconds") = 0.2
+    watchdog_ms: integer(50, 5000) = 500
 
 
-class RigSerialConfig(_Model):
+class RigSerialConfig(ConfigModel):
     """configs/rig-serial.yaml: the real rig (ports, baud, timeouts, limits, watchdog, registration)."""
 
     aurora: AuroraPort = Field(default_factory=AuroraPort)
     teensy: TeensyPort = Field(default_factory=TeensyPort)
-    groups: _int(1, 16) = 3
-    pressure_max_bar: _num(gt=0, le=10, unit="bar") = 2.0
+    groups: integer(1, 16) = 3
+    pressure_max_bar: number(gt=0, le=10, unit="bar") = 2.0
     # tracker frame -> robot base frame, translation in metres (softcli.rig.aurora.fit_registration)
     registration: Annotated[list[list[Finite]], AfterValidator(_four_by_four)] = Field(
         default_factory=lambda: np.eye(4).tolist())

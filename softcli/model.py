@@ -13,8 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from .config import RobotConfig, load_robot_config
+from .effects import RobotParams, in_chain
 from .errors import InputError
-from .units import BAR, G_ACC
+from .units import BAR
+
+__all__ = ["ForwardResult", "InverseResult", "BatchResult", "RobotModel"]
 
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
@@ -117,38 +120,19 @@ class RobotModel:
         self.steps = int(steps if steps is not None else self.cfg.solver.steps)
         self.tol = float(self.cfg.solver.tol)
         self.max_iter = int(self.cfg.solver.max_iter)
-        eff = self.cfg.effects or {}
-        self._gain = float(eff.get("regulator_gain", {}).get("gain", 1.0))
-        self._tip_mass_g = float(eff.get("tip_mass", {}).get("grams", 0.0))
-        rot = float(eff.get("chamber_rotation", {}).get("angle_deg", 0.0))
-        dE = float(eff.get("modulus_offset", {}).get("delta_kpa", 0.0))
-        rb = self.cfg.robot
-        nu = rb.poisson_ratio
-        A, Ixx, Iyy, self.gfz, self.gl = _section(self.cfg, rot)
-        self.area_m2, self.Ixx, self.Iyy = A, Ixx, Iyy
-        s_sh = 1.0 if self.cfg.solver.shearable else 1e6
-        s_ax = 1.0 if self.cfg.solver.extensible else 1e6
-        g = np.asarray(rb.gravity_m_s2, dtype=float)
-        self.geo = np.array(
-            [rb.length_m,
-             A / (2 * (1 + nu)) * s_sh, A / (2 * (1 + nu)) * s_sh, A * s_ax,
-             Ixx, Iyy, (Ixx + Iyy) / (2 * (1 + nu)),
-             *(rb.density_kg_m3 * A * g)]
-        )
-        m = self.cfg.modulus
-        const = m.law == "constant"
-        self.elaw = np.array(
-            [1.0 if const else 0.0,
-             m.a_kpa or 0.0, m.b_kpa or 0.0, m.c or 0.0, m.d_per_bar or 0.0,
-             m.delta_kpa + dE, (m.constant_kpa or 0.0) if const else 0.0,
-             0.0 if m.pressure == "max" else 1.0]
-        )
-        self.n_groups = len(self.gfz)
-        self.pressure_max_bar = float(rb.pressure_max_bar)
+        self.pressure_max_bar = float(self.cfg.robot.pressure_max_bar)
         self._pmax_eps = self.pressure_max_bar * (1 + 1e-12)
+        self.length_m = float(self.cfg.robot.length_m)
+        robot = self._packed_robot()
+        for effect, params in in_chain(self.cfg.effects or {}, "static"):
+            effect.apply_robot(params, robot)
+        self.robot = robot
+        self.geo, self.gfz, self.gl, self.elaw = robot.geo, robot.gfz, robot.gl, robot.elaw
+        self._gain = float(robot.gain)
+        self._F0 = np.array(robot.tip_force, float)  # e.g. the tip_mass effect: a weight at the tip
+        self.tip_offset_m = np.array(robot.tip_offset, float)  # the tracked point in the tip frame
+        self.n_groups = len(self.gfz)
         self._to_pa = BAR * self._gain  # commanded bar -> delivered Pa (regulator_gain effect)
-        self._F0 = self._tip_mass_g * 1e-3 * g  # tip_mass effect: a weight at the tip
-        self.length_m = float(rb.length_m)
         self._m0 = np.zeros(3)
         self._ik_P = np.zeros(self.n_groups)
         self._ik_m0 = np.zeros(3)
@@ -159,15 +143,35 @@ class RobotModel:
         self._J = np.zeros((9, 3 + self.n_groups))
         self._J_mode = None  # the orientation weight and error metric the stored Jacobian belongs to
         self._ik_last = None  # (target, distance left) of the last inverse solve
-        if dE:
-            # the effect shifts the validated law: it must stay positive over the range too
-            e_lo = min(self.cfg.modulus.e_kpa(p) for p in np.linspace(0, self.pressure_max_bar, 201)) + dE
-            if e_lo <= 0:
-                raise InputError(f"effects.modulus_offset.delta_kpa = {dE:g}: makes E(p) = {e_lo:.4g} kPa "
-                                 f"<= 0 within 0..{self.pressure_max_bar:g} bar")
         from .core import ensure_compiled
 
         ensure_compiled()
+
+    def _packed_robot(self) -> RobotParams:
+        """The config's robot in the solver core's units, before any effect (MODEL.md)."""
+        rb = self.cfg.robot
+        nu = rb.poisson_ratio
+        s_sh = 1.0 if self.cfg.solver.shearable else 1e6
+        s_ax = 1.0 if self.cfg.solver.extensible else 1e6
+        g = np.asarray(rb.gravity_m_s2, dtype=float)
+
+        def section(rotation_deg: float):
+            A, Ixx, Iyy, gfz, gl = _section(self.cfg, rotation_deg)
+            self.area_m2, self.Ixx, self.Iyy = A, Ixx, Iyy
+            kse = [A / (2 * (1 + nu)) * s_sh, A / (2 * (1 + nu)) * s_sh, A * s_ax]
+            return kse, [Ixx, Iyy, (Ixx + Iyy) / (2 * (1 + nu))], gfz, gl
+
+        kse, kbt, gfz, gl = section(0.0)
+        m = self.cfg.modulus
+        const = m.law == "constant"
+        elaw = np.array(
+            [1.0 if const else 0.0,
+             m.a_kpa or 0.0, m.b_kpa or 0.0, m.c or 0.0, m.d_per_bar or 0.0,
+             m.delta_kpa, (m.constant_kpa or 0.0) if const else 0.0,
+             0.0 if m.pressure == "max" else 1.0])
+        geo = np.array([rb.length_m, *kse, *kbt, *(rb.density_kg_m3 * self.area_m2 * g)])
+        return RobotParams(geo=geo, gfz=gfz, gl=gl, elaw=elaw, gravity=g, pressure_max_bar=self.pressure_max_bar,
+                           e_kpa=m.e_kpa, section=section)
 
     @classmethod
     def from_file(cls, path: str | Path | None = None, steps: int | None = None) -> "RobotModel":

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = ["centreline_figure"]
+
 
 def _mpl():
     import matplotlib

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from softcli.analysis.diagnose import diagnose, report_text
-from softcli.analysis.effects import NAMES
+from softcli.effects import NAMES
 from softcli.config import load_robot_config
 from softcli.errors import InputError
 from softcli.experiments.runner import run_experiment

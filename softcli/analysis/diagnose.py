@@ -38,9 +38,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..serialize import plain
+from .. import effects as fx
 from ..errors import InputError
-from . import effects as fx
+from ..geometry import quat_to_rot
+from ..serialize import plain
+
+__all__ = ["Data", "load_measurements", "Evaluator", "Fit", "Fitter", "compare", "paired_z", "significant",
+           "noise_floor", "make_folds", "localise", "Noise", "Round", "Diagnosis", "diagnose", "report_text", "S_MIN", "Z_MIN", "EXPLAIN_MIN"]
 
 S_MIN = 0.1        # an effect must cut the held-out mean square error by >= 0.1 noise variances
 Z_MIN = 4.0        # ... significantly (paired over dwells/points)
@@ -230,20 +234,6 @@ def load_measurements(data, n_groups: int, pressure_max_bar: float) -> Data:
 # =============================================================================================
 # the model with effects, evaluated at every row
 # =============================================================================================
-def _quat_to_rot(q):
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
-
-
-def _rz(deg):
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _key(d: dict):
     return tuple(sorted((k, tuple(sorted((kk, tuple(vv) if isinstance(vv, list) else float(vv))
                                          for kk, vv in v.items()))) for k, v in d.items()))
@@ -301,46 +291,57 @@ class Evaluator:
         return tips, rots
 
     def predict(self, effects: dict, rows: np.ndarray | None = None):
-        """(positions (n, 3) m, rotations (n, 3, 3)) as measured, NaN outside `rows` (bool mask)."""
+        """(positions (n, 3) m, rotations (n, 3, 3)) as measured, NaN outside `rows` (bool mask).
+
+        Each effect acts where its registry entry says: pressure filters on the input pressures,
+        static effects in the model, deflection filters on the solved tips, then the sensor.
+        """
         D = self.data
-        st, dy, se = fx.split(effects)
-        mask = D.valid if rows is None else rows
+        static = {n: effects[n] for n in fx.of_kind("static") if n in effects}
         dyn = D.t is not None
-        creep = dy.get("viscoelastic_creep")
-        lag = dy.get("actuation_lag") if dyn else None
-        need = np.flatnonzero(np.ones(D.n, bool) if (creep and dyn) else mask)
-        k = (_key(st), None if lag is None else float(lag["tau_s"]),
+        timing = fx.RowTiming(D.t, D.start, D.rest, D.target) if dyn else None
+        pressure_filters = fx.in_chain(effects, "time", "pressure") if dyn else []
+        deflection_filters = fx.in_chain(effects, "time", "deflection")
+        mask = D.valid if rows is None else rows
+        need = np.flatnonzero(np.ones(D.n, bool) if (deflection_filters and dyn) else mask)
+        model = self.model(static)
+        tips, rots = self._tips(model, pressure_filters, timing, need)
+        if deflection_filters:
+            rest = self._rest_tip(model, static)
+            d = tips - rest
+            for effect, params in deflection_filters:
+                d = effect.filter_rows(params, d, timing)
+            tips = rest + d
+        for effect, params in fx.in_chain(effects, "sensor"):
+            tips, rots = effect.to_measured(params, tips, rots)
+        return tips, rots
+
+    def _tips(self, model, pressure_filters, timing, need):
+        """The model's tips and rotations at the rows `need` (cached), after the pressure filters."""
+        D = self.data
+        k = (_key(model.cfg.effects), tuple(_key({e.name: p}) for e, p in pressure_filters),
              hashlib.blake2b(need.tobytes(), digest_size=12).digest())
         hit = self._solves.get(k)
-        model = self.model(st)
         if hit is None:
             P = D.P_in
-            if lag is not None:
-                P = fx.lag_filter(D.P_in, D.t, D.start, D.rest, float(lag["tau_s"]), D.target)
-                P = np.clip(P, 0.0, model.pressure_max_bar)
+            for effect, params in pressure_filters:
+                P = np.clip(effect.filter_rows(params, P, timing), 0.0, model.pressure_max_bar)
             hit = self._solve(model, P, need)
             self._solves[k] = hit
             while len(self._solves) > self._max_cached:
                 self._solves.popitem(last=False)
         else:
             self._solves.move_to_end(k)
-        tips, rots = hit
-        if creep and float(creep.get("fraction", 0.0)) != 0.0:
-            rk = ("rest", _key(st))
-            rest = self._solves.get(rk)
-            if rest is None:
-                rest = model.forward_batch(np.zeros((1, D.G))).tips[0]
-                self._solves[rk] = rest
-            d = tips - rest
-            z = fx.creep_filter(d, D.t, D.start, D.rest, float(creep["tau_s"])) if dyn else d
-            tips = rest + d + float(creep["fraction"]) * z
-        if se:
-            off = np.asarray(se.get("sensor_offset", {}).get("offset_mm", [0, 0, 0]), float) * 1e-3
-            Rz = _rz(float(se.get("frame_rotation", {}).get("yaw_deg", 0.0)))
-            tips = tips @ Rz.T + off
-            if "frame_rotation" in se:
-                rots = np.einsum("ij,njk->nik", Rz, rots)
-        return tips, rots
+        return hit
+
+    def _rest_tip(self, model, static):
+        """The unloaded, unpressurised tip of the model (where deflections are measured from)."""
+        rk = ("rest", _key(static))
+        rest = self._solves.get(rk)
+        if rest is None:
+            rest = model.forward_batch(np.zeros((1, self.data.G))).tips[0]
+            self._solves[rk] = rest
+        return rest
 
 
 # =============================================================================================
@@ -376,7 +377,7 @@ class Fitter:
     def layout(self, names):
         sl, i = {}, 0
         for n in names:
-            s = fx.SPECS[n]
+            s = fx.EFFECTS[n]
             sl[n] = slice(i, i + s.size)
             i += s.size
         return sl, i
@@ -384,7 +385,7 @@ class Fitter:
     def bounds(self, names):
         lo, hi = [], []
         for n in names:
-            s = fx.SPECS[n]
+            s = fx.EFFECTS[n]
             lo += list(s.lower)
             hi += list(s.upper)
             if n == "modulus_offset":
@@ -404,7 +405,7 @@ class Fitter:
         sl, _ = self.layout(names)
         eff = copy.deepcopy(self.base)
         for n in names:
-            eff[n] = fx.SPECS[n].parameters(x[sl[n]], exact=exact)
+            eff[n] = fx.EFFECTS[n].parameters_of(x[sl[n]], exact=exact)
         return eff
 
     def residual(self, names, x, rows=None):
@@ -415,7 +416,7 @@ class Fitter:
 
     def jacobian(self, names, x, r0, rows=None, cols=None):
         lo, hi = self.bounds(names)
-        steps = np.concatenate([fx.SPECS[n].step for n in names])
+        steps = np.concatenate([fx.EFFECTS[n].step for n in names])
         cols = np.arange(x.size) if cols is None else cols
         J = np.empty((r0.size, len(cols)))
         for c, j in enumerate(cols):
@@ -447,7 +448,7 @@ class Fitter:
         count = [0]
         if new is not None:
             best = None
-            for s in fx.SPECS[new].starts:
+            for s in fx.EFFECTS[new].starts:
                 x = x0.copy()
                 x[sl[new]] = s
                 x = np.clip(x, lo, hi)
@@ -458,7 +459,7 @@ class Fitter:
                     best = (c, x)
             x0 = best[1]
         free = np.arange(p)[sl[new]] if (only_new and new is not None) else np.arange(p)
-        scale = np.concatenate([fx.SPECS[n].scale for n in names])
+        scale = np.concatenate([fx.EFFECTS[n].scale for n in names])
         # trf takes only tiny steps from a point on a bound (tip_mass = 0 g): start just inside
         x0 = x0.copy()
         x0[free] = np.clip(x0[free], (lo + 0.01 * scale)[free], (hi - 0.01 * scale)[free])
@@ -531,9 +532,9 @@ class Fitter:
             if n in prev.names:
                 x[sl[n]] = prev.x[psl[n]]
             elif n in self.base:
-                x[sl[n]] = fx.SPECS[n].vector(self.base[n])
+                x[sl[n]] = fx.EFFECTS[n].vector(self.base[n])
             else:
-                x[sl[n]] = fx.SPECS[n].neutral()
+                x[sl[n]] = fx.EFFECTS[n].neutral()
         return x
 
 
@@ -858,12 +859,227 @@ def _orientation_mse_deg2(D: Data, rots: np.ndarray, rows: np.ndarray):
     sel = rows & np.all(np.isfinite(D.quat), axis=1) & np.all(np.isfinite(rots.reshape(D.n, 9)), axis=1)
     if sel.sum() < 10:
         return None
-    Rm = _quat_to_rot(D.quat[sel])
+    Rm = quat_to_rot(D.quat[sel])
     tr = np.einsum("nji,nji->n", rots[sel], Rm)
     ang = np.degrees(np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0)))
     e = np.full(D.n, np.nan)
     e[sel] = ang**2
     return e
+
+
+@dataclass
+class Noise:
+    """The noise floor of one row's tip position: per axis [mm], where it was estimated from."""
+
+    per_axis_mm: np.ndarray
+    source: str
+
+    @property
+    def variance_mm2(self) -> float:
+        return float(np.sum(self.per_axis_mm**2))
+
+
+@dataclass
+class Round:
+    """One greedy round: every candidate fitted on top of the current model, scored held out."""
+
+    results: list          # (name, Fit, comparison) sorted by score, best first
+    table: list            # the candidates as reported
+
+
+class Diagnosis:
+    """The state `diagnose` works on: the data, the model evaluator, the fitter, the noise floor.
+
+    Each method is one named step of the module docstring; `diagnose()` runs them in order.
+    """
+
+    def __init__(self, data: Data, cfg_dict: dict, heldout: str):
+        self.data = data
+        self.cfg_dict = cfg_dict
+        self.base_effects = copy.deepcopy(cfg_dict.get("effects") or {})
+        self.evaluator = Evaluator(data, cfg_dict)
+        self.rows = self._fit_rows()
+        self.folds, self.fold_info = make_folds(data, self.rows, heldout)
+        if np.unique(self.folds[self.rows]).size < 2:
+            raise InputError(f"{data.source}: too few dwells or points ({int(self.rows.sum())} usable rows) "
+                             "to hold any out")
+        self.fitter = Fitter(self.evaluator, self.base_effects, self.rows, self.folds)
+        self.noise: Noise | None = None
+        self.ambiguous: list = []
+        self.steps: list = []
+
+    # ---- step 0: which rows are fitted ----------------------------------------------------------
+    def _fit_rows(self) -> np.ndarray:
+        D = self.data
+        rows = D.valid.copy()
+        if rows.sum() > MAX_FIT_ROWS:
+            every = int(math.ceil(rows.sum() / MAX_FIT_ROWS))
+            keep = np.flatnonzero(rows)[::every]
+            rows[:] = False
+            rows[keep] = True
+            D.notes.append(f"{int(D.valid.sum())} valid rows: every {every}th is fitted (the filters run on all)")
+        if D.t is None:
+            # no time: only the settled half of each dwell (its transients cannot be modelled without t)
+            first = np.r_[0, np.flatnonzero(np.diff(D.block)) + 1]
+            size = np.diff(np.r_[first, D.n])
+            if np.median(size) >= 4:
+                pos_in = np.arange(D.n) - np.repeat(first, size)
+                rows &= pos_in >= np.repeat(size, size) / 2.0
+                D.notes.append("no time column: the settled half of each dwell is fitted")
+        return rows
+
+    # ---- step 1-2: the nominal model and the noise floor ------------------------------------------
+    def fit_nominal(self) -> Fit:
+        nominal = self.fitter.nominal()
+        residual_mm = (self.data.pos - nominal.pred)[self.rows] * 1e3
+        sigma_axis, source, _ = noise_floor(self.data, residual_mm)
+        self.noise = Noise(np.maximum(sigma_axis, 1e-3), source)
+        return nominal
+
+    def localise(self, fit: Fit) -> dict:
+        return localise(self.data, fit.pred, self.noise.per_axis_mm, self.rows)
+
+    def candidate_pool(self) -> list[str]:
+        """Every effect of the registry that the data can show (time effects need dwells in time)."""
+        return [n for n in fx.NAMES if fx.EFFECTS[n].kind != "time" or self.data.dynamic_ok]
+
+    def _compare(self, before: Fit, after: Fit, k_added: int) -> dict:
+        D = self.data
+        return compare(before.heldout, after.heldout, D.pos, self.rows, D.block, self.noise.per_axis_mm, k_added,
+                       before.rss, after.rss, after.nres)
+
+    def parameters_of(self, name: str, fit: Fit) -> dict:
+        return fx.EFFECTS[name].parameters_of(fit.x[self.fitter.layout(fit.names)[0][name]])
+
+    # ---- step 3-4: one round of candidates ------------------------------------------------------
+    def at_noise_floor(self, current: Fit) -> bool:
+        mse = np.mean(_sq_err_mm2(current.heldout, self.data.pos, self.rows))
+        return bool(mse <= self.noise.variance_mm2 * (1 + 0.5 * S_MIN))
+
+    def fit_candidate(self, current: Fit, name: str, first_round: bool):
+        """(fit, comparison) of `name` added to `current`. After the first round a screening fit (the
+        new effect alone on top of the current fit) decides whether the joint refit is worth it."""
+        names = current.names + (name,)
+        x0 = self.fitter.start_vector(names, current)
+        if not first_round:
+            screen = self.fitter.fit(names, x0, new=name, only_new=True)
+            gain = (current.rss - screen.rss) / (screen.nres / 3) / self.noise.variance_mm2
+            if gain < 0.5 * S_MIN:
+                return screen, {"score": float(gain), "z": float("nan"), "delta_bic": float("nan"), "screened": True}
+            x0 = screen.x
+        fit = self.fitter.fit(names, x0, new=name if first_round else None)
+        self.fitter.crossval(fit)
+        return fit, self._compare(current, fit, fx.EFFECTS[name].size)
+
+    def run_round(self, current: Fit, pool: list[str], first_round: bool) -> Round:
+        results = [(n, *self.fit_candidate(current, n, first_round)) for n in pool]
+        results.sort(key=lambda r: -r[2]["score"])
+        table = [{"name": n, "rmse_mm": _f(f.rmse_mm), "score": _f(m["score"]),
+                  "heldout_rmse_mm": _f(f.heldout_rmse_mm), "heldout_rmse_before_mm": _f(current.heldout_rmse_mm),
+                  "z": _f(m["z"], 2), "z_blocks": _f(m.get("z_blocks"), 2), "delta_bic": _f(m["delta_bic"], 1),
+                  "explained": _f(m.get("explained")), "significant": significant(m),
+                  "parameters": self.parameters_of(n, f)}
+                 for n, f, m in results]
+        self.steps.append({"with": list(current.names), "candidates": table})
+        return Round(results, table)
+
+    # ---- step 5: ties, and what settles them --------------------------------------------------------
+    def ties_with_best(self, rnd: Round) -> list[dict]:
+        """Significant candidates that the best one does not beat significantly, each as an entry of
+        `ambiguous` (settled by the measured tip orientation when the data has it and it is clear)."""
+        best_n, best_f, best_m = rnd.results[0]
+        entries = []
+        for n, f, m in rnd.results[1:]:
+            if not significant(m) or significant(self._compare(f, best_f, 0)):
+                continue
+            entry = {"effects": [best_n, n], "heldout_rmse_mm": [_f(best_f.heldout_rmse_mm), _f(f.heldout_rmse_mm)],
+                     "scores": [_f(best_m["score"]), _f(m["score"])],
+                     "parameters": [self.parameters_of(best_n, best_f), self.parameters_of(n, f)],
+                     "note": fx.trade_off_note(best_n, n), "resolved_by": None, "chosen": best_n}
+            self._settle_by_orientation(entry, best_f, f)
+            entries.append(entry)
+        return entries
+
+    def _settle_by_orientation(self, entry: dict, best: Fit, other: Fit) -> None:
+        D, rows = self.data, self.rows
+        err_best = _orientation_mse_deg2(D, self.evaluator.predict(best.effects, rows)[1], rows)
+        err_other = _orientation_mse_deg2(D, self.evaluator.predict(other.effects, rows)[1], rows)
+        if err_best is None or err_other is None:
+            return
+        sel = np.isfinite(err_best) & np.isfinite(err_other)
+        mse_best, mse_other = float(np.mean(err_best[sel])), float(np.mean(err_other[sel]))
+        entry["orientation_rmse_deg"] = [_f(math.sqrt(mse_best), 3), _f(math.sqrt(mse_other), 3)]
+        z = paired_z(err_other[sel] - err_best[sel], D.block[sel])
+        z = z if z >= Z_MIN else -paired_z(err_best[sel] - err_other[sel], D.block[sel])
+        if abs(z) >= Z_MIN and min(mse_best, mse_other) <= 0.8 * max(mse_best, mse_other):
+            entry["resolved_by"] = "measured tip orientation"
+            if mse_other < mse_best:
+                entry["chosen"] = entry["effects"][1]
+
+    def choose(self, rnd: Round):
+        """The (name, fit) the round adds: the best one, unless a tie was settled for another."""
+        best_n = rnd.results[0][0]
+        chosen = best_n
+        for e in self.ambiguous:
+            if e["effects"][0] == best_n and e["resolved_by"] and e["chosen"] != best_n:
+                chosen = e["chosen"]
+        name, fit, _ = next(r for r in rnd.results if r[0] == chosen)
+        self.steps[-1]["added"] = name
+        return fit
+
+    def drop_redundant(self, current: Fit) -> Fit:
+        """An earlier effect that the later ones make redundant is dropped."""
+        for n in list(current.names[:-1]):
+            rest_names = tuple(x for x in current.names if x != n)
+            reduced = self.fitter.fit(rest_names, self.fitter.start_vector(rest_names, current))
+            self.fitter.crossval(reduced)
+            if not significant(self._compare(reduced, current, fx.EFFECTS[n].size)):
+                self.steps[-1].setdefault("dropped", []).append(n)
+                current = reduced
+        return current
+
+    def select(self, nominal: Fit, max_effects: int) -> Fit:
+        """Greedy selection: add the best significant candidate, refit, repeat (module docstring)."""
+        current = nominal
+        for step in range(max(0, int(max_effects))):
+            pool = [n for n in self.candidate_pool() if n not in current.names]
+            if step > 0 and current is not nominal and self.at_noise_floor(current):
+                break
+            if not pool:
+                break
+            rnd = self.run_round(current, pool, first_round=step == 0)
+            if not significant(rnd.results[0][2]):
+                break
+            self.ambiguous += self.ties_with_best(rnd)
+            current = self.choose(rnd)
+            if len(current.names) >= 2:
+                current = self.drop_redundant(current)
+        return current
+
+    # ---- step 6: outputs ----------------------------------------------------------------------------
+    def write_refined_config(self, path, found: list[dict], nominal: Fit, after: Fit) -> str:
+        import yaml
+
+        from ..config import robot_config_from_dict
+
+        d = copy.deepcopy(self.cfg_dict)
+        eff = copy.deepcopy(self.base_effects)
+        for e in found:
+            eff[e["name"]] = e["parameters"]
+        d["effects"] = eff
+        refined = robot_config_from_dict(d, "diagnose refined config")
+        wp = Path(path)
+        if wp.parent and not wp.parent.exists():
+            wp.parent.mkdir(parents=True, exist_ok=True)
+        header = (f"# Robot config refined by `softcli diagnose` from {self.data.source}: added "
+                  + ", ".join(e["name"] for e in found) + f".\n# Held-out RMSE {nominal.heldout_rmse_mm:.3f} -> "
+                  f"{after.heldout_rmse_mm:.3f} mm (noise floor {math.sqrt(self.noise.variance_mm2):.3f} mm).\n")
+        wp.write_text(header + yaml.safe_dump(refined.to_dict(), sort_keys=False))
+        return str(wp)
+
+    def unexplained_mm(self, after: Fit) -> float:
+        mse = np.mean(_sq_err_mm2(after.heldout, self.data.pos, self.rows))
+        return math.sqrt(max(mse - self.noise.variance_mm2, 0.0))
 
 
 def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str = "condition",
@@ -877,192 +1093,57 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
     fewer than two) or "contiguous". figures_dir: residual figures (PNG) before and after.
     Returns INTERFACES.md's diagnose JSON (plus noise_floor_mm, localisation, ambiguous, message, ...).
     """
-    import yaml
+    from ..config import RobotConfig, load_robot_config
 
-    from ..config import RobotConfig, load_robot_config, robot_config_from_dict
-
-    t0 = time.perf_counter()
+    started = time.perf_counter()
     if heldout not in HELDOUT:
         raise InputError(f"heldout = {heldout!r}: allowed {', '.join(HELDOUT)}")
     cfg = robot_config_path if isinstance(robot_config_path, RobotConfig) else load_robot_config(robot_config_path)
-    cfg_dict = cfg.to_dict()
-    base_effects = copy.deepcopy(cfg_dict.get("effects") or {})
-    G = len(cfg.chamber_layout())
-    D = load_measurements(data_csv, G, float(cfg.robot.pressure_max_bar))
-    ev = Evaluator(D, cfg_dict)
-    rows = D.valid.copy()
-    if rows.sum() > MAX_FIT_ROWS:
-        keep = np.flatnonzero(rows)[:: int(math.ceil(rows.sum() / MAX_FIT_ROWS))]
-        rows[:] = False
-        rows[keep] = True
-        D.notes.append(f"{int(D.valid.sum())} valid rows: every {int(math.ceil(D.valid.sum() / MAX_FIT_ROWS))}th "
-                       "is fitted (the filters run on all)")
-    if D.t is None:
-        # no time: only the settled half of each dwell (its transients cannot be modelled without t)
-        first = np.r_[0, np.flatnonzero(np.diff(D.block)) + 1]
-        size = np.diff(np.r_[first, D.n])
-        if np.median(size) >= 4:
-            pos_in = np.arange(D.n) - np.repeat(first, size)
-            rows &= pos_in >= np.repeat(size, size) / 2.0
-            D.notes.append("no time column: the settled half of each dwell is fitted")
-    folds, fold_info = make_folds(D, rows, heldout)
-    if np.unique(folds[rows]).size < 2:
-        raise InputError(f"{D.source}: too few dwells or points ({int(rows.sum())} usable rows) to hold any out")
-    fitter = Fitter(ev, base_effects, rows, folds)
-    nominal = fitter.nominal()
-    resid0 = (D.pos - nominal.pred)[rows] * 1e3
-    sigma_axis, noise_src, noise_n = noise_floor(D, resid0)
-    sigma_axis = np.maximum(sigma_axis, 1e-3)
-    sigma2 = float(np.sum(sigma_axis**2))
-    loc_before = localise(D, nominal.pred, sigma_axis, rows)
+    data = load_measurements(data_csv, len(cfg.chamber_layout()), float(cfg.robot.pressure_max_bar))
+    run = Diagnosis(data, cfg.to_dict(), heldout)
+    nominal = run.fit_nominal()
+    where_before = run.localise(nominal)
+    final = run.select(nominal, max_effects)
 
-    pool_all = [n for n in fx.NAMES if not fx.SPECS[n].needs_time or D.dynamic_ok]
-    current = nominal
-    steps, ambiguous = [], []
-    for step in range(max(0, int(max_effects))):
-        pool = [n for n in pool_all if n not in current.names]
-        if step > 0:
-            if current is not nominal and np.mean(_sq_err_mm2(current.heldout, D.pos, rows)) <= sigma2 * (1 + 0.5 * S_MIN):
-                break
-        results = []
-        for n in pool:
-            names = current.names + (n,)
-            x0 = fitter.start_vector(names, current)
-            if step > 0:
-                # screening: the new effect alone on top of the current fit; the joint refit and the
-                # held-out test only for those that help in-sample by at least half the threshold
-                f = fitter.fit(names, x0, new=n, only_new=True)
-                gain = (current.rss - f.rss) / (f.nres / 3) / sigma2
-                if gain < 0.5 * S_MIN:
-                    m = {"score": float(gain), "z": float("nan"), "delta_bic": float("nan"), "screened": True}
-                    results.append((n, f, m))
-                    continue
-                x0 = f.x
-            f = fitter.fit(names, x0, new=None if step > 0 else n)
-            fitter.crossval(f)
-            m = compare(current.heldout, f.heldout, D.pos, rows, D.block, sigma_axis, fx.SPECS[n].size,
-                        current.rss, f.rss, f.nres)
-            results.append((n, f, m))
-        if not results:
-            break
-        results.sort(key=lambda r: -r[2]["score"])
-        table = [{"name": n, "rmse_mm": _f(f.rmse_mm), "score": _f(m["score"]),
-                  "heldout_rmse_mm": _f(f.heldout_rmse_mm), "heldout_rmse_before_mm": _f(current.heldout_rmse_mm),
-                  "z": _f(m["z"], 2), "z_blocks": _f(m.get("z_blocks"), 2), "delta_bic": _f(m["delta_bic"], 1),
-                  "explained": _f(m.get("explained")),
-                  "significant": significant(m),
-                  "parameters": fx.SPECS[n].parameters(f.x[fitter.layout(f.names)[0][n]])}
-                 for n, f, m in results]
-        steps.append({"with": list(current.names), "candidates": table})
-        best_n, best_f, best_m = results[0]
-        if not significant(best_m):
-            break
-        # ties: candidates that explain about as much as the best one
-        ties = []
-        for n, f, m in results[1:]:
-            if not significant(m):
-                continue
-            mp = compare(f.heldout, best_f.heldout, D.pos, rows, D.block, sigma_axis, 0, f.rss, best_f.rss, f.nres)
-            if not significant(mp):  # the best one is not significantly better than this one
-                ties.append((n, f, m, mp))
-        for n, f, m, mp in ties:
-            entry = {"effects": [best_n, n], "heldout_rmse_mm": [_f(best_f.heldout_rmse_mm), _f(f.heldout_rmse_mm)],
-                     "scores": [_f(best_m["score"]), _f(m["score"])],
-                     "parameters": [fx.SPECS[best_n].parameters(best_f.x[fitter.layout(best_f.names)[0][best_n]]),
-                                    fx.SPECS[n].parameters(f.x[fitter.layout(f.names)[0][n]])],
-                     "note": fx.trade_off_note(best_n, n), "resolved_by": None, "chosen": best_n}
-            # the measured tip orientation, when there is one, can tell them apart
-            ob = _orientation_mse_deg2(D, ev.predict(best_f.effects, rows)[1], rows)
-            oc = _orientation_mse_deg2(D, ev.predict(f.effects, rows)[1], rows)
-            if ob is not None and oc is not None:
-                sel = np.isfinite(ob) & np.isfinite(oc)
-                mb, mc = float(np.mean(ob[sel])), float(np.mean(oc[sel]))
-                entry["orientation_rmse_deg"] = [_f(math.sqrt(mb), 3), _f(math.sqrt(mc), 3)]
-                zo = paired_z(oc[sel] - ob[sel], D.block[sel])
-                zo = zo if zo >= Z_MIN else -paired_z(ob[sel] - oc[sel], D.block[sel])
-                if abs(zo) >= Z_MIN and min(mb, mc) <= 0.8 * max(mb, mc):
-                    entry["resolved_by"] = "measured tip orientation"
-                    if mc < mb:
-                        entry["chosen"] = n
-            ambiguous.append(entry)
-        chosen = best_n
-        for e in ambiguous:
-            if e["effects"][0] == best_n and e["resolved_by"] and e["chosen"] != best_n:
-                chosen = e["chosen"]
-        if chosen != best_n:
-            best_n, best_f, best_m = next(r for r in results if r[0] == chosen)
-        steps[-1]["added"] = best_n
-        current = best_f
-        # an earlier effect that the later ones make redundant is dropped
-        if len(current.names) >= 2:
-            for n in list(current.names[:-1]):
-                rest_names = tuple(x for x in current.names if x != n)
-                f = fitter.fit(rest_names, fitter.start_vector(rest_names, current))
-                fitter.crossval(f)
-                m = compare(f.heldout, current.heldout, D.pos, rows, D.block, sigma_axis, fx.SPECS[n].size,
-                            f.rss, current.rss, current.nres)
-                if not significant(m):
-                    steps[-1].setdefault("dropped", []).append(n)
-                    current = f
-
-    found = list(current.names)
-    # the effects in the order added, with their fitted parameters (rounded)
-    sl, _ = fitter.layout(current.names)
-    eff_out = [{"name": n, "parameters": fx.SPECS[n].parameters(current.x[sl[n]])} for n in found]
+    found = [{"name": n, "parameters": run.parameters_of(n, final)} for n in final.names]
+    after = final if found else nominal
+    where_after = run.localise(after) if found else None
+    written = run.write_refined_config(write_config, found, nominal, after) if write_config is not None and found else None
+    first_round = run.steps[0]["candidates"] if run.steps else []
+    figures = (_figures(data, nominal.pred, after.pred, run.rows, final.names, first_round, run.noise.per_axis_mm,
+                        figures_dir) if figures_dir is not None else [])
+    unexplained = run.unexplained_mm(after)
     verdict = "effect" if found else "none"
-    after = current if found else nominal
-    loc_after = localise(D, after.pred, sigma_axis, rows) if found else None
-    written = None
-    if write_config is not None and found:
-        d = copy.deepcopy(cfg_dict)
-        eff = copy.deepcopy(base_effects)
-        for e in eff_out:
-            eff[e["name"]] = e["parameters"]
-        d["effects"] = eff
-        refined = robot_config_from_dict(d, "diagnose refined config")
-        wp = Path(write_config)
-        if wp.parent and not wp.parent.exists():
-            wp.parent.mkdir(parents=True, exist_ok=True)
-        header = (f"# Robot config refined by `softcli diagnose` from {D.source}: added "
-                  + ", ".join(found) + f".\n# Held-out RMSE {nominal.heldout_rmse_mm:.3f} -> "
-                  f"{after.heldout_rmse_mm:.3f} mm (noise floor {math.sqrt(sigma2):.3f} mm).\n")
-        wp.write_text(header + yaml.safe_dump(refined.to_dict(), sort_keys=False))
-        written = str(wp)
-    figs = []
-    if figures_dir is not None:
-        figs = _figures(D, nominal.pred, after.pred, rows, found, steps[0]["candidates"] if steps else [],
-                        sigma_axis, figures_dir)
-    cands0 = steps[0]["candidates"] if steps else []
-    unexplained = math.sqrt(max(np.mean(_sq_err_mm2(after.heldout, D.pos, rows)) - sigma2, 0.0))
-    msg = _message(verdict, eff_out, nominal, after, sigma2, ambiguous, loc_before, D, write_config, written,
-                   cands0, unexplained)
+    message = _message(verdict, found, nominal, after, run.noise.variance_mm2, run.ambiguous, where_before, data,
+                       write_config, written, first_round, unexplained)
+    ev = run.evaluator
     return plain({
         "verdict": verdict,
-        "effects": eff_out,
+        "effects": found,
         "rmse_before_mm": _f(nominal.rmse_mm),
         "rmse_after_mm": _f(after.rmse_mm),
         "heldout_rmse_before_mm": _f(nominal.heldout_rmse_mm),
         "heldout_rmse_after_mm": _f(after.heldout_rmse_mm),
         "candidates": [{k: c[k] for k in ("name", "rmse_mm", "score", "heldout_rmse_mm", "z", "delta_bic", "explained",
-                                          "significant", "parameters")} for c in cands0],
+                                          "significant", "parameters")} for c in first_round],
         "config_written": written,
-        "noise_floor_mm": _f(math.sqrt(sigma2)),
+        "noise_floor_mm": _f(math.sqrt(run.noise.variance_mm2)),
         "unexplained_mm": _f(unexplained),
-        "noise_per_axis_mm": [_f(s) for s in sigma_axis],
-        "noise_source": noise_src,
-        "ambiguous": ambiguous,
-        "localisation": {"before": loc_before, "after": loc_after},
-        "steps": steps,
-        "heldout": fold_info,
-        "rows": int(D.n), "rows_used": int(rows.sum()),
-        "pressure_input": D.pressure_input,
-        "time_effects_tried": bool(D.dynamic_ok),
-        "base_effects": base_effects,
-        "figures": figs,
-        "notes": D.notes + ([f"{ev.unconverged} solves did not converge"] if ev.unconverged else []),
+        "noise_per_axis_mm": [_f(s) for s in run.noise.per_axis_mm],
+        "noise_source": run.noise.source,
+        "ambiguous": run.ambiguous,
+        "localisation": {"before": where_before, "after": where_after},
+        "steps": run.steps,
+        "heldout": run.fold_info,
+        "rows": int(data.n), "rows_used": int(run.rows.sum()),
+        "pressure_input": data.pressure_input,
+        "time_effects_tried": bool(data.dynamic_ok),
+        "base_effects": run.base_effects,
+        "figures": figures,
+        "notes": data.notes + ([f"{ev.unconverged} solves did not converge"] if ev.unconverged else []),
         "solves": int(ev.solves),
-        "elapsed_s": round(time.perf_counter() - t0, 2),
-        "message": msg,
+        "elapsed_s": round(time.perf_counter() - started, 2),
+        "message": message,
     })
 
 

@@ -6,12 +6,12 @@ Time is simulated: `wait(dt)` advances it instantly (a 25 s run takes seconds), 
 `realtime=True`, which sleeps to keep pace with the wall clock; with `clock="wall"` (the
 emulators) the simulation follows the wall clock on every call. Deterministic under `seed`.
 
-Where each hidden effect acts:
-  modulus_offset, chamber_rotation, tip_mass, regulator_gain  the true robot (softcli.model)
-  actuation_lag      a second first-order lag after the regulator, tau_s
-  viscoelastic_creep the tip deflection d (from the unloaded rest pose) becomes d + fraction*z,
-                     z a first-order (tau_s) low-pass copy of d: a standard linear solid
-  sensor_offset, frame_rotation  the tracker: p_meas = Rz(yaw) p + offset
+Where each hidden effect acts is what its entry in softcli.effects says:
+  static   the true robot (softcli.model builds it with them);
+  time     "pressure" stage: after the regulator, before the chambers (actuation_lag, a second
+           first-order lag); "deflection" stage: on the tip deflection d from the unloaded rest pose
+           (viscoelastic_creep: d + fraction*z, z a first-order low-pass copy of d);
+  sensor   the tracker (sensor_offset, frame_rotation: p_meas = Rz(yaw) p + offset).
 The regulator's own pressure reading is its belief (lagged command), so a regulator_gain error
 is hidden from the measured pressures, as it would be on a miscalibrated regulator.
 """
@@ -25,11 +25,12 @@ import numpy as np
 
 from ..config import RigSimConfig, load_rig_sim_config, load_robot_config, robot_config_from_dict
 from ..units import G_ACC
-from ..geometry import exp_so3, rot_to_quat, rot_z
+from ..effects import in_chain, of_kind
+from ..geometry import exp_so3, rot_to_quat
 from ..model import RobotModel
 from .base import Load, Rig, Sample
 
-STATIC_EFFECTS = ("modulus_offset", "chamber_rotation", "tip_mass", "regulator_gain")
+__all__ = ["SimRig", "true_robot_config"]
 
 
 def true_robot_config(rig_cfg: RigSimConfig, robot_cfg=None):
@@ -37,7 +38,7 @@ def true_robot_config(rig_cfg: RigSimConfig, robot_cfg=None):
     base = robot_cfg if robot_cfg is not None else load_robot_config(rig_cfg.robot)
     d = copy.deepcopy(base.to_dict())
     eff = dict(d.get("effects") or {})
-    eff.update({k: v for k, v in rig_cfg.effects.items() if k in STATIC_EFFECTS})
+    eff.update({k: v for k, v in rig_cfg.effects.items() if k in of_kind("static")})
     d["effects"] = eff
     return robot_config_from_dict(d, "rig-sim true robot")
 
@@ -56,12 +57,11 @@ class SimRig(Rig):
         self.realtime = realtime
         self.clock = clock
         eff = self.cfg.effects
-        self._tau_act = float(eff.get("actuation_lag", {}).get("tau_s", 0.0))
-        creep = eff.get("viscoelastic_creep", {})
-        self._creep_tau = float(creep.get("tau_s", 0.0))
-        self._creep_frac = float(creep.get("fraction", 0.0))
-        self._offset = np.asarray(eff.get("sensor_offset", {}).get("offset_mm", [0, 0, 0]), float) * 1e-3
-        self._R_sensor = rot_z(float(eff.get("frame_rotation", {}).get("yaw_deg", 0.0)))
+        self._pressure_filters = in_chain(eff, "time", "pressure")
+        self._deflection_filters = in_chain(eff, "time", "deflection")
+        self._sensor = in_chain(eff, "sensor")
+        taus = [f.time_constant_s(p) for f, p in self._pressure_filters]
+        self._tau_act = min(taus) if taus else 0.0
         ob = self.cfg.obstacle
         self.obstacle_xy = np.array(ob.centre_m, float) if ob.enabled else None
         self.load = Load()
@@ -75,7 +75,8 @@ class SimRig(Rig):
         self._p_cmd = np.zeros(G)
         self._p_reg = np.zeros(G)
         self._p_act = np.zeros(G)
-        self._z = np.zeros(3)
+        self._filter_state = [np.zeros(G) for _ in self._pressure_filters]
+        self._deflection_state = [np.zeros(3) for _ in self._deflection_filters]
         self._rest = self.model.forward(np.zeros(self.n_groups), warm=False).tip
         self._tip = self._rest.copy()
         self._R = np.eye(3)
@@ -160,10 +161,12 @@ class SimRig(Rig):
         n = min(n, 2000)  # past that the fast regulator has settled within each substep anyway
         h = dt / n
         ar = math.exp(-h / tau_r) if tau_r > 0 else 0.0
-        aa = math.exp(-h / tau_a) if tau_a > 0 else 0.0
         for _ in range(n):
             self._p_reg = self._p_cmd + (self._p_reg - self._p_cmd) * ar
-            self._p_act = self._p_reg + (self._p_act - self._p_reg) * aa if tau_a > 0 else self._p_reg.copy()
+            p = self._p_reg.copy()
+            for k, (effect, params) in enumerate(self._pressure_filters):
+                self._filter_state[k], p = effect.advance(params, self._filter_state[k], p, h)
+            self._p_act = p
         self._t += dt
 
     def delivered_pressures(self) -> np.ndarray:
@@ -249,14 +252,17 @@ class SimRig(Rig):
         dt = self._t - getattr(self, "_t_meas", 0.0)
         self._t_meas = self._t
         self._tip, self._R = tip, R
-        d = tip - self._rest
-        if self._creep_frac > 0:
-            a = 1.0 - math.exp(-max(dt, 0.0) / self._creep_tau)
-            self._z = self._z + a * (d - self._z)
-            tip = self._rest + d + self._creep_frac * self._z
+        if self._deflection_filters:
+            d = tip - self._rest
+            for k, (effect, params) in enumerate(self._deflection_filters):
+                self._deflection_state[k], d = effect.advance(params, self._deflection_state[k], d, dt)
+            tip = self._rest + d
+        pos, Rm = tip, R
+        for effect, params in self._sensor:
+            pos, Rm = effect.to_measured(params, pos, Rm)
         tr = self.cfg.tracker
-        pos = self._R_sensor @ tip + self._offset + self.rng.normal(0.0, tr.noise_mm * 1e-3, 3)
-        Rm = self._R_sensor @ R @ exp_so3(self.rng.normal(0.0, math.radians(tr.noise_deg), 3))
+        pos = pos + self.rng.normal(0.0, tr.noise_mm * 1e-3, 3)
+        Rm = Rm @ exp_so3(self.rng.normal(0.0, math.radians(tr.noise_deg), 3))
         valid = not (tr.dropout > 0 and self.rng.random() < tr.dropout)
         if not valid:
             pos = np.full(3, np.nan)

@@ -1,0 +1,504 @@
+"""The model effects of softcli: each one declared once, with the functions that apply it.
+
+An effect (INTERFACES.md, "Names of model effects") is one subclass of `EffectSpec` in this file,
+registered by being defined. It declares its parameters (names, units, the rule a config must
+obey, the neutral value), how a least-squares fit sees them (a vector with bounds, typical sizes,
+finite-difference steps and starting points), its kind and the hooks that apply it. As in
+PyElastica's `NoForces`, the base class's hooks do nothing, and an effect overrides the ones of
+its kind:
+
+  static  `apply_robot(params, robot)`: changes the robot itself, the packed arrays that
+          `softcli.model.RobotModel` hands the solver core (`RobotParams`). Applied in `chain`
+          order (the chamber layout first, then what scales it).
+  time    a filter along time, at one `stage`: "pressure" (between the pressure given and the
+          pressure the chambers see, before the statics) or "deflection" (on the tip deflection
+          from the rest pose, after the statics). `advance(params, state, x, dt)` steps it online
+          (the simulated rig); `filter_rows(params, x, timing)` runs it along a recorded log.
+  sensor  `to_measured(params, pos, rot)`: what the tracker makes of the true tip pose;
+          `load_to_base(params, force)`: a known load given in the measurement frame, turned
+          into the robot base frame. Applied in `chain` order (the frame turns, then the offset).
+
+The robot model, the simulated rig, the config validation and `softcli diagnose` all read this
+registry; adding an effect means adding one class here (and its tests).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+from .geometry import rot_z
+
+__all__ = ["Parameter", "RobotParams", "RowTiming", "EffectSpec", "EFFECTS", "NAMES", "KINDS", "of_kind",
+           "in_chain", "spec", "lag_filter", "creep_filter", "trade_off_note"]
+
+KINDS = ("static", "time", "sensor")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One parameter of an effect as a config writes it (INTERFACES.md's name and unit).
+
+    rule: the bounds a config value must obey (gt, ge, lt, le); size 3: a list of three numbers.
+    """
+
+    name: str
+    unit: str | None
+    neutral: float | tuple
+    size: int = 1
+    rule: dict = field(default_factory=dict)
+
+
+@dataclass
+class RobotParams:
+    """The packed robot of one model, in the solver core's units, that static effects change.
+
+    geo = [L, kse_hat(3), kbt_hat(3), w(3)] (K_se = E kse_hat, K_bt = E kbt_hat, w = rho A g);
+    gfz (G,), gl (G, 3): axial fluid force and fluid moment per Pa of each group; elaw: E(p)
+    (see softcli.core.kernels). gain: delivered / commanded pressure; tip_force: a constant tip
+    load [N]; tip_offset: the tracked point in the tip frame [m]. `section(rotation_deg)` rebuilds
+    geo[1:7], gfz and gl from the chamber layout turned by that angle.
+    """
+
+    geo: np.ndarray
+    gfz: np.ndarray
+    gl: np.ndarray
+    elaw: np.ndarray
+    gravity: np.ndarray
+    pressure_max_bar: float
+    e_kpa: object                      # E [kPa] of the config's law at a scalar pressure [bar]
+    section: object                    # rotation_deg -> (kse_hat, kbt_hat, gfz, gl)
+    gain: float = 1.0
+    tip_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tip_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def rotate_chambers(self, angle_deg: float) -> None:
+        kse, kbt, self.gfz, self.gl = self.section(angle_deg)
+        self.geo[1:4], self.geo[4:7] = kse, kbt
+
+
+@dataclass
+class RowTiming:
+    """The time structure of a recorded log for the offline filters (rows in time order).
+
+    start[i]: row i is the first of a run (time restarted); rest[i] (on start rows): that run
+    began at rest at t = 0; target (n, G) or None: where each row's measured pressure was heading.
+    """
+
+    t: np.ndarray
+    start: np.ndarray
+    rest: np.ndarray
+    target: np.ndarray | None = None
+
+
+class EffectSpec:
+    """Base of every effect: declarations (class attributes) and hooks that do nothing.
+
+    Fit space: `labels` name the entries of the vector a fit works on, with `lower`/`upper`
+    bounds, `scale` (typical size, least_squares' x_scale), `step` (finite differences) and
+    `starts` (starting points tried; the first is neutral); `to_params`/`from_params` convert.
+    `alike`: other effects with a similar signature in tip positions, and what separates them.
+    """
+
+    name: str = ""
+    kind: str = ""
+    stage: str | None = None           # time effects: "pressure" or "deflection"
+    chain: int = 0                     # order of application within a kind (lower first)
+    doc: str = ""
+    parameters: tuple = ()
+    labels: tuple = ()
+    lower: tuple = ()
+    upper: tuple = ()
+    scale: tuple = ()
+    step: tuple = ()
+    starts: tuple = ()
+    alike: dict = {}
+
+    _REQUIRED = ("name", "kind", "doc", "parameters", "labels", "lower", "upper", "scale", "step", "starts")
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        missing = [a for a in cls._REQUIRED if not getattr(cls, a)]
+        if missing:
+            raise TypeError(f"effect {cls.__name__}: declare {', '.join(missing)}")
+        if cls.kind not in KINDS:
+            raise TypeError(f"effect {cls.name}: kind = {cls.kind!r}: allowed {', '.join(KINDS)}")
+        if cls.kind == "time" and cls.stage not in ("pressure", "deflection"):
+            raise TypeError(f"effect {cls.name}: a time effect declares stage 'pressure' or 'deflection'")
+        n = len(cls.labels)
+        if not all(len(v) == n for v in (cls.lower, cls.upper, cls.scale, cls.step, *cls.starts)):
+            raise TypeError(f"effect {cls.name}: labels, lower, upper, scale, step and starts differ in length")
+        if cls.name in EFFECTS:
+            raise TypeError(f"effect {cls.name}: registered twice")
+        EFFECTS[cls.name] = cls()
+
+    # ---- parameters <-> the fitted vector --------------------------------------------------------
+    @property
+    def size(self) -> int:
+        return len(self.labels)
+
+    def to_params(self, x, r) -> dict:
+        """INTERFACES.md's parameters of the fit vector x; r(value, digits) rounds for output."""
+        return {self.parameters[0].name: r(x[0], 4)}
+
+    def from_params(self, p: dict) -> list:
+        return [p.get(self.parameters[0].name, self.parameters[0].neutral)]
+
+    def parameters_of(self, x, exact: bool = False) -> dict:
+        """The parameters of the vector x (rounded for output unless exact)."""
+        return self.to_params(np.asarray(x, float), (lambda v, nd: float(v)) if exact else _round)
+
+    def vector(self, params: dict) -> np.ndarray:
+        return np.clip(np.asarray(self.from_params(params), float), self.lower, self.upper)
+
+    def neutral(self) -> np.ndarray:
+        """The fit vector at which the effect does nothing (the nominal model)."""
+        return np.asarray(self.starts[0], float)
+
+    def neutral_parameters(self) -> dict:
+        return {p.name: (list(p.neutral) if p.size > 1 else p.neutral) for p in self.parameters}
+
+    # ---- hooks (no-ops here; each effect overrides those of its kind) ---------------------------------
+    def apply_robot(self, params: dict, robot: RobotParams) -> None:
+        """static: change the packed robot."""
+
+    def advance(self, params: dict, state, x, dt: float):
+        """time, online: (new state, output) after dt [s] with input x held constant."""
+        return state, x
+
+    def time_constant_s(self, params: dict) -> float:
+        """time: its time constant (the online integration's substeps follow it)."""
+        return 0.0
+
+    def filter_rows(self, params: dict, x: np.ndarray, timing: RowTiming | None) -> np.ndarray:
+        """time, offline: the filter's output at every row of a log (rows in time order); timing
+        None: a table without time, every row taken as settled."""
+        return x
+
+    def to_measured(self, params: dict, pos: np.ndarray, rot: np.ndarray | None):
+        """sensor: (position (..., 3), rotation (..., 3, 3) or None) as the tracker reports them."""
+        return pos, rot
+
+    def load_to_base(self, params: dict, force: np.ndarray) -> np.ndarray:
+        """sensor: a load vector (..., 3) given in the measurement frame, in the base frame."""
+        return force
+
+
+EFFECTS: dict[str, EffectSpec] = {}
+
+
+def _round(x, nd):
+    return float(round(float(x), nd))
+
+
+def _vec3(p: dict, name: str) -> np.ndarray:
+    return np.asarray(p.get(name, (0.0, 0.0, 0.0)), float).reshape(3)
+
+
+# =============================================================================================
+# sensor
+# =============================================================================================
+class SensorOffset(EffectSpec):
+    name, kind, chain = "sensor_offset", "sensor", 1
+    doc = "constant bias of the tracker"
+    parameters = (Parameter("offset_mm", "mm", (0.0, 0.0, 0.0), size=3),)
+    labels, lower, upper = ("dx_mm", "dy_mm", "dz_mm"), (-50.0,) * 3, (50.0,) * 3
+    scale, step, starts = (1.0,) * 3, (1e-3,) * 3, ((0.0, 0.0, 0.0),)
+
+    def to_params(self, x, r):
+        return {"offset_mm": [r(v, 4) for v in x]}
+
+    def from_params(self, p):
+        return list(p.get("offset_mm", [0, 0, 0]))
+
+    def to_measured(self, params, pos, rot):
+        return pos + _vec3(params, "offset_mm") * 1e-3, rot
+
+
+class FrameRotation(EffectSpec):
+    name, kind, chain = "frame_rotation", "sensor", 0
+    doc = "tracker frame rotated about the base z axis (registration error)"
+    parameters = (Parameter("yaw_deg", "degrees", 0.0),)
+    labels, lower, upper, scale, step, starts = ("yaw_deg",), (-45.0,), (45.0,), (1.0,), (1e-3,), ((0.0,),)
+    alike = {"chamber_rotation": "both rotate the tip about the base z axis; only the measured tip orientation "
+                                 "(roll about the tip axis) separates them"}
+
+    def to_measured(self, params, pos, rot):
+        Rz = rot_z(float(params.get("yaw_deg", 0.0)))
+        return pos @ Rz.T, None if rot is None else np.einsum("ij,...jk->...ik", Rz, rot)
+
+    def load_to_base(self, params, force):
+        return force @ rot_z(float(params.get("yaw_deg", 0.0)))
+
+
+# =============================================================================================
+# static: the robot itself
+# =============================================================================================
+class ModulusOffset(EffectSpec):
+    name, kind, chain = "modulus_offset", "static", 1
+    doc = "E(p) shifted by a constant (the seed's Delta E)"
+    parameters = (Parameter("delta_kpa", "kPa", 0.0),)
+    labels, lower, upper, scale, step, starts = ("delta_kpa",), (-150.0,), (400.0,), (10.0,), (1e-2,), ((0.0,),)
+    alike = {"tip_mass": "both change how far the robot sags and bends; bending sweeps to high pressure (large "
+                         "angles, where the tip weight's lever arm changes) separate them",
+             "regulator_gain": "both scale the deflection per bar; the self-weight sag at large bending angles "
+                               "and the elongation under equal pressures separate them",
+             "viscoelastic_creep": "at steady state creep is a softer robot; dwells long against tau_s "
+                                   "separate them"}
+
+    def to_params(self, x, r):
+        return {"delta_kpa": r(x[0], 3)}
+
+    def apply_robot(self, params, robot):
+        dE = float(params.get("delta_kpa", 0.0))
+        if not dE:
+            return
+        # the effect shifts the validated law: it must stay positive over the range too
+        e_lo = min(robot.e_kpa(p) for p in np.linspace(0, robot.pressure_max_bar, 201)) + dE
+        if e_lo <= 0:
+            raise InputError(f"effects.modulus_offset.delta_kpa = {dE:g}: makes E(p) = {e_lo:.4g} kPa "
+                             f"<= 0 within 0..{robot.pressure_max_bar:g} bar")
+        robot.elaw[5] += dE
+
+
+class ChamberRotation(EffectSpec):
+    name, kind, chain = "chamber_rotation", "static", 0  # first: it rebuilds the section
+    doc = "the whole chamber layout rotated about the axis (manufacturing)"
+    parameters = (Parameter("angle_deg", "degrees", 0.0),)
+    labels, lower, upper, scale, step, starts = ("angle_deg",), (-60.0,), (60.0,), (1.0,), (1e-3,), ((0.0,),)
+
+    def apply_robot(self, params, robot):
+        angle = float(params.get("angle_deg", 0.0))
+        if angle:
+            robot.rotate_chambers(angle)
+
+
+class RegulatorGain(EffectSpec):
+    name, kind, chain = "regulator_gain", "static", 1
+    doc = "delivered pressure = gain x commanded (all groups)"
+    parameters = (Parameter("gain", None, 1.0, rule={"gt": 0}),)
+    labels, lower, upper, scale, step, starts = ("gain",), (0.5,), (1.5,), (0.01,), (1e-5,), ((1.0,),)
+    alike = {"tip_mass": "both change the deflection per bar over a narrow range; wide bending sweeps separate them"}
+
+    def to_params(self, x, r):
+        return {"gain": r(x[0], 5)}
+
+    def apply_robot(self, params, robot):
+        robot.gain *= float(params.get("gain", 1.0))
+
+
+class TipMass(EffectSpec):
+    name, kind, chain = "tip_mass", "static", 1
+    doc = "an unmodelled mass at the tip (sensor, cap)"
+    parameters = (Parameter("grams", "grams", 0.0, rule={"ge": 0}),)
+    labels, lower, upper, scale, step, starts = ("grams",), (0.0,), (200.0,), (1.0,), (1e-3,), ((0.0,),)
+
+    def apply_robot(self, params, robot):
+        robot.tip_force = robot.tip_force + float(params.get("grams", 0.0)) * 1e-3 * robot.gravity
+
+
+# =============================================================================================
+# time filters
+# =============================================================================================
+_LN = math.log
+
+
+class ActuationLag(EffectSpec):
+    name, kind, stage = "actuation_lag", "time", "pressure"
+    doc = "first-order lag from commanded to delivered pressure"
+    parameters = (Parameter("tau_s", "seconds", 0.0, rule={"gt": 0}),)
+    labels, lower, upper, scale, step = ("log_tau_s",), (_LN(1e-4),), (_LN(20.0),), (0.5,), (1e-3,)
+    starts = tuple((_LN(tau),) for tau in (1e-4, 0.02, 0.05, 0.1, 0.2, 0.5, 1.5))
+    alike = {"viscoelastic_creep": "both make the tip settle late; a lag also delays the start of each motion, "
+                                   "creep only its end"}
+
+    def to_params(self, x, r):
+        return {"tau_s": r(math.exp(x[0]), 5)}
+
+    def from_params(self, p):
+        return [math.log(max(float(p.get("tau_s", 1e-4)), 1e-4))]
+
+    def time_constant_s(self, params):
+        return float(params.get("tau_s", 0.0))
+
+    def advance(self, params, state, x, dt):
+        tau = float(params.get("tau_s", 0.0))
+        y = x + (state - x) * math.exp(-dt / tau) if tau > 0 else np.array(x, float)
+        return y, y
+
+    def filter_rows(self, params, x, timing):
+        if timing is None:
+            return x
+        return lag_filter(x, timing.t, timing.start, timing.rest, float(params["tau_s"]), timing.target)
+
+
+class ViscoelasticCreep(EffectSpec):
+    name, kind, stage = "viscoelastic_creep", "time", "deflection"
+    doc = ("rate-dependent softening: the tip deflection d (from the rest pose) becomes d + fraction * z, "
+           "z a first-order (tau_s) low-pass of d (a standard linear solid)")
+    parameters = (Parameter("tau_s", "seconds", 1.0, rule={"gt": 0}), Parameter("fraction", None, 0.0,
+                                                                                 rule={"ge": 0, "lt": 1}))
+    labels, lower, upper = ("log_tau_s", "fraction"), (_LN(0.05), 0.0), (_LN(200.0), 0.9)
+    scale, step = (0.5, 0.02), (1e-3, 1e-5)
+    starts = tuple((_LN(tau), f) for tau in (1.0, 0.3, 3.0, 10.0, 30.0) for f in (0.0, 0.03, 0.1))
+
+    def to_params(self, x, r):
+        return {"tau_s": r(math.exp(x[0]), 4), "fraction": r(x[1], 5)}
+
+    def from_params(self, p):
+        return [math.log(max(float(p.get("tau_s", 1.0)), 0.05)), p.get("fraction", 0.0)]
+
+    def time_constant_s(self, params):
+        return float(params.get("tau_s", 0.0))
+
+    def advance(self, params, state, x, dt):
+        frac = float(params.get("fraction", 0.0))
+        if frac <= 0:
+            return state, x
+        z = state + (1.0 - math.exp(-max(dt, 0.0) / float(params["tau_s"]))) * (x - state)
+        return z, x + frac * z
+
+    def filter_rows(self, params, x, timing):
+        frac = float(params.get("fraction", 0.0))
+        if frac == 0.0:
+            return x
+        if timing is None:  # no time: each row settled
+            return x + frac * x
+        return x + frac * creep_filter(x, timing.t, timing.start, timing.rest, float(params["tau_s"]))
+
+
+# =============================================================================================
+# the registry, read
+# =============================================================================================
+NAMES: tuple[str, ...] = tuple(EFFECTS)
+
+
+def spec(name: str) -> EffectSpec:
+    return EFFECTS[name]
+
+
+def of_kind(kind: str, stage: str | None = None) -> tuple[str, ...]:
+    """Names of the effects of one kind (and stage), in registry order."""
+    return tuple(n for n, s in EFFECTS.items() if s.kind == kind and (stage is None or s.stage == stage))
+
+
+def in_chain(effects: dict, kind: str, stage: str | None = None) -> list[tuple[EffectSpec, dict]]:
+    """(spec, parameters) of the given effects of one kind, in the order they apply."""
+    chosen = [(s, effects[n]) for n, s in EFFECTS.items()
+              if n in effects and s.kind == kind and (stage is None or s.stage == stage)]
+    return sorted(chosen, key=lambda sp: sp[0].chain)
+
+
+def trade_off_note(a: str, b: str) -> str | None:
+    """What separates two effects whose signatures in tip positions are alike (None: not known alike)."""
+    return EFFECTS[a].alike.get(b) or EFFECTS[b].alike.get(a) if a in EFFECTS and b in EFFECTS else None
+
+
+# =============================================================================================
+# offline time filters (numba, compiled on first use)
+# =============================================================================================
+# Both run along the rows of a log in time order. `start[i]` marks the first row of a run (the time
+# column restarted); `rest[i]` (on those rows) says the run started from rest at t = 0 (pressures 0,
+# no creep), as every run of softcli's runner does; otherwise the first row is taken as settled.
+def _njit(fn):
+    import numba
+
+    return numba.njit(cache=True)(fn)
+
+
+def _lag_filter(u, c, t, start, rest, tau, mode):
+    n, G = u.shape
+    y = np.empty_like(u)
+    prev_u = np.zeros(G)
+    prev_y = np.zeros(G)
+    al = 1.0 / tau
+    for i in range(n):
+        if start[i]:
+            if not rest[i]:
+                for g in range(G):
+                    y[i, g] = u[i, g]
+                continue
+            dt = t[i]
+            for g in range(G):
+                prev_u[g] = 0.0
+                prev_y[g] = 0.0
+        else:
+            dt = t[i] - t[i - 1]
+            for g in range(G):
+                prev_u[g] = u[i - 1, g]
+                prev_y[g] = y[i - 1, g]
+        if dt <= 0.0:
+            for g in range(G):
+                y[i, g] = prev_y[g]
+            continue
+        a = np.exp(-dt * al)
+        for g in range(G):
+            if mode == 0:
+                # a command, held since the previous sample: exact response to a step
+                y[i, g] = a * prev_y[g] + (1.0 - a) * u[i, g]
+                continue
+            # a measured pressure: between samples it approaches its target c exponentially (a
+            # first-order regulator) when the two samples say so; otherwise it is taken as linear
+            d0 = prev_u[g] - c[i, g]
+            d1 = u[i, g] - c[i, g]
+            r = d1 / d0 if abs(d0) > 1e-6 else -1.0
+            if 0.0 < r < 1.0 - 1e-9:
+                be = -np.log(r) / dt
+                if abs(al - be) > 1e-6 * al:
+                    k = d0 * al / (al - be)
+                    y[i, g] = c[i, g] + k * np.exp(-be * dt) + (prev_y[g] - c[i, g] - k) * a
+                else:
+                    y[i, g] = c[i, g] + (prev_y[g] - c[i, g]) * a + d0 * al * dt * a
+            else:
+                cc = tau / dt * (1.0 - a)
+                y[i, g] = a * prev_y[g] + u[i, g] - a * prev_u[g] - (u[i, g] - prev_u[g]) * cc
+    return y
+
+
+def _creep_filter(d, t, start, rest, tau):
+    n = d.shape[0]
+    z = np.empty_like(d)
+    for i in range(n):
+        if start[i]:
+            if not rest[i]:
+                for k in range(3):
+                    z[i, k] = d[i, k]
+                continue
+            dt = t[i]
+            a = 1.0 - np.exp(-max(dt, 0.0) / tau)
+            for k in range(3):
+                z[i, k] = a * d[i, k]
+            continue
+        dt = t[i] - t[i - 1]
+        a = 1.0 - np.exp(-max(dt, 0.0) / tau)
+        for k in range(3):
+            z[i, k] = z[i - 1, k] + a * (d[i, k] - z[i - 1, k])
+    return z
+
+
+_compiled = {}
+
+
+def lag_filter(u, t, start, rest, tau: float, target=None) -> np.ndarray:
+    """Pressures after a first-order lag tau_s [s] of the given ones (rows in time order).
+
+    target None: u are commands, each held since the previous row. Otherwise u are measured
+    pressures and target[i] is where row i's pressure was heading (the settled pressure of its dwell).
+    """
+    if "lag" not in _compiled:
+        _compiled["lag"] = _njit(_lag_filter)
+    u = np.ascontiguousarray(u, float)
+    c = u if target is None else np.ascontiguousarray(target, float)
+    return _compiled["lag"](u, c, np.ascontiguousarray(t, float), np.ascontiguousarray(start, np.bool_),
+                            np.ascontiguousarray(rest, np.bool_), float(tau), 0 if target is None else 1)
+
+
+def creep_filter(d, t, start, rest, tau: float) -> np.ndarray:
+    """z: the first-order (tau_s) low-pass of the deflections d, updated at each row as the rig does."""
+    if "creep" not in _compiled:
+        _compiled["creep"] = _njit(_creep_filter)
+    return _compiled["creep"](np.ascontiguousarray(d, float), np.ascontiguousarray(t, float),
+                              np.ascontiguousarray(start, np.bool_), np.ascontiguousarray(rest, np.bool_),
+                              float(tau))
