@@ -31,7 +31,7 @@ import numpy as np
 from .errors import InputError
 from .geometry import rot_z
 
-__all__ = ["Parameter", "RobotParams", "RowTiming", "EffectSpec", "EFFECTS", "NAMES", "KINDS", "of_kind",
+__all__ = ["Parameter", "RobotParams", "RowTiming", "EffectSpec", "OffsetMm", "EFFECTS", "NAMES", "KINDS", "of_kind",
            "in_chain", "spec", "lag_filter", "creep_filter", "trade_off_note"]
 
 KINDS = ("static", "time", "sensor")
@@ -118,8 +118,10 @@ class EffectSpec:
 
     _REQUIRED = ("name", "kind", "doc", "parameters", "labels", "lower", "upper", "scale", "step", "starts")
 
-    def __init_subclass__(cls, **kw):
+    def __init_subclass__(cls, abstract: bool = False, **kw):
         super().__init_subclass__(**kw)
+        if abstract:  # a shared base of several effects, not an effect itself
+            return
         missing = [a for a in cls._REQUIRED if not getattr(cls, a)]
         if missing:
             raise TypeError(f"effect {cls.__name__}: declare {', '.join(missing)}")
@@ -200,9 +202,9 @@ def _vec3(p: dict, name: str) -> np.ndarray:
 # =============================================================================================
 # sensor
 # =============================================================================================
-class SensorOffset(EffectSpec):
-    name, kind, chain = "sensor_offset", "sensor", 1
-    doc = "constant bias of the tracker"
+class OffsetMm(EffectSpec, abstract=True):
+    """An effect of one vector parameter offset_mm [mm], fitted as it is, within +-50 mm."""
+
     parameters = (Parameter("offset_mm", "mm", (0.0, 0.0, 0.0), size=3),)
     labels, lower, upper = ("dx_mm", "dy_mm", "dz_mm"), (-50.0,) * 3, (50.0,) * 3
     scale, step, starts = (1.0,) * 3, (1e-3,) * 3, ((0.0, 0.0, 0.0),)
@@ -212,6 +214,11 @@ class SensorOffset(EffectSpec):
 
     def from_params(self, p):
         return list(p.get("offset_mm", [0, 0, 0]))
+
+
+class SensorOffset(OffsetMm):
+    name, kind, chain = "sensor_offset", "sensor", 1
+    doc = "constant bias of the tracker"
 
     def to_measured(self, params, pos, rot):
         return pos + _vec3(params, "offset_mm") * 1e-3, rot
@@ -243,8 +250,9 @@ class ModulusOffset(EffectSpec):
     labels, lower, upper, scale, step, starts = ("delta_kpa",), (-150.0,), (400.0,), (10.0,), (1e-2,), ((0.0,),)
     alike = {"tip_mass": "both change how far the robot sags and bends; bending sweeps to high pressure (large "
                          "angles, where the tip weight's lever arm changes) separate them",
-             "regulator_gain": "both scale the deflection per bar; the self-weight sag at large bending angles "
-                               "and the elongation under equal pressures separate them",
+             "regulator_gain": "both scale the deflection per bar; a known load separates them (the compliance "
+                               "follows E, not the gain: a 10 g lateral load at p = (0.5, 0, 0)), as do the "
+                               "self-weight sag at large bending angles and the elongation under equal pressures",
              "viscoelastic_creep": "at steady state creep is a softer robot; dwells long against tau_s "
                                    "separate them"}
 
@@ -297,6 +305,53 @@ class TipMass(EffectSpec):
 
     def apply_robot(self, params, robot):
         robot.tip_force = robot.tip_force + float(params.get("grams", 0.0)) * 1e-3 * robot.gravity
+
+
+class StiffnessScale(EffectSpec):
+    name, kind, chain = "stiffness_scale", "static", 2  # after chamber_rotation, which rebuilds the section
+    doc = ("all elastic stiffnesses (K_se, K_bt) and the fluid loads (f_P, l_P) multiplied by factor: bending "
+           "under pressure alone is unchanged but for gravity, tip-load compliance is divided by factor")
+    parameters = (Parameter("factor", None, 1.0, rule={"gt": 0}),)
+    labels, lower, upper, scale, step, starts = ("factor",), (0.2,), (5.0,), (0.01,), (1e-5,), ((1.0,),)
+    alike = {"modulus_offset": "without known loads both show mostly as the sag under the robot's own weight; "
+                               "a 10 g lateral load at p = (0.5, 0, 0) separates them (its deflection is divided "
+                               "by the factor)",
+             "regulator_gain": "without known loads both change the sag and the bending per bar alike; a 10 g "
+                               "lateral load at p = (0.5, 0, 0) separates them",
+             "tip_mass": "without known loads both change how far the robot sags; a 20 g load hung from the tip "
+                         "at p = (0.8, 0, 0) separates them"}
+
+    def to_params(self, x, r):
+        return {"factor": r(x[0], 5)}
+
+    def apply_robot(self, params, robot):
+        f = float(params.get("factor", 1.0))
+        robot.geo[1:7] *= f
+        robot.gfz = robot.gfz * f
+        robot.gl = robot.gl * f
+
+
+class AxialStiffnessScale(EffectSpec):
+    name, kind, chain = "axial_stiffness_scale", "static", 2
+    doc = ("the axial rigidity alone (K_se[2,2] = E A) multiplied by factor: elongation under pressure and "
+           "tension divided by it (a strain-limiting layer, fibres)")
+    parameters = (Parameter("factor", None, 1.0, rule={"gt": 0}),)
+    labels, lower, upper, scale, step, starts = ("factor",), (0.2,), (20.0,), (0.01,), (1e-5,), ((1.0,),)
+
+    def to_params(self, x, r):
+        return {"factor": r(x[0], 5)}
+
+    def apply_robot(self, params, robot):
+        robot.geo[3] *= float(params.get("factor", 1.0))
+
+
+class TipOffset(OffsetMm):
+    name, kind, chain = "tip_offset", "static", 1
+    doc = ("the tracked point sits at p(L) + R(L) offset (a cap or coil mount beyond the rod's end, offset in "
+           "the tip frame); loads still act at p(L)")
+
+    def apply_robot(self, params, robot):
+        robot.tip_offset = robot.tip_offset + _vec3(params, "offset_mm") * 1e-3
 
 
 # =============================================================================================

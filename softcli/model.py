@@ -39,6 +39,7 @@ class ForwardResult:
     integrations: int
     compliance: np.ndarray | None = None
     centreline: np.ndarray | None = None
+    end: np.ndarray | None = None  # p(L), the rod's end, where loads act (tip: the tracked point)
 
     def to_json(self) -> dict:
         out = {
@@ -131,6 +132,7 @@ class RobotModel:
         self._gain = float(robot.gain)
         self._F0 = np.array(robot.tip_force, float)  # e.g. the tip_mass effect: a weight at the tip
         self.tip_offset_m = np.array(robot.tip_offset, float)  # the tracked point in the tip frame
+        self._offset = bool(np.any(self.tip_offset_m != 0.0))
         self.n_groups = len(self.gfz)
         self._to_pa = BAR * self._gain  # commanded bar -> delivered Pa (regulator_gain effect)
         self._m0 = np.zeros(3)
@@ -237,6 +239,14 @@ class RobotModel:
             self._m0 = m0
         y = self._yL
         Rm = y[3:12].reshape(3, 3).copy()
+        end = y[0:3].copy()
+        C = self._C.copy() if (compliance and ok) else None
+        if self._offset:
+            tip = end + Rm @ self.tip_offset_m
+            if C is not None:
+                C = self.tracked_compliance(C, Rm)
+        else:
+            tip = end
         cl = None
         if centreline and ok:
             store = np.empty((self.steps + 1, 15))
@@ -244,12 +254,33 @@ class RobotModel:
             cl = store
         base_force = F + self.geo[7:10] * self.length_m + Fn.sum(axis=0)
         return ForwardResult(
-            pressures_bar=P / (BAR * self._gain), tip=y[0:3].copy(), rotation=Rm,
+            pressures_bar=P / (BAR * self._gain), tip=tip, rotation=Rm,
             bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, Rm[2, 2])))),
             base_force=base_force, base_moment=m0.copy(), converged=bool(ok),
             residual=float(self._info[1]), iterations=int(self._info[2]),
             integrations=int(self._info[3]),
-            compliance=self._C.copy() if (compliance and ok) else None, centreline=cl)
+            compliance=C, centreline=cl, end=end)
+
+    # ---- the tracked point (tip_offset) ----------------------------------------------------------
+    def tracked_point(self, ends: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """The tracked point p(L) + R(L) offset of rod ends (..., 3) with rotations (..., 3, 3)."""
+        if not self._offset:
+            return ends
+        return ends + rotations @ self.tip_offset_m
+
+    def tracked_compliance(self, C: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """Compliance from a wrench at p(L) to the twist of the tracked point p(L) + R o:
+        dp_t = dp + dtheta x (R o), so the position rows gain -[R o]x times the rotation rows."""
+        r = rotation @ self.tip_offset_m
+        rx = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        out = C.copy()
+        out[:3] -= rx @ C[3:]
+        return out
+
+    def solve_key(self) -> bytes:
+        """What the statics of this model depend on (not the tracked point): equal keys, equal solves."""
+        return b"".join(np.ascontiguousarray(a, float).tobytes() for a in (
+            self.geo, self.gfz, self.gl, self.elaw, self._F0, [self._gain, self.steps, self.tol, self.max_iter]))
 
     # ---- compliance --------------------------------------------------------------------------
     @staticmethod
@@ -336,12 +367,19 @@ class RobotModel:
         """|Sp (tip - tp)| of the last solve (the kernel's info holds it in metres)."""
         if Sp is _EYE3:
             return float(self._info[1])
-        return float(np.linalg.norm(Sp @ (self._yL[0:3] - tp)))
+        return float(np.linalg.norm(Sp @ (self._tracked_yL() - tp)))
+
+    def _tracked_yL(self) -> np.ndarray:
+        """The tracked point of the last solve's tip state."""
+        y = self._yL
+        return self.tracked_point(y[0:3].copy(), y[3:12].reshape(3, 3))
 
     def inverse(self, target_m, orientation=None, *, orientation_weight: float = 1.0,
                 tip_force=None, tip_moment=None, warm: bool = True, guess_bar=None,
                 pos_tol_m: float = 1e-8, bounds_bar=None, metric=None) -> InverseResult:
         """Pressures within bounds that put the tip at target_m (and near `orientation`).
+
+        The tip is the tracked point (p(L) + R(L) offset with a tip_offset effect), as in `forward`.
 
         `metric` (3x3 symmetric positive definite, e.g. a stiffness [N/m]) decides only where an
         unreachable target ends: at the admissible tip nearest in e^T metric e instead of in metres.
@@ -383,8 +421,8 @@ class RobotModel:
         lo_k, hi_k = lo_pa * self._gain, hi_pa * self._gain
 
         def solve(P, m0, have_J):  # P and m0: start on entry, answer on exit
-            return _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_k, hi_k, self.geo, self.gfz,
-                            self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4, pos_tol_m,
+            return _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, self.tip_offset_m, lo_k, hi_k, self.geo,
+                            self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4, pos_tol_m,
                             self._J, have_J, self._yL, self._info)
 
         ok = solve(P, m0, have_J)
@@ -416,18 +454,22 @@ class RobotModel:
             self._m0 = m0.copy()
         y = self._yL
         Rm = y[3:12].reshape(3, 3).copy()
+        tip = self._tracked_yL()
         oerr = 0.0
         if wR > 0:
             E = tR.T @ Rm
             oerr = float(np.linalg.norm(0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])))
         at_b = [i for i in range(self.n_groups) if P_cmd[i] <= lo[i] + 1e-9 or P_cmd[i] >= hi[i] - 1e-9]
-        return InverseResult(pressures_bar=P_cmd, tip=y[0:3].copy(), rotation=Rm,
-                             error_m=float(np.linalg.norm(y[0:3] - tp)), orientation_error_rad=oerr,
+        return InverseResult(pressures_bar=P_cmd, tip=tip, rotation=Rm,
+                             error_m=float(np.linalg.norm(tip - tp)), orientation_error_rad=oerr,
                              converged=bool(ok), iterations=int(self._info[3]), at_bounds=at_b)
 
     # ---- batch -------------------------------------------------------------------------------
-    def forward_batch(self, pressures_bar, tip_force=None, tip_moment=None, chunks: int | None = None) -> BatchResult:
-        """Forward solves of many pressure sets in parallel (numba prange over all cores)."""
+    def forward_batch(self, pressures_bar, tip_force=None, tip_moment=None, chunks: int | None = None,
+                      tracked: bool = True) -> BatchResult:
+        """Forward solves of many pressure sets in parallel (numba prange over all cores).
+
+        tracked: the tips are the tracked points (tip_offset); False: the rod's ends p(L)."""
         import numba
 
         from .core.kernels import forward_batch as _batch
@@ -450,7 +492,8 @@ class RobotModel:
         conv = np.empty(B, dtype=np.bool_)
         _batch(np.ascontiguousarray(Pb * BAR * self._gain), F, M, self._no_nodes, self.geo, self.gfz, self.gl,
                self.elaw, self.steps, self.tol, self.max_iter, nch, tips, Rs, m0s, conv)
-        return BatchResult(tips=tips, rotations=Rs.reshape(B, 3, 3), converged=conv)
+        Rs = Rs.reshape(B, 3, 3)
+        return BatchResult(tips=self.tracked_point(tips, Rs) if tracked else tips, rotations=Rs, converged=conv)
 
     @property
     def last_ik_pressures_bar(self) -> np.ndarray:

@@ -154,7 +154,8 @@ def test_all_effects_load():
     effects = {"sensor_offset": {"offset_mm": [1, -2, 0.5]}, "frame_rotation": {"yaw_deg": 3},
                "modulus_offset": {"delta_kpa": -30}, "chamber_rotation": {"angle_deg": 5},
                "regulator_gain": {"gain": 0.95}, "tip_mass": {"grams": 0}, "actuation_lag": {"tau_s": 0.2},
-               "viscoelastic_creep": {"tau_s": 4.0, "fraction": 0.0}}
+               "viscoelastic_creep": {"tau_s": 4.0, "fraction": 0.0}, "stiffness_scale": {"factor": 2.5},
+               "axial_stiffness_scale": {"factor": 1.5}, "tip_offset": {"offset_mm": [0, 0, 8]}}
     cfg = robot_config_from_dict(with_value(("effects",), effects))
     assert cfg.effects["sensor_offset"] == {"offset_mm": [1.0, -2.0, 0.5]}
     assert set(cfg.effects) == set(effects) == set(config.EFFECT_PARAMETERS)

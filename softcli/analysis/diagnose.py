@@ -187,10 +187,18 @@ def load_measurements(data, n_groups: int, pressure_max_bar: float) -> Data:
         unit_names = [k.split(":", 1)[1] + (f" (run {k.split(':', 1)[0]})" if nseg > 1 else "") for k in names]
     else:
         unit, unit_names = np.full(n, -1), []
-    # blocks: a dwell (one command held in one run and condition), or a single point
+    force = None
+    if all(c in cols for c in ("fx", "fy", "fz")):
+        F = np.column_stack([_numeric(df, c, src, where, required=False) for c in ("fx", "fy", "fz")])
+        F = np.nan_to_num(F)
+        if np.any(F != 0):
+            force = F
+    # blocks: a dwell (one command and one known load held in one run and condition), or a single point
     newb = np.zeros(n, bool)
     newb[0] = True
     newb[1:] = start[1:] | (unit[1:] != unit[:-1]) | np.any(np.abs(np.diff(P_cmd, axis=0)) > 1e-9, axis=1)
+    if force is not None:
+        newb[1:] |= np.any(np.abs(np.diff(force, axis=0)) > 1e-9, axis=1)
     block = np.cumsum(newb) - 1
     rest = np.zeros(n, bool)
     dynamic_ok = False
@@ -213,12 +221,6 @@ def load_measurements(data, n_groups: int, pressure_max_bar: float) -> Data:
         last = first + size - 1
         tb = np.where((size >= 4)[:, None], P_in[last], P_cmd[first])
         target = tb[block]
-    force = None
-    if all(c in cols for c in ("fx", "fy", "fz")):
-        F = np.column_stack([_numeric(df, c, src, where, required=False) for c in ("fx", "fy", "fz")])
-        F = np.nan_to_num(F)
-        if np.any(F != 0):
-            force = F
     quat = None
     if all(c in cols for c in ("qw", "qx", "qy", "qz")):
         q = np.column_stack([_numeric(df, c, src, where, required=False) for c in ("qw", "qx", "qy", "qz")])
@@ -267,22 +269,23 @@ class Evaluator:
             self._models[k] = m
         return m
 
-    def _solve(self, model, P, rows):
-        """Tips and rotations at the rows `rows` (indices) for pressures P (n, G)."""
+    def _solve(self, model, P, rows, force):
+        """Rod ends and rotations at the rows `rows` (indices) for pressures P (n, G) and known tip
+        loads `force` (n, 3) in the base frame, or None."""
         D = self.data
         tips = np.full((D.n, 3), np.nan)
         rots = np.full((D.n, 3, 3), np.nan)
         if rows.size == 0:
             return tips, rots
-        if D.force is None:
+        if force is None:
             groups = [(None, rows)]
         else:
-            Fr = D.force[rows]
+            Fr = force[rows]
             uf, inv = np.unique(Fr, axis=0, return_inverse=True)
             groups = [(uf[j], rows[inv.ravel() == j]) for j in range(len(uf))]
         for F, rr in groups:
             u, inv = np.unique(P[rr], axis=0, return_inverse=True)
-            res = model.forward_batch(u, tip_force=F)
+            res = model.forward_batch(u, tip_force=F, tracked=False)
             self.solves += len(u)
             self.unconverged += int((~res.converged).sum())
             inv = inv.ravel()
@@ -305,7 +308,8 @@ class Evaluator:
         mask = D.valid if rows is None else rows
         need = np.flatnonzero(np.ones(D.n, bool) if (deflection_filters and dyn) else mask)
         model = self.model(static)
-        tips, rots = self._tips(model, pressure_filters, timing, need)
+        tips, rots = self._tips(model, pressure_filters, timing, need, self._loads_in_base(effects))
+        tips = model.tracked_point(tips, rots)
         if deflection_filters:
             rest = self._rest_tip(model, static)
             d = tips - rest
@@ -316,17 +320,31 @@ class Evaluator:
             tips, rots = effect.to_measured(params, tips, rots)
         return tips, rots
 
-    def _tips(self, model, pressure_filters, timing, need):
-        """The model's tips and rotations at the rows `need` (cached), after the pressure filters."""
+    def _loads_in_base(self, effects: dict):
+        """(key, loads): the known tip loads turned from the measurement frame into the base frame by
+        the sensor effects that turn vectors (frame_rotation), and what that depends on."""
+        if self.data.force is None:
+            return (), None
+        turning = [(e, p) for e, p in fx.in_chain(effects, "sensor")
+                   if type(e).load_to_base is not fx.EffectSpec.load_to_base]
+        F = self.data.force
+        for effect, params in reversed(turning):
+            F = effect.load_to_base(params, F)
+        return tuple(_key({e.name: p}) for e, p in turning), F
+
+    def _tips(self, model, pressure_filters, timing, need, loads):
+        """The model's rod ends and rotations at the rows `need` (cached by what the statics depend
+        on), after the pressure filters, under the known loads."""
         D = self.data
-        k = (_key(model.cfg.effects), tuple(_key({e.name: p}) for e, p in pressure_filters),
+        load_key, force = loads
+        k = (model.solve_key(), tuple(_key({e.name: p}) for e, p in pressure_filters), load_key,
              hashlib.blake2b(need.tobytes(), digest_size=12).digest())
         hit = self._solves.get(k)
         if hit is None:
             P = D.P_in
             for effect, params in pressure_filters:
                 P = np.clip(effect.filter_rows(params, P, timing), 0.0, model.pressure_max_bar)
-            hit = self._solve(model, P, need)
+            hit = self._solve(model, P, need, force)
             self._solves[k] = hit
             while len(self._solves) > self._max_cached:
                 self._solves.popitem(last=False)
@@ -604,8 +622,11 @@ def _mad_sigma(v):
 
 
 def noise_floor(data: Data, resid_mm: np.ndarray) -> tuple[np.ndarray, str, int]:
+    # resid_mm: (n, 3) measured - model [mm] of the nominal model, NaN at the rows not fitted
     """Per-axis noise RMS [mm] of one row: second differences (robust) of repeated samples in the
-    settled half of each dwell; without repeats, of the residual along neighbouring points."""
+    settled part of each dwell (its second half; all but the first sample of a dwell shorter than 6);
+    without repeats, of the residual along neighbouring points (an upper bound where the model's
+    error changes from point to point: `Diagnosis.check_noise_floor` caps it by a clean fit)."""
     D = data
     n = D.n
     b = D.block
@@ -614,24 +635,25 @@ def noise_floor(data: Data, resid_mm: np.ndarray) -> tuple[np.ndarray, str, int]
     pos_in = np.arange(n) - np.repeat(first, size)
     length = np.repeat(size, size)
     i = np.arange(1, n - 1)
+    # the settled half of a long dwell; of a short one (< 6 samples) all but its first sample
+    settled = np.where(length >= 6, (length - 1) / 2.0, 1.0)
     ok = ((b[i - 1] == b[i]) & (b[i + 1] == b[i]) & D.valid[i - 1] & D.valid[i] & D.valid[i + 1]
-          & (pos_in[i - 1] >= (length[i] - 1) / 2.0))
+          & (pos_in[i - 1] >= settled[i]))
     if ok.sum() >= 30:
         j = i[ok]
         d2 = (D.pos[j + 1] - 2 * D.pos[j] + D.pos[j - 1]) * 1e3
         return _mad_sigma(d2) / math.sqrt(6.0), "repeated samples within each dwell (second differences)", int(ok.sum())
-    # neighbouring valid rows of the same condition: second differences of the nominal residual
-    vi = np.flatnonzero(D.valid)
+    # neighbouring fitted rows of the same condition: second differences of the nominal residual
+    R = np.asarray(resid_mm, float)
+    vi = np.flatnonzero(np.all(np.isfinite(R), axis=1))
     u = D.unit[vi]
     seg = np.cumsum(D.start)[vi]
     same = (u[2:] == u[1:-1]) & (u[1:-1] == u[:-2]) & (seg[2:] == seg[:-2])
-    R = np.full((n, 3), np.nan)
-    R[D.valid] = resid_mm
     if same.sum() >= 10:
         a, m_, c = vi[:-2][same], vi[1:-1][same], vi[2:][same]
         d2 = R[c] - 2 * R[m_] + R[a]
         return _mad_sigma(d2) / math.sqrt(6.0), "neighbouring points (second differences of the residual)", int(same.sum())
-    return _mad_sigma(resid_mm), "spread of the residual itself (an upper bound: no repeats in the data)", int(len(resid_mm))
+    return _mad_sigma(R[vi]), "spread of the residual itself (an upper bound: no repeats in the data)", int(vi.size)
 
 
 def make_folds(data: Data, rows: np.ndarray, heldout: str) -> tuple[np.ndarray, dict]:
@@ -696,6 +718,7 @@ def localise(D: Data, pred: np.ndarray, sigma_axis: np.ndarray, rows: np.ndarray
             e2 = np.sum(R[sel] ** 2, axis=1).mean()
             grp.append({"group": g + 1, "rows": int(sel.sum()), "rms_mm": float(math.sqrt(e2))})
     out["dominant_group"] = grp
+    out["load"] = _by_load(D, R, rows, s2)
     # early / late in each dwell, and along / against the motion from the previous dwell
     b = D.block
     first = np.r_[0, np.flatnonzero(np.diff(b)) + 1]
@@ -738,6 +761,38 @@ def localise(D: Data, pred: np.ndarray, sigma_axis: np.ndarray, rows: np.ndarray
     return out
 
 
+def _by_load(D: Data, R: np.ndarray, rows: np.ndarray, s2: float) -> list:
+    """The residual without known load and under the lighter and heavier half of the loads."""
+    if D.force is None:
+        return []
+    mag = np.linalg.norm(D.force, axis=1)
+    loaded = rows & (mag > 1e-6)
+    bins = [rows & (mag <= 1e-6)]
+    if loaded.sum() >= 6:
+        mid = float(np.median(mag[loaded]))
+        bins += [loaded & (mag <= mid), loaded & (mag > mid)]
+    else:
+        bins.append(loaded)
+    out = []
+    for sel in bins:
+        if sel.sum() >= 3:
+            e2 = float(np.sum(R[sel] ** 2, axis=1).mean())
+            out.append({"load_n": [float(mag[sel].min()), float(mag[sel].max())], "rows": int(sel.sum()),
+                        "rms_mm": math.sqrt(e2), "excess_mm": math.sqrt(max(e2 - s2, 0.0))})
+    return out
+
+
+def _load_text(bins: list) -> str | None:
+    if len(bins) < 2:
+        return None
+    first, last = bins[0], bins[-1]
+    span = f"{last['rms_mm']:.2f} mm RMS under {last['load_n'][0]:.3g}-{last['load_n'][1]:.3g} N, {first['rms_mm']:.2f} mm " + (
+        "without load" if first["load_n"][1] <= 1e-6 else f"under {first['load_n'][0]:.3g}-{first['load_n'][1]:.3g} N")
+    if last["excess_mm"] > 1.5 * first["excess_mm"] + 0.1:
+        return "grows with the known load: " + span
+    return "does not grow with the known load (" + span + ")"
+
+
 def _localisation_text(loc: dict, s2: float) -> str:
     ax = loc["axis"]
     exc = {a: v["excess_mm"] for a, v in ax.items()}
@@ -763,6 +818,9 @@ def _localisation_text(loc: dict, s2: float) -> str:
                          f"smallest at {span(lo_)} ({lo_['rms_mm']:.2f} mm)" if reg.index(w) > reg.index(lo_) else
                          f"largest at max pressure {span(w)} ({w['rms_mm']:.2f} mm RMS), smallest at {span(lo_)} "
                          f"({lo_['rms_mm']:.2f} mm)")
+    by_load = _load_text(loc.get("load") or [])
+    if by_load:
+        parts.append(by_load)
     dw = loc.get("dwell")
     if dw and dw["early_over_late"] > 1.3:
         parts.append(f"larger early in each dwell ({dw['early_rms_mm']:.2f} vs {dw['late_rms_mm']:.2f} mm late): "
@@ -931,7 +989,7 @@ class Diagnosis:
     # ---- step 1-2: the nominal model and the noise floor ------------------------------------------
     def fit_nominal(self) -> Fit:
         nominal = self.fitter.nominal()
-        residual_mm = (self.data.pos - nominal.pred)[self.rows] * 1e3
+        residual_mm = np.where(self.rows[:, None], (self.data.pos - nominal.pred) * 1e3, np.nan)
         sigma_axis, source, _ = noise_floor(self.data, residual_mm)
         self.noise = Noise(np.maximum(sigma_axis, 1e-3), source)
         return nominal
@@ -1016,11 +1074,11 @@ class Diagnosis:
             if mse_other < mse_best:
                 entry["chosen"] = entry["effects"][1]
 
-    def choose(self, rnd: Round):
-        """The (name, fit) the round adds: the best one, unless a tie was settled for another."""
+    def choose(self, rnd: Round, ties: list[dict]):
+        """The fit the round adds: the best one, unless one of this round's ties was settled for another."""
         best_n = rnd.results[0][0]
         chosen = best_n
-        for e in self.ambiguous:
+        for e in ties:
             if e["effects"][0] == best_n and e["resolved_by"] and e["chosen"] != best_n:
                 chosen = e["chosen"]
         name, fit, _ = next(r for r in rnd.results if r[0] == chosen)
@@ -1039,21 +1097,61 @@ class Diagnosis:
         return current
 
     def select(self, nominal: Fit, max_effects: int) -> Fit:
-        """Greedy selection: add the best significant candidate, refit, repeat (module docstring)."""
+        """Greedy selection: add the best significant candidate, refit, repeat (module docstring),
+        until the model holds max_effects effects (an effect dropped frees its place) or nothing helps;
+        then `reconsider` the effects that pull the same way, jointly in the final model."""
         current = nominal
-        for step in range(max(0, int(max_effects))):
+        for step in range(2 * max(0, int(max_effects))):
             pool = [n for n in self.candidate_pool() if n not in current.names]
-            if step > 0 and current is not nominal and self.at_noise_floor(current):
+            if len(current.names) >= max_effects or not pool:
                 break
-            if not pool:
+            if step > 0 and current is not nominal and self.at_noise_floor(current):
                 break
             rnd = self.run_round(current, pool, first_round=step == 0)
             if not significant(rnd.results[0][2]):
                 break
-            self.ambiguous += self.ties_with_best(rnd)
-            current = self.choose(rnd)
+            ties = self.ties_with_best(rnd)
+            self.ambiguous += ties
+            current = self.choose(rnd, ties)
             if len(current.names) >= 2:
                 current = self.drop_redundant(current)
+        return self.reconsider(current) if current.names else current
+
+    def reconsider(self, current: Fit) -> Fit:
+        """Each chosen effect against those that pull the same way (the registry's `alike`), judged in
+        the assembled model: the alternative replaces it, the others refitted with it. A significantly
+        better alternative (positions) takes its place; one the positions cannot tell apart goes to
+        `ambiguous`, settled by the measured orientation when that is clear, else left open with the
+        measurement that would separate them."""
+        pool = set(self.candidate_pool())
+        for name in list(current.names):
+            if name not in current.names:
+                continue
+            for alt in [a for a in fx.NAMES if a in pool and a not in current.names and fx.trade_off_note(name, a)]:
+                names = tuple(alt if x == name else x for x in current.names)
+                start = self.fitter.start_vector(names, current)
+                fit = self.fitter.fit(names, start, new=alt)
+                self.fitter.crossval(fit)
+                k = fx.EFFECTS[alt].size - fx.EFFECTS[name].size
+                if significant(self._compare(current, fit, k)):
+                    self.steps.append({"with": list(current.names), "reconsidered": name, "replaced_by": alt})
+                    current = fit
+                    break
+                if significant(self._compare(fit, current, -k)):
+                    continue  # the chosen one is clearly better
+                entry = {"effects": [name, alt], "heldout_rmse_mm": [_f(current.heldout_rmse_mm), _f(fit.heldout_rmse_mm)],
+                         "scores": [None, None], "in_final_model": True,
+                         "parameters": [self.parameters_of(name, current), self.parameters_of(alt, fit)],
+                         "note": fx.trade_off_note(name, alt), "resolved_by": None, "chosen": name}
+                self._settle_by_orientation(entry, current, fit)
+                if entry["chosen"] == alt:
+                    self.steps.append({"with": list(current.names), "reconsidered": name, "replaced_by": alt,
+                                       "by": "measured tip orientation"})
+                    current = fit
+                if not any(set(e["effects"]) == {name, alt} for e in self.ambiguous):
+                    self.ambiguous.append(entry)
+                if entry["chosen"] == alt:
+                    break
         return current
 
     # ---- step 6: outputs ----------------------------------------------------------------------------
@@ -1076,6 +1174,24 @@ class Diagnosis:
                   f"{after.heldout_rmse_mm:.3f} mm (noise floor {math.sqrt(self.noise.variance_mm2):.3f} mm).\n")
         wp.write_text(header + yaml.safe_dump(refined.to_dict(), sort_keys=False))
         return str(wp)
+
+    def clean_fit_noise(self, fit: Fit) -> np.ndarray:
+        """Per-axis RMS [mm] of the in-sample residual of a fit, corrected for its fitted parameters:
+        what the noise can be at most if that fit is the truth."""
+        e = ((fit.pred - self.data.pos)[self.rows] * 1e3)
+        dof = max(e.shape[0] - fit.x.size / 3.0, 1.0)
+        return np.sqrt(np.sum(e**2, axis=0) / dof)
+
+    def check_noise_floor(self, fit: Fit) -> bool:
+        """Lower the noise floor to the residual of a clean fit where it is more than 10 % above it (an
+        estimate from neighbouring points also counts the model's change from point to point).
+        True if it was lowered (the selection then has to be made again)."""
+        clean = np.maximum(self.clean_fit_noise(fit), 1e-3)
+        if not np.any(self.noise.per_axis_mm > 1.1 * clean):
+            return False
+        self.noise = Noise(np.minimum(self.noise.per_axis_mm, clean),
+                           self.noise.source + "; capped by the residual of the fitted model")
+        return True
 
     def unexplained_mm(self, after: Fit) -> float:
         mse = np.mean(_sq_err_mm2(after.heldout, self.data.pos, self.rows))
@@ -1102,8 +1218,13 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
     data = load_measurements(data_csv, len(cfg.chamber_layout()), float(cfg.robot.pressure_max_bar))
     run = Diagnosis(data, cfg.to_dict(), heldout)
     nominal = run.fit_nominal()
-    where_before = run.localise(nominal)
     final = run.select(nominal, max_effects)
+    for _ in range(2):  # a noise floor above the residual of the fit skews every significance call
+        if not run.check_noise_floor(final):
+            break
+        run.steps, run.ambiguous = [], []
+        final = run.select(nominal, max_effects)
+    where_before = run.localise(nominal)
 
     found = [{"name": n, "parameters": run.parameters_of(n, final)} for n in final.names]
     after = final if found else nominal

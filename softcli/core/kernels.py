@@ -19,6 +19,9 @@ map, so Jacobians and the compliance are exact for the discretised problem, not 
 import numpy as np
 from numba import njit, prange
 
+__all__ = ["modulus", "integrate", "solve_small", "fluid_loads", "base_force", "moment_scale", "forward",
+           "compliance", "centreline", "forward_batch", "inverse"]
+
 # indices into geo
 _L = 0
 _KSE = 1
@@ -623,11 +626,11 @@ def _box_step(H, g, lam, x, lo, hi, dx):
 
 
 @njit(cache=True)
-def _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r, J):
+def _ik_eval(m0, P, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, tangents, yL, T, r, J):
     """Residuals of the inverse problem at (m0, P), and with `tangents` their exact Jacobian.
 
-    r[0:3] = m(L) - M (equilibrium), r[3:6] = Sp (tip - tp), the tip position error in the metric
-    Sp^T Sp (Sp = I: metres), r[6:9] = wR*L*vee(skew(tR^T R))
+    r[0:3] = m(L) - M (equilibrium), r[3:6] = Sp (q - tp), the error of the tracked point
+    q = p(L) + R(L) off (off in the tip frame) in the metric Sp^T Sp (Sp = I: metres), r[6:9] = wR*L*vee(skew(tR^T R))
     (orientation, only when wR > 0). J = dr/d(m0, P), one integration with 3+G tangents; without
     tangents the integration costs a tenth of that. Returns E [Pa].
     """
@@ -653,17 +656,29 @@ def _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, tangents, y
             for j in range(3):
                 dlP[d, j] = gl[d - 3, j]
     integrate(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, np.zeros((0, 15)), Fn)
+    q = np.empty(3)
+    dq = np.empty((nd, 3))
+    for j in range(3):
+        a = yL[j]
+        for k in range(3):
+            a += yL[3 + 3 * j + k] * off[k]
+        q[j] = a
+        for d in range(nd):
+            a = Tn[d, j]
+            for k in range(3):
+                a += Tn[d, 3 + 3 * j + k] * off[k]
+            dq[d, j] = a
     for i in range(3):
         r[i] = yL[12 + i] - M[i]
         a = 0.0
         for j in range(3):
-            a += Sp[i, j] * (yL[j] - tp[j])
+            a += Sp[i, j] * (q[j] - tp[j])
         r[3 + i] = a
         for d in range(nd):
             J[i, d] = Tn[d, 12 + i]
             a = 0.0
             for j in range(3):
-                a += Sp[i, j] * Tn[d, j]
+                a += Sp[i, j] * dq[d, j]
             J[3 + i, d] = a
     if wR > 0.0:
         sc = wR * geo[_L]
@@ -695,8 +710,10 @@ def _ik_merit(r, nr, L, scale):
 
 
 @njit(cache=True)
-def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol, max_iter, pos_tol, J, have_J, yL, info):
+def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, off, lo, hi, geo, gfz, gl, elaw, N, tol, max_iter, pos_tol, J, have_J, yL, info):
     """Bounded inverse statics: group pressures P [Pa] in [lo, hi] that put the tip at tp.
+
+    The tip is the tracked point p(L) + R(L) off (off [m] in the tip frame; zeros: the rod's end).
 
     Unknowns (m0, P) together. The equilibrium rows are eliminated exactly from the linearised
     problem (d m0 = -A^-1 (rm + B dP)), leaving a G-variable bounded Levenberg-Marquardt step on
@@ -731,7 +748,7 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol,
     for g in range(G):
         P[g] = min(max(P[g], lo[g]), hi[g])
     fresh = not have_J
-    E = _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, fresh, yL, T, r, J)
+    E = _ik_eval(m0, P, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, fresh, yL, T, r, J)
     nexact = 1 if fresh else 0
     lam = 0.0
     it = 0
@@ -778,7 +795,7 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol,
         if not ok:
             if fresh:
                 break
-            E = _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+            E = _ik_eval(m0, P, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
             nexact += 1
             fresh = True
             continue
@@ -813,7 +830,7 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol,
             for g in range(G):
                 a += X[i, 1 + g] * (Pt[g] - P[g])
             mt[i] = m0[i] - a
-        Et = _ik_eval(mt, Pt, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, False, yt, T, rt, Jt)
+        Et = _ik_eval(mt, Pt, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, False, yt, T, rt, Jt)
         phit = _ik_merit(rt, nr, L, moment_scale(geo, Et))
         if np.isfinite(phit) and phit < phi:
             # Broyden update J += (dr - J s) (W s)^T / (s^T W s), W weighting m0 in units of
@@ -857,13 +874,13 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol,
             slow = dp > 0.2 * dp_prev
             dp_prev = dp
             if slow and not fresh:
-                E = _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+                E = _ik_eval(m0, P, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
                 nexact += 1
                 fresh = True
             else:
                 fresh = False
         elif not fresh:
-            E = _ik_eval(m0, P, F, M, Fn, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
+            E = _ik_eval(m0, P, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, True, yL, T, r, J)
             nexact += 1
             fresh = True
         else:
@@ -884,7 +901,13 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, lo, hi, geo, gfz, gl, elaw, N, tol,
         finfo = np.empty(4)
         forward(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, 50, False, yL, C, finfo)
         res_m = finfo[1]
-    perr = np.sqrt((yL[0] - tp[0]) ** 2 + (yL[1] - tp[1]) ** 2 + (yL[2] - tp[2]) ** 2)
+    perr = 0.0
+    for j in range(3):
+        a = yL[j] - tp[j]
+        for k in range(3):
+            a += yL[3 + 3 * j + k] * off[k]
+        perr += a * a
+    perr = np.sqrt(perr)
     info[0] = 1.0 if converged else 0.0
     info[1] = perr
     info[2] = 0.0

@@ -79,6 +79,7 @@ class SimRig(Rig):
         self._deflection_state = [np.zeros(3) for _ in self._deflection_filters]
         self._rest = self.model.forward(np.zeros(self.n_groups), warm=False).tip
         self._tip = self._rest.copy()
+        self._end = self.model.forward(np.zeros(self.n_groups), warm=False).end
         self._R = np.eye(3)
         self._frame = -1
         self._latest: Sample | None = None
@@ -176,18 +177,26 @@ class SimRig(Rig):
     def _solve(self):
         """Quasi-static true tip under the present pressures, load and obstacle contact."""
         P = self.delivered_pressures()
-        F = self.load.force(self._tip, self._t, G_ACC)
+        F = self._in_base(self.load.force(self._end, self._t, G_ACC))  # loads act at the rod's end p(L)
         if self.load.kind == "pulley_point":  # the direction follows the tip: a few fixed-point passes
             for _ in range(3):
                 r = self.model.forward(P, tip_force=F)
-                F = self.load.force(r.tip, self._t, G_ACC)
+                F = self._in_base(self.load.force(r.end, self._t, G_ACC))
         if self.obstacle_xy is None:
             r = self.model.forward(P, tip_force=F)
         else:
             r = self._solve_contact(P, F)
         if not r.converged:  # keep the last good pose rather than report a wrong one
             return self._tip, self._R
+        self._end = r.end
         return r.tip, r.rotation
+
+    def _in_base(self, force: np.ndarray) -> np.ndarray:
+        """A known load, given (as every vector of a run) in the measurement frame, in the true base
+        frame: a hidden frame_rotation turns the direction the bench meant (INTERFACES.md)."""
+        for effect, params in reversed(self._sensor):
+            force = effect.load_to_base(params, force)
+        return force
 
     def _contact_geometry(self, r):
         """Deepest node of the outer contour inside the cylinder: (index, penetration, normal)."""
