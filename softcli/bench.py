@@ -119,6 +119,11 @@ def rig_figures(quick: bool = False) -> dict:
 
 
 def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = True) -> dict:
+    """Every figure of `softcli bench` (INTERFACES.md's JSON plus spreads and notes), medians over runs.
+
+    Long because it is a flat list of measurements, each a few lines (its inputs, the timed call,
+    its median); they share the model, the pressure sets and the run loop.
+    """
     import numba
 
     from .baseline import baseline_forward, baseline_ik

@@ -384,6 +384,10 @@ class RobotModel:
         `metric` (3x3 symmetric positive definite, e.g. a stiffness [N/m]) decides only where an
         unreachable target ends: at the admissible tip nearest in e^T metric e instead of in metres.
         A reachable target is reached either way.
+
+        Long because it is one sequence around a single kernel call and its two retries (a cold start
+        when a warm one ends far off, a start inside the bounds when one stops on a bound), which share
+        the converted target, bounds, metric and warm-start state.
         """
         from .core.kernels import inverse as _inverse
 

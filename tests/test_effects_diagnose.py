@@ -1,7 +1,8 @@
 """diagnose names and recovers the effects that bending-only calibration cannot see, on simulated data
 with tracker noise (0.3 mm RMS per axis), alone and next to one other effect, and says "none" on
 nominal data. stiffness_scale shows only where loads are known, so the data carry known tip loads
-(fx, fy, fz): a stiffness-test-like table made on the simulated rig, pressures held, loads hung."""
+(fx, fy, fz): a stiffness-test-like table made on the simulated rig, pressures held, loads hung.
+The pairs are marked `slow` (deselect with -m "not slow")."""
 import copy
 
 import numpy as np
@@ -92,6 +93,7 @@ def test_each_new_effect_alone_is_named_and_recovered_within_3_percent(name):
     check_found(res, {name: NEW[name]})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(NEW))
 def test_each_new_effect_next_to_another_is_named_and_recovered(name):
     other, params = PARTNER[name]

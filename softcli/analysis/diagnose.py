@@ -120,7 +120,13 @@ def _numeric(df, col, src, where, required=True):
 
 
 def load_measurements(data, n_groups: int, pressure_max_bar: float) -> Data:
-    """Read and check a measurement table; raise InputError (one line) on anything unusable."""
+    """Read and check a measurement table; raise InputError (one line) on anything unusable.
+
+    Long on purpose: it is one pass over the columns of INTERFACES.md in their order (required
+    pressures and positions, measured pressures, time, conditions, dwells, known loads, orientation),
+    each a few lines that check and convert one group; split up, each piece would need most of the
+    others' state.
+    """
     df, src, where = _read_table(data)
     G = int(n_groups)
     req = [f"p{k + 1}_cmd" for k in range(G)] + ["x", "y", "z"]

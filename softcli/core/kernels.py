@@ -385,6 +385,7 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
     backtracking keeps every step a descent step, so it never diverges to NaN.
     yL: tip state (15). C (6,6): exact tip compliance when want_C. info = [converged,
     residual (dimensionless, |m(L)-M| / moment_scale), iterations, integrations].
+    Long on purpose, as `inverse`: one compiled loop with its scratch arrays allocated once.
     """
     G = P.shape[0]
     dEdP = np.empty(G)
@@ -729,6 +730,9 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, off, lo, hi, geo, gfz, gl, elaw, N,
     target ends at.
     info = [converged, tip error m, orientation error rad, iterations, equilibrium residual,
     exact Jacobians].
+
+    Long on purpose: numba compiles one function into one loop without call overhead, and the
+    scratch arrays are allocated once here, outside the iteration (the hot path).
     """
     G = P.shape[0]
     nv = 3 + G
