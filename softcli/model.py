@@ -13,8 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from .config import RobotConfig, load_robot_config
+from .effects import RobotParams, in_chain
 from .errors import InputError
-from .units import BAR, G_ACC
+from .units import BAR
+
+__all__ = ["ForwardResult", "InverseResult", "BatchResult", "RobotModel"]
 
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
@@ -36,6 +39,7 @@ class ForwardResult:
     integrations: int
     compliance: np.ndarray | None = None
     centreline: np.ndarray | None = None
+    end: np.ndarray | None = None  # p(L), the rod's end, where loads act (tip: the tracked point)
 
     def to_json(self) -> dict:
         out = {
@@ -117,38 +121,20 @@ class RobotModel:
         self.steps = int(steps if steps is not None else self.cfg.solver.steps)
         self.tol = float(self.cfg.solver.tol)
         self.max_iter = int(self.cfg.solver.max_iter)
-        eff = self.cfg.effects or {}
-        self._gain = float(eff.get("regulator_gain", {}).get("gain", 1.0))
-        self._tip_mass_g = float(eff.get("tip_mass", {}).get("grams", 0.0))
-        rot = float(eff.get("chamber_rotation", {}).get("angle_deg", 0.0))
-        dE = float(eff.get("modulus_offset", {}).get("delta_kpa", 0.0))
-        rb = self.cfg.robot
-        nu = rb.poisson_ratio
-        A, Ixx, Iyy, self.gfz, self.gl = _section(self.cfg, rot)
-        self.area_m2, self.Ixx, self.Iyy = A, Ixx, Iyy
-        s_sh = 1.0 if self.cfg.solver.shearable else 1e6
-        s_ax = 1.0 if self.cfg.solver.extensible else 1e6
-        g = np.asarray(rb.gravity_m_s2, dtype=float)
-        self.geo = np.array(
-            [rb.length_m,
-             A / (2 * (1 + nu)) * s_sh, A / (2 * (1 + nu)) * s_sh, A * s_ax,
-             Ixx, Iyy, (Ixx + Iyy) / (2 * (1 + nu)),
-             *(rb.density_kg_m3 * A * g)]
-        )
-        m = self.cfg.modulus
-        const = m.law == "constant"
-        self.elaw = np.array(
-            [1.0 if const else 0.0,
-             m.a_kpa or 0.0, m.b_kpa or 0.0, m.c or 0.0, m.d_per_bar or 0.0,
-             m.delta_kpa + dE, (m.constant_kpa or 0.0) if const else 0.0,
-             0.0 if m.pressure == "max" else 1.0]
-        )
-        self.n_groups = len(self.gfz)
-        self.pressure_max_bar = float(rb.pressure_max_bar)
+        self.pressure_max_bar = float(self.cfg.robot.pressure_max_bar)
         self._pmax_eps = self.pressure_max_bar * (1 + 1e-12)
+        self.length_m = float(self.cfg.robot.length_m)
+        robot = self._packed_robot()
+        for effect, params in in_chain(self.cfg.effects or {}, "static"):
+            effect.apply_robot(params, robot)
+        self.robot = robot
+        self.geo, self.gfz, self.gl, self.elaw = robot.geo, robot.gfz, robot.gl, robot.elaw
+        self._gain = float(robot.gain)
+        self._F0 = np.array(robot.tip_force, float)  # e.g. the tip_mass effect: a weight at the tip
+        self.tip_offset_m = np.array(robot.tip_offset, float)  # the tracked point in the tip frame
+        self._offset = bool(np.any(self.tip_offset_m != 0.0))
+        self.n_groups = len(self.gfz)
         self._to_pa = BAR * self._gain  # commanded bar -> delivered Pa (regulator_gain effect)
-        self._F0 = self._tip_mass_g * 1e-3 * g  # tip_mass effect: a weight at the tip
-        self.length_m = float(rb.length_m)
         self._m0 = np.zeros(3)
         self._ik_P = np.zeros(self.n_groups)
         self._ik_m0 = np.zeros(3)
@@ -159,15 +145,35 @@ class RobotModel:
         self._J = np.zeros((9, 3 + self.n_groups))
         self._J_mode = None  # the orientation weight and error metric the stored Jacobian belongs to
         self._ik_last = None  # (target, distance left) of the last inverse solve
-        if dE:
-            # the effect shifts the validated law: it must stay positive over the range too
-            e_lo = min(self.cfg.modulus.e_kpa(p) for p in np.linspace(0, self.pressure_max_bar, 201)) + dE
-            if e_lo <= 0:
-                raise InputError(f"effects.modulus_offset.delta_kpa = {dE:g}: makes E(p) = {e_lo:.4g} kPa "
-                                 f"<= 0 within 0..{self.pressure_max_bar:g} bar")
         from .core import ensure_compiled
 
         ensure_compiled()
+
+    def _packed_robot(self) -> RobotParams:
+        """The config's robot in the solver core's units, before any effect (MODEL.md)."""
+        rb = self.cfg.robot
+        nu = rb.poisson_ratio
+        s_sh = 1.0 if self.cfg.solver.shearable else 1e6
+        s_ax = 1.0 if self.cfg.solver.extensible else 1e6
+        g = np.asarray(rb.gravity_m_s2, dtype=float)
+
+        def section(rotation_deg: float):
+            A, Ixx, Iyy, gfz, gl = _section(self.cfg, rotation_deg)
+            self.area_m2, self.Ixx, self.Iyy = A, Ixx, Iyy
+            kse = [A / (2 * (1 + nu)) * s_sh, A / (2 * (1 + nu)) * s_sh, A * s_ax]
+            return kse, [Ixx, Iyy, (Ixx + Iyy) / (2 * (1 + nu))], gfz, gl
+
+        kse, kbt, gfz, gl = section(0.0)
+        m = self.cfg.modulus
+        const = m.law == "constant"
+        elaw = np.array(
+            [1.0 if const else 0.0,
+             m.a_kpa or 0.0, m.b_kpa or 0.0, m.c or 0.0, m.d_per_bar or 0.0,
+             m.delta_kpa, (m.constant_kpa or 0.0) if const else 0.0,
+             0.0 if m.pressure == "max" else 1.0])
+        geo = np.array([rb.length_m, *kse, *kbt, *(rb.density_kg_m3 * self.area_m2 * g)])
+        return RobotParams(geo=geo, gfz=gfz, gl=gl, elaw=elaw, gravity=g, pressure_max_bar=self.pressure_max_bar,
+                           e_kpa=m.e_kpa, section=section)
 
     @classmethod
     def from_file(cls, path: str | Path | None = None, steps: int | None = None) -> "RobotModel":
@@ -233,6 +239,14 @@ class RobotModel:
             self._m0 = m0
         y = self._yL
         Rm = y[3:12].reshape(3, 3).copy()
+        end = y[0:3].copy()
+        C = self._C.copy() if (compliance and ok) else None
+        if self._offset:
+            tip = end + Rm @ self.tip_offset_m
+            if C is not None:
+                C = self.tracked_compliance(C, Rm)
+        else:
+            tip = end
         cl = None
         if centreline and ok:
             store = np.empty((self.steps + 1, 15))
@@ -240,12 +254,33 @@ class RobotModel:
             cl = store
         base_force = F + self.geo[7:10] * self.length_m + Fn.sum(axis=0)
         return ForwardResult(
-            pressures_bar=P / (BAR * self._gain), tip=y[0:3].copy(), rotation=Rm,
+            pressures_bar=P / (BAR * self._gain), tip=tip, rotation=Rm,
             bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, Rm[2, 2])))),
             base_force=base_force, base_moment=m0.copy(), converged=bool(ok),
             residual=float(self._info[1]), iterations=int(self._info[2]),
             integrations=int(self._info[3]),
-            compliance=self._C.copy() if (compliance and ok) else None, centreline=cl)
+            compliance=C, centreline=cl, end=end)
+
+    # ---- the tracked point (tip_offset) ----------------------------------------------------------
+    def tracked_point(self, ends: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """The tracked point p(L) + R(L) offset of rod ends (..., 3) with rotations (..., 3, 3)."""
+        if not self._offset:
+            return ends
+        return ends + rotations @ self.tip_offset_m
+
+    def tracked_compliance(self, C: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """Compliance from a wrench at p(L) to the twist of the tracked point p(L) + R o:
+        dp_t = dp + dtheta x (R o), so the position rows gain -[R o]x times the rotation rows."""
+        r = rotation @ self.tip_offset_m
+        rx = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        out = C.copy()
+        out[:3] -= rx @ C[3:]
+        return out
+
+    def solve_key(self) -> bytes:
+        """What the statics of this model depend on (not the tracked point): equal keys, equal solves."""
+        return b"".join(np.ascontiguousarray(a, float).tobytes() for a in (
+            self.geo, self.gfz, self.gl, self.elaw, self._F0, [self._gain, self.steps, self.tol, self.max_iter]))
 
     # ---- compliance --------------------------------------------------------------------------
     @staticmethod
@@ -332,16 +367,27 @@ class RobotModel:
         """|Sp (tip - tp)| of the last solve (the kernel's info holds it in metres)."""
         if Sp is _EYE3:
             return float(self._info[1])
-        return float(np.linalg.norm(Sp @ (self._yL[0:3] - tp)))
+        return float(np.linalg.norm(Sp @ (self._tracked_yL() - tp)))
+
+    def _tracked_yL(self) -> np.ndarray:
+        """The tracked point of the last solve's tip state."""
+        y = self._yL
+        return self.tracked_point(y[0:3].copy(), y[3:12].reshape(3, 3))
 
     def inverse(self, target_m, orientation=None, *, orientation_weight: float = 1.0,
                 tip_force=None, tip_moment=None, warm: bool = True, guess_bar=None,
                 pos_tol_m: float = 1e-8, bounds_bar=None, metric=None) -> InverseResult:
         """Pressures within bounds that put the tip at target_m (and near `orientation`).
 
+        The tip is the tracked point (p(L) + R(L) offset with a tip_offset effect), as in `forward`.
+
         `metric` (3x3 symmetric positive definite, e.g. a stiffness [N/m]) decides only where an
         unreachable target ends: at the admissible tip nearest in e^T metric e instead of in metres.
         A reachable target is reached either way.
+
+        Long because it is one sequence around a single kernel call and its two retries (a cold start
+        when a warm one ends far off, a start inside the bounds when one stops on a bound), which share
+        the converted target, bounds, metric and warm-start state.
         """
         from .core.kernels import inverse as _inverse
 
@@ -379,8 +425,8 @@ class RobotModel:
         lo_k, hi_k = lo_pa * self._gain, hi_pa * self._gain
 
         def solve(P, m0, have_J):  # P and m0: start on entry, answer on exit
-            return _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, lo_k, hi_k, self.geo, self.gfz,
-                            self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4, pos_tol_m,
+            return _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, self.tip_offset_m, lo_k, hi_k, self.geo,
+                            self.gfz, self.gl, self.elaw, self.steps, self.tol, self.max_iter * 4, pos_tol_m,
                             self._J, have_J, self._yL, self._info)
 
         ok = solve(P, m0, have_J)
@@ -412,18 +458,22 @@ class RobotModel:
             self._m0 = m0.copy()
         y = self._yL
         Rm = y[3:12].reshape(3, 3).copy()
+        tip = self._tracked_yL()
         oerr = 0.0
         if wR > 0:
             E = tR.T @ Rm
             oerr = float(np.linalg.norm(0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])))
         at_b = [i for i in range(self.n_groups) if P_cmd[i] <= lo[i] + 1e-9 or P_cmd[i] >= hi[i] - 1e-9]
-        return InverseResult(pressures_bar=P_cmd, tip=y[0:3].copy(), rotation=Rm,
-                             error_m=float(np.linalg.norm(y[0:3] - tp)), orientation_error_rad=oerr,
+        return InverseResult(pressures_bar=P_cmd, tip=tip, rotation=Rm,
+                             error_m=float(np.linalg.norm(tip - tp)), orientation_error_rad=oerr,
                              converged=bool(ok), iterations=int(self._info[3]), at_bounds=at_b)
 
     # ---- batch -------------------------------------------------------------------------------
-    def forward_batch(self, pressures_bar, tip_force=None, tip_moment=None, chunks: int | None = None) -> BatchResult:
-        """Forward solves of many pressure sets in parallel (numba prange over all cores)."""
+    def forward_batch(self, pressures_bar, tip_force=None, tip_moment=None, chunks: int | None = None,
+                      tracked: bool = True) -> BatchResult:
+        """Forward solves of many pressure sets in parallel (numba prange over all cores).
+
+        tracked: the tips are the tracked points (tip_offset); False: the rod's ends p(L)."""
         import numba
 
         from .core.kernels import forward_batch as _batch
@@ -446,7 +496,8 @@ class RobotModel:
         conv = np.empty(B, dtype=np.bool_)
         _batch(np.ascontiguousarray(Pb * BAR * self._gain), F, M, self._no_nodes, self.geo, self.gfz, self.gl,
                self.elaw, self.steps, self.tol, self.max_iter, nch, tips, Rs, m0s, conv)
-        return BatchResult(tips=tips, rotations=Rs.reshape(B, 3, 3), converged=conv)
+        Rs = Rs.reshape(B, 3, 3)
+        return BatchResult(tips=self.tracked_point(tips, Rs) if tracked else tips, rotations=Rs, converged=conv)
 
     @property
     def last_ik_pressures_bar(self) -> np.ndarray:
