@@ -97,7 +97,29 @@ def _read_table(data):
         raise InputError(f"{path}: empty file (no header, no rows)") from None
     except (pd.errors.ParserError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: not a readable CSV ({str(e).splitlines()[0]})") from None
+    _warn_duplicate_columns(path)
     return df, str(path), lambda i: f"line {i + 2}"
+
+
+def _warn(msg: str) -> None:
+    """A warning about the data: stderr, so that stdout (and --json) stays the result alone."""
+    import sys
+
+    print(f"softcli: warning: {msg}", file=sys.stderr, flush=True)
+
+
+def _warn_duplicate_columns(path: Path) -> None:
+    """pandas renames a second `x` to `x.1` silently: say which name appears twice, and which is used."""
+    import csv
+    from collections import Counter
+
+    with path.open(newline="", encoding="utf-8", errors="replace") as f:
+        header = [c.strip() for c in next(csv.reader(f), [])]
+    for name, count in Counter(header).items():
+        if count > 1:
+            where = [i + 1 for i, c in enumerate(header) if c == name]
+            _warn(f"{path}: {count} columns named {name!r} (columns {', '.join(map(str, where))}): "
+                  f"the first is used, the others are read as {name!r}.1, ... and ignored")
 
 
 def _numeric(df, col, src, where, required=True):
@@ -164,6 +186,12 @@ def load_measurements(data, n_groups: int, pressure_max_bar: float) -> Data:
     P_in, pin = P_cmd.copy(), "commanded"
     if all(c in cols for c in meas_cols):
         Pm = np.column_stack([_numeric(df, c, src, where, required=False) for c in meas_cols])
+        over = np.nan_to_num(Pm, nan=0.0) > pressure_max_bar + 1e-9
+        if over.any():
+            i, k = np.argwhere(over)[0]
+            _warn(f"{src}: measured pressure p{k + 1} reaches {np.nanmax(Pm[:, k]):g} bar ({int(over.sum())} value(s), "
+                  f"first at {where(int(i))}), above the robot's pressure_max_bar = {pressure_max_bar:g} bar: "
+                  f"taken as {pressure_max_bar:g} bar by the model")
         if np.all(np.isfinite(Pm)):
             P_in = np.clip(np.round(Pm / P_QUANTUM) * P_QUANTUM, 0.0, pressure_max_bar)
             pin = "measured"
