@@ -13,10 +13,10 @@ from typing import List, Optional, Tuple
 
 import typer
 
-__all__ = ["app", "main", "user_errors"]
+__all__ = ["app", "main", "user_errors", "split_vector_options", "text_table", "summary_text"]
 
 app = typer.Typer(
-    add_completion=False,
+    add_completion=True,
     no_args_is_help=True,
     help="softcli: experiment runner for pneumatic soft continuum robots "
          "(Cosserat statics, compliance, inverse solver, benchmarks).",
@@ -26,7 +26,8 @@ app = typer.Typer(
 # such as "-0.02" through as arguments instead of rejecting them as unknown options.
 NUMERIC_ARGS = {"ignore_unknown_options": True}
 
-ConfigOpt = typer.Option(None, "--config", help="Robot config YAML (default configs/robot.yaml).")
+ConfigOpt = typer.Option(None, "--config", help="Robot config YAML (default ./configs/robot.yaml, else the packaged one).")
+VECTOR_OPTIONS = ("--force", "--moment")  # three numbers each, also accepted as one token X,Y,Z
 JsonOpt = typer.Option(False, "--json", help="Machine-readable result on stdout, nothing else.")
 
 
@@ -67,7 +68,7 @@ def main() -> None:
     click_classes = {c.__name__: c for c in typer.BadParameter.__mro__}
     usage_error, click_exception = click_classes["UsageError"], click_classes["ClickException"]
     try:
-        code = app(prog_name="softcli", standalone_mode=False)
+        code = app(args=split_vector_options(sys.argv[1:]), prog_name="softcli", standalone_mode=False)
     except usage_error as e:
         msg = " ".join(e.format_message().split())
         cmd = f" (see `{e.ctx.command_path} --help`)" if getattr(e, "ctx", None) is not None else ""
@@ -80,6 +81,24 @@ def main() -> None:
         typer.echo(f"softcli: error: {' '.join(e.format_message().split())}", err=True)
         sys.exit(e.exit_code)
     sys.exit(code if isinstance(code, int) else 0)
+
+
+def split_vector_options(argv: list[str]) -> list[str]:
+    """`--force 0,0,-0.1` and `--force=0,0,-0.1` as `--force 0 0 -0.1` (three numbers, one token)."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        name, eq, value = tok.partition("=")
+        if name in VECTOR_OPTIONS and eq and "," in value:
+            out += [name, *value.split(",")]
+        elif tok in VECTOR_OPTIONS and i + 1 < len(argv) and "," in argv[i + 1]:
+            out += [tok, *argv[i + 1].split(",")]
+            i += 1
+        else:
+            out.append(tok)
+        i += 1
+    return out
 
 
 def _check_writable(directory: Path, what: str) -> None:
@@ -112,9 +131,11 @@ def _numbers(values: List[str], what: str, count: Optional[int] = None) -> List[
 
 
 def _model(config: Optional[Path], steps: Optional[int] = None):
+    """The robot model of --config (default ./configs/robot.yaml, else the packaged one)."""
+    from . import defaults
     from .model import RobotModel
 
-    return RobotModel.from_file(config, steps=steps)
+    return RobotModel.from_file(defaults.robot_config(config), steps=steps)
 
 
 def _emit_json(obj) -> None:
@@ -127,17 +148,25 @@ def _emit_json(obj) -> None:
 @app.command(context_settings=NUMERIC_ARGS)
 @user_errors
 def fk(
-    pressures: List[str] = typer.Argument(..., help="Group pressures P1 P2 P3 [bar] (one per group)."),
-    force: Optional[Tuple[float, float, float]] = typer.Option(None, "--force", help="Tip force FX FY FZ [N], base frame."),
-    moment: Optional[Tuple[float, float, float]] = typer.Option(None, "--moment", help="Tip moment MX MY MZ [N m]."),
+    pressures: Optional[List[str]] = typer.Argument(None, help="Group pressures P1 P2 ... [bar], one per group "
+                                                               "(none for a robot with groups: [])."),
+    force: Optional[Tuple[float, float, float]] = typer.Option(None, "--force", help="Tip force FX FY FZ [N], base "
+                                                               "frame (or FX,FY,FZ)."),
+    moment: Optional[Tuple[float, float, float]] = typer.Option(None, "--moment", help="Tip moment MX MY MZ [N m], "
+                                                                "base frame (or MX,MY,MZ)."),
     config: Optional[Path] = ConfigOpt,
     steps: Optional[int] = typer.Option(None, "--steps", min=4, help="RK4 steps (default from the config)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write a centreline figure (PNG) here."),
     as_json: bool = JsonOpt,
 ):
     """Forward statics: tip pose, bending angle and exact tip compliance for given pressures."""
-    p = _numbers(pressures, "pressures")
+    p = _numbers(pressures or [], "pressures")
     model = _model(config, steps)
+    if len(p) != model.n_groups:
+        from .errors import InputError
+
+        raise InputError(f"pressures: give {model.n_groups} numbers [bar], one per group of the robot config, "
+                         f"got {len(p)}" + (f" ({' '.join(pressures)})" if pressures else ""))
     r = model.forward(p, force, moment, compliance=True, centreline=plot is not None)
     if not r.converged:
         from .errors import InfeasibleError
@@ -153,7 +182,7 @@ def fk(
         return
     C = r.compliance
     lengths, _ = model.ellipsoid(C)
-    typer.echo(f"pressures      {', '.join(f'{x:g}' for x in p)} bar")
+    typer.echo(f"pressures      {', '.join(f'{x:g}' for x in p) or 'none (no groups)'} bar")
     typer.echo(f"tip            x {r.tip[0] * 1e3:9.3f}  y {r.tip[1] * 1e3:9.3f}  z {r.tip[2] * 1e3:9.3f} mm")
     typer.echo(f"bending angle  {r.bending_angle_deg:.2f} deg")
     typer.echo(f"base wrench    F ({', '.join(f'{x:.4g}' for x in r.base_force)}) N   "
@@ -169,8 +198,9 @@ def fk(
 @app.command(context_settings=NUMERIC_ARGS)
 @user_errors
 def ik(
-    target: List[str] = typer.Argument(..., help="Tip target X Y Z [m], base frame."),
-    force: Optional[Tuple[float, float, float]] = typer.Option(None, "--force", help="Known tip force FX FY FZ [N]."),
+    target: List[str] = typer.Argument(..., help="Tip target X Y Z [m], base frame (z down from the clamp)."),
+    force: Optional[Tuple[float, float, float]] = typer.Option(None, "--force", help="Known tip force FX FY FZ [N], "
+                                                               "base frame (or FX,FY,FZ)."),
     config: Optional[Path] = ConfigOpt,
     steps: Optional[int] = typer.Option(None, "--steps", min=4, help="RK4 steps (default from the config)."),
     as_json: bool = JsonOpt,
@@ -192,7 +222,7 @@ def ik(
     if as_json:
         _emit_json(r.to_json())
     else:
-        typer.echo(f"pressures      {', '.join(f'{x:.4f}' for x in r.pressures_bar)} bar")
+        typer.echo(f"pressures      {', '.join(f'{x:.4f}' for x in r.pressures_bar) or 'none (no groups)'} bar")
         typer.echo(f"tip            x {r.tip[0] * 1e3:9.3f}  y {r.tip[1] * 1e3:9.3f}  z {r.tip[2] * 1e3:9.3f} mm")
         typer.echo(f"error          {r.error_m * 1e3:.6f} mm  ({'converged' if r.converged else 'NOT reached'})")
     if not r.converged:
@@ -215,7 +245,9 @@ def bench(
     """Solver and control-loop timings beside a plain-scipy baseline (medians, several runs)."""
     from .bench import run_bench
 
-    res = run_bench(config, runs=runs, quick=quick, progress=not as_json)
+    from . import defaults
+
+    res = run_bench(defaults.robot_config(config), runs=runs, quick=quick, progress=not as_json)
     if as_json:
         _emit_json(res)
         return
@@ -224,37 +256,74 @@ def bench(
     typer.echo(format_table(res))
 
 
-# ---- experiments -------------------------------------------------------------------------------
-EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
+# ---- printing --------------------------------------------------------------------------------
+def _cell(v) -> str:
+    import math
+
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "–" if not math.isfinite(v) else f"{v:.4g}"
+    return str(v)
 
 
-def _summary_table(result: dict) -> str:
-    """One screen: the run directory, its status and the headline metric of each condition."""
-    from rich.console import Console
-    from rich.table import Table
+def text_table(title: str, headers: list, rows: list) -> str:
+    """A plain aligned table (no box, no wrapping: a path or a name stays whole and copyable)."""
+    cells = [[_cell(v) for v in r] for r in rows]
+    widths = [max([len(str(h))] + [len(r[i]) for r in cells]) for i, h in enumerate(headers)]
 
-    summ = result["summary"]
-    table = Table(title=f"{result['run_dir']}  [{result['status']}]", show_lines=False)
-    table.add_column("condition")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
+    def line(values):
+        return "  ".join(v.ljust(w) if i == 0 else v.rjust(w) for i, (v, w) in enumerate(zip(values, widths))).rstrip()
 
-    def walk(prefix, d, depth=0):
+    out = [title] if title else []
+    out += [line([str(h) for h in headers]), line(["-" * w for w in widths])]
+    out += [line(r) for r in cells] or ["(no rows)"]
+    return "\n".join(out)
+
+
+def _leaf_rows(summary: dict) -> list:
+    """Every number in a summary, as (where, metric, value): the table of a kind without its own."""
+    rows = []
+
+    def walk(prefix, d):
         for k, v in d.items():
-            if isinstance(v, dict) and depth < 3:
-                walk(f"{prefix}{k} / " if prefix or depth else f"{k} / ", v, depth + 1)
+            if isinstance(v, dict):
+                walk(f"{prefix} / {k}" if prefix else str(k), v)
             elif isinstance(v, (int, float)) and not isinstance(v, bool):
-                table.add_row(prefix.rstrip(" /"), k, f"{v:.4g}")
+                rows.append([prefix or "run", k, v])
 
-    walk("", {k: v for k, v in summ.items() if k not in ("status", "reason")})
-    console = Console(width=110, record=True)
-    with console.capture() as cap:
-        console.print(table)
-    return cap.get()
+    walk("", {k: v for k, v in summary.items() if k not in ("status", "reason")})
+    return rows
 
 
-def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, resume, realtime, as_json, report):
-    from .experiments.runner import run_experiment
+def summary_text(result: dict, kind_name: str | None) -> str:
+    """What a finished run prints: its kind's tables, then the status and, on a line of its own,
+    the run directory (whole, so it can be copied)."""
+    summ = result.get("summary") or {}
+    tables = []
+    if kind_name:
+        from .experiments.kinds import get_kind
+
+        kind = get_kind(kind_name)
+        tables = kind.console_tables(summ) if kind is not None else []
+    if not tables:
+        tables = [("", ["where", "metric", "value"], _leaf_rows(summ))]
+    text = "\n\n".join(text_table(title, headers, rows) for title, headers, rows in tables)
+    tail = []
+    if "tracker_frames_skipped" in summ:
+        tail.append(f"tracker frames skipped: {summ['tracker_frames_skipped']}")
+    tail.append(f"status: {result.get('status')}" + (f" ({result['reason']})" if result.get("reason") else ""))
+    tail += ["run directory:", str(result["run_dir"])]
+    return text + "\n\n" + "\n".join(tail)
+
+
+# ---- experiments -------------------------------------------------------------------------------
+def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, resume, realtime, as_json, report,
+              dry_run=False, allow_unreachable=False):
     from .experiments.spec import load_experiment
 
     exp = load_experiment(path)
@@ -263,16 +332,55 @@ def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, 
 
         raise InputError(f"{path}: kind = {exp.kind!r}, but this command runs {kind!r} experiments "
                          f"(use `softcli run {path}`)")
+    if dry_run:
+        return _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable)
+    from .experiments.runner import run_experiment
+
     res = run_experiment(exp, str(path), config, rig, out, seed, resume,
                          progress=(not as_json) and sys.stdout.isatty(), realtime=realtime,
-                         rig_config=rig_config, report=report)
+                         rig_config=rig_config, report=report, allow_unreachable=allow_unreachable)
     code = res.pop("exit_code", 0)
     if as_json:
         _emit_json(res)
     else:
-        typer.echo(_summary_table(res))
+        typer.echo(summary_text(res, exp.kind))
     if code:
         _stopped_run(res, code)
+
+
+def _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable):
+    """Validate, solve the inverse statics of every waypoint, estimate the duration; move nothing."""
+    from .experiments.preflight import describe_duration, dry_run
+
+    res = dry_run(exp, path, config, rig, rig_config)
+    refused = res["all_unreachable"] and not allow_unreachable
+    if as_json:
+        _emit_json({**res, "refused": refused})
+    else:
+        typer.echo(f"experiment     {res['experiment_file']}  (kind {res['kind']}, name {res['name']})")
+        typer.echo(f"robot          {res['robot_file'] or 'built-in defaults'}  ({res['groups']} groups)")
+        typer.echo(f"rig            {res['rig']}  {res['rig_file'] or ''}".rstrip())
+        typer.echo(f"conditions     {len(res['conditions'])}, {res['points']} points")
+        typer.echo(f"duration       about {describe_duration(res['estimated_duration_s'])} of rig time "
+                   "(the simulated rig is faster unless --realtime)")
+        if res["paths"]:
+            rows = []
+            for p in res["paths"]:
+                bad = p["unreachable"]
+                shown = ", ".join(str(i) for i in bad[:12]) + (", ..." if len(bad) > 12 else "")
+                rows.append([p["path"], p["points"], p["points"] - len(bad), len(bad), p["worst_mm"] if bad else None,
+                             shown or "–"])
+            typer.echo("")
+            typer.echo(text_table("waypoints (inverse statics with this robot, no load)",
+                                  ["path", "points", "reachable", "unreachable", "worst miss [mm]", "unreachable points"],
+                                  rows))
+        typer.echo("")
+        if refused:
+            typer.echo("none of the waypoints is reachable: `softcli run` refuses this file (exit 3) "
+                       "unless --allow-unreachable")
+        typer.echo("dry run: nothing moved, no run directory made")
+    if refused:
+        raise typer.Exit(3)
 
 
 def _stopped_run(res: dict, code: int) -> None:
@@ -283,21 +391,35 @@ def _stopped_run(res: dict, code: int) -> None:
     raise typer.Exit(code)
 
 
+RigOpt = typer.Option("sim", "--rig", help="sim (default; its true robot is the --config robot unless the rig "
+                                           "config names one) or serial.")
+RigConfigOpt = typer.Option(None, "--rig-config", help="Rig YAML (default ./configs/rig-sim.yaml or "
+                                                       "./configs/rig-serial.yaml, else the packaged one).")
+
+
 def _experiment_command(name: str, kind: str | None, default: str | None, doc: str):
     def command(
-        experiment: Optional[Path] = typer.Argument(None if default else ..., help="Experiment YAML" + (f" (default experiments/{default})" if default else "")),
+        experiment: Optional[Path] = typer.Argument(None if default else ..., help="Experiment YAML" + (
+            f" (default ./experiments/{default}, else the packaged one)" if default else "")),
         config: Optional[Path] = ConfigOpt,
-        rig: str = typer.Option("sim", "--rig", help="sim (default) or serial."),
-        rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Rig YAML (default configs/rig-sim.yaml or configs/rig-serial.yaml)."),
+        rig: str = RigOpt,
+        rig_config: Optional[Path] = RigConfigOpt,
         out: Path = typer.Option(Path("results"), "--out", help="Where run directories go."),
         seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: the experiment's)."),
         resume: Optional[Path] = typer.Option(None, "--resume", help="Continue RUN_DIR from its first unfinished condition."),
         realtime: bool = typer.Option(False, "--realtime", help="Simulated rig: keep pace with the wall clock."),
         no_report: bool = typer.Option(False, "--no-report", help="Skip the figures and report.md."),
+        dry_run: bool = typer.Option(False, "--dry-run", help="Validate, solve IK for every waypoint, estimate the "
+                                                              "duration; move nothing, make no run directory."),
+        allow_unreachable: bool = typer.Option(False, "--allow-unreachable",
+                                               help="Run even if none of the waypoints is reachable."),
         as_json: bool = JsonOpt,
     ):
-        path = experiment if experiment is not None else EXPERIMENTS_DIR / default
-        _run_file(path, kind, config, rig, rig_config, out, seed, resume, realtime, as_json, not no_report)
+        from . import defaults
+
+        path = experiment if experiment is not None else defaults.experiment_file(default)
+        _run_file(path, kind, config, rig, rig_config, out, seed, resume, realtime, as_json, not no_report,
+                  dry_run=dry_run, allow_unreachable=allow_unreachable)
 
     command.__doc__ = doc
     app.command(name)(user_errors(command))
@@ -316,12 +438,121 @@ _experiment_command("run", None, None, "Run any experiment file; dispatches on i
 _kind_commands()
 
 
+@app.command("list")
+@user_errors
+def list_experiments(
+    config: Optional[Path] = ConfigOpt,
+    as_json: bool = JsonOpt,
+):
+    """The experiments found here (./experiments/*.yaml) and packaged: kind, conditions, points, duration."""
+    from . import defaults
+    from .config import ConfigError, load_robot_config
+    from .errors import SoftcliError
+    from .experiments import plans
+    from .experiments.preflight import describe_duration, estimate_s
+    from .experiments.spec import load_experiment
+    from .model import RobotModel
+
+    robot_path = defaults.robot_config(config)
+    model = RobotModel(load_robot_config(robot_path))
+    local = defaults.local_experiments()
+    local_names = {p.name for p in local}
+    found = [("local", p) for p in local]
+    found += [("packaged", p) for p in defaults.packaged_experiments()
+              if p.name not in local_names or p.resolve() not in {q.resolve() for q in local}]
+    rows = []
+    for where, path in found:
+        shadowed = where == "packaged" and path.name in local_names
+        row = {"file": str(path), "where": where + (" (shadowed by the local file)" if shadowed else ""),
+               "kind": None, "name": None, "conditions": None, "points": None, "estimated_duration_s": None,
+               "problem": None}
+        try:
+            exp = load_experiment(path)
+            row.update(kind=exp.kind, name=exp.name)
+            conds = plans.build(exp, model)
+            row.update(conditions=len(conds), points=sum(c.points for c in conds),
+                       estimated_duration_s=estimate_s(exp, conds))
+        except (ConfigError, SoftcliError) as e:
+            row["problem"] = str(e)
+        rows.append(row)
+    if as_json:
+        _emit_json({"robot_file": None if robot_path is None else str(robot_path), "experiments": rows})
+        return
+    cwd = Path.cwd()
+
+    def shown(p):
+        try:
+            return str(Path(p).relative_to(cwd))
+        except ValueError:
+            return str(p)
+
+    table = [[shown(r["file"]), r["where"], r["kind"], r["conditions"], r["points"],
+              describe_duration(r["estimated_duration_s"]) if r["estimated_duration_s"] is not None else None]
+             for r in rows]
+    typer.echo(text_table(f"experiments, built for {shown(robot_path) if robot_path else 'the built-in robot'}",
+                          ["file", "found", "kind", "conditions", "points", "rig time"], table))
+    for r in rows:
+        if r["problem"]:
+            typer.echo(f"{shown(r['file'])}: {r['problem']}")
+    typer.echo("\nrun one with `softcli run FILE` (`--dry-run` first to check its waypoints); rig time is what the "
+               "rig spends, the simulated rig is faster; calibration lists its bending tests only")
+
+
+@app.command()
+@user_errors
+def workspace(
+    config: Optional[Path] = ConfigOpt,
+    out: Path = typer.Option(Path("workspace"), "--out", help="Directory for workspace.png, workspace.csv and "
+                                                              "workspace-compliance.csv."),
+    levels: Optional[int] = typer.Option(None, "--levels", min=2, max=201,
+                                         help="Pressures per group on the grid (default: at most 4000 solves)."),
+    force_n: Optional[float] = typer.Option(None, "--ellipsoid-force", min=0.0,
+                                            help="Tip force [N] the compliance ellipsoids are drawn for (default: "
+                                                 "a round value that keeps them readable)."),
+    as_json: bool = JsonOpt,
+):
+    """The reachable workspace: tips over a pressure grid, slices, a 3-D view and compliance ellipsoids."""
+    from . import defaults
+    from .workspace import compute_workspace, write_workspace
+
+    robot_path = defaults.robot_config(config)
+    model = _model(robot_path)
+    if out.exists() and not out.is_dir():
+        from .errors import InputError
+
+        raise InputError(f"--out {out}: is a file, not a directory")
+    ws = compute_workspace(model, levels)
+    title = (f"Reachable workspace of {robot_path.name if robot_path else 'the built-in robot'}: {model.n_groups} "
+             f"groups, 0..{model.pressure_max_bar:g} bar, {len(ws.tips_m)} tips")
+    files = write_workspace(ws, out, title, force_n)
+    ext = ws.extents_mm()
+    res = {"robot_file": None if robot_path is None else str(robot_path), "groups": model.n_groups,
+           "levels": ws.levels, "tips": len(ws.tips_m), "unconverged": ws.unconverged, "extents_mm": ext,
+           "poses": len(ws.poses), **files}
+    if as_json:
+        _emit_json(res)
+        return
+    typer.echo(f"robot          {res['robot_file'] or 'built-in defaults'} ({model.n_groups} groups)")
+    typer.echo(f"grid           {ws.levels} pressures per group, {len(ws.tips_m)} converged tips"
+               + (f", {ws.unconverged} not converged" if ws.unconverged else ""))
+    typer.echo(f"x              {ext['x'][0]:.1f} .. {ext['x'][1]:.1f} mm")
+    typer.echo(f"y              {ext['y'][0]:.1f} .. {ext['y'][1]:.1f} mm")
+    typer.echo(f"z              {ext['z'][0]:.1f} .. {ext['z'][1]:.1f} mm")
+    typer.echo(f"max radius     {ext['max_radius']:.1f} mm from the axis")
+    typer.echo(f"ellipsoids     {len(ws.poses)} poses, displacement under |F| = {files['force_n']:g} N")
+    typer.echo(f"figure         {files['figure']}")
+    typer.echo(f"tips           {files['csv']}")
+    typer.echo(f"compliance     {files['compliance_csv']}")
+
+
 @app.command()
 @user_errors
 def emulate(
     device: str = typer.Argument(..., help="aurora, teensy, or both (one process, two ports)."),
-    rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Simulated rig behind the device (default configs/rig-sim.yaml)."),
-    serial_config: Optional[Path] = typer.Option(None, "--serial-config", help="Registration to use (default configs/rig-serial.yaml)."),
+    rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Simulated rig behind the device (default "
+                                              "./configs/rig-sim.yaml, else the packaged one)."),
+    serial_config: Optional[Path] = typer.Option(None, "--serial-config", help="Registration to use (default "
+                                                 "./configs/rig-serial.yaml, else the packaged one)."),
     link: Optional[Path] = typer.Option(None, "--link", help="File shared by separate aurora/teensy emulator processes."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed of the simulated rig."),
 ):
@@ -336,8 +567,11 @@ def emulate(
 
     if device not in ("aurora", "teensy", "both"):
         raise InputError(f"device = {device!r}: allowed aurora, teensy, both")
+    from . import defaults
+
     link_path = None if device == "both" else (link or default_link_path())
-    backend = make_backend(rig_config, serial_config, seed, link_path, follow_link=device == "aurora")
+    backend = make_backend(defaults.rig_config("sim", rig_config), defaults.rig_config("serial", serial_config), seed,
+                           link_path, follow_link=device == "aurora")
     run_forever(serve(device, backend))
 
 
@@ -368,9 +602,10 @@ def diagnose(
     as_json: bool = JsonOpt,
 ):
     """Find where model and measurement disagree, name the missing effect, add it, show the gap shrink."""
+    from . import defaults
     from .analysis.diagnose import diagnose as _diagnose
 
-    res = _diagnose(data, config, write_config=write_config, figures_dir=figures)
+    res = _diagnose(data, defaults.robot_config(config), write_config=write_config, figures_dir=figures)
     if as_json:
         _emit_json(res)
         return
@@ -382,10 +617,11 @@ def diagnose(
 @app.command()
 @user_errors
 def calibrate(
-    experiment: Optional[Path] = typer.Argument(None, help="Calibration experiment (default experiments/calibration.yaml)."),
+    experiment: Optional[Path] = typer.Argument(None, help="Calibration experiment (default "
+                                                "./experiments/calibration.yaml, else the packaged one)."),
     config: Optional[Path] = ConfigOpt,
-    rig: str = typer.Option("sim", "--rig", help="sim (default) or serial."),
-    rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Rig YAML (default configs/rig-sim.yaml or configs/rig-serial.yaml)."),
+    rig: str = RigOpt,
+    rig_config: Optional[Path] = RigConfigOpt,
     out: Path = typer.Option(Path("results"), "--out", help="Where run directories go."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: the experiment's)."),
     write_config: Path = typer.Option(Path("configs/robot.calibrated.yaml"), "--write-config", help="Calibrated robot config to write."),
@@ -393,12 +629,12 @@ def calibrate(
     as_json: bool = JsonOpt,
 ):
     """Bending tests, E(p) identification, Delta E refinement on the circle, cross-validation; writes the calibrated config."""
+    from . import defaults
     from .experiments.calibrate import calibrate as _calibrate
+    from .experiments.kinds import get_kind
     from .experiments.spec import load_experiment
 
-    from .experiments.kinds import get_kind
-
-    path = experiment if experiment is not None else EXPERIMENTS_DIR / get_kind("calibration").default_file
+    path = experiment if experiment is not None else defaults.experiment_file(get_kind("calibration").default_file)
     exp = load_experiment(path)
     res = _calibrate(exp, config, rig, str(out), seed, progress=(not as_json) and sys.stdout.isatty(),
                      write_config=str(write_config), rig_config=rig_config, report=not no_report,
@@ -407,19 +643,35 @@ def calibrate(
     if as_json:
         _emit_json(res)
     else:
-        typer.echo(_summary_table(res))
-        m = res.get("modulus") or {}
-        if m:
-            typer.echo("E(p) = {a_kpa:.2f} + {b_kpa:.2f} tanh({c:.3f} - {d_per_bar:.3f} p) + {delta_kpa:.2f} kPa".format(**m))
-        for path_name, before in (res.get("rmse_before_mm") or {}).items():
-            after = (res.get("rmse_after_mm") or {}).get(path_name)
-            typer.echo(f"RMSE {path_name:8s} {before:.2f} -> {after:.2f} mm")
-        for w in res.get("warnings", []) + res.get("notes", []):
-            typer.echo(f"note: {w}")
-        if res.get("config_written"):
-            typer.echo(f"calibrated config: {res['config_written']}")
+        typer.echo(calibration_text(res))
     if code:
-        raise typer.Exit(code)
+        _stopped_run(res, code)
+
+
+def calibration_text(res: dict) -> str:
+    """What `softcli calibrate` prints: the bending tests (angles as the report draws them), the
+    law, each path's RMSE before and after, every warning, and the run directory on its own line."""
+    out = [summary_text({**res, "run_dir": res["run_dir"]}, "calibration").rsplit("\n\nstatus:", 1)[0]]
+    m = res.get("modulus") or {}
+    if m:
+        out.append("E(p) = {a_kpa:.2f} + {b_kpa:.2f} tanh({c:.3f} - {d_per_bar:.3f} p) {delta_kpa:+.2f} kPa".format(**m))
+    before, after = res.get("rmse_before_mm") or {}, res.get("rmse_after_mm") or {}
+    if before:
+        rows = []
+        for name, b in before.items():
+            a = after.get(name)
+            change = None if a is None or not b else 100.0 * (a / b - 1.0)
+            rows.append([name, b, a, change, (res.get("noise_floor_by_path_mm") or {}).get(name)])
+        out.append(text_table("tracking RMSE with the nominal model (before) and the calibrated one (after)",
+                              ["path", "before [mm]", "after [mm]", "change [%]", "noise floor [mm]"], rows))
+    warnings = res.get("warnings", [])
+    lines = [f"warnings: {len(warnings)}"] + [f"warning: {w}" for w in warnings] + [f"note: {n}" for n in res.get("notes", [])]
+    if res.get("config_written"):
+        lines.append(f"calibrated config: {res['config_written']}")
+    lines += [f"status: {res.get('status')}", "run directory:", str(res["run_dir"])]
+    out.append("\n".join(lines))
+    return "\n\n".join(out)
+
 
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):

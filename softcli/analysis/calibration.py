@@ -35,7 +35,7 @@ import pandas as pd
 
 from ..errors import InfeasibleError, InputError
 
-__all__ = ["identify_modulus", "modulus_dict", "e_curve_kpa", "robot_with_modulus", "noise_floor", "PARAMS",
+__all__ = ["identify_modulus", "unfold_bending_angles", "modulus_dict", "e_curve_kpa", "robot_with_modulus", "noise_floor", "PARAMS",
            "E_BOUNDS_KPA"]
 
 E_BOUNDS_KPA = (20.0, 2000.0)  # the search interval of E* (the seed's robot: ~190-260 kPa)
@@ -134,6 +134,32 @@ class _ConstantModulus:
         t = r.rotation[:, 2]
         a = math.degrees(math.atan2(float(t[0] * b[0] + t[1] * b[1]), float(t[2])))
         return a, r.tip, r.converged
+
+
+def unfold_bending_angles(p, th_model, th):
+    """Bending angles past 180 deg, as one test at rising pressure sweeps them.
+
+    acos(R33) folds an angle past 180 deg back (a test that keeps bending reads 170, 178, 175,
+    ...). Along the test (sorted by pressure p), the model's angle is unfolded (360 - theta) from
+    the step where it turns back after passing 150 deg; each measured angle then takes the branch
+    (theta or 360 - theta) nearer the model's. Returns (model, measured, whether anything was
+    unfolded), in the order given. The CLI's summary and the report's figures both use this, so
+    they quote the same angles.
+    """
+    order = np.argsort(np.asarray(p, float), kind="stable")
+    tm = np.asarray(th_model, float).copy()
+    t = np.asarray(th, float).copy()
+    folded = np.zeros(len(tm), bool)
+    peak = False
+    for a, b in zip(order[:-1], order[1:]):
+        if not peak and np.isfinite(tm[a]) and np.isfinite(tm[b]) and tm[a] > 150 and tm[b] < tm[a]:
+            peak = True
+        folded[b] = peak
+    tm[folded] = 360.0 - tm[folded]
+    alt = 360.0 - t
+    use_alt = np.isfinite(tm) & (np.abs(alt - tm) < np.abs(t - tm))
+    t[use_alt] = alt[use_alt]
+    return tm, t, bool(folded.any())
 
 
 def _unwrap(a: float, ref: float) -> float:

@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from .. import defaults
 from ..analysis.calibration import identify_modulus, modulus_dict, noise_floor, robot_with_modulus
 from ..config import ConfigError, load_rig_sim_config, load_robot_config
 from ..errors import HardwareError, InfeasibleError, InputError
@@ -72,7 +73,8 @@ class TrackingRunner:
              "paths": [p.model_dump(exclude_none=True) for p in paths]}
         texp = experiment_from_dict(d, f"calibrate tracking '{tag}'")
         res = run_experiment(texp, None, robot_cfg_path=str(cfg_path), rig_kind=self.rig_kind, out=str(self.dir),
-                             seed=self.seed, progress=self.progress, report=False, rig_config=self.rig_config)
+                             seed=self.seed, progress=self.progress, report=False, rig_config=self.rig_config,
+                             allow_unreachable=True)  # its paths were checked by the bending run
         if res["status"] != "complete":
             if res.get("exit_code") == 4:
                 raise HardwareError(f"tracking run {tag} ({res['run_dir']}): {res['summary'].get('reason')}")
@@ -179,6 +181,8 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
     """
     clock = {"start": time.perf_counter()}
     exp, exp_path = _calibration_experiment(exp, exp_path)
+    robot_cfg_path = defaults.robot_config(robot_cfg_path)  # ./configs first, then the packaged files
+    rig_config = defaults.rig_config(rig_kind, rig_config)
     nominal = load_robot_config(robot_cfg_path)
     bending = run_experiment(exp, exp_path, robot_cfg_path=robot_cfg_path, rig_kind=rig_kind, out=out, seed=seed,
                              progress=progress, report=False, rig_config=rig_config)
@@ -305,9 +309,11 @@ def _verdict_warnings(exp, tracked: Tracked) -> list[str]:
                             f"{100 * (ra[k] / ra[name] - 1):+.0f} % above the {name}'s ({ra[name]:.2f} mm) and "
                             f"{excess:.2f} mm above its noise floor: the calibrated model does not generalise "
                             "to that path")
-    for k in ra:
-        if k in rb and ra[k] - rb[k] > max(0.1, 0.1 * rb[k]):
-            warnings.append(f"the {k} RMSE is worse after calibration ({rb[k]:.2f} -> {ra[k]:.2f} mm)")
+    for k in ra:  # any path the calibrated model tracks worse than the nominal one is said
+        if k in rb and ra[k] > rb[k]:
+            warnings.append(f"the {k} RMSE is worse after calibration ({rb[k]:.2f} -> {ra[k]:.2f} mm, "
+                            f"{100 * (ra[k] / rb[k] - 1):+.1f} %)" if rb[k] > 0 else
+                            f"the {k} RMSE is worse after calibration ({rb[k]:.2f} -> {ra[k]:.2f} mm)")
     return warnings
 
 

@@ -27,12 +27,13 @@ from typing import Callable, Iterable
 
 import yaml
 
-from .. import __version__
+from .. import __version__, defaults
+from ..defaults import file_record
 from ..errors import HardwareError, InfeasibleError, InputError
 from ..rig.base import TruthSource
 from ..rig.registry import make_rig
 from ..serialize import plain, write_atomic
-from . import plans
+from . import plans, preflight
 from .integrity import (RunLock, SignalInterrupt, check_same_experiment, fingerprint, is_disk_full, log_clock_end,
                         repair_torn_tail, set_aside_unfinished, signals_as_interrupts, SpaceReserve)
 from .runtypes import Condition, Context, CsvLog, Progress
@@ -64,23 +65,36 @@ def report_subscriber(result: dict) -> None:
 def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str = "sim", out: str = "results",
                    seed: int | None = None, resume: str | None = None, progress: bool = True,
                    realtime: bool = False, rig_config=None, report: bool = True,
-                   subscribers: Iterable[Subscriber] = ()) -> dict:
+                   subscribers: Iterable[Subscriber] = (), allow_unreachable: bool = False) -> dict:
     """Execute an experiment; returns {"run_dir", "status", "summary"} (INTERFACES.md), plus
     "exit_code" when the run did not complete. Each subscriber is then called with that result;
-    report=True subscribes the report (figures and report.md)."""
+    report=True subscribes the report (figures and report.md).
+
+    robot_cfg_path / rig_config None: ./configs/robot.yaml and ./configs/rig-<rig>.yaml of the
+    working directory, else the packaged ones (softcli.defaults). On the simulated rig the true
+    robot is this robot unless the rig config names its own. Refused before any run directory is
+    made: a robot without pressure groups, a rig whose groups differ from the robot's, and (unless
+    allow_unreachable) an experiment whose waypoints are all out of the robot's reach (exit 3)."""
     from ..config import load_robot_config
     from ..model import RobotModel
 
+    robot_cfg_path = defaults.robot_config(robot_cfg_path)  # ./configs/robot.yaml first, then the packaged one
     robot_cfg = load_robot_config(robot_cfg_path)
     model = RobotModel(robot_cfg)
+    preflight.check_actuated(model, robot_cfg_path)
     plan = plans.build(exp, model)  # refused before anything moves or any directory is made
     if seed is not None and not 0 <= seed < 2**32:
         raise InputError(f"--seed = {seed}: allowed 0 to {2**32 - 1}")
     meta = _read_run(resume, exp) if resume else {}
     seed = meta.get("seed", seed) if resume else seed
     seed = exp.seed if seed is None else seed
-    rig = make_rig(rig_kind, exp.rig, seed, realtime, rig_config)
+    rig_config = defaults.rig_config(rig_kind, rig_config)
+    rig = make_rig(rig_kind, exp.rig, seed, realtime, rig_config, robot_cfg=robot_cfg)
+    preflight.check_rig_groups(rig, model, robot_cfg_path)
+    if not allow_unreachable:
+        preflight.refuse_all_unreachable(exp, model)
     as_run = _as_run(exp, robot_cfg, rig_kind, rig)
+    files = _files_used(exp_path, robot_cfg_path, rig_config, rig)
     if resume:
         check_same_experiment(meta, as_run, resume)
     run_dir = Path(resume) if resume else _new_run_dir(out, exp.name)
@@ -89,7 +103,7 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
         lock.acquire()
         reserve.hold()
         done, clock = _prepare_resume(run_dir, meta) if resume else (set(), None)
-        _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume))
+        _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume), files=files)
         write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
     except BaseException:
         lock.release()
@@ -165,11 +179,21 @@ def _as_run(exp, robot_cfg, rig_kind, rig) -> dict:
             "rig": {"kind": rig_kind, **plain(getattr(getattr(rig, "cfg", None), "model_dump", dict)())}}
 
 
-def _record_provenance(meta, exp_path, as_run, seed, done, resumed) -> None:
+def _files_used(exp_path, robot_path, rig_path, rig) -> dict:
+    """Every file the run reads, as run.yaml's `files:` (absolute path and sha256 of each). Not
+    part of the fingerprint: a resume compares contents, not where the files are."""
+    files = {"experiment": file_record(exp_path), "robot": file_record(robot_path), "rig": file_record(rig_path)}
+    if isinstance(rig, TruthSource):  # the simulated rig's true robot: its own file, or the run's robot
+        own = getattr(getattr(rig, "cfg", None), "robot", None)
+        files["rig_true_robot"] = file_record(own) if own else files["robot"]
+    return files
+
+
+def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None) -> None:
     now = _dt.datetime.now().isoformat(timespec="seconds")
     meta.update({
         "softcli_version": __version__, "git_commit": git_commit(), "experiment_file": exp_path,
-        **as_run, "fingerprint": fingerprint(*as_run.values()),
+        **as_run, "fingerprint": fingerprint(*as_run.values()), "files": files or {},
         "seed": seed, "start_time": meta.get("start_time") or now,
         "end_time": None, "status": "running", "reason": None, "finished_conditions": sorted(done),
         "command": " ".join(sys.argv),

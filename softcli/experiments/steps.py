@@ -12,7 +12,7 @@ from ..errors import InputError
 from ..units import G_ACC
 
 __all__ = ["AXES", "check_pressures", "check_gains_at", "dwell", "mean_quaternion", "xyz_columns",
-           "pressure_columns", "start_controller", "track_with_controller", "rmse_mm_between"]
+           "pressure_columns", "reached_pressures", "start_controller", "track_with_controller", "rmse_mm_between"]
 
 AXES = "xyz"
 
@@ -60,6 +60,16 @@ def dwell(ctx, seconds, cond_id, point, p_cmd, n_avg, ref=None, K=None, force=No
     valid = [x for x in got if x.valid][-n_avg:]
     mean = np.mean([x.position for x in valid], axis=0) if valid else np.full(3, np.nan)
     return mean, valid
+
+
+def reached_pressures(samples, p_cmd) -> np.ndarray:
+    """The mean pressures [bar] the regulators reported over `samples`; the command where none did."""
+    readings = [np.asarray(s.pressures_bar, float) for s in samples if s.pressures_bar is not None]
+    if readings:
+        p = np.mean(readings, axis=0)
+        if p.shape == np.shape(p_cmd) and np.all(np.isfinite(p)):
+            return np.clip(p, 0.0, None)
+    return np.asarray(p_cmd, float)
 
 
 def mean_quaternion(samples):

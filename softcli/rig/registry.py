@@ -5,9 +5,13 @@ experiment's `rig:` overrides, the seed, the realtime flag and the rig YAML. The
 entries import their rig class lazily (no numba for `softcli --help`); a new rig is its class
 in its own file under rig/ plus one `register_rig(...)` line here. What a rig can do beyond the
 `Rig` interface is read from its capabilities (`rig.base.TruthSource`, ...), never its name.
+
+A factory may also take a `robot_cfg` keyword (the robot config of the run, `--config`): the
+simulated rig then solves that robot as its true robot, unless its own YAML names one (`robot:`).
 """
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 from typing import Callable
 
@@ -18,11 +22,19 @@ __all__ = ["RigEntry", "RIGS", "register_rig", "make_rig", "rig_names"]
 
 @dataclass(frozen=True)
 class RigEntry:
-    """One `--rig` choice. make(overrides, seed, realtime, rig_config) -> an unopened Rig."""
+    """One `--rig` choice. make(overrides, seed, realtime, rig_config[, robot_cfg=]) -> an unopened Rig."""
 
     name: str
     help: str
     make: Callable
+
+    @property
+    def takes_robot(self) -> bool:
+        """Whether the factory takes the run's robot config (`robot_cfg=`)."""
+        try:
+            return "robot_cfg" in inspect.signature(self.make).parameters
+        except (TypeError, ValueError):
+            return False
 
 
 RIGS: dict[str, RigEntry] = {}
@@ -40,15 +52,18 @@ def rig_names() -> list[str]:
 
 
 def make_rig(name: str, overrides: dict | None = None, seed: int | None = None, realtime: bool = False,
-             rig_config=None):
-    """The rig `--rig name` means, built (not opened)."""
+             rig_config=None, robot_cfg=None):
+    """The rig `--rig name` means, built (not opened). robot_cfg: the run's robot config, given to
+    a factory that takes it (the simulated rig's true robot when its YAML names none)."""
     entry = RIGS.get(name)
     if entry is None:
         raise InputError(f"--rig {name!r}: allowed {', '.join(RIGS)}")
+    if entry.takes_robot:
+        return entry.make(overrides or {}, seed, realtime, rig_config, robot_cfg=robot_cfg)
     return entry.make(overrides or {}, seed, realtime, rig_config)
 
 
-def _make_sim(overrides, seed, realtime, rig_config):
+def _make_sim(overrides, seed, realtime, rig_config, robot_cfg=None):
     from ..config import RigSimConfig, load_rig_sim_config, model_from_dict
     from .sim import SimRig
 
@@ -59,9 +74,9 @@ def _make_sim(overrides, seed, realtime, rig_config):
         else:
             base[key] = val
     cfg = model_from_dict(RigSimConfig, base, "rig-sim (with the experiment's rig: overrides)")
-    # the simulated rig's true robot is its own (rig-sim `robot:`, default configs/robot.yaml),
-    # never the model under test: otherwise a model would always agree with its "measurement"
-    return SimRig(cfg, seed=seed, realtime=realtime)
+    # the true robot: the one the rig config names (`robot:`), else the run's robot (--config),
+    # with the rig's hidden effects on top; the model under test never sees those effects
+    return SimRig(cfg, robot_cfg=None if cfg.robot else robot_cfg, seed=seed, realtime=realtime)
 
 
 def _make_serial(overrides, seed, realtime, rig_config):
@@ -70,5 +85,6 @@ def _make_serial(overrides, seed, realtime, rig_config):
     return SerialRig.from_config(rig_config)
 
 
-register_rig("sim", _make_sim, "the simulated rig (configs/rig-sim.yaml plus the experiment's rig: overrides)")
+register_rig("sim", _make_sim, "the simulated rig (configs/rig-sim.yaml plus the experiment's rig: overrides); "
+             "its true robot is the --config robot unless rig-sim.yaml names one")
 register_rig("serial", _make_serial, "the Aurora tracker and Teensy regulators (configs/rig-serial.yaml)")

@@ -93,6 +93,14 @@ class AvoidanceKind(ExperimentKind):
                          "rmse_mm": rmse_mm_between(df, "", "_ref")}
         return {"conditions": out}
 
+    def console_tables(self, summary):
+        rows = [[c, v.get("strategy"), v.get("obstacle_displacement_mm"), v.get("max_contact_n"),
+                 v.get("max_penetration_mm"), v.get("rmse_outside_region_mm"), v.get("rmse_mm")]
+                for c, v in (summary.get("conditions") or {}).items()]
+        return [("obstacle avoidance",
+                 ["condition", "strategy", "obstacle moved [mm]", "max contact [N]", "max penetration [mm]",
+                  "RMSE outside region [mm]", "RMSE [mm]"], rows)]
+
     def compare_metrics(self, run):
         return metrics_per_row(run.summary.get("conditions"), {
             "obstacle moved [mm]": "obstacle_displacement_mm",

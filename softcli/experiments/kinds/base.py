@@ -30,6 +30,7 @@ __all__ = ["ExperimentKind", "KindError", "register", "metrics_per_row", "REGIST
 REQUIRED_DECLARATIONS = ("name", "title", "spec", "help")
 REQUIRED_HOOKS = ("build", "execute", "summarize", "plots", "tables", "compare_metrics")
 FIGURE_HOOKS = ("plots", "tables")  # a declared `figures` module provides these
+TRACKER_HZ = 40.0  # the tracker's frame rate an estimate assumes (configs/rig-sim.yaml, the Aurora)
 
 
 class KindError(TypeError):
@@ -68,6 +69,17 @@ class ExperimentKind:
 
     def compare_metrics(self, run) -> list:
         raise NotImplementedError
+
+    def estimate_s(self, exp, conditions) -> float:
+        """Seconds of rig time the conditions take: each point settles for dwell_s and collects
+        average_samples tracker frames (40 Hz). A kind whose points take longer says so."""
+        per_point = max(float(getattr(exp, "dwell_s", 0.0)), int(getattr(exp, "average_samples", 1)) / TRACKER_HZ)
+        return sum(c.points for c in conditions) * per_point
+
+    def console_tables(self, summary: dict) -> list:
+        """What a command prints after a run: [(title, headers, rows)] from summary.json. Empty:
+        the CLI lists every number of the summary."""
+        return []
 
     def compare_plots(self, runs) -> list:
         module = self._figures() if self.figures else None

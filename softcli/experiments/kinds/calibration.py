@@ -80,12 +80,23 @@ class CalibrationKind(ExperimentKind):
             ctx.progress.advance_point()
 
     def summarize(self, exp, pts, run_dir):
+        from ...analysis.calibration import unfold_bending_angles
+
         out = {}
         for cond, df in pts.groupby("condition", sort=False):
-            e = df["theta_deg"] - df["theta_model_deg"]
-            out[cond] = {"angle_rmse_deg": float(np.sqrt(np.nanmean(e**2))),
-                         "max_angle_deg": float(df["theta_deg"].max())}
+            # past 180 deg the measured acos(R33) folds back: unfolded as the report draws them
+            thm, th, _ = unfold_bending_angles(df["pressure_bar"], df["theta_model_deg"], df["theta_deg"])
+            e = th - thm
+            out[cond] = {"angle_rmse_deg": float(np.sqrt(np.nanmean(e**2))) if np.isfinite(e).any() else float("nan"),
+                         "max_angle_deg": float(np.nanmax(th)) if np.isfinite(th).any() else float("nan"),
+                         "max_angle_model_deg": float(np.nanmax(thm)) if np.isfinite(thm).any() else float("nan")}
         return {"conditions": out}
+
+    def console_tables(self, summary):
+        rows = [[c, v.get("max_angle_deg"), v.get("max_angle_model_deg"), v.get("angle_rmse_deg")]
+                for c, v in (summary.get("conditions") or {}).items()]
+        return [("bending tests (angles unfolded past 180 deg, as in the report)",
+                 ["test", "max angle [deg]", "model max angle [deg]", "angle RMSE [deg]"], rows)]
 
     def compare_metrics(self, run):
         return metrics_per_row(run.summary.get("conditions"), {

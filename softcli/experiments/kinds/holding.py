@@ -91,3 +91,14 @@ class HoldingKind(ExperimentKind):
                 for g, r in (v.get("rmse_mm") or {}).items():
                     rows[f"{path} {load} {g}"] = r
         return [("RMSE [mm]", rows)]
+
+    def console_tables(self, summary):
+        rows = []
+        for path, loads in (summary.get("paths") or {}).items():
+            for load, v in (loads or {}).items():
+                first = next(iter(v.get("rmse_mm") or {}), None)
+                p_vs_first = {w["b"]: w["p"] for w in v.get("welch") or [] if w.get("a") == first}
+                for g, r in (v.get("rmse_mm") or {}).items():
+                    rows.append([path, load, g, r, (v.get("rmse_std_mm") or {}).get(g), p_vs_first.get(g)])
+        return [("trajectory RMSE under load (mean over repeats; Welch p against the first gain)",
+                 ["path", "load", "gain [N/m]", "RMSE [mm]", "repeat std [mm]", "Welch p"], rows)]

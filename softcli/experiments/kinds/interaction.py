@@ -7,6 +7,7 @@ import numpy as np
 
 from ...config import ConfigModel
 from ...rig.base import Load
+from ...units import G_ACC
 from ..fields import Common, Field, Gains3, NonNeg, Pos, Real
 from ..runtypes import Condition
 from ..steps import AXES, check_gains_at, check_pressures, dwell, start_controller
@@ -28,6 +29,10 @@ class Interaction(Common):
     kind: Literal["interaction"]
     pressures_bar: list[NonNeg] = Field(default_factory=lambda: [0.5, 0.0, 0.0])
     stages: list[Stage]
+
+
+def _times(v, k):
+    return None if v is None else v * k
 
 
 def push_profile(axis: int, amplitude_n: float, duration_s: float, t0: float):
@@ -100,6 +105,17 @@ class InteractionKind(ExperimentKind):
             out[cond] = {"max_displacement_mm": float(d.abs().max() * 1e3), "compliance_mm_per_n": slope,
                          "expected_mm_per_n": float(pts.loc[pts["condition"] == cond, "expected_mm_per_n"].iloc[0])}
         return {"stages": out}
+
+    def estimate_s(self, exp, conditions):
+        """Each stage: half a second to settle, then its push."""
+        return sum(0.5 + st.duration_s for st in exp.stages)
+
+    def console_tables(self, summary):
+        to_g = G_ACC * 1e-3  # mm/N -> mm/g: a gram's weight is G_ACC mN
+        rows = [[c, v.get("compliance_mm_per_n"), _times(v.get("compliance_mm_per_n"), to_g), v.get("expected_mm_per_n"),
+                 v.get("max_displacement_mm")] for c, v in (summary.get("stages") or {}).items()]
+        return [("compliance under the scripted push",
+                 ["stage", "compliance [mm/N]", "[mm/g]", "expected [mm/N]", "max displacement [mm]"], rows)]
 
     def compare_metrics(self, run):
         return metrics_per_row(run.summary.get("stages"), {

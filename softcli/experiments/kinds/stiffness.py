@@ -13,7 +13,9 @@ from ..runtypes import Condition
 from ..steps import AXES, check_gains_at, check_pressures, dwell, pressure_columns, start_controller, xyz_columns
 from .base import ExperimentKind, register
 
-__all__ = ["StiffnessConfiguration", "Stiffness", "StiffnessKind"]
+__all__ = ["StiffnessConfiguration", "Stiffness", "StiffnessKind", "MM_PER_G_TO_MM_PER_N"]
+
+MM_PER_G_TO_MM_PER_N = 1e3 / G_ACC  # a compliance in mm/g, per newton: 1 g weighs G_ACC * 1e-3 N
 
 
 class StiffnessConfiguration(ConfigModel):
@@ -107,11 +109,15 @@ class StiffnessKind(ExperimentKind):
         for (cfg, k), df in pts.groupby(["configuration", "gain_n_m"], sort=False):
             slopes = [compliance_slope(r["load_g"], r["deflection_mm"] * 1e-3)[0] for _, r in df.groupby("repeat")]
             pooled = compliance_slope(df["load_g"], df["deflection_mm"] * 1e-3)
+            std = float(np.std(slopes, ddof=1)) if len(slopes) > 1 else float("nan")
+            expected = float(df["expected_mm_per_g"].iloc[0])
             out.setdefault(cfg, {})[f"{k:g}"] = {
                 "gain_n_m": float(k), "compliance_mm_per_g": pooled[0], "r2": pooled[2],
-                "repeat_std_mm_per_g": float(np.std(slopes, ddof=1)) if len(slopes) > 1 else float("nan"),
-                "expected_mm_per_g": float(df["expected_mm_per_g"].iloc[0]),
-                "achieved_over_expected": pooled[0] / float(df["expected_mm_per_g"].iloc[0])}
+                "repeat_std_mm_per_g": std, "expected_mm_per_g": expected,
+                "achieved_over_expected": pooled[0] / expected,
+                # the same compliances per newton (a gram's weight is G_ACC mN), as interact speaks
+                "compliance_mm_per_n": pooled[0] * MM_PER_G_TO_MM_PER_N, "repeat_std_mm_per_n": std * MM_PER_G_TO_MM_PER_N,
+                "expected_mm_per_n": expected * MM_PER_G_TO_MM_PER_N}
         for cfg, rows in out.items():
             base = rows.get("0", {}).get("compliance_mm_per_g")
             for r in rows.values():
@@ -128,3 +134,18 @@ class StiffnessKind(ExperimentKind):
             for g, r in (v.get("gains") or {}).items():
                 rows[f"{cfg} k={g}"] = r.get("compliance_mm_per_g")
         return [("compliance [mm/g]", rows)]
+
+    def estimate_s(self, exp, conditions):
+        """Each load is held hold_s (and the unloaded start too)."""
+        return sum(c.points for c in conditions) * max(float(exp.hold_s), exp.average_samples / 40.0)
+
+    def console_tables(self, summary):
+        rows = []
+        for cfg, v in (summary.get("configurations") or {}).items():
+            for g, r in (v.get("gains") or {}).items():
+                rows.append([cfg, r.get("gain_n_m"), r.get("compliance_mm_per_n"), r.get("compliance_mm_per_g"),
+                             r.get("repeat_std_mm_per_n"), r.get("expected_mm_per_n"), r.get("achieved_over_expected"),
+                             r.get("r2"), r.get("variation_ratio_pct")])
+        return [("compliance along the loaded axis (pooled over repeats)",
+                 ["configuration", "gain [N/m]", "compliance [mm/N]", "[mm/g]", "repeat std [mm/N]",
+                  "expected [mm/N]", "achieved/expected", "r2", "change vs gain 0 [%]"], rows)]

@@ -8,7 +8,7 @@ import numpy as np
 from ..fields import Common, PathSpec
 from ..paths import make_path
 from ..runtypes import Condition
-from ..steps import dwell, pressure_columns, rmse_mm_between, xyz_columns
+from ..steps import dwell, pressure_columns, reached_pressures, rmse_mm_between, xyz_columns
 from .base import ExperimentKind, metrics_per_row, register
 
 __all__ = ["Tracking", "TrackingKind"]
@@ -40,12 +40,17 @@ class TrackingKind(ExperimentKind):
         model.reset()
         for i, q in enumerate(pts):
             ik = model.inverse(q)
-            mean, _ = dwell(ctx, exp.dwell_s, cond.id, i, ik.pressures_bar, exp.average_samples, ref=q)
+            mean, valid = dwell(ctx, exp.dwell_s, cond.id, i, ik.pressures_bar, exp.average_samples, ref=q)
+            # the model's prediction for the pressures the regulators reached (their reading over the
+            # averaged samples; the command where there is none): measured minus this is the model's
+            # error, without the inverse solver's miss or the regulators' rounding
+            p_meas = np.minimum(reached_pressures(valid, ik.pressures_bar), model.pressure_max_bar)
+            model_tip = model.forward(p_meas).tip if len(p_meas) else ik.tip
             ctx.points.write({"condition": cond.id, "point": i, **xyz_columns("_ref", q), **xyz_columns("", mean),
-                              **xyz_columns("_model", ik.tip), **pressure_columns(ik.pressures_bar),
-                              "reachable": int(ik.converged),
+                              **xyz_columns("_model", model_tip), **pressure_columns(ik.pressures_bar),
+                              **pressure_columns(p_meas, "_meas"), "reachable": int(ik.converged),
                               "ik_error_mm": ik.error_m * 1e3, "error_mm": np.linalg.norm(mean - q) * 1e3,
-                              "model_error_mm": np.linalg.norm(mean - ik.tip) * 1e3})
+                              "model_error_mm": np.linalg.norm(mean - model_tip) * 1e3})
             ctx.progress.advance_point()
 
     def summarize(self, exp, pts, run_dir):
@@ -59,5 +64,11 @@ class TrackingKind(ExperimentKind):
     def compare_metrics(self, run):
         return metrics_per_row(run.summary.get("conditions"), {
             "RMSE [mm]": "rmse_mm",
-            "RMSE vs model [mm]": "model_rmse_mm",
+            "model error RMSE [mm]": "model_rmse_mm",
         })
+
+    def console_tables(self, summary):
+        rows = [[c, v.get("points"), v.get("unreachable_points"), v.get("rmse_mm"), v.get("model_rmse_mm"),
+                 v.get("max_error_mm")] for c, v in (summary.get("conditions") or {}).items()]
+        return [("tracking: measured tip vs the target, and vs the model's tip for the pressures reached",
+                 ["path", "points", "unreachable", "RMSE [mm]", "model error RMSE [mm]", "max error [mm]"], rows)]

@@ -1,0 +1,96 @@
+"""Where softcli's default files come from: the directory you work in first, then the packaged ones.
+
+A file you did not name on the command line (an experiment `experiments/<name>.yaml`, the robot
+`configs/robot.yaml`, the rig `configs/rig-sim.yaml` or `configs/rig-serial.yaml`) is looked for
+under the current working directory first. Only when it is not there is the copy that ships with
+softcli used, and a one-line note on stderr names that file, so an edited local copy is never
+silently ignored. The loaders (softcli.config) are then always given an explicit path.
+
+`file_record(path)` is what run.yaml records of every file a run used: its absolute path and
+the sha256 of its bytes.
+"""
+from __future__ import annotations
+
+import hashlib
+import sys
+from pathlib import Path
+
+from .errors import InputError
+
+__all__ = ["PACKAGE_ROOT", "ROBOT", "RIG_FILES", "resolve", "experiment_file", "robot_config", "rig_config",
+           "file_record", "packaged_experiments", "local_experiments"]
+
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # the repository (or install) holding configs/ and experiments/
+ROBOT = "configs/robot.yaml"
+RIG_FILES = {"sim": "configs/rig-sim.yaml", "serial": "configs/rig-serial.yaml"}
+_noted: set[str] = set()
+
+
+def _note(relative: str, packaged: Path) -> None:
+    """Once per file and process: the packaged file is used because there is no local one."""
+    if relative in _noted:
+        return
+    _noted.add(relative)
+    print(f"softcli: note: no {relative} in {Path.cwd()}; using the packaged {packaged}", file=sys.stderr, flush=True)
+
+
+def resolve(relative: str, given=None, *, note: bool = True) -> Path | None:
+    """The file to use for `relative` (e.g. "configs/robot.yaml"): `given` if named, else
+    ./relative if it exists, else the packaged copy (with a note on stderr), else None."""
+    if given is not None:
+        return Path(given)
+    local = Path.cwd() / relative
+    if local.is_file():
+        return local
+    packaged = PACKAGE_ROOT / relative
+    if packaged.is_file():
+        if note and packaged.resolve() != local.resolve():
+            _note(relative, packaged)
+        return packaged
+    return None
+
+
+def experiment_file(name: str, given=None) -> Path:
+    """An experiment file: `given`, or experiments/<name> here, or the packaged one."""
+    path = resolve(f"experiments/{name}", given)
+    if path is None:
+        raise InputError(f"experiments/{name}: not found here ({Path.cwd()}) nor among the packaged experiments")
+    return path
+
+
+def robot_config(given=None) -> Path | None:
+    """The robot config: `given`, ./configs/robot.yaml, or the packaged one (None: built-in defaults)."""
+    return resolve(ROBOT, given)
+
+
+def rig_config(rig_kind: str, given=None) -> Path | None:
+    """The rig config of `--rig rig_kind`: `given`, or ./configs/rig-<kind>.yaml, or the packaged one.
+    A rig without a default file gets `given` (possibly None)."""
+    relative = RIG_FILES.get(rig_kind)
+    if relative is None:
+        return None if given is None else Path(given)
+    return resolve(relative, given)
+
+
+def file_record(path) -> dict | None:
+    """{"path": absolute path, "sha256": hash of the bytes} of a file a run used; None for none."""
+    if path is None:
+        return None
+    p = Path(path).resolve()
+    try:
+        digest = hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError:
+        digest = None
+    return {"path": str(p), "sha256": digest}
+
+
+def local_experiments() -> list[Path]:
+    """experiments/*.yaml under the current working directory."""
+    d = Path.cwd() / "experiments"
+    return sorted(d.glob("*.yaml")) if d.is_dir() else []
+
+
+def packaged_experiments() -> list[Path]:
+    """The experiment files that ship with softcli."""
+    d = PACKAGE_ROOT / "experiments"
+    return sorted(d.glob("*.yaml")) if d.is_dir() else []
