@@ -17,6 +17,7 @@ __all__ = ["app", "main", "user_errors", "split_vector_options", "text_table", "
 
 app = typer.Typer(
     add_completion=True,
+    rich_markup_mode=None,  # help texts are plain: "[bar]" is a unit, not a style tag
     no_args_is_help=True,
     help="softcli: experiment runner for pneumatic soft continuum robots "
          "(Cosserat statics, compliance, inverse solver, benchmarks).",
@@ -316,7 +317,7 @@ def summary_text(result: dict, kind_name: str | None) -> str:
     tail = []
     if "tracker_frames_skipped" in summ:
         tail.append(f"tracker frames skipped: {summ['tracker_frames_skipped']}")
-    tail.append(f"status: {result.get('status')}" + (f" ({result['reason']})" if result.get("reason") else ""))
+    tail.append(f"status: {result.get('status')}")  # why a run stopped goes to stderr, once (_stopped_run)
     tail += ["run directory:", str(result["run_dir"])]
     return text + "\n\n" + "\n".join(tail)
 
@@ -676,7 +677,7 @@ def calibration_text(res: dict) -> str:
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):
     if version:
-        from . import __version__
+        from .version import __version__
 
         typer.echo(f"softcli {__version__}")
         raise typer.Exit(0)

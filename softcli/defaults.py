@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["PACKAGE_ROOT", "ROBOT", "RIG_FILES", "resolve", "experiment_file", "robot_config", "rig_config",
+__all__ = ["PACKAGE_ROOT", "ROBOT", "RIG_FILES", "resolve", "load_robot_config", "experiment_file", "robot_config", "rig_config",
            "file_record", "packaged_experiments", "local_experiments"]
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # the repository (or install) holding configs/ and experiments/
@@ -94,3 +94,11 @@ def packaged_experiments() -> list[Path]:
     """The experiment files that ship with softcli."""
     d = PACKAGE_ROOT / "experiments"
     return sorted(d.glob("*.yaml")) if d.is_dir() else []
+
+
+def load_robot_config(path=None):
+    """The robot config (softcli.config.RobotConfig) of `path`, or of ./configs/robot.yaml, else
+    of the packaged one (with a note), else the built-in defaults."""
+    from .config import load_robot_config as load
+
+    return load(robot_config(path))

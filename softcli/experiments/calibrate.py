@@ -29,7 +29,7 @@ from ..serialize import plain, write_atomic
 from .runner import report_subscriber, run_experiment
 from .spec import experiment_from_dict, load_experiment
 
-__all__ = ["calibrate", "TrackingRunner", "refine_offset", "write_robot_yaml"]
+__all__ = ["calibrate", "TrackingRunner", "Tracked", "refine_offset", "verdict_warnings", "write_robot_yaml"]
 
 
 def write_robot_yaml(path: Path, data: dict, comment: str) -> None:
@@ -196,7 +196,7 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
     clock["identification"] = time.perf_counter()
     tracker = TrackingRunner(exp, run_dir / "tracking", nominal_path, rig_kind, seed, rig_config, progress)
     tracked = _track_refine_validate(exp, tracker, nominal.to_dict(), ident_mod, ident_dict, refine_evaluations)
-    warnings = list(ident["warnings"]) + tracked.warnings + _verdict_warnings(exp, tracked)
+    warnings = list(ident["warnings"]) + tracked.warnings + verdict_warnings(exp, tracked)
     written = _write_calibrated_config(write_config, run_dir, tracked)
     result = _calibration_result(run_dir, ident, tracked, tracker, warnings, written, clock)
     _dump(run_dir, result)
@@ -288,7 +288,7 @@ def _track_refine_validate(exp, tracker, nominal_dict, ident_mod, ident_dict, re
     return out
 
 
-def _verdict_warnings(exp, tracked: Tracked) -> list[str]:
+def verdict_warnings(exp, tracked: Tracked) -> list[str]:
     """What the after-runs say about the calibrated model: above the noise floor, not generalising
     to a validation path, or worse than before."""
     warnings: list[str] = []

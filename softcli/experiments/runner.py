@@ -27,7 +27,8 @@ from typing import Callable, Iterable
 
 import yaml
 
-from .. import __version__, defaults
+from .. import defaults
+from ..version import __version__
 from ..defaults import file_record
 from ..errors import HardwareError, InfeasibleError, InputError
 from ..rig.base import TruthSource

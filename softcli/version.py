@@ -1,0 +1,4 @@
+"""softcli's version, in a module of its own so that any module can import it without importing the package API."""
+__all__ = ["__version__"]
+
+__version__ = "0.1.0"
