@@ -2,7 +2,7 @@
 
 `softcli workspace [--config FILE]` solves the forward statics over a grid of pressures (every
 group from 0 to pressure_max_bar, `RobotModel.forward_batch`), writes the tips as a CSV and
-draws them: a top view (x-y), a side view (x-z), the reach per height (radius sqrt(x^2 + y^2)
+draws them: a top view (x-y), the x-z slice through the axis, the reach per height (radius sqrt(x^2 + y^2)
 against z, the envelope an experiment's paths must stay inside) and a 3-D view. At a few poses
 (the rest pose, each group alone at half and full pressure, each neighbouring pair at half) it
 draws the compliance ellipsoid: the tip displacements {C f : |f| = F} under a tip force of
@@ -143,7 +143,10 @@ def _figure(ws: Workspace, path: Path, title: str, force_n: float | None) -> flo
     ax3 = fig.add_subplot(2, 2, 4, projection="3d")
     sc = ax_top.scatter(t[:, 0], t[:, 1], c=t[:, 2], s=3, cmap="viridis", linewidths=0)
     fig.colorbar(sc, ax=ax_top, label="z [mm]", shrink=0.85)
-    ax_side.scatter(t[:, 0], t[:, 2], c=t[:, 1], s=3, cmap="coolwarm", linewidths=0)
+    slab = max(2.0, 0.03 * span)  # the x-z slice: tips within this of the plane y = 0
+    near = np.abs(t[:, 1]) <= slab
+    ax_side.scatter(t[:, 0], t[:, 2], s=2, color="0.8", linewidths=0, label="all tips (projection)")
+    ax_side.scatter(t[near, 0], t[near, 2], s=4, color="#1f4e79", linewidths=0, label=f"slice |y| ≤ {slab:.0f} mm")
     ax_r.scatter(r, t[:, 2], s=3, color="0.45", linewidths=0, label="tips on the pressure grid")
     # the reach envelope: the largest radius in each height band
     if len(t) > 1:
@@ -168,14 +171,14 @@ def _figure(ws: Workspace, path: Path, title: str, force_n: float | None) -> flo
         s = np.tensordot(A, sphere, axes=1) + c[:, None, None]
         ax3.plot_wireframe(s[0], s[1], s[2], color="#c0392b", lw=0.4, alpha=0.8)
     ax_top.set(xlabel="x [mm]", ylabel="y [mm]", title="top view (x-y), colour: z")
-    ax_side.set(xlabel="x [mm]", ylabel="z [mm]", title="side view (x-z), colour: y")
+    ax_side.set(xlabel="x [mm]", ylabel="z [mm]", title="side view (x-z): the slice y ≈ 0")
     ax_r.set(xlabel="radius √(x²+y²) [mm]", ylabel="z [mm]", title="reach per height (any azimuth)")
     for ax in (ax_top, ax_side):
         ax.set_aspect("equal", adjustable="datalim")
     for ax in (ax_side, ax_r):
         ax.invert_yaxis()  # z points down from the clamp
-    if any(ax.get_legend_handles_labels()[0] for ax in (ax_top,)):
-        ax_top.legend(loc="lower left", fontsize=7)
+    ax_top.legend(loc="lower left", fontsize=7)
+    ax_side.legend(loc="lower left", fontsize=7)
     ax_r.legend(loc="lower right", fontsize=7)
     ax3.set(xlabel="x [mm]", ylabel="y [mm]", zlabel="z [mm]", title="3-D view with compliance ellipsoids")
     if len(t):

@@ -130,7 +130,7 @@ def test_four_group_robot_end_to_end(tmp_path):
     cfg = write_yaml(tmp_path / "my-robot4.yaml", robot4())
     p4 = [0.5, 0, 0, 0]
     files = {
-        "track": small_tracking(name="track4"),
+        "track": small_tracking(n=12, name="track4"),
         "stiffness-test": {"kind": "stiffness", "name": "stiff4", "repeats": 2, "hold_s": 1.0,
                            "configurations": [{"name": "x", "pressures_bar": p4, "axis": "x", "gains_n_m": [0, 5],
                                                "loads_g": [1, 2]}]},

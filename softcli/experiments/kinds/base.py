@@ -18,6 +18,11 @@ its propagators in one registry). It declares:
   figure code is long declares `figures`, the module (e.g. "softcli.report.tracking") whose
   plots(run), tables(run) and compare_plots(runs) are then its own.
 
+Optional hooks with defaults: estimate_s(exp, conditions) -> the rig time of the conditions
+(`softcli list`, `--dry-run`; default: each point dwells dwell_s and collects average_samples
+frames), and console_tables(summary) -> [(title, headers, rows)], what a command prints after a
+run (default: every number of the summary).
+
 `register` refuses a kind that leaves any of these out, naming what is missing.
 """
 from __future__ import annotations
