@@ -21,7 +21,6 @@ unexplained: numbers whose ratio is outside x/÷ UNEXPLAINED_FACTOR after the fi
 from __future__ import annotations
 
 import copy
-import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -33,8 +32,10 @@ from ..serialize import plain
 from .evidence_schema import CONTEXT, FITTABLE, KINDS, UNITS, load_evidence, parse_evidence, select
 from .evidence_sim import Simulator, commanding_config
 
-__all__ = ["CONTEXT", "FITTABLE", "KINDS", "UNITS", "UNEXPLAINED_FACTOR", "FitResult", "Simulator",
-           "commanding_config", "effect_specs", "fit", "load_evidence", "parse_evidence", "predict", "select"]
+__all__ = ["CONTEXT", "FITTABLE", "KINDS", "UNITS", "UNEXPLAINED_FACTOR", "DEFAULT_FIT_GROUPS",
+           "DEFAULT_HELDOUT_GROUPS", "DEFAULT_CANDIDATES", "FitResult", "Simulator", "commanding_config",
+           "diagnose_evidence", "effect_specs", "fit", "is_evidence_file", "load_evidence", "parse_evidence",
+           "predict", "select", "text_report"]
 
 UNEXPLAINED_FACTOR = 1.3
 FAILED_RESIDUAL = 3.0  # log-ratio given to a number the candidate cannot produce (a loop that runs away)
@@ -70,39 +71,28 @@ class _Spec:
     to_params: object
     from_params: object
     neutral: tuple
-
-
-# effects the config may accept before softcli.analysis.effects describes them
-_FALLBACK = {
-    "stiffness_scale": (("factor",), (0.05,), (50.0,), (0.1,), (1.0,),
-                        lambda x: {"factor": float(x[0])}, lambda p: [p.get("factor", 1.0)]),
-    "axial_stiffness_scale": (("factor",), (0.05,), (50.0,), (0.1,), (1.0,),
-                              lambda x: {"factor": float(x[0])}, lambda p: [p.get("factor", 1.0)]),
-    "tip_offset": (("dx_mm", "dy_mm", "dz_mm"), (-50.0,) * 3, (50.0,) * 3, (1.0,) * 3, (0.0,) * 3,
-                   lambda x: {"offset_mm": [float(v) for v in x]}, lambda p: list(p.get("offset_mm", [0, 0, 0]))),
-}
+    step: tuple = ()
+    starts: tuple = ()
 
 
 def effect_specs(names) -> list[_Spec]:
-    """Fitted-vector descriptions of the named effects; refuses names the robot config does not accept."""
-    from . import effects as fx
+    """Fitted-vector descriptions of the named effects, from the effect registry (softcli.effects):
+    its labels, bounds, typical sizes, finite-difference steps and neutral point. Refuses names the
+    registry does not know and effects that cannot change a steady state (time filters)."""
+    from .. import effects as fx
 
     out = []
     for name in names:
-        if name not in EFFECT_PARAMETERS:
+        if name not in fx.EFFECTS:
             raise InputError(f"effects: {name!r} is not an effect the robot config accepts; allowed "
                              f"{', '.join(EFFECT_PARAMETERS)}")
-        s = fx.SPECS.get(name)
-        if s is not None:
-            out.append(_Spec(name, s.labels, s.lower, s.upper, s.scale,
-                             (lambda x, s=s: s.parameters(x, exact=True)), (lambda p, s=s: s.vector(p)),
-                             tuple(s.neutral())))
-        elif name in _FALLBACK:
-            labels, lo, hi, sc, neu, to, frm = _FALLBACK[name]
-            out.append(_Spec(name, labels, lo, hi, sc, to, frm, neu))
-        else:
-            raise InputError(f"effects: {name!r}: no parameter description to fit it with (known: "
-                             f"{', '.join(sorted(set(fx.SPECS) | set(_FALLBACK)))})")
+        s = fx.EFFECTS[name]
+        if s.kind == "time":
+            raise InputError(f"effects: {name!r} is a time filter; summary evidence is steady state and cannot "
+                             f"see it (allowed: {', '.join(n for n in fx.NAMES if fx.EFFECTS[n].kind != 'time')})")
+        out.append(_Spec(name, tuple(s.labels), tuple(s.lower), tuple(s.upper), tuple(s.scale),
+                         (lambda x, s=s: s.parameters_of(x, exact=True)), (lambda p, s=s: s.vector(p)),
+                         tuple(s.neutral()), tuple(s.step), tuple(tuple(v) for v in s.starts)))
     return out
 
 
@@ -160,10 +150,28 @@ def _flat(params: dict):
             yield k, v
 
 
+COARSE_FRACTIONS = (0.03, 0.1, 0.25, 0.5)
+
+
+def _coarse_values(x0: float, lo: float, hi: float) -> list:
+    """Coarse trial values of one parameter between its bounds, for the starting search."""
+    out = []
+    for f in COARSE_FRACTIONS:
+        for b in (lo, hi):
+            if x0 > 0 and lo > 0:  # a positive factor: geometric
+                out.append(x0 * (b / x0) ** f)
+            else:
+                out.append(x0 + f * (b - x0))
+    return [v for v in out if lo <= v <= hi and v != x0]
+
+
 def _log_ratios(pred, meas) -> np.ndarray:
+    """log(predicted / measured), within +-FAILED_RESIDUAL: a number the candidate cannot produce
+    (NaN) counts as FAILED_RESIDUAL, and so does a ratio beyond x/÷ exp(FAILED_RESIDUAL) (e.g. an
+    error of exactly 0 predicted), so that no single row decides a gap on its own."""
     r = np.full(len(meas), FAILED_RESIDUAL)
     ok = np.isfinite(pred) & (pred > 0)
-    r[ok] = np.log(pred[ok] / meas[ok])
+    r[ok] = np.clip(np.log(pred[ok] / meas[ok]), -FAILED_RESIDUAL, FAILED_RESIDUAL)
     return r
 
 
@@ -227,7 +235,11 @@ def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_off
     def residuals(x):
         return _log_ratios(preds(entries_fit, x), meas_fit)
 
-    steps = 1e-2 * scale
+    # finite-difference steps: the registry's, but not below 1 % of the typical size (the fixed points
+    # of the gain rows are solved to FIXED_POINT_ACCEPT_M, which a smaller step would see as noise)
+    steps = np.maximum(np.concatenate([s.step for s in specs]) if specs else np.zeros(0), 1e-2 * scale)
+    # least_squares' x_scale: the typical size, or a twentieth of the bounds' span if larger
+    span = np.maximum(scale, 0.05 * (hi - lo))
 
     def jac(x, r0=None):
         r0 = residuals(x) if r0 is None else r0
@@ -242,20 +254,27 @@ def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_off
     before_fit = preds(entries_fit, base_x := x0.copy())
     notes = []
     if specs:
-        # an RMSE is |a distance|: its log has a cusp where the distance vanishes, e.g. at a nominal
-        # start that tracks exactly. So start from the best two of a coarse grid (neutral +- 2
-        # typical sizes per parameter, all combinations up to 3 parameters, else one at a time)
+        # an RMSE is |a distance|: its log has a cusp where the distance vanishes (e.g. at a nominal
+        # start that tracks exactly), and an effect such as a stiffness factor of 3 lies far from its
+        # neutral value in the registry's typical sizes. So the starts are: neutral, and the result of
+        # two passes of a coordinate search over a coarse grid spanning each parameter's bounds
+        # (COARSE_FRACTIONS of the way to each bound; geometric for a positive multiplicative one)
         starts = [x0]
-        offsets = ([np.array(o) for o in itertools.product((-2.0, 0.0, 2.0), repeat=n_x)]
-                   if n_x <= 3 else [s_ * np.eye(n_x)[j] for j in range(n_x) for s_ in (-2.0, 2.0)])
-        for o in offsets:
-            if np.any(o):
-                starts.append(np.clip(x0 + o * scale, lo, hi))
-        costs = [float(np.sum(residuals(xs) ** 2)) for xs in starts]
+        xc, cc = x0.copy(), float(np.sum(residuals(x0) ** 2))
+        for _ in range(2):
+            for j in range(n_x):
+                for v in _coarse_values(x0[j], lo[j], hi[j]):
+                    xt = xc.copy()
+                    xt[j] = v
+                    ct = float(np.sum(residuals(xt) ** 2))
+                    if ct < cc:
+                        xc, cc = xt, ct
+        if np.any(xc != x0):
+            starts.append(xc)
         best = None
         nfev = 0
-        for i in np.argsort(costs)[:2]:
-            sol = least_squares(residuals, starts[i], jac=lambda x: jac(x), bounds=(lo, hi), x_scale=scale,
+        for xs in starts:
+            sol = least_squares(residuals, xs, jac=lambda x: jac(x), bounds=(lo, hi), x_scale=span,
                                 method="trf", max_nfev=max_nfev)
             nfev += int(sol.nfev)
             if best is None or sol.cost < best.cost:
@@ -325,3 +344,235 @@ def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_off
                      gap_after={"fit": gap("fit", "after"), "heldout": gap("heldout", "after")},
                      unexplained=unexplained, config=config_of(x), success=success, message=message,
                      nfev=nfev, notes=notes)
+
+
+# ----------------------------------------------------------------------------- the workflow
+DEFAULT_FIT_GROUPS = ("table6-config1", "tracking-circle")
+DEFAULT_HELDOUT_GROUPS = ("table6-config2", "table5", "tracking-validation", "holding-k0", "holding-gain", "bending")
+# candidate effect sets, by physics (docs/thesis.md): a known tip load sees absolute stiffness
+# (stiffness_scale); the circle at z = 0.11 m sees the elongation under pressure (axial_stiffness_scale);
+# then one more static effect that moves sag, bending per bar or the tracked point
+DEFAULT_CANDIDATES = (
+    ("stiffness_scale",),
+    ("stiffness_scale", "axial_stiffness_scale"),
+    ("stiffness_scale", "axial_stiffness_scale", "tip_mass"),
+    ("stiffness_scale", "axial_stiffness_scale", "modulus_offset"),
+    ("stiffness_scale", "axial_stiffness_scale", "regulator_gain"),
+)
+
+
+def is_evidence_file(path) -> bool:
+    """True when `path` is a summary-evidence YAML (schema softcli-evidence/1 or a top-level evidence: list),
+    so `softcli diagnose` should fit it with diagnose_evidence instead of reading it as a CSV of samples."""
+    from pathlib import Path
+
+    p = Path(path)
+    if p.suffix.lower() not in (".yaml", ".yml") or not p.is_file():
+        return False
+    import yaml
+
+    try:
+        with open(p, encoding="utf-8") as f:
+            data = yaml.safe_load(f)
+    except (OSError, yaml.YAMLError):
+        return False
+    return isinstance(data, dict) and (data.get("schema") == "softcli-evidence/1" or isinstance(data.get("evidence"), list))
+
+
+def _has_gain(e) -> bool:
+    g = getattr(e, "gain_n_m", None)
+    if g is not None:
+        return g != 0
+    return any(getattr(e, "gains_n_m", None) or [])
+
+
+def _effects_list(effects) -> list:
+    if effects is None:
+        return [list(c) for c in DEFAULT_CANDIDATES]
+    if isinstance(effects, str):
+        effects = [effects]
+    out = []
+    for item in effects:  # "a,b" one candidate set; "a+b;c" (CLI) several
+        for cand in str(item).split(";") if isinstance(item, str) else [item]:
+            names = [n.strip() for n in (cand.replace("+", ",").split(",") if isinstance(cand, str) else cand)
+                     if n and n.strip()]
+            if names:
+                out.append(names)
+    if not out:
+        raise InputError("--effects: give at least one effect name (e.g. stiffness_scale,axial_stiffness_scale)")
+    return out
+
+
+def _groups(arg, default, what) -> list:
+    if arg is None:
+        return list(default)
+    if isinstance(arg, str):
+        arg = arg.split(",")
+    out = [g.strip() for g in arg if g and g.strip()]
+    if not out:
+        raise InputError(f"{what}: give at least one group name")
+    return out
+
+
+def diagnose_evidence(path, config=None, write_config=None, effects=None, fit_groups=None, heldout_groups=None,
+                      fit_gains: bool = False, max_nfev: int = 40) -> dict:
+    """What the evidence file at `path` says the robot config `config` (None: configs/robot.yaml, the
+    thesis model) misses: identify effects on the fit groups, predict the held-out ones, and write the
+    identified robot config (`config` + the chosen effects) to `write_config` if given.
+
+    effects: candidate effect sets (None: DEFAULT_CANDIDATES; a list of names is one set, strings
+    "a,b;c" several). Each set is fitted on the fit rows; the one with the smallest held-out gap
+    (geometric-mean factor of predicted / measured) is chosen. So the held-out rows choose between
+    a handful of physically motivated sets; they never move a parameter.
+    fit_gains: fit rows with a controller gain (k != 0) too. By default they are predicted and
+    reported, not fitted: with k != 0 a number measures the thesis's controller (its model's
+    compliance) as much as the robot, and that controller is given, not identified.
+    Rows with a gain get one more prediction: with the identified robot also as the controller's
+    model (what the numbers would be had the thesis's controller used the identified compliance).
+
+    Returns a JSON-able dict (text_report renders it). InputError (one line) on bad evidence, unknown
+    groups or effects.
+    """
+    nominal = load_robot_config(config)
+    entries = load_evidence(path, nominal)
+    fittable = [e for e in entries if e.kind in FITTABLE]
+    known = sorted({e.group for e in fittable})
+    fg = _groups(fit_groups, DEFAULT_FIT_GROUPS, "--fit-groups")
+    hg = _groups(heldout_groups, DEFAULT_HELDOUT_GROUPS, "--heldout-groups")
+    for what, gs in (("--fit-groups", fg), ("--heldout-groups", hg)):
+        for g in gs:
+            if g not in known:
+                raise InputError(f"{what}: group {g!r} has no fittable entry in {path}; allowed {', '.join(known)}")
+    both = set(fg) & set(hg)
+    if both:
+        raise InputError(f"--heldout-groups: {', '.join(sorted(both))} also in --fit-groups; a number is fitted or held out, not both")
+    in_fit = select(fittable, groups=set(fg))
+    fit_rows = [e for e in in_fit if fit_gains or not _has_gain(e)]
+    fit_ids = {e.id for e in fit_rows}
+    held_rows = [e for e in in_fit if e.id not in fit_ids] + select(fittable, groups=set(hg))
+    if not fit_rows:
+        raise InputError(f"--fit-groups {','.join(fg)}: no row without a controller gain to fit (use fit_gains)")
+    candidates = _effects_list(effects)
+    sim = Simulator(nominal)
+    results = []
+    for names in candidates:
+        res = fit(fit_rows, held_rows, nominal, names, nominal_config=nominal, simulator=sim, max_nfev=max_nfev)
+        results.append((names, res))
+    best_names, best = min(results, key=lambda nr: (nr[1].gap_after["heldout"], len(nr[0])))
+    cfg_out = copy.deepcopy(best.config)
+    for e in best.effects:  # the config gets the effects' parameters as the registry rounds them for output
+        from .. import effects as fx
+
+        s = fx.EFFECTS[e["name"]]
+        cfg_out["effects"][e["name"]] = s.parameters_of(s.vector(e["parameters"]))
+    identified = robot_config_from_dict(cfg_out, "identified robot")
+    # rows with a controller gain, also with the identified robot as the controller's model
+    gain_rows = [r for r in best.rows if _has_gain(next(e for e in fit_rows + held_rows if e.id == r["id"]))]
+    if gain_rows:
+        sim_id = Simulator(identified)
+        by_id = {e.id: e for e in fit_rows + held_rows}
+        for r in gain_rows:
+            v = float(sim_id.predict(by_id[r["id"]], identified))
+            r["after_identified_controller"] = v
+            r["ratio_after_identified_controller"] = v / r["measured"]
+    lim = math.log(UNEXPLAINED_FACTOR)
+
+    def off(ratio):
+        return not (ratio is not None and math.isfinite(ratio) and ratio > 0 and abs(math.log(ratio)) <= lim)
+
+    out = {
+        "evidence": str(path),
+        "config": str(config) if config is not None else "configs/robot.yaml",
+        "fit_groups": fg, "heldout_groups": hg, "fit_gains": bool(fit_gains),
+        "fit_ids": [e.id for e in fit_rows], "heldout_ids": [e.id for e in held_rows],
+        "unexplained_factor": UNEXPLAINED_FACTOR,
+        "candidates": [{"effects": n, "gap_fit": r.gap_after["fit"], "gap_heldout": r.gap_after["heldout"],
+                        "within": sum(1 for x in r.rows if x["role"] == "heldout" and not off(x["ratio_after"])),
+                        "parameters": {e["name"]: e["parameters"] for e in r.effects}, "success": r.success}
+                       for n, r in results],
+        "chosen": best_names,
+        "effects": best.effects,
+        "gap_before": best.gap_before, "gap_after": best.gap_after,
+        "rows": best.rows,
+        "unexplained": [{"id": r["id"], "role": r["role"], "measured": r["measured"], "unit": r["unit"],
+                         "after": r["after"], "ratio_after": r["ratio_after"]}
+                        for r in best.rows if off(r["ratio_after"])],
+        "notes": list(best.notes) + [
+            "rows with a controller gain are " + ("fitted" if fit_gains else "predicted, not fitted") +
+            "; the controller's model is " + (str(config) if config is not None else "configs/robot.yaml"),
+            "the candidate effect set was chosen by the held-out gap; its parameters were fitted on the fit rows only"],
+        "by_class": _by_class(best.rows, fit_rows + held_rows, off),
+        "identified_config": plain(cfg_out),
+        "written": None,
+    }
+    if write_config is not None:
+        from ..serialize import write_atomic
+        import yaml
+
+        head = (f"# The robot identified by `softcli diagnose {path}` from summary evidence: the thesis model\n"
+                f"# ({out['config']}) plus the effects below, fitted on the groups {', '.join(fg)}.\n"
+                f"# Held-out gap (geometric-mean factor of predicted / measured): "
+                f"{_fmt(best.gap_before['heldout'])} before, {_fmt(best.gap_after['heldout'])} after.\n")
+        for e in best.effects:
+            head += f"#   {e['name']}: " + ", ".join(
+                f"{k} = {_fmt(v)} ± {_fmt(u)}" for (k, v), (_, u) in zip(_flat(e["parameters"]), _flat(e["uncertainty"]))) + "\n"
+        write_atomic(write_config, head + yaml.safe_dump(plain(cfg_out), sort_keys=False))
+        out["written"] = str(write_config)
+    return plain(out)
+
+
+def _row_class(e) -> str:
+    gain = "with a gain" if _has_gain(e) else "k = 0"
+    return {"compliance_slope": f"compliance, {gain}", "tracking_rmse": "tracking RMSE",
+            "holding_rmse": f"holding RMSE, {gain}", "bending_angle_error": "bending-angle error"}[e.kind]
+
+
+def _by_class(rows, entries, off) -> list:
+    """Per class of number and role: how many, how many within x/÷ UNEXPLAINED_FACTOR before and after."""
+    cls = {e.id: _row_class(e) for e in entries}
+    out = {}
+    for r in rows:
+        k = (r["role"], cls[r["id"]])
+        c = out.setdefault(k, {"role": k[0], "class": k[1], "n": 0, "within_before": 0, "within_after": 0,
+                               "within_after_identified_controller": 0})
+        c["n"] += 1
+        c["within_before"] += 0 if off(r["ratio_before"]) else 1
+        c["within_after"] += 0 if off(r["ratio_after"]) else 1
+        c["within_after_identified_controller"] += 0 if off(r.get("ratio_after_identified_controller",
+                                                                   r["ratio_after"])) else 1
+    return list(out.values())
+
+
+def text_report(d: dict) -> str:
+    """The dict of diagnose_evidence as text: effects, candidates, every number before and after, unexplained."""
+    L = [f"evidence {d['evidence']} against {d['config']}",
+         f"fit on {', '.join(d['fit_groups'])} ({len(d['fit_ids'])} numbers"
+         + ("" if d["fit_gains"] else ", rows with a controller gain held out") + f"); held out "
+         f"{', '.join(d['heldout_groups'])} ({len(d['heldout_ids'])} numbers)", "", "candidate effect sets (gap = geometric-mean factor):"]
+    for c in d["candidates"]:
+        mark = "*" if c["effects"] == d["chosen"] else " "
+        L.append(f" {mark} {' + '.join(c['effects'])}: fit {_fmt(c['gap_fit'])}, held out {_fmt(c['gap_heldout'])}, "
+                 f"{c['within']}/{len(d['heldout_ids'])} held-out numbers within x/÷{d['unexplained_factor']:g}")
+    L += ["", "identified:"]
+    for e in d["effects"]:
+        L.append(f"  {e['name']}: " + ", ".join(f"{k} = {_fmt(v)} ± {_fmt(u)}" for (k, v), (_, u) in
+                                               zip(_flat(e["parameters"]), _flat(e["uncertainty"]))))
+    L.append(f"  gap: fit {_fmt(d['gap_before']['fit'])} -> {_fmt(d['gap_after']['fit'])}, held out "
+             f"{_fmt(d['gap_before']['heldout'])} -> {_fmt(d['gap_after']['heldout'])}")
+    L += ["", f"{'id':28s} {'role':8s} {'measured':>12s} {'before':>9s} {'ratio':>6s} {'after':>9s} {'ratio':>6s} {'ctl=id':>7s}"]
+    for r in d["rows"]:
+        ci = r.get("ratio_after_identified_controller")
+        L.append(f"{r['id']:28s} {r['role']:8s} {_fmt(r['measured']):>7s} {r['unit']:4s} {_fmt(r['before']):>9s} "
+                 f"{_fmt(r['ratio_before']):>6s} {_fmt(r['after']):>9s} {_fmt(r['ratio_after']):>6s} "
+                 f"{_fmt(ci) if ci is not None else '':>7s}")
+    L += ["", "within x/÷%g of the measured value (before / after / after with the identified controller):"
+          % d["unexplained_factor"]]
+    for c in d.get("by_class", []):
+        L.append(f"  {c['role']:8s} {c['class']:26s} {c['within_before']:3d} / {c['within_after']:3d} / "
+                 f"{c['within_after_identified_controller']:3d} of {c['n']}")
+    L += ["", f"unexplained (outside x/÷{d['unexplained_factor']:g} after): "
+          + (", ".join(f"{u['id']} ({_fmt(u['ratio_after'])})" for u in d["unexplained"]) or "none")]
+    L += [f"note: {n}" for n in d["notes"]]
+    if d.get("written"):
+        L.append(f"wrote {d['written']}")
+    return "\n".join(L)

@@ -1,0 +1,22 @@
+# Obstacle avoidance by softening [thesis 4.4.3]: k_x = k_y = -3 N/m on points 25-55 of the square
+# and 35-65 of the circle (the thesis's regions), the cylinder r = 20 mm, h = 35 mm at (0.04, 0.005) m
+# (circle) and (0.04, -0.002) m (square), paths at the tracking height z = 0.11 m, 80 points.
+# Strategies: none (k = 0), region-gated softening, full-path softening. The circle starts at 142 deg
+# and the square at the middle of its -x side so that those points face the obstacle.
+# The thesis reports where the obstacle ended up (data/thesis/measurements.yaml, group avoidance).
+kind: avoidance
+name: thesis-avoidance
+description: Region-gated softening around a movable cylinder (thesis 4.4.3)
+reference_data: data/thesis/measurements.yaml
+rig: {robot: configs/robot-thesis.yaml}
+dwell_s: 0.25
+average_samples: 3
+softening_n_m: [-3, -3, 0]
+strategies: [none, region, full]
+runs:
+  - path: {name: circle, shape: circle, radius_m: 0.025, z_m: 0.11, n: 80, start_deg: 142}
+    obstacle: {centre_m: [0.04, 0.005], radius_m: 0.02, height_m: 0.035}
+    region_points: [35, 65]
+  - path: {name: square, shape: square, half_side_m: 0.025, z_m: 0.11, n: 80, start: 180}
+    obstacle: {centre_m: [0.04, -0.002], radius_m: 0.02, height_m: 0.035}
+    region_points: [25, 55]

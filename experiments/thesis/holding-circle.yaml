@@ -1,0 +1,17 @@
+# Trajectory holding, circle with an in-plane load [thesis 4.4.2]: R = 0.025 m in x-y, 10 or 20 g
+# on a string over a pulley whose direction follows the pose, k_x = k_y in {0, 1.25, 2.5, 3.75, 5} N/m.
+# Not stated by the thesis, assumed as in data/thesis/measurements.yaml: z = 0.11 m, 80 points, the
+# pulley at (0.3, 0, 0.11) m.
+kind: holding
+name: thesis-holding-circle
+description: Circle under a load whose direction follows the pose (thesis 4.4.2)
+reference_data: data/thesis/measurements.yaml
+rig: {robot: configs/robot-thesis.yaml}
+dwell_s: 0.25
+average_samples: 3
+repeats: 3
+paths:
+  - {name: circle, shape: circle, radius_m: 0.025, z_m: 0.11, n: 80}
+load: {kind: pulley_point, point_m: [0.3, 0.0, 0.11]}
+loads_g: [10, 20]
+gains_n_m: [[0, 0, 0], [1.25, 1.25, 0], [2.5, 2.5, 0], [3.75, 3.75, 0], [5, 5, 0]]

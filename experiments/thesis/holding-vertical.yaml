@@ -1,0 +1,15 @@
+# Trajectory holding, circle with a vertical load [thesis 4.4.2]: the same circle under 20 g hung from
+# the tip (+z), k_z in {0, 10, 20} N/m, 3 repeats (z = 0.11 m and 80 points assumed).
+kind: holding
+name: thesis-holding-vertical
+description: Circle under a hanging weight, vertical stiffening (thesis 4.4.2)
+reference_data: data/thesis/measurements.yaml
+rig: {robot: configs/robot-thesis.yaml}
+dwell_s: 0.25
+average_samples: 3
+repeats: 3
+paths:
+  - {name: circle, shape: circle, radius_m: 0.025, z_m: 0.11, n: 80}
+load: {kind: hanging}
+loads_g: [20]
+gains_n_m: [[0, 0, 0], [0, 0, 10], [0, 0, 20]]

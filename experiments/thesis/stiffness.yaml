@@ -1,0 +1,31 @@
+# Directional loading as the thesis published it [thesis 4.3, Tables 5 and 6] -> softcli run
+# The thesis's loads (25/50 g hung from the tip; 10/20/30 g over a pulley along +x or +y), its
+# configurations and 3 repeats, and its gains that the controller's model admits. The robot is the
+# thesis robot as identified from its own measurements (configs/robot-thesis.yaml, through `rig:`
+# below); the controller knows only the thesis model (configs/robot.yaml, the default --config).
+#
+# !!! THE THESIS'S SOFTENING GAINS ARE NOT IN THIS FILE: k_z = -20 N/m and k = -5 N/m (x, y) are
+# !!! refused by the controller on configs/robot.yaml (K_nat + K_d not positive definite: the
+# !!! smallest admissible k_z is -7.3 N/m at (0.8, 0, 0) and -5.1 N/m at (1.0, 0, 0); laterally -5 N/m
+# !!! passes at only two of the four axis/pose pairs). They are kept, unchanged, in
+# !!! stiffness-softening.yaml, which the run refuses before anything moves (exit 2). See docs/thesis.md.
+#
+# Law: the observer (softcli's default). The thesis's own law is `law: seed`; with configs/robot.yaml's
+# compliance the seed iteration's loop gain C_ff K_d is above 1 for k >= 5 N/m laterally (C_ff about
+# 0.2 m/N), so it oscillates, as the thesis says of high gains on its robot. Loads are not scaled.
+kind: stiffness
+name: thesis-stiffness
+description: Thesis Tables 5-6 protocol (admissible gains) on the identified thesis robot
+reference_data: data/thesis/measurements.yaml
+rig: {robot: configs/robot-thesis.yaml}
+law: observer
+repeats: 3
+hold_s: 3.0
+settle_fraction: 0.5
+configurations:
+  - {name: z-p08, pressures_bar: [0.8, 0, 0], axis: z, gains_n_m: [0, 20, 40], loads_g: [25, 50], load: hanging}
+  - {name: z-p10, pressures_bar: [1.0, 0, 0], axis: z, gains_n_m: [0, 20, 40], loads_g: [25, 50], load: hanging}
+  - {name: x-p1, pressures_bar: [0.5, 0, 0], axis: x, gains_n_m: [0, 5, 10], loads_g: [10, 20, 30]}
+  - {name: y-p1, pressures_bar: [0.5, 0, 0], axis: y, gains_n_m: [0, 5, 10], loads_g: [10, 20, 30]}
+  - {name: x-p2, pressures_bar: [0, 0.5, 0], axis: x, gains_n_m: [0, 5, 10], loads_g: [10, 20, 30]}
+  - {name: y-p2, pressures_bar: [0, 0.5, 0], axis: y, gains_n_m: [0, 5, 10], loads_g: [10, 20, 30]}
