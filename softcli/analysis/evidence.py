@@ -1,0 +1,578 @@
+"""Summary evidence: fit model effects to reported numbers (slopes, RMSEs), not to samples.
+
+A paper reports numbers, not logs: a compliance slope at a pose and an axis, the RMSE of a tracking
+run its own model's IK drove. This module takes such numbers (an evidence file, see
+softcli.analysis.evidence_schema and data/thesis/measurements.yaml), predicts each by simulating
+its experiment at steady state on a candidate robot (softcli.analysis.evidence_sim: the
+commanding model's IK and controller, the candidate's statics), and identifies effects of the
+robot config's vocabulary by least squares on log(predicted / measured).
+
+    entries = load_evidence("data/thesis/measurements.yaml")
+    fit_set = select(entries, groups={"table6-config1", "tracking-circle"})
+    held = select(entries, groups={"table6-config2", "table5", "tracking-validation", "holding-k0"})
+    result = fit(fit_set, held, effects=["modulus_offset", "tip_mass"])
+    print(result.table())
+
+The result names the effects with their parameters and 1-sigma uncertainties (from the Jacobian at
+the solution, scaled by the residual variance), the gap before and after (per number, and as the
+geometric-mean factor), predicted against measured for every held-out number, and what stays
+unexplained: numbers whose ratio is outside x/÷ UNEXPLAINED_FACTOR after the fit.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import EFFECT_PARAMETERS, load_robot_config, robot_config_from_dict
+from ..errors import InputError, SoftcliError
+from ..serialize import plain
+from .evidence_schema import CONTEXT, FITTABLE, KINDS, UNITS, load_evidence, parse_evidence, select
+from .evidence_sim import Simulator, commanding_config
+
+__all__ = ["CONTEXT", "FITTABLE", "KINDS", "UNITS", "UNEXPLAINED_FACTOR", "DEFAULT_FIT_GROUPS",
+           "DEFAULT_HELDOUT_GROUPS", "DEFAULT_CANDIDATES", "FitResult", "Simulator", "commanding_config",
+           "diagnose_evidence", "effect_specs", "fit", "is_evidence_file", "load_evidence", "parse_evidence",
+           "predict", "select", "text_report"]
+
+UNEXPLAINED_FACTOR = 1.3
+FAILED_RESIDUAL = 3.0  # log-ratio given to a number the candidate cannot produce (a loop that runs away)
+
+_SIMULATORS: dict[str, Simulator] = {}
+
+
+def predict(entry, robot_config, nominal_config=None) -> float:
+    """The entry's number (in its unit) on the candidate robot `robot_config` (dict or RobotConfig),
+    its experiment commanded by `nominal_config` (None: configs/robot.yaml, the thesis model) with
+    the entry's E(p) law. NaN when the experiment has no steady state on that robot."""
+    import json
+
+    nominal = (load_robot_config(None) if nominal_config is None else
+               nominal_config if hasattr(nominal_config, "to_dict") else robot_config_from_dict(nominal_config))
+    key = json.dumps(nominal.to_dict(), sort_keys=True, default=float)
+    sim = _SIMULATORS.get(key)
+    if sim is None:
+        sim = _SIMULATORS[key] = Simulator(nominal)
+    return sim.predict(entry, robot_config)
+
+
+# ----------------------------------------------------------------------------- effect parameters
+@dataclass(frozen=True)
+class _Spec:
+    """How one effect's parameters map to the fitted vector (bounds, typical size)."""
+
+    name: str
+    labels: tuple
+    lower: tuple
+    upper: tuple
+    scale: tuple
+    to_params: object
+    from_params: object
+    neutral: tuple
+    step: tuple = ()
+    starts: tuple = ()
+
+
+def effect_specs(names) -> list[_Spec]:
+    """Fitted-vector descriptions of the named effects, from the effect registry (softcli.effects):
+    its labels, bounds, typical sizes, finite-difference steps and neutral point. Refuses names the
+    registry does not know and effects that cannot change a steady state (time filters)."""
+    from .. import effects as fx
+
+    out = []
+    for name in names:
+        if name not in fx.EFFECTS:
+            raise InputError(f"effects: {name!r} is not an effect the robot config accepts; allowed "
+                             f"{', '.join(EFFECT_PARAMETERS)}")
+        s = fx.EFFECTS[name]
+        if s.kind == "time":
+            raise InputError(f"effects: {name!r} is a time filter; summary evidence is steady state and cannot "
+                             f"see it (allowed: {', '.join(n for n in fx.NAMES if fx.EFFECTS[n].kind != 'time')})")
+        out.append(_Spec(name, tuple(s.labels), tuple(s.lower), tuple(s.upper), tuple(s.scale),
+                         (lambda x, s=s: s.parameters_of(x, exact=True)), (lambda p, s=s: s.vector(p)),
+                         tuple(s.neutral()), tuple(s.step), tuple(tuple(v) for v in s.starts)))
+    return out
+
+
+# ----------------------------------------------------------------------------- the fit
+@dataclass
+class FitResult:
+    """What the evidence says the model misses. Ratios are predicted / measured."""
+
+    effects: list                  # [{"name", "parameters", "uncertainty"}]
+    rows: list                     # one per number: id, kind, role, unit, measured, before, after, ratios
+    gap_before: dict               # {"fit": factor, "heldout": factor}: exp(rms log-ratio)
+    gap_after: dict
+    unexplained: list              # rows (fit or held out) with ratio_after outside x/÷ UNEXPLAINED_FACTOR
+    config: dict                   # the identified robot config (base + fitted effects)
+    success: bool
+    message: str
+    nfev: int
+    notes: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return plain({"effects": self.effects, "rows": self.rows, "gap_before": self.gap_before,
+                      "gap_after": self.gap_after, "unexplained": [r["id"] for r in self.unexplained],
+                      "success": self.success, "message": self.message, "nfev": self.nfev,
+                      "notes": self.notes, "config": self.config})
+
+    def table(self) -> str:
+        """Markdown: effects, then predicted against measured for every number, before and after."""
+        lines = []
+        for e in self.effects:
+            ps = ", ".join(f"{k} = {_fmt(v)} ± {_fmt(self_u)}" for (k, v), self_u in
+                           zip(_flat(e["parameters"]), [u for _, u in _flat(e["uncertainty"])]))
+            lines.append(f"- {e['name']}: {ps}")
+        lines.append(f"- gap (geometric-mean factor): fit {_fmt(self.gap_before['fit'])} -> "
+                     f"{_fmt(self.gap_after['fit'])}, held out {_fmt(self.gap_before['heldout'])} -> "
+                     f"{_fmt(self.gap_after['heldout'])}")
+        lines += ["", "| id | role | measured | before | ratio | after | ratio |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in self.rows:
+            lines.append(f"| {r['id']} | {r['role']} | {_fmt(r['measured'])} {r['unit']} | {_fmt(r['before'])} | "
+                         f"{_fmt(r['ratio_before'])} | {_fmt(r['after'])} | {_fmt(r['ratio_after'])} |")
+        return "\n".join(lines)
+
+
+def _fmt(v) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    return f"{v:.3g}" if isinstance(v, (int, float)) else str(v)
+
+
+def _flat(params: dict):
+    for k, v in params.items():
+        if isinstance(v, (list, tuple)):
+            for i, x in enumerate(v):
+                yield f"{k}[{i}]", x
+        else:
+            yield k, v
+
+
+COARSE_FRACTIONS = (0.03, 0.1, 0.25, 0.5)
+
+
+def _coarse_values(x0: float, lo: float, hi: float) -> list:
+    """Coarse trial values of one parameter between its bounds, for the starting search."""
+    out = []
+    for f in COARSE_FRACTIONS:
+        for b in (lo, hi):
+            if x0 > 0 and lo > 0:  # a positive factor: geometric
+                out.append(x0 * (b / x0) ** f)
+            else:
+                out.append(x0 + f * (b - x0))
+    return [v for v in out if lo <= v <= hi and v != x0]
+
+
+def _log_ratios(pred, meas) -> np.ndarray:
+    """log(predicted / measured), within +-FAILED_RESIDUAL: a number the candidate cannot produce
+    (NaN) counts as FAILED_RESIDUAL, and so does a ratio beyond x/÷ exp(FAILED_RESIDUAL) (e.g. an
+    error of exactly 0 predicted), so that no single row decides a gap on its own."""
+    r = np.full(len(meas), FAILED_RESIDUAL)
+    ok = np.isfinite(pred) & (pred > 0)
+    r[ok] = np.clip(np.log(pred[ok] / meas[ok]), -FAILED_RESIDUAL, FAILED_RESIDUAL)
+    return r
+
+
+def _factor(lr) -> float:
+    lr = np.asarray(lr, float)
+    return float(math.exp(math.sqrt(np.mean(lr ** 2)))) if lr.size else math.nan
+
+
+def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_offset",), *,
+        nominal_config=None, simulator: Simulator | None = None, max_nfev: int = 60) -> FitResult:
+    """Identify `effects` (names of the robot config's vocabulary) on top of `base_config` (None: the
+    nominal config) from the fit entries; predict the held-out ones before and after.
+
+    Residuals are log(predicted / measured) of the fit entries; a number the candidate cannot produce
+    (no steady state) counts as FAILED_RESIDUAL. scipy's least_squares (trust region, bounds of each
+    effect's parameters, forward-difference Jacobian with steps of 1 % of each parameter's typical
+    size). Uncertainty: sqrt(diag(s^2 (J^T J)^-1)), s^2 = SSR / (m - n), in the effects' own
+    parameters (delta method); None when m <= n.
+    """
+    from scipy.optimize import least_squares
+
+    entries_fit, entries_heldout = list(entries_fit), list(entries_heldout)
+    for e in entries_fit + entries_heldout:
+        if e.kind not in FITTABLE:
+            raise InputError(f"evidence {e.id!r}: kind {e.kind} is context only and cannot be fitted or predicted")
+    if not entries_fit:
+        raise InputError("fit: no entries to fit (the fit set is empty)")
+    nominal = load_robot_config(None) if nominal_config is None else (
+        nominal_config if hasattr(nominal_config, "to_dict") else robot_config_from_dict(nominal_config))
+    sim = simulator or Simulator(nominal)
+    base = copy.deepcopy(nominal.to_dict() if base_config is None else (
+        base_config.to_dict() if hasattr(base_config, "to_dict") else robot_config_from_dict(base_config).to_dict()))
+    specs = effect_specs(list(effects))
+    sizes = [len(s.labels) for s in specs]
+    x0 = np.concatenate([np.asarray(s.from_params(base["effects"].get(s.name, {})), float)
+                         if s.name in base["effects"] else np.asarray(s.neutral, float) for s in specs]) \
+        if specs else np.zeros(0)
+    lo = np.concatenate([s.lower for s in specs]) if specs else np.zeros(0)
+    hi = np.concatenate([s.upper for s in specs]) if specs else np.zeros(0)
+    scale = np.concatenate([s.scale for s in specs]) if specs else np.zeros(0)
+    x0 = np.clip(x0, lo, hi)
+    n_x = len(x0)
+
+    def config_of(x) -> dict:
+        d = copy.deepcopy(base)
+        k = 0
+        for s, n in zip(specs, sizes):
+            d["effects"][s.name] = s.to_params(x[k:k + n])
+            k += n
+        return d
+
+    meas_fit = np.array([e.value for e in entries_fit])
+
+    def preds(entries, x):
+        try:
+            cfg = config_of(x)
+            return sim.predict_many(entries, cfg)
+        except SoftcliError:  # e.g. a modulus made non-positive: nothing this candidate can predict
+            return np.full(len(entries), math.nan)
+
+    def residuals(x):
+        return _log_ratios(preds(entries_fit, x), meas_fit)
+
+    # finite-difference steps: the registry's, but not below 1 % of the typical size (the fixed points
+    # of the gain rows are solved to FIXED_POINT_ACCEPT_M, which a smaller step would see as noise)
+    steps = np.maximum(np.concatenate([s.step for s in specs]) if specs else np.zeros(0), 1e-2 * scale)
+    # least_squares' x_scale: the typical size, or a twentieth of the bounds' span if larger
+    span = np.maximum(scale, 0.05 * (hi - lo))
+
+    def jac(x, r0=None):
+        r0 = residuals(x) if r0 is None else r0
+        J = np.empty((len(r0), len(x)))
+        for j in range(len(x)):
+            h = steps[j] if x[j] + steps[j] <= hi[j] else -steps[j]
+            xj = x.copy()
+            xj[j] += h
+            J[:, j] = (residuals(xj) - r0) / h
+        return J
+
+    before_fit = preds(entries_fit, base_x := x0.copy())
+    notes = []
+    if specs:
+        # an RMSE is |a distance|: its log has a cusp where the distance vanishes (e.g. at a nominal
+        # start that tracks exactly), and an effect such as a stiffness factor of 3 lies far from its
+        # neutral value in the registry's typical sizes. So the starts are: neutral, and the result of
+        # two passes of a coordinate search over a coarse grid spanning each parameter's bounds
+        # (COARSE_FRACTIONS of the way to each bound; geometric for a positive multiplicative one)
+        starts = [x0]
+        xc, cc = x0.copy(), float(np.sum(residuals(x0) ** 2))
+        for _ in range(2):
+            for j in range(n_x):
+                for v in _coarse_values(x0[j], lo[j], hi[j]):
+                    xt = xc.copy()
+                    xt[j] = v
+                    ct = float(np.sum(residuals(xt) ** 2))
+                    if ct < cc:
+                        xc, cc = xt, ct
+        if np.any(xc != x0):
+            starts.append(xc)
+        best = None
+        nfev = 0
+        for xs in starts:
+            sol = least_squares(residuals, xs, jac=lambda x: jac(x), bounds=(lo, hi), x_scale=span,
+                                method="trf", max_nfev=max_nfev)
+            nfev += int(sol.nfev)
+            if best is None or sol.cost < best.cost:
+                best = sol
+        x, success, message = best.x, bool(best.success), str(best.message)
+    else:
+        x, success, message, nfev = x0, True, "no effects to fit", 0
+    r = residuals(x)
+    m, n = len(r), len(x)
+    unc = [None] * n
+    if n and m > n:
+        J = jac(x, r)
+        s2 = float(np.sum(r ** 2) / (m - n))
+        try:
+            cov = s2 * np.linalg.pinv(J.T @ J)
+            unc = list(np.sqrt(np.clip(np.diag(cov), 0, None)))
+        except np.linalg.LinAlgError:
+            notes.append("the Jacobian is singular at the solution: no uncertainty")
+    elif n:
+        notes.append(f"{m} numbers for {n} parameters: no residual variance, no uncertainty")
+    eff_out, k = [], 0
+    for s, size in zip(specs, sizes):
+        xs = x[k:k + size]
+        params = s.to_params(xs)
+        # delta method: each parameter's change for a 1-sigma change of each vector entry
+        flat0 = [v for _, v in _flat(params)]
+        var = np.zeros(len(flat0))
+        if all(u is not None for u in unc[k:k + size]):
+            for j in range(size):
+                xj = xs.copy()
+                xj[j] += unc[k + j] if unc[k + j] > 0 else 0.0
+                d = np.array([v for _, v in _flat(s.to_params(xj))]) - np.array(flat0)
+                var += d ** 2
+            u_flat = list(np.sqrt(var))
+        else:
+            u_flat = [None] * len(flat0)
+        u_params, i = {}, 0
+        for key, val in params.items():
+            if isinstance(val, (list, tuple)):
+                u_params[key] = u_flat[i:i + len(val)]
+                i += len(val)
+            else:
+                u_params[key] = u_flat[i]
+                i += 1
+        eff_out.append({"name": s.name, "parameters": params, "uncertainty": u_params})
+        k += size
+    after_fit = preds(entries_fit, x)
+    before_held = preds(entries_heldout, base_x) if entries_heldout else np.zeros(0)
+    after_held = preds(entries_heldout, x) if entries_heldout else np.zeros(0)
+    rows = []
+    for role, es, b, a in (("fit", entries_fit, before_fit, after_fit),
+                           ("heldout", entries_heldout, before_held, after_held)):
+        for e, pb, pa in zip(es, b, a):
+            rows.append({"id": e.id, "kind": e.kind, "group": e.group, "role": role, "unit": e.unit,
+                         "measured": float(e.value), "before": float(pb), "after": float(pa),
+                         "ratio_before": float(pb / e.value), "ratio_after": float(pa / e.value)})
+
+    def gap(role, key):
+        rr = [r_ for r_ in rows if r_["role"] == role]
+        return _factor(_log_ratios(np.array([r_[key] for r_ in rr]), np.array([r_["measured"] for r_ in rr])))
+
+    lim = math.log(UNEXPLAINED_FACTOR)
+    unexplained = [r_ for r_ in rows if not (math.isfinite(r_["ratio_after"]) and r_["ratio_after"] > 0
+                                             and abs(math.log(r_["ratio_after"])) <= lim)]
+    return FitResult(effects=eff_out, rows=rows,
+                     gap_before={"fit": gap("fit", "before"), "heldout": gap("heldout", "before")},
+                     gap_after={"fit": gap("fit", "after"), "heldout": gap("heldout", "after")},
+                     unexplained=unexplained, config=config_of(x), success=success, message=message,
+                     nfev=nfev, notes=notes)
+
+
+# ----------------------------------------------------------------------------- the workflow
+DEFAULT_FIT_GROUPS = ("table6-config1", "tracking-circle")
+DEFAULT_HELDOUT_GROUPS = ("table6-config2", "table5", "tracking-validation", "holding-k0", "holding-gain", "bending")
+# candidate effect sets, by physics (docs/thesis.md): a known tip load sees absolute stiffness
+# (stiffness_scale); the circle at z = 0.11 m sees the elongation under pressure (axial_stiffness_scale);
+# then one more static effect that moves sag, bending per bar or the tracked point
+DEFAULT_CANDIDATES = (
+    ("stiffness_scale",),
+    ("stiffness_scale", "axial_stiffness_scale"),
+    ("stiffness_scale", "axial_stiffness_scale", "tip_mass"),
+    ("stiffness_scale", "axial_stiffness_scale", "modulus_offset"),
+    ("stiffness_scale", "axial_stiffness_scale", "regulator_gain"),
+)
+
+
+def is_evidence_file(path) -> bool:
+    """True when `path` is a summary-evidence YAML (schema softcli-evidence/1 or a top-level evidence: list),
+    so `softcli diagnose` should fit it with diagnose_evidence instead of reading it as a CSV of samples."""
+    from pathlib import Path
+
+    p = Path(path)
+    if p.suffix.lower() not in (".yaml", ".yml") or not p.is_file():
+        return False
+    import yaml
+
+    try:
+        with open(p, encoding="utf-8") as f:
+            data = yaml.safe_load(f)
+    except (OSError, yaml.YAMLError):
+        return False
+    return isinstance(data, dict) and (data.get("schema") == "softcli-evidence/1" or isinstance(data.get("evidence"), list))
+
+
+def _has_gain(e) -> bool:
+    g = getattr(e, "gain_n_m", None)
+    if g is not None:
+        return g != 0
+    return any(getattr(e, "gains_n_m", None) or [])
+
+
+def _effects_list(effects) -> list:
+    if effects is None:
+        return [list(c) for c in DEFAULT_CANDIDATES]
+    if isinstance(effects, str):
+        effects = [effects]
+    out = []
+    for item in effects:  # "a,b" one candidate set; "a+b;c" (CLI) several
+        for cand in str(item).split(";") if isinstance(item, str) else [item]:
+            names = [n.strip() for n in (cand.replace("+", ",").split(",") if isinstance(cand, str) else cand)
+                     if n and n.strip()]
+            if names:
+                out.append(names)
+    if not out:
+        raise InputError("--effects: give at least one effect name (e.g. stiffness_scale,axial_stiffness_scale)")
+    return out
+
+
+def _groups(arg, default, what) -> list:
+    if arg is None:
+        return list(default)
+    if isinstance(arg, str):
+        arg = arg.split(",")
+    out = [g.strip() for g in arg if g and g.strip()]
+    if not out:
+        raise InputError(f"{what}: give at least one group name")
+    return out
+
+
+def diagnose_evidence(path, config=None, write_config=None, effects=None, fit_groups=None, heldout_groups=None,
+                      fit_gains: bool = False, max_nfev: int = 40) -> dict:
+    """What the evidence file at `path` says the robot config `config` (None: configs/robot.yaml, the
+    thesis model) misses: identify effects on the fit groups, predict the held-out ones, and write the
+    identified robot config (`config` + the chosen effects) to `write_config` if given.
+
+    effects: candidate effect sets (None: DEFAULT_CANDIDATES; a list of names is one set, strings
+    "a,b;c" several). Each set is fitted on the fit rows; the one with the smallest held-out gap
+    (geometric-mean factor of predicted / measured) is chosen. So the held-out rows choose between
+    a handful of physically motivated sets; they never move a parameter.
+    fit_gains: fit rows with a controller gain (k != 0) too. By default they are predicted and
+    reported, not fitted: with k != 0 a number measures the thesis's controller (its model's
+    compliance) as much as the robot, and that controller is given, not identified.
+    Rows with a gain get one more prediction: with the identified robot also as the controller's
+    model (what the numbers would be had the thesis's controller used the identified compliance).
+
+    Returns a JSON-able dict (text_report renders it). InputError (one line) on bad evidence, unknown
+    groups or effects.
+    """
+    nominal = load_robot_config(config)
+    entries = load_evidence(path, nominal)
+    fittable = [e for e in entries if e.kind in FITTABLE]
+    known = sorted({e.group for e in fittable})
+    fg = _groups(fit_groups, DEFAULT_FIT_GROUPS, "--fit-groups")
+    hg = _groups(heldout_groups, DEFAULT_HELDOUT_GROUPS, "--heldout-groups")
+    for what, gs in (("--fit-groups", fg), ("--heldout-groups", hg)):
+        for g in gs:
+            if g not in known:
+                raise InputError(f"{what}: group {g!r} has no fittable entry in {path}; allowed {', '.join(known)}")
+    both = set(fg) & set(hg)
+    if both:
+        raise InputError(f"--heldout-groups: {', '.join(sorted(both))} also in --fit-groups; a number is fitted or held out, not both")
+    in_fit = select(fittable, groups=set(fg))
+    fit_rows = [e for e in in_fit if fit_gains or not _has_gain(e)]
+    fit_ids = {e.id for e in fit_rows}
+    held_rows = [e for e in in_fit if e.id not in fit_ids] + select(fittable, groups=set(hg))
+    if not fit_rows:
+        raise InputError(f"--fit-groups {','.join(fg)}: no row without a controller gain to fit (use fit_gains)")
+    candidates = _effects_list(effects)
+    sim = Simulator(nominal)
+    results = []
+    for names in candidates:
+        res = fit(fit_rows, held_rows, nominal, names, nominal_config=nominal, simulator=sim, max_nfev=max_nfev)
+        results.append((names, res))
+    best_names, best = min(results, key=lambda nr: (nr[1].gap_after["heldout"], len(nr[0])))
+    cfg_out = copy.deepcopy(best.config)
+    for e in best.effects:  # the config gets the effects' parameters as the registry rounds them for output
+        from .. import effects as fx
+
+        s = fx.EFFECTS[e["name"]]
+        cfg_out["effects"][e["name"]] = s.parameters_of(s.vector(e["parameters"]))
+    identified = robot_config_from_dict(cfg_out, "identified robot")
+    # rows with a controller gain, also with the identified robot as the controller's model
+    gain_rows = [r for r in best.rows if _has_gain(next(e for e in fit_rows + held_rows if e.id == r["id"]))]
+    if gain_rows:
+        sim_id = Simulator(identified)
+        by_id = {e.id: e for e in fit_rows + held_rows}
+        for r in gain_rows:
+            v = float(sim_id.predict(by_id[r["id"]], identified))
+            r["after_identified_controller"] = v
+            r["ratio_after_identified_controller"] = v / r["measured"]
+    lim = math.log(UNEXPLAINED_FACTOR)
+
+    def off(ratio):
+        return not (ratio is not None and math.isfinite(ratio) and ratio > 0 and abs(math.log(ratio)) <= lim)
+
+    out = {
+        "evidence": str(path),
+        "config": str(config) if config is not None else "configs/robot.yaml",
+        "fit_groups": fg, "heldout_groups": hg, "fit_gains": bool(fit_gains),
+        "fit_ids": [e.id for e in fit_rows], "heldout_ids": [e.id for e in held_rows],
+        "unexplained_factor": UNEXPLAINED_FACTOR,
+        "candidates": [{"effects": n, "gap_fit": r.gap_after["fit"], "gap_heldout": r.gap_after["heldout"],
+                        "within": sum(1 for x in r.rows if x["role"] == "heldout" and not off(x["ratio_after"])),
+                        "parameters": {e["name"]: e["parameters"] for e in r.effects}, "success": r.success}
+                       for n, r in results],
+        "chosen": best_names,
+        "effects": best.effects,
+        "gap_before": best.gap_before, "gap_after": best.gap_after,
+        "rows": best.rows,
+        "unexplained": [{"id": r["id"], "role": r["role"], "measured": r["measured"], "unit": r["unit"],
+                         "after": r["after"], "ratio_after": r["ratio_after"]}
+                        for r in best.rows if off(r["ratio_after"])],
+        "notes": list(best.notes) + [
+            "rows with a controller gain are " + ("fitted" if fit_gains else "predicted, not fitted") +
+            "; the controller's model is " + (str(config) if config is not None else "configs/robot.yaml"),
+            "the candidate effect set was chosen by the held-out gap; its parameters were fitted on the fit rows only"],
+        "by_class": _by_class(best.rows, fit_rows + held_rows, off),
+        "identified_config": plain(cfg_out),
+        "written": None,
+    }
+    if write_config is not None:
+        from ..serialize import write_atomic
+        import yaml
+
+        head = (f"# The robot identified by `softcli diagnose {path}` from summary evidence: the thesis model\n"
+                f"# ({out['config']}) plus the effects below, fitted on the groups {', '.join(fg)}.\n"
+                f"# Held-out gap (geometric-mean factor of predicted / measured): "
+                f"{_fmt(best.gap_before['heldout'])} before, {_fmt(best.gap_after['heldout'])} after.\n")
+        for e in best.effects:
+            head += f"#   {e['name']}: " + ", ".join(
+                f"{k} = {_fmt(v)} ± {_fmt(u)}" for (k, v), (_, u) in zip(_flat(e["parameters"]), _flat(e["uncertainty"]))) + "\n"
+        write_atomic(write_config, head + yaml.safe_dump(plain(cfg_out), sort_keys=False))
+        out["written"] = str(write_config)
+    return plain(out)
+
+
+def _row_class(e) -> str:
+    gain = "with a gain" if _has_gain(e) else "k = 0"
+    return {"compliance_slope": f"compliance, {gain}", "tracking_rmse": "tracking RMSE",
+            "holding_rmse": f"holding RMSE, {gain}", "bending_angle_error": "bending-angle error"}[e.kind]
+
+
+def _by_class(rows, entries, off) -> list:
+    """Per class of number and role: how many, how many within x/÷ UNEXPLAINED_FACTOR before and after."""
+    cls = {e.id: _row_class(e) for e in entries}
+    out = {}
+    for r in rows:
+        k = (r["role"], cls[r["id"]])
+        c = out.setdefault(k, {"role": k[0], "class": k[1], "n": 0, "within_before": 0, "within_after": 0,
+                               "within_after_identified_controller": 0})
+        c["n"] += 1
+        c["within_before"] += 0 if off(r["ratio_before"]) else 1
+        c["within_after"] += 0 if off(r["ratio_after"]) else 1
+        c["within_after_identified_controller"] += 0 if off(r.get("ratio_after_identified_controller",
+                                                                   r["ratio_after"])) else 1
+    return list(out.values())
+
+
+def text_report(d: dict) -> str:
+    """The dict of diagnose_evidence as text: effects, candidates, every number before and after, unexplained."""
+    L = [f"evidence {d['evidence']} against {d['config']}",
+         f"fit on {', '.join(d['fit_groups'])} ({len(d['fit_ids'])} numbers"
+         + ("" if d["fit_gains"] else ", rows with a controller gain held out") + f"); held out "
+         f"{', '.join(d['heldout_groups'])} ({len(d['heldout_ids'])} numbers)", "", "candidate effect sets (gap = geometric-mean factor):"]
+    for c in d["candidates"]:
+        mark = "*" if c["effects"] == d["chosen"] else " "
+        L.append(f" {mark} {' + '.join(c['effects'])}: fit {_fmt(c['gap_fit'])}, held out {_fmt(c['gap_heldout'])}, "
+                 f"{c['within']}/{len(d['heldout_ids'])} held-out numbers within x/÷{d['unexplained_factor']:g}")
+    L += ["", "identified:"]
+    for e in d["effects"]:
+        L.append(f"  {e['name']}: " + ", ".join(f"{k} = {_fmt(v)} ± {_fmt(u)}" for (k, v), (_, u) in
+                                               zip(_flat(e["parameters"]), _flat(e["uncertainty"]))))
+    L.append(f"  gap: fit {_fmt(d['gap_before']['fit'])} -> {_fmt(d['gap_after']['fit'])}, held out "
+             f"{_fmt(d['gap_before']['heldout'])} -> {_fmt(d['gap_after']['heldout'])}")
+    L += ["", f"{'id':28s} {'role':8s} {'measured':>12s} {'before':>9s} {'ratio':>6s} {'after':>9s} {'ratio':>6s} {'ctl=id':>7s}"]
+    for r in d["rows"]:
+        ci = r.get("ratio_after_identified_controller")
+        L.append(f"{r['id']:28s} {r['role']:8s} {_fmt(r['measured']):>7s} {r['unit']:4s} {_fmt(r['before']):>9s} "
+                 f"{_fmt(r['ratio_before']):>6s} {_fmt(r['after']):>9s} {_fmt(r['ratio_after']):>6s} "
+                 f"{_fmt(ci) if ci is not None else '':>7s}")
+    L += ["", "within x/÷%g of the measured value (before / after / after with the identified controller):"
+          % d["unexplained_factor"]]
+    for c in d.get("by_class", []):
+        L.append(f"  {c['role']:8s} {c['class']:26s} {c['within_before']:3d} / {c['within_after']:3d} / "
+                 f"{c['within_after_identified_controller']:3d} of {c['n']}")
+    L += ["", f"unexplained (outside x/÷{d['unexplained_factor']:g} after): "
+          + (", ".join(f"{u['id']} ({_fmt(u['ratio_after'])})" for u in d["unexplained"]) or "none")]
+    L += [f"note: {n}" for n in d["notes"]]
+    if d.get("written"):
+        L.append(f"wrote {d['written']}")
+    return "\n".join(L)
