@@ -359,7 +359,7 @@ def _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable):
     from .experiments.preflight import describe_duration, dry_run
 
     res = dry_run(exp, path, config, rig, rig_config)
-    refused = res["all_unreachable"] and not allow_unreachable
+    refused = res["all_unreachable"] and not (allow_unreachable or getattr(exp, "allow_unreachable", False))
     if as_json:
         _emit_json({**res, "refused": refused})
     else:
@@ -601,14 +601,31 @@ def report(
 @app.command()
 @user_errors
 def diagnose(
-    data: Path = typer.Argument(..., help="CSV in the measurement columns of INTERFACES.md (log.csv, points.csv, ...)."),
+    data: Path = typer.Argument(..., help="CSV of measurements in softcli's columns (a run's log.csv or points.csv, "
+                                          "or any file; docs/interfaces.md), or a summary-evidence YAML "
+                                          "(e.g. data/thesis/measurements.yaml)."),
     config: Optional[Path] = ConfigOpt,
     write_config: Optional[Path] = typer.Option(None, "--write-config", help="Write the refined robot config here."),
     figures: Optional[Path] = typer.Option(None, "--figures", help="Directory for the residual figures."),
+    effects: Optional[str] = typer.Option(None, "--effects", help="Evidence only: candidate effect sets, 'a,b;c'."),
+    fit_groups: Optional[str] = typer.Option(None, "--fit-groups", help="Evidence only: the groups fitted (comma-separated)."),
+    heldout_groups: Optional[str] = typer.Option(None, "--heldout-groups", help="Evidence only: the groups held out."),
     as_json: bool = JsonOpt,
 ):
     """Find where model and measurement disagree, name the missing effect, add it, show the gap shrink."""
     from . import defaults
+    from .analysis.evidence import is_evidence_file
+
+    if is_evidence_file(data):  # numbers from a paper (slopes, RMSEs), not samples: fit by simulating each
+        from .analysis.evidence import diagnose_evidence, text_report
+
+        res = diagnose_evidence(data, config, write_config=write_config, effects=effects,
+                                fit_groups=fit_groups, heldout_groups=heldout_groups)
+        if as_json:
+            _emit_json(res)
+        else:
+            typer.echo(text_report(res))
+        return
     from .analysis.diagnose import diagnose as _diagnose
 
     res = _diagnose(data, defaults.robot_config(config), write_config=write_config, figures_dir=figures)

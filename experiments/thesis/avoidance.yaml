@@ -5,6 +5,9 @@
 # and the square at the middle of its -x side so that those points face the obstacle.
 # The thesis reports where the obstacle ended up (data/thesis/measurements.yaml, group avoidance).
 kind: avoidance
+# The controller's model (configs/robot.yaml) cannot reach these waypoints at z = 0.11 m; the thesis
+# drove them with that model's IK anyway (nearest admissible pressures), so this file runs them as published.
+allow_unreachable: true
 name: thesis-avoidance
 description: Region-gated softening around a movable cylinder (thesis 4.4.3)
 reference_data: data/thesis/measurements.yaml

@@ -3,6 +3,9 @@
 # Not stated by the thesis, assumed as in data/thesis/measurements.yaml: z = 0.11 m, 80 points, the
 # pulley at (0.3, 0, 0.11) m.
 kind: holding
+# The controller's model (configs/robot.yaml) cannot reach these waypoints at z = 0.11 m; the thesis
+# drove them with that model's IK anyway (nearest admissible pressures), so this file runs them as published.
+allow_unreachable: true
 name: thesis-holding-circle
 description: Circle under a load whose direction follows the pose (thesis 4.4.2)
 reference_data: data/thesis/measurements.yaml

@@ -3,6 +3,9 @@
 # height or its number of points: z = 0.11 m (its tracking height) and 80 points out and back are
 # assumed, as in data/thesis/measurements.yaml.
 kind: holding
+# The controller's model (configs/robot.yaml) cannot reach these waypoints at z = 0.11 m; the thesis
+# drove them with that model's IK anyway (nearest admissible pressures), so this file runs them as published.
+allow_unreachable: true
 name: thesis-holding-line
 description: Line under a constant-direction load, stiffening gains (thesis 4.4.2)
 reference_data: data/thesis/measurements.yaml

@@ -1,6 +1,9 @@
 # Trajectory holding, circle with a vertical load [thesis 4.4.2]: the same circle under 20 g hung from
 # the tip (+z), k_z in {0, 10, 20} N/m, 3 repeats (z = 0.11 m and 80 points assumed).
 kind: holding
+# The controller's model (configs/robot.yaml) cannot reach these waypoints at z = 0.11 m; the thesis
+# drove them with that model's IK anyway (nearest admissible pressures), so this file runs them as published.
+allow_unreachable: true
 name: thesis-holding-vertical
 description: Circle under a hanging weight, vertical stiffening (thesis 4.4.2)
 reference_data: data/thesis/measurements.yaml

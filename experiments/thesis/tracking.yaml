@@ -4,6 +4,9 @@
 # circle by 3.6-7.2 mm); its IK then drives them to the nearest admissible pressures and points.csv
 # marks them (reachable = 0). The robot is the identified thesis robot (rig: below).
 kind: tracking
+# The controller's model (configs/robot.yaml) cannot reach these waypoints at z = 0.11 m; the thesis
+# drove them with that model's IK anyway (nearest admissible pressures), so this file runs them as published.
+allow_unreachable: true
 name: thesis-tracking
 description: Circle, square and heart at z = 0.11 m, 80 points each, open loop (thesis 4.2)
 reference_data: data/thesis/measurements.yaml

@@ -78,6 +78,12 @@ class Common(ConfigModel):
     law: Literal["observer", "seed"] = "observer"
     # observer law: time constant of the tip-force estimate's low-pass filter
     filter_tau_s: number(ge=0, le=10, unit="s") = 0.15
+    # an evidence file (e.g. data/thesis/measurements.yaml) whose numbers the summary and the report
+    # put beside the run's, with the ratio
+    reference_data: str | None = None
+    # run even if no waypoint is reachable for the controller's model (the protocols as published,
+    # run against a model that cannot reach them): each point gets the nearest admissible pressures
+    allow_unreachable: bool = False
 
     @field_validator("rig", mode="before")
     @classmethod

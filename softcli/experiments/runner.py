@@ -92,7 +92,7 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     rig_config = defaults.rig_config(rig_kind, rig_config)
     rig = make_rig(rig_kind, exp.rig, seed, realtime, rig_config, robot_cfg=robot_cfg)
     preflight.check_rig_groups(rig, model, robot_cfg_path)
-    if not allow_unreachable:
+    if not (allow_unreachable or getattr(exp, "allow_unreachable", False)):
         preflight.refuse_all_unreachable(exp, model)
     as_run = _as_run(exp, robot_cfg, rig_kind, rig)
     files = _files_used(exp_path, robot_cfg_path, rig_config, rig)
@@ -291,6 +291,8 @@ def _finish(exp, run_dir: Path, rig, meta: dict, outcome: dict) -> dict:
         if not is_disk_full(e):
             raise
         summary = {}
+    if summary and getattr(exp, "reference_data", None):
+        summary["reference"] = _reference(exp, summary, meta)
     summary["status"] = outcome["status"]
     if outcome["reason"]:
         summary["reason"] = outcome["reason"]
@@ -309,6 +311,27 @@ def _finish(exp, run_dir: Path, rig, meta: dict, outcome: dict) -> dict:
             outcome.update(_stopped("disk full: run.yaml could not be marked complete", 4))
             summary["status"], summary["reason"] = outcome["status"], outcome["reason"]
     return summary
+
+
+def _reference(exp, summary: dict, meta: dict) -> dict:
+    """The reference numbers (e.g. the thesis's) beside the run's, with ratios; never fails the run."""
+    ref = Path(exp.reference_data)
+    if not ref.is_absolute() and not ref.is_file():  # relative to the experiment file, or to the project
+        here = Path(meta.get("experiment_file") or ".").resolve().parent
+        for base in (here, *here.parents, Path(__file__).resolve().parents[2]):
+            if (base / ref).is_file():
+                ref = base / ref
+                break
+    try:
+        from ..analysis.evidence_schema import load_evidence
+        from ..analysis.reference import reference_rows
+        from ..config import read_yaml
+
+        rows = reference_rows(plain(exp.model_dump()), summary, load_evidence(ref), model_config=meta.get("robot"),
+                              e_law=(read_yaml(ref) or {}).get("e_law_fit"))
+        return {"file": str(exp.reference_data), "rows": plain(rows)}
+    except Exception as e:  # noqa: BLE001 - a reference that cannot be read is said, the run is kept
+        return {"file": str(exp.reference_data), "error": f"{type(e).__name__}: {e}"}
 
 
 def _result(run_dir: Path, outcome: dict, summary: dict) -> dict:

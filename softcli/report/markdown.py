@@ -64,6 +64,10 @@ def report(run, made, failed, others=(), cmade=(), cfailed=()) -> str:
     else:
         body = "No steady-state points were recorded (the run stopped before its first point).\n"
     lines += ["## Results", "", body]
+    if run.summary.get("reference"):
+        from .reference import reference_section
+
+        lines.append(reference_section(run.summary.get("reference")))
     if made or failed:
         lines += ["## Figures", "", _figures(made, failed)]
     if others:

@@ -40,6 +40,8 @@ def reference_section(reference: dict | None) -> str:
         return ""
     rows = reference.get("rows") or []
     head = f"## Reference data\n\nThe run's numbers beside those of `{reference.get('file', '?')}`"
+    if reference.get("error"):
+        return head + f": the file could not be read ({reference['error']}).\n"
     if not rows:
         return head + ": no entry of that file was measured the same way by this run.\n"
     n_off = sum(1 for r in rows if _mark(r.get("ratio")))
