@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 
 __all__ = ["NAN", "rmse", "rmse_mm", "noise_floor_rmse", "compliance_slope", "variation_ratio",
-           "variation_ratio_pct", "welch_pairs", "settling_time", "penetration"]
+           "variation_ratio_pct", "MIN_N", "CONFIDENCE", "holm", "welch_ci", "welch_pairs", "settling_time", "penetration"]
 
 NAN = float("nan")
 
@@ -117,24 +117,84 @@ def _welch(xa, xb) -> tuple[float, float, float]:
     return float(r.statistic), float(r.pvalue), float(df)
 
 
-def welch_pairs(groups) -> list[dict]:
-    """Pairwise Welch t-tests (unequal variances) between every two groups.
+MIN_N = 3  # repeats per group a reported test needs (see welch_pairs)
+CONFIDENCE = 0.95
+
+
+def holm(pvalues) -> list[float]:
+    """Holm's step-down adjustment of a family of p-values (Holm 1979), controlling the family-wise error
+    rate: sort the m p-values, multiply the i-th smallest (i = 1..m) by m - i + 1, carry the running
+    maximum, cap at 1. NaN entries are not tests: they stay NaN and do not count in m. Same order as given."""
+    p = np.asarray(list(pvalues), dtype=float)
+    out = np.full(p.shape, NAN)
+    ok = np.flatnonzero(np.isfinite(p))
+    m = len(ok)
+    if not m:
+        return out.tolist()
+    order = ok[np.argsort(p[ok], kind="stable")]
+    running = 0.0
+    for i, k in enumerate(order):
+        running = max(running, min(1.0, (m - i) * p[k]))
+        out[k] = running
+    return out.tolist()
+
+
+def welch_ci(xa, xb, level: float = CONFIDENCE) -> tuple[float, float, float]:
+    """(difference mean_b - mean_a, lower, upper): the Welch confidence interval of the difference of two
+    means (unequal variances, Welch-Satterthwaite df). NaN where undefined (a group under 2 values)."""
+    xa, xb = _finite_1d(xa), _finite_1d(xb)
+    if len(xa) < 2 or len(xb) < 2:
+        return (float(xb.mean() - xa.mean()) if len(xa) and len(xb) else NAN), NAN, NAN
+    from scipy import stats
+
+    va, vb = xa.var(ddof=1) / len(xa), xb.var(ddof=1) / len(xb)
+    diff = float(xb.mean() - xa.mean())
+    se = math.sqrt(va + vb)
+    if se == 0:
+        return diff, diff, diff
+    df = (va + vb) ** 2 / (va**2 / (len(xa) - 1) + vb**2 / (len(xb) - 1))
+    half = float(stats.t.ppf(0.5 + level / 2, df)) * se
+    return diff, diff - half, diff + half
+
+
+def welch_pairs(groups, min_n: int = MIN_N, level: float = CONFIDENCE) -> list[dict]:
+    """Pairwise Welch t-tests (unequal variances) between every two groups, Holm-corrected, with the
+    difference of the means and its Welch confidence interval.
 
     groups: {label: sequence of values}. Pairs come in the mapping's own order (a before b as
-    listed, like itertools.combinations). Each row: {"a", "b", "t", "p", "mean_a", "mean_b",
-    "n_a", "n_b", "df"}, t = (mean_a - mean_b) / standard error, p two-sided. NaN values are
-    dropped; a group with fewer than 2 values gives t = p = df = NaN. Two groups without any
-    spread give t = +-inf, p = 0 if their means differ, NaN if not.
+    listed, like itertools.combinations). Each row:
+
+    - "a", "b", "n_a", "n_b", "mean_a", "mean_b";
+    - "t", "p", "df": the test, t = (mean_a - mean_b) / standard error, p two-sided, uncorrected;
+    - "diff", "ci_low", "ci_high": the effect size, mean_b - mean_a, with its `level` (95 %) Welch CI;
+    - "tested": whether the test is reported: both groups have at least `min_n` values (3: with 2 a
+      group's variance has one degree of freedom and the test's df can fall to 1) and p is defined;
+      "why" says why not;
+    - "p_holm": p adjusted by Holm over the tested pairs of this call (the family); NaN if not tested;
+      "family" (how many tests the family holds), "correction" ("holm").
+
+    NaN values are dropped; a group with fewer than 2 values gives t = p = df = NaN. Two groups without
+    any spread give t = +-inf, p = 0 if their means differ, NaN if not.
     """
     data = {label: _finite_1d(values) for label, values in groups.items()}
     out = []
     for a, b in itertools.combinations(data, 2):
         xa, xb = data[a], data[b]
         t, p, df = _welch(xa, xb)
+        diff, lo, hi = welch_ci(xa, xb, level)
+        small = min(len(xa), len(xb)) < min_n
+        tested = not small and math.isfinite(p)
+        why = "" if tested else (f"n < {min_n} per group" if small else "no spread in either group")
         out.append({"a": a, "b": b, "t": t, "p": p,
                     "mean_a": float(xa.mean()) if len(xa) else NAN,
                     "mean_b": float(xb.mean()) if len(xb) else NAN,
-                    "n_a": int(len(xa)), "n_b": int(len(xb)), "df": df})
+                    "n_a": int(len(xa)), "n_b": int(len(xb)), "df": df,
+                    "diff": diff, "ci_low": lo if tested else NAN, "ci_high": hi if tested else NAN,
+                    "tested": bool(tested), "why": why})
+    adj = holm([r["p"] if r["tested"] else NAN for r in out])
+    m = sum(r["tested"] for r in out)
+    for r, q in zip(out, adj):
+        r.update(p_holm=q, family=m, correction="holm", confidence=level)
     return out
 
 

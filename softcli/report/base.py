@@ -1,15 +1,17 @@
 """What a kind's report hands the report builder: named, captioned figure builders, tables, labels."""
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import matplotlib
 
 from .style import STYLE
 
-__all__ = ["Plot", "slug", "md_table", "run_labels"]
+__all__ = ["Plot", "Table", "slug", "md_table", "collect_tables", "run_labels"]
 
 
 @dataclass
@@ -31,8 +33,35 @@ def slug(s) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", str(s)).strip("_") or "x"
 
 
-def md_table(headers, rows, align=None) -> str:
-    """A GitHub Markdown table; `align`: one of 'l', 'r' per column (numbers right by default)."""
+@dataclass
+class Table:
+    """One table of a report, cell for cell as report.md prints it (tables/<name>.csv and .tex)."""
+
+    name: str
+    headers: list
+    rows: list
+    align: list = field(default_factory=list)
+
+
+_COLLECTOR: contextvars.ContextVar = contextvars.ContextVar("softcli_report_tables", default=None)
+
+
+@contextlib.contextmanager
+def collect_tables():
+    """Within this block every md_table() is also recorded, in order: `with collect_tables() as tables: ...`."""
+    found: list[Table] = []
+    token = _COLLECTOR.set(found)
+    try:
+        yield found
+    finally:
+        _COLLECTOR.reset(token)
+
+
+def md_table(headers, rows, align=None, name=None) -> str:
+    """A GitHub Markdown table; `align`: one of 'l', 'r' per column (numbers right by default).
+
+    `name` names the table's files (tables/<name>.csv, .tex) when a report is being built; without one
+    it is numbered."""
     def cell(v):
         return str(v).replace("|", "\\|").replace("\n", " ")
 
@@ -48,14 +77,23 @@ def md_table(headers, rows, align=None) -> str:
     out = ["| " + " | ".join(cell(h) for h in headers) + " |",
            "| " + " | ".join("---:" if a == "r" else ":---:" if a == "c" else "---" for a in align) + " |"]
     out += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    found = _COLLECTOR.get()
+    if found is not None:
+        base = slug(name) if name else f"table-{len(found) + 1}"
+        taken = {t.name for t in found}
+        unique, k = base, 2
+        while unique in taken:
+            unique, k = f"{base}-{k}", k + 1
+        found.append(Table(unique, [cell(h) for h in headers], [[cell(v) for v in r] for r in rows], list(align)))
     return "\n".join(out) + "\n"
 
 
 def run_labels(runs) -> list[str]:
-    """One legend label per run: its directory name, numbered when two runs share one."""
+    """One legend label per run: the label the user gave it (`softcli report A B --label ...`), else its
+    directory name; numbered when two runs share one."""
     out, seen = [], {}
     for r in runs:
-        n = r.name
+        n = getattr(r, "label", None) or r.name
         seen[n] = seen.get(n, 0) + 1
         out.append(n if seen[n] == 1 else f"{n} #{seen[n]}")
     return out

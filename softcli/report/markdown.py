@@ -28,13 +28,17 @@ def _provenance(run) -> str:
     ]
     if m.get("resumed"):
         rows.append(("resumed", ", ".join(map(str, m["resumed"]))))
-    return md_table(["", ""], rows, align=["l", "l"])
+    return md_table(["", ""], rows, align=["l", "l"], name="provenance")
 
 
-def _figures(made, failed) -> str:
+def _figures(made, failed, formats=("png",)) -> str:
+    """Each figure embedded (PNG, else SVG), the other formats linked."""
+    shown = next((f for f in ("png", "svg") if f in formats), None)
     out = []
     for p, size in made:
-        out.append(f"![{p.name}](figures/{p.name}.png)\n\n*{p.caption}*\n")
+        links = ", ".join(f"[{f.upper()}](figures/{p.name}.{f})" for f in formats if f != shown)
+        head = f"![{p.name}](figures/{p.name}.{shown})\n\n" if shown else f"**{p.name}**\n\n"
+        out.append(head + f"*{p.caption}*" + (f" ({links})" if links else "") + "\n")
     if failed:
         out.append("Figures that could not be drawn from this run's data:\n")
         out += [f"- `{p.name}`: {why}" for p, why in failed]
@@ -42,7 +46,7 @@ def _figures(made, failed) -> str:
     return "\n".join(out)
 
 
-def report(run, made, failed, others=(), cmade=(), cfailed=()) -> str:
+def report(run, made, failed, others=(), cmade=(), cfailed=(), formats=("png",)) -> str:
     kind = kind_of_run(run)
     status = run.status
     badge = {"complete": "complete", "interrupted": "**interrupted**",
@@ -65,10 +69,12 @@ def report(run, made, failed, others=(), cmade=(), cfailed=()) -> str:
         body = "No steady-state points were recorded (the run stopped before its first point).\n"
     lines += ["## Results", "", body]
     if made or failed:
-        lines += ["## Figures", "", _figures(made, failed)]
+        lines += ["## Figures", "", _figures(made, failed, formats)]
     if others:
         from . import compare
 
-        lines += ["## Comparison", "", compare.tables(run, list(others)), _figures(cmade, cfailed)]
-    lines.append(f"*Built by `softcli report` from `{run.name}`'s run.yaml, points.csv, log.csv and summary.json.*")
+        lines += ["## Comparison", "", compare.tables(run, list(others)), _figures(cmade, cfailed, formats)]
+    names = ", ".join(f"`{r.name}`" for r in [run, *others])
+    lines.append(f"*Built by `softcli report` from the run.yaml, points.csv, log.csv and summary.json of {names}; "
+                 f"every table is also in tables/ as CSV and LaTeX (booktabs).*")
     return "\n".join(lines).rstrip() + "\n"

@@ -48,6 +48,7 @@ class Run:
             raise InputError(f"{d}: not a run directory (no such directory)")
         self.dir = d
         self.name = d.resolve().name
+        self.label: str | None = None  # set by build_report(labels=...): the legends use it
         ry = d / "run.yaml"
         if not ry.exists():
             raise InputError(f"{d}: no run.yaml, so not a softcli run directory")

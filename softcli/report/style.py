@@ -1,8 +1,19 @@
-"""Headless figures (Agg, no pyplot state), the thesis colours, and the views every kind shares.
+"""The house style of every report figure: column widths, fonts, colour-blind-safe colours with
+distinct line styles and markers, headless figures (Agg, no pyplot state), and the views every kind shares.
+
+Publication rules (softcli's, for every kind's figures):
+
+- a figure is one journal column wide (SINGLE, 3.5 in) or two (DOUBLE, 7 in), at most MAX_HEIGHT tall;
+- text is 8 pt (titles 9 pt) at that size, so it is 8-9 pt in print when the figure is placed at 100 %;
+- colours are the Okabe-Ito palette (distinguishable with the common colour-vision deficiencies),
+  and every series that could be confused also differs in line style and marker;
+- every numeric axis names its quantity and its unit in brackets, "[mm]";
+- PDF and SVG are true vectors (nothing rasterised); PNG is written at >= 300 dpi.
 
 Conventions: positions in mm in the robot base frame; the robot hangs, +z points down from the
 clamp, so every axis showing z is inverted (the tip is drawn below the clamp, as on the bench).
-Pressures: p1 red, p2 blue, p3 green (thesis), wherever they are drawn.
+Pressures: p1 vermillion solid with circles, p2 blue dashed with squares, p3 bluish green dotted with
+triangles (the thesis's red, blue, green, in colour-blind-safe shades), wherever they are drawn.
 """
 from __future__ import annotations
 
@@ -15,41 +26,83 @@ if "matplotlib.pyplot" not in sys.modules:  # headless whatever the environment 
     matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
+from cycler import cycler  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402,F401  (registers the 3d projection)
 
 from ..serialize import atomic_path  # noqa: E402
 
-__all__ = ["DPI", "MAX_BYTES", "P_COLOURS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE",
-           "Z_LABEL", "STYLE", "pressure_colour", "pressure_lw", "series_colours", "RUN_COLOURS", "run_colour",
-           "new_figure", "save", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines", "shade_region",
-           "ellipse_2d", "note"]
+__all__ = ["SINGLE", "DOUBLE", "MAX_HEIGHT", "DPI", "MIN_DPI", "FORMATS", "OKABE_ITO", "P_COLOURS", "P_STYLES",
+           "P_MARKERS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE", "Z_LABEL", "STYLE",
+           "FONT_PT", "TITLE_PT", "pressure_colour", "pressure_lw", "pressure_style", "series_colours",
+           "series_style", "RUN_COLOURS", "RUN_STYLES", "run_colour", "run_style", "new_figure", "save",
+           "check_formats", "tidy_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
+           "shade_region", "ellipse_2d", "note"]
 
-DPI = 100
-MAX_BYTES = 300 * 1024
+SINGLE = 3.5  # in: one journal column
+DOUBLE = 7.0  # in: two columns (the page width)
+MAX_HEIGHT = 8.5  # in: a page less its caption
+DPI = 300  # raster output (PNG): at least MIN_DPI
+MIN_DPI = 300
+FORMATS = ("png", "pdf", "svg")
+FONT_PT = 8
+TITLE_PT = 9
 
-P_COLOURS = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]  # p1 red, p2 blue, p3 green
-AXIS_COLOURS = {"x": "#7b3294", "y": "#e66101", "z": "#018571"}  # x, y, z components (not pressures)
-DESIRED = dict(color="#d62728", ls="--", lw=1.6)  # thesis: desired path red
-MEASURED = dict(color="#1f77b4", ls="-", lw=1.4)  # measured blue
-MODEL = dict(color="#2ca02c", ls=":", lw=1.8)  # model green
-CONTOUR = "#2ca02c"  # the robot's outer contour (thesis: green)
+# Okabe & Ito (2008), "Color Universal Design": safe for the common colour-vision deficiencies
+OKABE_ITO = {"black": "#000000", "orange": "#E69F00", "sky blue": "#56B4E9", "bluish green": "#009E73",
+             "yellow": "#F0E442", "blue": "#0072B2", "vermillion": "#D55E00", "reddish purple": "#CC79A7"}
+_O = OKABE_ITO
+# p1 red, p2 blue, p3 green as in the thesis, in the palette's shades; more groups: purple, orange, sky blue
+P_COLOURS = [_O["vermillion"], _O["blue"], _O["bluish green"], _O["reddish purple"], _O["orange"], _O["sky blue"]]
+P_STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 2))]
+P_MARKERS = ["o", "s", "^", "D", "v", "P"]
+AXIS_COLOURS = {"x": _O["reddish purple"], "y": _O["orange"], "z": _O["bluish green"]}  # x, y, z components
+AXIS_STYLES = {"x": "-", "y": "--", "z": ":"}
+DESIRED = dict(color=_O["vermillion"], ls="--", lw=1.2)  # thesis: desired path red
+MEASURED = dict(color=_O["blue"], ls="-", lw=1.0)  # measured blue
+MODEL = dict(color=_O["bluish green"], ls=":", lw=1.4)  # model green
+CONTOUR = _O["bluish green"]  # the robot's outer contour (thesis: green)
 OBSTACLE = "0.45"
 Z_LABEL = "z [mm] (down)"  # +z points down from the clamp
 
+RUN_COLOURS = [_O["blue"], _O["orange"], _O["reddish purple"], _O["sky blue"], _O["vermillion"], _O["bluish green"],
+               _O["black"]]
+RUN_STYLES = ["-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1)), (0, (1, 1))]
+RUN_MARKERS = ["o", "s", "^", "D", "v", "P", "X"]
+
 STYLE = {
-    "font.size": 9,
-    "axes.titlesize": 9.5,
-    "axes.labelsize": 9,
-    "legend.fontsize": 7.5,
-    "xtick.labelsize": 8,
-    "ytick.labelsize": 8,
-    "figure.titlesize": 11,
+    "font.size": FONT_PT,
+    "axes.titlesize": FONT_PT,
+    "axes.labelsize": FONT_PT,
+    "legend.fontsize": FONT_PT,
+    "legend.title_fontsize": FONT_PT,
+    "xtick.labelsize": FONT_PT,
+    "ytick.labelsize": FONT_PT,
+    "figure.titlesize": TITLE_PT,
+    "axes.titlepad": 3.0,
+    "axes.labelpad": 2.0,
+    "axes.linewidth": 0.6,
     "axes.grid": True,
     "grid.alpha": 0.3,
+    "grid.linewidth": 0.4,
+    "xtick.major.width": 0.6,
+    "ytick.major.width": 0.6,
+    "xtick.major.size": 2.5,
+    "ytick.major.size": 2.5,
+    "lines.linewidth": 1.0,
     "lines.markersize": 3,
+    "legend.frameon": True,
+    "legend.framealpha": 0.9,
+    "legend.borderpad": 0.3,
+    "legend.handlelength": 2.2,
+    "legend.labelspacing": 0.25,
+    "axes.prop_cycle": cycler(color=RUN_COLOURS) + cycler(linestyle=RUN_STYLES),
     "savefig.dpi": DPI,
+    "pdf.fonttype": 42,  # TrueType embedded: text stays text in the PDF
+    "svg.fonttype": "none",  # text stays text in the SVG
+    "svg.hashsalt": "softcli",  # same figure, same SVG ids
+    "path.simplify": True,
 }
 
 
@@ -57,43 +110,83 @@ def pressure_colour(i: int) -> str:
     return P_COLOURS[i % len(P_COLOURS)]
 
 
-def pressure_lw(i: int, base: float = 1.3) -> float:
+def pressure_lw(i: int, base: float = 1.0) -> float:
     """Later groups a little thinner, so equal pressures (p2 = p3 on a symmetric path) stay visible."""
-    return base + 0.8 - 0.4 * min(i, 2)
+    return base + 0.4 - 0.2 * min(i, 2)
 
 
-def series_colours(n: int, cmap: str = "plasma", lo: float = 0.0, hi: float = 0.82) -> list:
-    """n ordered colours (gains, loads, runs): dark to light, never the unreadable yellow end."""
+def pressure_style(i: int, n: int = 0, base: float = 1.0) -> dict:
+    """Line keywords of chamber group i (0-based) for a series of n samples: colour, line style, a few
+    markers (about 12 along the line), so p2 on top of p3 is still told apart."""
+    kw = dict(color=pressure_colour(i), ls=P_STYLES[i % len(P_STYLES)], lw=pressure_lw(i, base),
+              marker=P_MARKERS[i % len(P_MARKERS)], ms=3.0, mfc="none" if i % 2 else None, mew=0.8)
+    if n:
+        step = max(1, n // 12)
+        kw["markevery"] = (i * max(1, step // 3) % step, step)  # staggered: coincident lines keep both markers
+    return {k: v for k, v in kw.items() if v is not None}
+
+
+def series_colours(n: int, cmap: str = "viridis", lo: float = 0.0, hi: float = 0.85) -> list:
+    """n ordered colours (gains, loads, snapshots): dark to light along viridis (perceptually uniform, colour-blind
+    safe), never its pale yellow end."""
     cm = matplotlib.colormaps[cmap]
     if n <= 1:
         return [cm(lo)]
     return [cm(lo + (hi - lo) * i / (n - 1)) for i in range(n)]
 
 
-RUN_COLOURS = ["#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
+def series_style(i: int, n: int) -> dict:
+    """Line keywords of the i-th of n ordered series (gains, loads): its colour, a line style and a marker."""
+    return dict(color=series_colours(n)[i], ls=RUN_STYLES[i % len(RUN_STYLES)], marker=RUN_MARKERS[i % len(RUN_MARKERS)])
 
 
 def run_colour(i: int) -> str:
     return RUN_COLOURS[i % len(RUN_COLOURS)]
 
 
-def new_figure(w: float = 12, h: float = 8) -> Figure:
-    fig = Figure(figsize=(min(w, 12), min(h, 8)), dpi=DPI)
+def run_style(i: int) -> dict:
+    """Line keywords of the i-th run of an overlay: colour, line style and marker all differ."""
+    return dict(color=run_colour(i), ls=RUN_STYLES[i % len(RUN_STYLES)], marker=RUN_MARKERS[i % len(RUN_MARKERS)])
+
+
+def new_figure(width: float = DOUBLE, height: float = 3.0) -> Figure:
+    """An empty figure one column (width <= SINGLE) or two columns wide, `height` inches tall (at most
+    MAX_HEIGHT), laid out by matplotlib's constrained layout (titles, labels and legends kept apart)."""
+    w = SINGLE if width <= SINGLE else DOUBLE
+    fig = Figure(figsize=(w, min(float(height), MAX_HEIGHT)), dpi=100, layout="constrained")
+    fig.get_layout_engine().set(w_pad=2 / 72, h_pad=2 / 72, wspace=0.03, hspace=0.03)
     FigureCanvasAgg(fig)
     return fig
 
 
-def save(fig: Figure, path: Path) -> int:
-    """PNG at ~100 dpi, no metadata that varies (same data, same bytes); under 300 KB."""
-    dpi = DPI
-    with atomic_path(path) as tmp:
-        for _ in range(4):
-            fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
-            size = tmp.stat().st_size
-            if size <= MAX_BYTES:
-                break
-            dpi = int(dpi * 0.8)
-    return size
+_METADATA = {"png": {"Software": None}, "pdf": {"Creator": None, "Producer": None, "CreationDate": None},
+             "svg": {"Creator": None, "Date": None}}
+
+
+def check_formats(formats) -> tuple[str, ...]:
+    """The figure formats asked for, checked: a tuple of 'png', 'pdf', 'svg' (ValueError names a bad one)."""
+    if isinstance(formats, str):
+        formats = [f for f in formats.replace(",", " ").split() if f]
+    out = tuple(dict.fromkeys(str(f).lower().lstrip(".") for f in formats))
+    bad = [f for f in out if f not in FORMATS]
+    if bad or not out:
+        raise ValueError(f"figure format {', '.join(bad) or '(none)'}: allowed {', '.join(FORMATS)}")
+    return out
+
+
+def save(fig: Figure, path: Path, formats=("png",), dpi: int = DPI) -> dict:
+    """Write `fig` to path with each format's suffix (path's own suffix is replaced): PNG at `dpi` (>= MIN_DPI),
+    PDF and SVG as vectors. No metadata that varies (same data, same bytes). Returns {format: bytes written}."""
+    if dpi < MIN_DPI:
+        raise ValueError(f"dpi = {dpi}: a raster figure for print needs at least {MIN_DPI}")
+    out = {}
+    with matplotlib.rc_context(STYLE):
+        for f in check_formats(formats):
+            target = Path(path).with_suffix("." + f)
+            with atomic_path(target) as tmp:
+                fig.savefig(tmp, dpi=dpi, format=f, metadata=_METADATA[f])
+                out[f] = tmp.stat().st_size
+    return out
 
 
 # ----------------------------------------------------------------------------- shared views
@@ -171,7 +264,7 @@ def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_s
         ax3.set_zlabel("z [mm]")
         equal_3d(ax3, [P for _, P, _, _ in series])
         ax3.set_title(title_3d)
-        ax3.tick_params(labelsize=7)
+        tidy_3d(ax3)
     if axt is not None:
         axt.set_xlabel("x [mm]")
         axt.set_ylabel("y [mm]")
@@ -193,31 +286,43 @@ def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_s
     return ax3, axt, axs
 
 
-def label_top_and_side(axt, axs, title_top: str = "top view (x-y)", legend_size: float = 7) -> None:
+def tidy_3d(ax3, nbins: int = 4) -> None:
+    """A 3D axes at the house style's size: few ticks (their labels must not run into each other), the
+    axis labels close to the axes."""
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        axis.set_major_locator(MaxNLocator(nbins))
+        axis.labelpad = 0
+    ax3.tick_params(pad=0)
+
+
+def label_top_and_side(axt, axs, title_top: str = "top view (x-y)", legend: bool = True) -> None:
     """Labels, equal aspect, legend and titles of a top (x-y) and a side (x-z) view drawn by hand."""
     axt.set_xlabel("x [mm]")
     axt.set_ylabel("y [mm]")
     axt.set_aspect("equal", adjustable="datalim")
     axt.set_title(title_top)
-    axt.legend(fontsize=legend_size, loc="best")
+    if legend:
+        axt.legend(loc="best")
     axs.set_xlabel("x [mm]")
     axs.set_ylabel(Z_LABEL)
     z_down(axs, "y")
     axs.set_title("side view (x-z)")
 
 
-def pressure_lines(ax, x, P, labels=None, ls="-", lw=1.3, alpha=1.0, suffix=""):
-    """One line per chamber group, thesis colours. P: (n, G) in bar."""
+def pressure_lines(ax, x, P, labels=None, lw=1.0, alpha=1.0, suffix=""):
+    """One line per chamber group in its house style (colour, line style, markers). P: (n, G) in bar."""
     P = np.atleast_2d(np.asarray(P, float))
     out = []
     for g in range(P.shape[1]):
         lab = labels[g] if labels else f"p{g + 1}{suffix}"
-        out += ax.plot(x, P[:, g], color=pressure_colour(g), ls=ls, lw=pressure_lw(g, lw), alpha=alpha, label=lab)
+        out += ax.plot(x, P[:, g], alpha=alpha, label=lab, **pressure_style(g, len(P), lw))
     ax.set_ylabel("pressure [bar]")
     return out
 
 
-def shade_region(ax, first, last, label="softened region", color="#ffbf00", alpha=0.15):
+def shade_region(ax, first, last, label="softened region", color=OKABE_ITO["yellow"], alpha=0.3):
     ax.axvspan(first - 0.5, last + 0.5, color=color, alpha=alpha, lw=0, label=label)
 
 
@@ -229,6 +334,6 @@ def ellipse_2d(M2: np.ndarray, centre, n: int = 60) -> np.ndarray:
 
 def note(ax, text: str) -> None:
     """A centred message in an empty panel (no data of that kind in this run)."""
-    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=9, color="0.4")
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.4", wrap=True)
     ax.set_xticks([])
     ax.set_yticks([])
