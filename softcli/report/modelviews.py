@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-from .style import DESIRED, MEASURED, Z_LABEL, equal_3d, new_figure, note, series_colours, z_down
+from .style import (DESIRED, DOUBLE, MEASURED, OKABE_ITO, Z_LABEL, equal_3d, new_figure, note, series_colours, set_title,
+                    grid_with_3d, suptitle, tidy_3d, z_down)
 
 __all__ = ["N_SNAPSHOTS", "N_ELLIPSOIDS", "pick_indices", "nice_floor", "solve_snapshots", "centreline_figure",
            "ellipsoid_figure"]
@@ -60,14 +61,15 @@ def centreline_figure(run, title, cases, path_mm=None, measured_mm=None):
 
     cases: list of (label, pressures (k, G), tip forces (k, 3) or None, point indices).
     """
-    fig = new_figure(12, 4.8)
-    ax3 = fig.add_subplot(1, 3, 1, projection="3d")
-    axs = fig.add_subplot(1, 3, 2)
-    axt = fig.add_subplot(1, 3, 3)
+    fig = new_figure(DOUBLE, 3.6)
+    gs, c = grid_with_3d(fig, 2)
+    ax3 = fig.add_subplot(gs[0, c[0]], projection="3d")
+    axs = fig.add_subplot(gs[0, c[1]])
+    axt = fig.add_subplot(gs[0, c[2]])
     model = run.model
     if model is None:
         note(axs, "robot config in run.yaml does not load: no model")
-        fig.suptitle(title)
+        suptitle(fig, title)
         return fig
     styles = ["-", "--", ":", "-."]
     drawn = []
@@ -81,7 +83,7 @@ def centreline_figure(run, title, cases, path_mm=None, measured_mm=None):
             c = r.centreline[:, 0:3] * 1e3
             drawn.append(c)
             lab = f"{label}: point {idx[k]}" if (k in (0, len(res) - 1)) else None
-            kw = dict(color=cols[k], lw=1.6, ls=styles[ci % len(styles)])
+            kw = dict(color=cols[k], lw=1.2, ls=styles[ci % len(styles)])
             ax3.plot(c[:, 0], c[:, 1], c[:, 2], label=lab, **kw)
             axs.plot(c[:, 0], c[:, 2], label=lab, **kw)
             axt.plot(c[:, 0], c[:, 1], **kw)
@@ -99,20 +101,21 @@ def centreline_figure(run, title, cases, path_mm=None, measured_mm=None):
     ax3.set_zlabel("z [mm]")
     equal_3d(ax3, drawn + [np.zeros((1, 3))])
     ax3.set_title("3D (clamp at the origin)")
-    ax3.tick_params(labelsize=7)
+    tidy_3d(ax3)
     axs.axvspan(-R_out, R_out, ymin=0.97, color="0.6")
     axs.set_xlabel("x [mm]")
     axs.set_ylabel(Z_LABEL)
     axs.set_aspect("equal", adjustable="datalim")
     z_down(axs, "y")
     axs.set_title("side view (x-z)")
-    axs.legend(loc="upper left", fontsize=7)
     axt.set_xlabel("x [mm]")
     axt.set_ylabel("y [mm]")
     axt.set_aspect("equal", adjustable="datalim")
     axt.set_title("top view (x-y)")
-    fig.suptitle(title)
-    fig.tight_layout()
+    h, lab = axs.get_legend_handles_labels()
+    if lab:
+        fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 3))
+    suptitle(fig, title)
     return fig
 
 
@@ -136,14 +139,15 @@ def ellipsoid_figure(run, title, pressures, centres_mm, idx, path_mm=None, force
     """
     from ..model import RobotModel
 
-    fig = new_figure(12, 4.8)
-    ax3 = fig.add_subplot(1, 3, 1, projection="3d")
-    axt = fig.add_subplot(1, 3, 2)
-    axs = fig.add_subplot(1, 3, 3)
+    fig = new_figure(DOUBLE, 3.6)
+    gs, c = grid_with_3d(fig, 2)
+    ax3 = fig.add_subplot(gs[0, c[0]], projection="3d")
+    axt = fig.add_subplot(gs[0, c[1]])
+    axs = fig.add_subplot(gs[0, c[2]])
     model = run.model
     if model is None:
         note(axt, "robot config in run.yaml does not load: no model")
-        fig.suptitle(title)
+        suptitle(fig, title)
         return fig
     res = solve_snapshots(model, pressures, forces)
     mats = []  # (centre, natural Cff, commanded Cff or None)
@@ -161,7 +165,7 @@ def ellipsoid_figure(run, title, pressures, centres_mm, idx, path_mm=None, force
         mats.append((centres_mm[k], Cn, Cc, idx[k]))
     if not mats:
         note(axt, "no converged model solution at the recorded pressures")
-        fig.suptitle(title)
+        suptitle(fig, title)
         return fig
     lam = max(max(np.linalg.eigvalsh(m[1]).max(), np.linalg.eigvalsh(m[2]).max() if m[2] is not None else 0)
               for m in mats)
@@ -178,8 +182,8 @@ def ellipsoid_figure(run, title, pressures, centres_mm, idx, path_mm=None, force
     sphere = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)])
     first = True
     for c, Cn, Cc, i_pt in mats:
-        for M, colour, ls, lab in ((Cn, "#1f77b4", "-", "natural (model at the commanded pressures)"),
-                                   (Cc, "#d62728", "--", f"commanded {gain_label or '(K_nat + K_d)^-1'}")):
+        for M, colour, ls, lab in ((Cn, OKABE_ITO["blue"], "-", "natural (model at the commanded pressures)"),
+                                   (Cc, OKABE_ITO["vermillion"], "--", f"commanded {gain_label or '(K_nat + K_d)^-1'}")):
             if M is None:
                 continue
             A = M * F * 1e3  # mm per unit direction
@@ -198,18 +202,19 @@ def ellipsoid_figure(run, title, pressures, centres_mm, idx, path_mm=None, force
     ax3.set_ylabel("y [mm]")
     ax3.set_zlabel("z [mm]")
     equal_3d(ax3, [m[0] for m in mats] + ([path_mm] if path_mm is not None else []), pad=6.0)
-    ax3.set_title(f"3D: natural compliance, F = {F:g} N")
-    ax3.tick_params(labelsize=7)
+    set_title(ax3, f"3D: natural compliance, F = {F:g} N")
+    tidy_3d(ax3)
     axt.set_xlabel("x [mm]")
     axt.set_ylabel("y [mm]")
     axt.set_aspect("equal", adjustable="datalim")
-    axt.set_title(f"top view (x-y): tip displacement under |F| = {F:g} N")
-    axt.legend(loc="upper right", fontsize=7)
+    set_title(axt, f"top view (x-y), |F| = {F:g} N")
     axs.set_xlabel("x [mm]")
     axs.set_ylabel(Z_LABEL)
     axs.set_aspect("equal", adjustable="datalim")
     z_down(axs, "y")
-    axs.set_title(f"side view (x-z), same scale ({len(mats)} points)")
-    fig.suptitle(title)
-    fig.tight_layout()
+    set_title(axs, f"side view (x-z), {len(mats)} points")
+    h, lab = axt.get_legend_handles_labels()
+    if lab:
+        fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 3))
+    suptitle(fig, title)
     return fig

@@ -37,7 +37,7 @@ __all__ = ["SINGLE", "DOUBLE", "MAX_HEIGHT", "DPI", "MIN_DPI", "FORMATS", "OKABE
            "P_MARKERS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE", "Z_LABEL", "STYLE",
            "FONT_PT", "TITLE_PT", "pressure_colour", "pressure_lw", "pressure_style", "series_colours",
            "series_style", "RUN_COLOURS", "RUN_STYLES", "run_colour", "run_style", "new_figure", "save",
-           "check_formats", "tidy_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
+           "check_formats", "fit_text", "panel_width", "set_title", "suptitle", "tidy_3d", "grid_with_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
            "shade_region", "ellipse_2d", "note"]
 
 SINGLE = 3.5  # in: one journal column
@@ -159,6 +159,37 @@ def new_figure(width: float = DOUBLE, height: float = 3.0) -> Figure:
     return fig
 
 
+def fit_text(text: str, width_in: float, pt: float = FONT_PT) -> str:
+    """`text` wrapped to lines that fit `width_in` inches at `pt` points (DejaVu Sans averages about 0.52 em)."""
+    import textwrap
+
+    n = max(12, int(width_in * 72.0 / (0.52 * pt)))
+    return "\n".join(textwrap.fill(part, n) for part in str(text).split("\n"))
+
+
+def panel_width(ax) -> float:
+    """The width [in] of the grid cell(s) an axes occupies (before layout), for wrapping its title."""
+    fig = ax.figure
+    try:
+        ss = ax.get_subplotspec()
+        ncols = ss.get_gridspec().ncols
+        cols = ss.colspan
+        frac = (cols.stop - cols.start) / ncols
+    except (AttributeError, TypeError):
+        frac = 1.0
+    return fig.get_figwidth() * frac * 0.92
+
+
+def set_title(ax, text: str, **kw) -> None:
+    """An axes title wrapped to its panel's width."""
+    ax.set_title(fit_text(text, panel_width(ax)), **kw)
+
+
+def suptitle(fig, text: str) -> None:
+    """The figure title wrapped to the figure's width."""
+    fig.suptitle(fit_text(text, fig.get_figwidth() * 0.95, TITLE_PT))
+
+
 _METADATA = {"png": {"Software": None}, "pdf": {"Creator": None, "Producer": None, "CreationDate": None},
              "svg": {"Creator": None, "Date": None}}
 
@@ -229,7 +260,7 @@ def equal_3d(ax, arrays, pad: float = 2.0, min_half: float = 5.0) -> None:
     ax.set_xlim(mid[0] - half, mid[0] + half)
     ax.set_ylim(mid[1] - half, mid[1] + half)
     ax.set_zlim(mid[2] + half, mid[2] - half)  # inverted: z down
-    ax.set_box_aspect((1, 1, 1), zoom=0.85)  # room for the z label inside the axes
+    ax.set_box_aspect((1, 1, 1), zoom=0.72)  # room for the tick and axis labels inside the panel
 
 
 def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_side="side view (x-z)",
@@ -263,7 +294,7 @@ def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_s
         ax3.set_ylabel("y [mm]")
         ax3.set_zlabel("z [mm]")
         equal_3d(ax3, [P for _, P, _, _ in series])
-        ax3.set_title(title_3d)
+        set_title(ax3, title_3d)
         tidy_3d(ax3)
     if axt is not None:
         axt.set_xlabel("x [mm]")
@@ -276,25 +307,35 @@ def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_s
         else:  # a line: equal axes would leave a thin stripe; widen the flat axis instead
             min_span(axt, "y", 10.0)
             min_span(axt, "x", 10.0)
-        axt.set_title(title_top)
+        set_title(axt, title_top)
     if axs is not None:
         axs.set_xlabel(f"{'xyz'[i]} [mm]")
         axs.set_ylabel(Z_LABEL)
         min_span(axs, "y", 10.0)
         z_down(axs, "y")
-        axs.set_title(title_side)
+        set_title(axs, title_side)
     return ax3, axt, axs
 
 
-def tidy_3d(ax3, nbins: int = 4) -> None:
-    """A 3D axes at the house style's size: few ticks (their labels must not run into each other), the
-    axis labels close to the axes."""
+def tidy_3d(ax3, nbins: int = 3) -> None:
+    """A 3D axes at the house style's size: few ticks (their labels must not run into each other) and the box
+    drawn a little smaller than its panel, so tick and axis labels stay inside it."""
     from matplotlib.ticker import MaxNLocator
 
     for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
-        axis.set_major_locator(MaxNLocator(nbins))
-        axis.labelpad = 0
-    ax3.tick_params(pad=0)
+        axis.set_major_locator(MaxNLocator(nbins, steps=[1, 2, 2.5, 5, 10]))
+        axis.labelpad = 10
+        axis.set_rotate_label(False)  # horizontal labels: they read, and their extents are their boxes
+    ax3.set_box_aspect(ax3.get_box_aspect(), zoom=0.72)
+
+
+def grid_with_3d(fig, n_flat: int, ratio_3d: float = 1.15, height_ratios=None, rows: int = 1):
+    """A gridspec of one 3D panel and n_flat flat panels in a row, with a spacer column after the 3D one:
+    constrained layout does not see a 3D axes' z labels, the spacer keeps them off the next panel.
+    Returns (gridspec, [column indices of the 3D panel and of each flat panel])."""
+    gs = fig.add_gridspec(rows, n_flat + 2, width_ratios=[ratio_3d, 0.3] + [1.0] * n_flat,
+                          height_ratios=height_ratios)
+    return gs, [0] + list(range(2, n_flat + 2))
 
 
 def label_top_and_side(axt, axs, title_top: str = "top view (x-y)", legend: bool = True) -> None:
@@ -302,13 +343,13 @@ def label_top_and_side(axt, axs, title_top: str = "top view (x-y)", legend: bool
     axt.set_xlabel("x [mm]")
     axt.set_ylabel("y [mm]")
     axt.set_aspect("equal", adjustable="datalim")
-    axt.set_title(title_top)
+    set_title(axt, title_top)
     if legend:
         axt.legend(loc="best")
     axs.set_xlabel("x [mm]")
     axs.set_ylabel(Z_LABEL)
     z_down(axs, "y")
-    axs.set_title("side view (x-z)")
+    set_title(axs, "side view (x-z)")
 
 
 def pressure_lines(ax, x, P, labels=None, lw=1.0, alpha=1.0, suffix=""):

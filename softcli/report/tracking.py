@@ -6,7 +6,8 @@ import numpy as np
 from .base import Plot, run_labels, slug
 from .modelviews import N_ELLIPSOIDS, N_SNAPSHOTS, centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt
-from .style import DESIRED, MEASURED, MODEL, label_top_and_side, new_figure, pressure_lines, run_colour, views
+from .style import (DESIRED, DOUBLE, MAX_HEIGHT, MEASURED, MODEL, label_top_and_side, new_figure, pressure_lines,
+                    run_style, set_title, suptitle, views)
 
 __all__ = ["path_figure", "pressures_figure", "errors_figure", "centreline_plot", "ellipsoid_plot", "plots",
            "tables", "common_conditions", "path_overlay_figure", "compare_plots"]
@@ -21,16 +22,16 @@ def path_figure(run, cond):
     df = run.points[run.points["condition"] == cond]
     ref, meas, mod = run.xyz(df, "_ref"), run.xyz(df, ""), run.xyz(df, "_model")
     s = _cond_stats(run, cond)
-    fig = new_figure(12, 8)
+    fig = new_figure(DOUBLE, 6.0)
     gs = fig.add_gridspec(2, 2)
     series = [("desired", ref, DESIRED, "line"), ("measured", meas, dict(MEASURED, marker="o", ms=2.5), "line"),
               ("model (IK solution)", mod, MODEL, "line")]
     ax3, axt, axs = views(fig, (gs[0, 0], gs[0, 1], gs[1, 0]), series)
-    axt.legend(loc="upper right")
     ax = fig.add_subplot(gs[1, 1])
     i = run.col(df, "point")
-    ax.plot(i, run.col(df, "error_mm"), color=MEASURED["color"], lw=1.3, label="measured − desired")
-    ax.plot(i, run.col(df, "model_error_mm"), color=MODEL["color"], ls=":", lw=1.6, label="measured − model")
+    ax.plot(i, run.col(df, "error_mm"), color=MEASURED["color"], lw=1.0, marker="o", ms=2, label="measured − desired")
+    ax.plot(i, run.col(df, "model_error_mm"), color=MODEL["color"], ls=":", lw=1.4, marker="^", ms=2,
+            label="measured − model")
     unr = run.col(df, "reachable") == 0
     if unr.any():
         ax.plot(i[unr], run.col(df, "error_mm")[unr], "x", color="k", ms=6, label="unreachable (IK at bounds)")
@@ -39,35 +40,37 @@ def path_figure(run, cond):
         ax.axhline(rmse, color=MEASURED["color"], ls="--", lw=0.8, label=f"RMSE {fmt(rmse)} mm")
     ax.set_xlabel("waypoint index [–]")
     ax.set_ylabel("tip position error [mm]")
-    ax.set_ylim(bottom=0)
+    ax.set_ylim(bottom=0, top=1.45 * max(np.nanmax(run.col(df, "error_mm")) if len(df) else 1.0, rmse or 0, 1e-3))
     ax.set_title("error along the path")
-    ax.legend(loc="upper right")
-    fig.suptitle(f"Tracking — {cond}: {len(df)} points, RMSE {fmt(rmse)} mm, max {fmt(s.get('max_error_mm'))} mm"
-                 + (f", {int(unr.sum())} unreachable" if unr.any() else ""))
-    fig.tight_layout()
+    ax.legend(loc="upper left", ncol=2)
+    h, lab = axt.get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncol=len(lab))
+    suptitle(fig, f"Tracking, {cond}: {len(df)} points, RMSE {fmt(rmse)} mm, max {fmt(s.get('max_error_mm'))} mm"
+             + (f", {int(unr.sum())} unreachable" if unr.any() else ""))
     return fig
 
 
 def pressures_figure(run):
     conds = run.conditions()
     n = len(conds)
-    fig = new_figure(12, min(8, 2.2 + 2.0 * n))
+    fig = new_figure(DOUBLE, min(MAX_HEIGHT, 0.8 + 1.7 * n))
     for k, cond in enumerate(conds):
         df = run.points[run.points["condition"] == cond]
         ax = fig.add_subplot(n, 1, k + 1)
-        pressure_lines(ax, run.col(df, "point"), np.column_stack([run.col(df, c) for c in run.pcols()]))
+        P = np.column_stack([run.col(df, c) for c in run.pcols()])
+        pressure_lines(ax, run.col(df, "point"), P)
         ax.set_title(f"{cond}: commanded chamber pressures")
         ax.set_xlabel("waypoint index [–]")
-        ax.set_ylim(bottom=0)
+        top = np.nanmax(P) if P.size and np.isfinite(P).any() else 1.0
+        ax.set_ylim(0, 1.3 * top if top > 0 else 1.0)
         ax.legend(loc="upper right", ncol=run.groups)
-    fig.suptitle("Tracking — chamber pressure profiles (p1 red, p2 blue, p3 green)")
-    fig.tight_layout()
+    suptitle(fig, "Tracking: chamber pressure profiles")
     return fig
 
 
 def errors_figure(run):
     conds = run.conditions()
-    fig = new_figure(max(5, 1.6 * len(conds) + 3), 4.5)
+    fig = new_figure(DOUBLE if len(conds) > 3 else 3.5, 3.0)
     ax = fig.add_subplot(1, 1, 1)
     data = [run.col(run.points[run.points["condition"] == c], "error_mm") for c in conds]
     data = [d[np.isfinite(d)] for d in data]
@@ -75,16 +78,16 @@ def errors_figure(run):
     for k, c in enumerate(conds):
         r = _cond_stats(run, c).get("rmse_mm")
         if r is not None:
-            ax.plot(k + 1, r, "D", color="#d62728", ms=5, label="RMSE" if k == 0 else None)
-            ax.annotate(f"{fmt(r)} mm", (k + 1, r), xytext=(8, 0), textcoords="offset points", fontsize=8,
-                        va="center")
+            ax.plot(k + 1, r, "D", color=DESIRED["color"], ms=4, label="RMSE" if k == 0 else None)
+            ax.annotate(f"{fmt(r)} mm", (k + 1, r), xytext=(12, 0), textcoords="offset points", va="center")
     ax.set_xlabel("path")
     ax.set_ylabel("tip position error [mm]")
-    ax.set_ylim(bottom=0)
-    ax.set_title("Tracking — error distribution per path (box: quartiles, diamond: RMSE)")
+    top = max([float(np.max(d)) for d in data if len(d)] or [1.0])
+    ax.set_ylim(0, 1.25 * top)
+    ax.set_xlim(0.5, len(conds) + 0.9)
+    set_title(ax, "Tracking: error per path (box: quartiles, diamond: RMSE)")
     if conds:
-        ax.legend(loc="upper right")
-    fig.tight_layout()
+        ax.legend(loc="upper left")
     return fig
 
 
@@ -156,7 +159,7 @@ def common_conditions(runs):
 def path_overlay_figure(runs, cond, title):
     """Top and side views of the measured path of `cond` in each run, plus error along the path."""
     labs = run_labels(runs)
-    fig = new_figure(12, 4.6)
+    fig = new_figure(DOUBLE, 3.4)
     axt = fig.add_subplot(1, 3, 1)
     axs = fig.add_subplot(1, 3, 2)
     axe = fig.add_subplot(1, 3, 3)
@@ -168,18 +171,19 @@ def path_overlay_figure(runs, cond, title):
     for j, (r, lab) in enumerate(zip(runs, labs)):
         d = r.points[r.points["condition"] == cond]
         m = r.xyz(d, "")
-        kw = dict(color=run_colour(j), lw=1.2, marker="o", ms=2)
+        kw = dict(run_style(j), lw=1.0, ms=2.5, markevery=max(1, len(m) // 12))
         axt.plot(m[:, 0], m[:, 1], label=lab, **kw)
         axs.plot(m[:, 0], m[:, 2], label=lab, **kw)
         e = np.linalg.norm(m - r.xyz(d, "_ref"), axis=1)
-        axe.plot(r.col(d, "point"), e, color=run_colour(j), lw=1.2, label=lab)
-    label_top_and_side(axt, axs)
+        axe.plot(r.col(d, "point"), e, label=lab, **kw)
+    label_top_and_side(axt, axs, legend=False)
     axe.set_xlabel("waypoint index [–]")
     axe.set_ylabel("tip error |measured − desired| [mm]")
     axe.set_ylim(bottom=0)
     axe.set_title("error along the path")
-    fig.suptitle(title)
-    fig.tight_layout()
+    h, lab = axt.get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 4))
+    suptitle(fig, title)
     return fig
 
 
@@ -189,5 +193,5 @@ def compare_plots(runs):
     for c in common_conditions(runs):
         out.append(Plot(f"compare-tracking-{slug(c)}",
                         f"{c}: measured paths of every run over the desired one, and the error along the path.",
-                        lambda c=c: path_overlay_figure(runs, c, f"Comparison — tracking {c}: {len(runs)} runs")))
+                        lambda c=c: path_overlay_figure(runs, c, f"Comparison of {len(runs)} tracking runs: {c}")))
     return out
