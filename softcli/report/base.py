@@ -11,7 +11,7 @@ import matplotlib
 
 from .style import STYLE
 
-__all__ = ["Plot", "Table", "slug", "md_table", "collect_tables", "run_labels"]
+__all__ = ["Plot", "Table", "slug", "md_table", "collect_tables", "run_labels", "heading"]
 
 
 @dataclass
@@ -97,3 +97,13 @@ def run_labels(runs) -> list[str]:
         seen[n] = seen.get(n, 0) + 1
         out.append(n if seen[n] == 1 else f"{n} #{seen[n]}")
     return out
+
+
+def heading(run, subject: str) -> str:
+    """A figure title: `subject`, then the experiment's name unless that only repeats the kind
+    ("Directional stiffness: ..." for an experiment named "stiffness", not "Directional stiffness — stiffness")."""
+    name = str(run.title).strip()
+    plain = name.lower().replace("-", " ").replace("_", " ")
+    if not name or plain.startswith(str(run.kind).lower()) or plain in subject.lower():
+        return subject
+    return f"{subject} ({name})"

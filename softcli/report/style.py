@@ -36,7 +36,7 @@ from ..serialize import atomic_path  # noqa: E402
 __all__ = ["SINGLE", "DOUBLE", "MAX_HEIGHT", "DPI", "MIN_DPI", "FORMATS", "OKABE_ITO", "P_COLOURS", "P_STYLES",
            "P_MARKERS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE", "Z_LABEL", "STYLE",
            "FONT_PT", "TITLE_PT", "pressure_colour", "pressure_lw", "pressure_style", "series_colours",
-           "series_style", "RUN_COLOURS", "RUN_STYLES", "run_colour", "run_style", "new_figure", "save",
+           "series_style", "RUN_COLOURS", "RUN_STYLES", "RUN_MARKERS", "run_colour", "run_style", "new_figure", "save",
            "check_formats", "fit_text", "panel_width", "set_title", "suptitle", "tidy_3d", "grid_with_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
            "shade_region", "ellipse_2d", "note"]
 
