@@ -1,16 +1,23 @@
 """Holding runs (thesis figs 27-36): desired vs measured paths per gain under load, RMSE per gain
-and load with Welch p-values, pressure profiles, centrelines and compliance ellipsoids."""
+and load with Holm-corrected Welch tests and effect sizes, pressure profiles, centrelines and
+compliance ellipsoids.
+
+The statistics are recomputed here from points.csv (per-repeat RMSE of each gain, then
+analysis.metrics.welch_pairs), so a run recorded before the correction existed reports it too.
+The family of a Holm correction is every pairwise comparison of gains at one path and load.
+"""
 from __future__ import annotations
 
 import numpy as np
 
-from .base import Plot, md_table, run_labels, slug
+from ..analysis.metrics import MIN_N, rmse_mm, welch_pairs
+from .base import Plot, heading, md_table, run_labels, slug
 from .modelviews import centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt, fmt_p, stars
-from .style import (DESIRED, label_top_and_side, new_figure, pressure_colour, pressure_lw, run_colour, series_colours,
-                    views)
+from .style import (DESIRED, DOUBLE, MAX_HEIGHT, OKABE_ITO, grid_with_3d, label_top_and_side, new_figure,
+                    pressure_style, run_style, series_colours, series_style, set_title, suptitle, views)
 
-__all__ = ["KCOLS", "summary_label", "Holding", "paths_figure", "rmse_figure", "pressures_figure",
+__all__ = ["KCOLS", "summary_label", "Holding", "per_repeat_rmse", "pair_stats", "paths_figure", "rmse_figure", "pressures_figure",
            "centreline_plot", "ellipsoid_plot", "plots", "tables", "holding_figure", "compare_plots"]
 
 KCOLS = ("kx", "ky", "kz")
@@ -89,7 +96,6 @@ class Holding:
 
 def paths_figure(run, H, path, load):
     gains = H.gains(path, load)
-    cols = series_colours(len(gains))
     d0 = H.sel(path, load)
     _, ref, _ = H.mean_path(d0)
     series = [("desired", ref, dict(DESIRED, color="k"), "line")]
@@ -97,18 +103,20 @@ def paths_figure(run, H, path, load):
         base = H.sel(path, 0.0, gains[0])
         if len(base):
             series.append((f"baseline 0 g, {H.label(gains[0])}", H.mean_path(base)[2],
-                           dict(color="0.55", lw=1.2, ls="-"), "line"))
-    for K, c in zip(gains, cols):
+                           dict(color="0.55", lw=1.0, ls="-"), "line"))
+    for i, K in enumerate(gains):
         d = H.sel(path, load, K)
-        series.append((H.label(K), H.mean_path(d)[2], dict(color=c, lw=1.3, marker="o", ms=2), "line"))
-    fig = new_figure(12, 4.8)
-    gs = fig.add_gridspec(1, 3)
-    ax3, axt, axs = views(fig, (gs[0, 0], gs[0, 1], gs[0, 2]), series)
-    axs.legend(loc="best", fontsize=7)
+        P = H.mean_path(d)[2]
+        series.append((H.label(K), P, dict(series_style(i, len(gains)), lw=1.0, ms=2.5,
+                                           markevery=max(1, len(P) // 10)), "line"))
+    fig = new_figure(DOUBLE, 3.9)
+    gs, c = grid_with_3d(fig, 2)
+    views(fig, (gs[0, c[0]], gs[0, c[1]], gs[0, c[2]]), series)
+    h, lab = fig.axes[1].get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncol=min(4, len(lab)))
     reps = len(set(run.col(d0, "repeat").tolist()))
-    fig.suptitle(f"Trajectory holding — {path}, {load:g} g ({H.load_text()}): desired vs measured per gain "
-                 f"(mean of {reps} repeat{'s' if reps != 1 else ''})")
-    fig.tight_layout()
+    suptitle(fig, f"Trajectory holding, {path} under {load:g} g ({H.load_text()}): desired and measured paths per "
+                  f"gain (mean of n = {reps} repeat{'s' if reps != 1 else ''})")
     return fig
 
 
@@ -116,83 +124,124 @@ def _psum(run, path, load):
     return ((run.summary.get("paths") or {}).get(path) or {}).get(f"{load:g}g") or {}
 
 
+def per_repeat_rmse(run, H, path, load) -> dict:
+    """{gain label (summary.json's k=a/b/c): [RMSE of each repeat, mm]} from points.csv."""
+    out = {}
+    for K in H.gains(path, load):
+        d = H.sel(path, load, K)
+        out[summary_label(K)] = [rmse_mm(run.xyz(r, "", 1.0), run.xyz(r, "_ref", 1.0))
+                                 for _, r in d.groupby("repeat", sort=True)]
+    return out
+
+
+def pair_stats(run, H, path, load) -> list[dict]:
+    """Pairwise Welch tests of the per-repeat RMSE between the gains at one path and load, Holm-corrected over
+    that family, with the difference of the means and its 95 % Welch CI (analysis.metrics.welch_pairs)."""
+    return welch_pairs(per_repeat_rmse(run, H, path, load))
+
+
+def p_text(w) -> str:
+    """The Holm-corrected p of a comparison as a paper prints it, or why there is no test."""
+    if not w.get("tested"):
+        return f"not tested ({w.get('why') or 'n < ' + str(MIN_N)})"
+    p = w.get("p_holm")
+    t = fmt_p(p)
+    return t if t.startswith("<") else f"{t}"
+
+
 def rmse_figure(run, H, path):
     loads = H.loads(path)
     n = max(1, len(loads))
-    fig = new_figure(12, 7.5)
-    gs = fig.add_gridspec(2, n)
+    fig = new_figure(DOUBLE, min(MAX_HEIGHT, 1.0 + 2.0 * n))
+    gs = fig.add_gridspec(n, 2)
     for j, load in enumerate(loads):
-        ax = fig.add_subplot(gs[0, j])
-        axb = fig.add_subplot(gs[1, j])
+        ax = fig.add_subplot(gs[j, 0])
+        axb = fig.add_subplot(gs[j, 1])
         gains = H.gains(path, load)
         cols = series_colours(len(gains))
-        s = _psum(run, path, load)
-        welch = {(w.get("a"), w.get("b")): w for w in (s.get("welch") or []) if isinstance(w, dict)}
+        reps = per_repeat_rmse(run, H, path, load)
+        stats = {(w["a"], w["b"]): w for w in welch_pairs(reps)}
         means, stds, dists = [], [], []
         for i, K in enumerate(gains):
-            lab = summary_label(K)
+            v = np.asarray(reps[summary_label(K)], float)
+            v = v[np.isfinite(v)]
+            means.append(float(v.mean()) if len(v) else np.nan)
+            stds.append(float(v.std(ddof=1)) if len(v) > 1 else 0.0)
+            ax.plot(np.full(len(v), i) + np.linspace(-0.15, 0.15, len(v)), v, "k.", ms=3,
+                    label="repeats" if i == 0 else None, zorder=3)
             d = H.sel(path, load, K)
-            per_rep = []
-            for _, r in d.groupby("repeat"):
-                e = run.xyz(r, "") - run.xyz(r, "_ref")
-                e = e[np.all(np.isfinite(e), axis=1)]
-                per_rep.append(float(np.sqrt((e**2).sum(axis=1).mean())) if len(e) else np.nan)
-            m = (s.get("rmse_mm") or {}).get(lab, np.nanmean(per_rep) if per_rep else np.nan)
-            sd = (s.get("rmse_std_mm") or {}).get(lab)
-            means.append(np.nan if m is None else m)
-            stds.append(0.0 if sd is None or not np.isfinite(sd) else sd)
-            ax.plot(np.full(len(per_rep), i) + np.linspace(-0.15, 0.15, len(per_rep)), per_rep, "k.", ms=4,
-                    label="repeats" if i == 0 else None)
             e = run.col(d, "error_mm")
             dists.append(e[np.isfinite(e)])
         x = np.arange(len(gains))
-        ax.bar(x, means, yerr=stds, color=cols, alpha=0.85, capsize=3, label="mean RMSE ± std")
+        ax.bar(x, means, yerr=stds, color=cols, alpha=0.85, capsize=2, error_kw=dict(lw=0.7),
+               label="mean ± std")
         top = np.nanmax(np.array(means) + np.array(stds)) if means else 1.0
+        top = top if np.isfinite(top) and top > 0 else 1.0
         for i, K in enumerate(gains[1:], start=1):
-            w = welch.get((summary_label(gains[0]), summary_label(K)))
+            w = stats.get((summary_label(gains[0]), summary_label(K)))
             if w:
-                ax.annotate(f"p={fmt_p(w.get('p'))}\n{stars(w.get('p'))}", (i, means[i] + stds[i]),
-                            xytext=(0, 3), textcoords="offset points", ha="center", fontsize=6.5)
-        ax.set_ylim(0, 1.25 * top if np.isfinite(top) and top > 0 else 1)
-        ticks = [H.label(K).replace(" N/m", "").replace("k_x = k_y", "k") for K in gains]
-        ax.set_xticks(x, ticks, rotation=20, fontsize=7)
+                mark = (stars(w.get("p_holm")) if w.get("tested") else "n<3") or "–"
+                ax.annotate(mark, (i, means[i] + stds[i]), xytext=(0, 2), textcoords="offset points", ha="center",
+                            va="bottom")
+        ax.set_ylim(0, 1.5 * top)
+        ticks = [f"{H.label(K).split('=')[-1].replace(' N/m', '').strip()}" for K in gains]
+        ax.set_xticks(x, ticks)
+        axb.set_xticks(x, ticks)
+        ax.set_xlabel(_gain_axis(H))
+        axb.set_xlabel(_gain_axis(H))
         ax.set_ylabel("RMSE [mm]")
-        ax.set_title(f"{path}, {load:g} g: RMSE per gain (Welch p vs {H.label(gains[0]) if gains else ''})",
-                     fontsize=8.5)
-        ax.legend(loc="upper right", fontsize=7)
+        set_title(ax, f"{load:g} g: RMSE per repeat, vs {H.label(gains[0]) if gains else ''}")
+        ax.legend(loc="upper right", ncol=2)
         if any(len(v) for v in dists):
-            axb.boxplot([v if len(v) else [np.nan] for v in dists], positions=x, widths=0.5, showfliers=False)
-        axb.set_xticks(x, ticks, rotation=20, fontsize=7)
-        axb.set_ylabel("tip error per waypoint [mm]")
+            axb.boxplot([v if len(v) else [np.nan] for v in dists], positions=x, widths=0.5, showfliers=False,
+                        medianprops=dict(color=OKABE_ITO["vermillion"]))
+        axb.set_xticks(x, ticks)
+        axb.set_ylabel("error per waypoint [mm]")
         axb.set_ylim(bottom=0)
-        axb.set_title(f"{path}, {load:g} g: error distribution (all repeats)", fontsize=8.5)
-    fig.suptitle(f"Trajectory holding — {path}: tracking error per stiffness gain and load "
-                 f"(* p<0.05, ** p<0.01, *** p<0.001, Welch t-test)")
-    fig.tight_layout()
+        set_title(axb, f"{load:g} g: error distribution, all repeats")
+    suptitle(fig, f"Trajectory holding, {path}: RMSE per gain and load. Marks: Welch t-test against the first gain, "
+                  f"Holm-corrected (* p < 0.05, ** p < 0.01, *** p < 0.001, n.s.; n<3: too few repeats to test)")
     return fig
+
+
+def _gain_axis(H) -> str:
+    if not H.varying:
+        return "gain [N/m]"
+    if H.equal_xy:
+        return "gain k_x = k_y [N/m]"
+    if len(H.varying) == 1:
+        return f"gain k_{H.varying[0]} [N/m]"
+    return "gain K [N/m]"
 
 
 def pressures_figure(run, H, path):
     load = max(H.loads(path))
     gains = H.gains(path, load)
     pick = [gains[0]] + ([gains[-1]] if len(gains) > 1 else [])
-    fig = new_figure(12, 4.8)
-    ax = fig.add_subplot(1, 1, 1)
-    for K, ls in zip(pick, ("-", "--")):
+    fig = new_figure(DOUBLE, 1.0 + 1.7 * len(pick))
+    top = 0.0
+    axes = []
+    for row, K in enumerate(pick):
+        ax = fig.add_subplot(len(pick), 1, row + 1, sharex=axes[0] if axes else None)
+        axes.append(ax)
         d = H.sel(path, load, K)
         rep = run.col(d, "repeat")
         d = d[rep == np.nanmin(rep)] if len(d) else d
         i = run.col(d, "point")
         for g in range(run.groups):
-            ax.plot(i, run.col(d, f"p{g + 1}_cmd"), color=pressure_colour(g), ls=ls, lw=pressure_lw(g, 1.4),
-                    label=f"p{g + 1}, {H.label(K)}")
-    ax.set_xlabel("waypoint index [–]")
-    ax.set_ylabel("commanded pressure [bar]")
-    ax.set_ylim(bottom=0)
-    ax.legend(loc="upper right", ncol=2, fontsize=7)
-    ax.set_title(f"Trajectory holding — {path}, {load:g} g: chamber pressure profiles, "
-                 f"{H.label(pick[0])} (solid) vs {H.label(pick[-1])} (dashed); p1 red, p2 blue, p3 green")
-    fig.tight_layout()
+            y = run.col(d, f"p{g + 1}_cmd")
+            top = max(top, float(np.nanmax(y)) if np.isfinite(y).any() else 0.0)
+            ax.plot(i, y, label=f"p{g + 1}", **pressure_style(g, len(i)))
+        ax.set_ylabel("commanded pressure [bar]")
+        set_title(ax, f"{H.label(K)}")
+        if row < len(pick) - 1:
+            ax.tick_params(labelbottom=False)
+    for ax in axes:
+        ax.set_ylim(0, 1.3 * top if top > 0 else 1.0)
+    axes[-1].set_xlabel("waypoint index [–]")
+    axes[0].legend(loc="upper right", ncol=run.groups)
+    suptitle(fig, f"Trajectory holding, {path} under {load:g} g: chamber pressures at the lowest and the highest gain "
+                  f"(first repeat)")
     return fig
 
 
@@ -232,7 +281,7 @@ def centreline_plot(run, H, path, k=6):
         if ref is None:
             ref = run.xyz(d, "_ref")
         meas = run.xyz(d, "")
-    return centreline_figure(run, f"Trajectory holding — {path}, {load:g} g: model centrelines at the commanded "
+    return centreline_figure(run, f"Trajectory holding, {path} under {load:g} g: model centrelines at the commanded "
                                   f"pressures under the logged load ({' vs '.join(c[0] for c in cases)})",
                              cases, path_mm=ref, measured_mm=meas)
 
@@ -244,7 +293,7 @@ def ellipsoid_plot(run, H, path, k=10):
     sub = d.iloc[pick_indices(len(d), k)]
     P = np.column_stack([run.col(sub, c) for c in run.pcols()])
     G = np.column_stack([run.col(sub, c) for c in KCOLS])
-    return ellipsoid_figure(run, f"Trajectory holding — {path}, {load:g} g, {H.label(K)}: natural vs commanded "
+    return ellipsoid_figure(run, f"Trajectory holding, {path} under {load:g} g, {H.label(K)}: natural vs commanded "
                                  f"tip compliance along the path", P, run.xyz(sub, ""),
                             run.col(sub, "point").astype(int).tolist(), path_mm=run.xyz(d, "_ref"),
                             forces=_forces(run, sub), gains=G, gain_label=H.label(K))
@@ -262,11 +311,13 @@ def plots(run):
                                                       f"in 3D, top and side views.",
                             lambda p=path, L=load: paths_figure(run, H, p, L)))
         out += [
-            Plot(f"holding-{sp}-rmse", f"{path}: RMSE per gain and load (bars, repeats as dots) with Welch p-values "
-                                       f"against the first gain, and the per-waypoint error distributions.",
+            Plot(f"holding-{sp}-rmse", f"{path}: RMSE per gain and load (bars: mean ± std over the repeats, dots: "
+                                       f"each repeat) marked with the Holm-corrected Welch test against the first "
+                                       f"gain, and the per-waypoint error distributions.",
                  lambda p=path: rmse_figure(run, H, p)),
-            Plot(f"holding-{sp}-pressures", f"{path}: chamber pressure profiles at the largest load, lowest vs highest "
-                                            f"gain (p1 red, p2 blue, p3 green).",
+            Plot(f"holding-{sp}-pressures", f"{path}: chamber pressure profiles at the largest load, lowest and highest "
+                                            f"gain in two panels (p1 vermillion solid, p2 blue dashed, p3 green "
+                                            f"dotted, each with its own markers).",
                  lambda p=path: pressures_figure(run, H, p)),
             Plot(f"holding-{sp}-centreline", f"{path}: the model's centreline at the commanded pressures under the "
                                              f"logged load, lowest vs highest gain.",
@@ -284,40 +335,53 @@ def tables(run):
     H = Holding(run)
     out = []
     for path in H.paths:
+        sp = slug(path)
         loads = H.loads(path)
         gains = list(dict.fromkeys(K for L in loads for K in H.gains(path, L)))
         rows = []
         for K in gains:
             row = [H.label(K)]
             for L in loads:
-                s = _psum(run, path, L)
-                m = (s.get("rmse_mm") or {}).get(summary_label(K))
-                sd = (s.get("rmse_std_mm") or {}).get(summary_label(K))
-                n = len(set(run.col(H.sel(path, L, K), "repeat").tolist()))
-                if m is None:
-                    row.append("–")
+                v = np.asarray(per_repeat_rmse(run, H, path, L).get(summary_label(K), []), float)
+                v = v[np.isfinite(v)]
+                if not len(v):
+                    row += ["–", "–", "0"]
                 else:
-                    row.append(f"{fmt(m)} ± {fmt(sd)} (n={n})" if sd is not None else f"{fmt(m)} (n={n})")
+                    row += [fmt(float(v.mean())), fmt(float(v.std(ddof=1))) if len(v) > 1 else "–", str(len(v))]
             rows.append(row)
-        out.append(f"**{path}** ({H.load_text()}): RMSE [mm] per gain and load, mean ± std over repeats.\n\n"
-                   + md_table(["gain"] + [f"{L:g} g" for L in loads], rows))
-        wrows = []
+        head = ["gain"] + [h for L in loads for h in (f"{L:g} g: RMSE [mm]", f"{L:g} g: std [mm]", f"{L:g} g: n")]
+        out.append(f"**{path}** ({H.load_text()}): RMSE [mm] per gain and load, mean and standard deviation over "
+                   f"the n repeats.\n\n" + md_table(head, rows, name=f"holding-{sp}-rmse"))
+        wrows, untested, families = [], 0, []
         for L in loads:
-            for w in _psum(run, path, L).get("welch") or []:
-                if isinstance(w, dict):
-                    wrows.append([f"{L:g} g", w.get("a"), w.get("b"), fmt(w.get("mean_a")), fmt(w.get("mean_b")),
-                                  fmt(w.get("t")), fmt(w.get("df")), fmt_p(w.get("p")), stars(w.get("p")) or "–"])
+            st = pair_stats(run, H, path, L)
+            families.append(sum(w["tested"] for w in st))
+            for w in st:
+                untested += not w["tested"]
+                ci = (f"[{fmt(w['ci_low'])}, {fmt(w['ci_high'])}]" if w["tested"] else "–")
+                wrows.append([f"{L:g} g", w["a"], w["b"], f"{w['n_a']}, {w['n_b']}", fmt(w["mean_a"]),
+                              fmt(w["mean_b"]), fmt(w["diff"]), ci,
+                              fmt(w["t"]) if w["tested"] else "–", fmt(w["df"]) if w["tested"] else "–",
+                              p_text(w), (stars(w["p_holm"]) or "–") if w["tested"] else "–"])
         if wrows:
-            out.append(f"Pairwise Welch t-tests on the per-repeat RMSE ({path}):\n\n" + md_table(
-                ["load", "a", "b", "mean a [mm]", "mean b [mm]", "t", "df", "p", ""], wrows,
-                align=["l", "l", "l", "r", "r", "r", "r", "r", "c"]))
+            m = sorted(set(families))
+            out.append(
+                f"Pairwise comparisons of the per-repeat RMSE ({path}): Welch's t-test (unequal variances), p "
+                f"Holm-corrected for the {'/'.join(map(str, m))} tests at each load (the family: every pair of gains "
+                f"at one load); effect size: difference of the means b − a with its 95 % Welch confidence interval "
+                f"(negative: b tracks better). A pair is tested only with n ≥ {MIN_N} repeats in each group"
+                + (f"; {untested} pair(s) had fewer and are not tested." if untested else ".")
+                + "\n\n" + md_table(
+                    ["load", "a", "b", "n (a, b)", "mean a [mm]", "mean b [mm]", "b − a [mm]", "95 % CI [mm]", "t",
+                     "df", "p (Holm)", ""], wrows,
+                    align=["l", "l", "l", "r", "r", "r", "r", "r", "r", "r", "r", "c"], name=f"holding-{sp}-tests"))
     return "\n".join(out)
 
 
 # ----------------------------------------------------------------------------- comparison of runs
 def holding_figure(runs, path):
     labs = run_labels(runs)
-    fig = new_figure(12, 4.6)
+    fig = new_figure(DOUBLE, 3.4)
     axt = fig.add_subplot(1, 2, 1)
     axs = fig.add_subplot(1, 2, 2)
     first = True
@@ -331,13 +395,16 @@ def holding_figure(runs, path):
             _, ref, m = H.mean_path(H.sel(path, load, K))
             if first:
                 axt.plot(ref[:, 0], ref[:, 1], label="desired", **dict(DESIRED, color="k"))
-                axs.plot(ref[:, 0], ref[:, 2], label="desired", **dict(DESIRED, color="k"))
+                axs.plot(ref[:, 0], ref[:, 2], **dict(DESIRED, color="k"))
                 first = False
-            axt.plot(m[:, 0], m[:, 1], color=run_colour(j), ls=ls, lw=1.2, label=f"{lab}, {load:g} g, {H.label(K)}")
-            axs.plot(m[:, 0], m[:, 2], color=run_colour(j), ls=ls, lw=1.2)
-    label_top_and_side(axt, axs, "top view (x-y), largest load: lowest (solid) and highest (dashed) gain", 6.5)
-    fig.suptitle(f"Comparison — trajectory holding, {path}: {len(runs)} runs")
-    fig.tight_layout()
+            st = dict(run_style(j), ls=ls, lw=1.0, ms=2.5, markevery=max(1, len(m) // 10))
+            axt.plot(m[:, 0], m[:, 1], label=f"{lab}, {load:g} g, {H.label(K)}", **st)
+            axs.plot(m[:, 0], m[:, 2], **st)
+    label_top_and_side(axt, axs, "top view (x-y)", legend=False)
+    h, lab = axt.get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncol=2)
+    suptitle(fig, f"Comparison of {len(runs)} trajectory-holding runs, {path} at the largest load: lowest gain "
+                  f"(solid) and highest gain (dashed)")
     return fig
 
 

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Plot, md_table, run_labels
+from .base import Plot, heading, md_table, run_labels
 from .rundata import AXES, fmt
-from .style import AXIS_COLOURS, new_figure, note, pressure_colour, pressure_lw, run_colour
+from .style import (AXIS_COLOURS, AXIS_STYLES, DESIRED, DOUBLE, SINGLE, new_figure, note, pressure_style, run_style,
+                    set_title, suptitle)
 
 __all__ = ["time_figure", "compliance_figure", "plots", "tables", "interaction_figure", "compare_plots"]
 
@@ -31,11 +32,12 @@ def _K(K):
 def time_figure(run):
     stages = _stages(run)
     n = max(1, len(stages))
-    fig = new_figure(12, 8)
+    fig = new_figure(DOUBLE if n > 1 else SINGLE, 6.2)
     gs = fig.add_gridspec(3, n)
     t00 = None
     measured = (all(f"p{g + 1}" in run.log.columns for g in range(run.groups))
                 and np.isfinite(run.col(run.log, "p1")).any())
+    legends = {}
     for j, (cond, axis, K, pt, lg) in enumerate(stages):
         axf = fig.add_subplot(gs[0, j])
         axd = fig.add_subplot(gs[1, j], sharex=axf)
@@ -46,56 +48,59 @@ def time_figure(run):
             continue
         t00 = t[0] if t00 is None else t00
         for a in AXES:
-            axf.plot(t, run.col(lg, f"f{a}"), color=AXIS_COLOURS[a], lw=1.2, label=f"f{a}")
-            axd.plot(t, (run.col(lg, a) - run.col(lg, f"{a}_ref")) * 1e3, color=AXIS_COLOURS[a], lw=1.0,
-                     label=f"{a} − {a}_ref")
+            axf.plot(t - t[0], run.col(lg, f"f{a}"), color=AXIS_COLOURS[a], ls=AXIS_STYLES[a], lw=1.0, label=f"f{a}")
+            axd.plot(t - t[0], (run.col(lg, a) - run.col(lg, f"{a}_ref")) * 1e3, color=AXIS_COLOURS[a],
+                     ls=AXIS_STYLES[a], lw=0.9, label=f"{a} − {a}_ref")
         for g in range(run.groups):
-            axp.plot(t, run.col(lg, f"p{g + 1}" if measured else f"p{g + 1}_cmd"), color=pressure_colour(g),
-                     lw=pressure_lw(g, 1.2), label=f"p{g + 1}")
+            axp.plot(t - t[0], run.col(lg, f"p{g + 1}" if measured else f"p{g + 1}_cmd"), label=f"p{g + 1}",
+                     **pressure_style(g, len(t)))
         s = (run.summary.get("stages") or {}).get(cond, {})
-        axf.set_title(f"{cond}: {_K(K)}, push ±{axis}", fontsize=8.5)
-        axd.set_title(f"max |d{axis}| {fmt(s.get('max_displacement_mm'))} mm; {fmt(s.get('compliance_mm_per_n'))} mm/N "
-                      f"(expected {fmt(s.get('expected_mm_per_n'))})", fontsize=8)
-        axf.set_ylabel("applied tip force [N]")
-        axd.set_ylabel("tip displacement [mm]")
-        axp.set_ylabel(("measured" if measured else "commanded") + " pressure [bar]")
-        axp.set_xlabel("time [s]")
+        set_title(axf, f"{cond}: push ±{axis}, k_{axis} = {K['xyz'.index(axis)]:g} N/m")
+        set_title(axd, f"{fmt(s.get('compliance_mm_per_n'))} mm/N (expected {fmt(s.get('expected_mm_per_n'))})")
+        if j == 0:
+            axf.set_ylabel("applied tip force [N]")
+            axd.set_ylabel("tip displacement [mm]")
+            axp.set_ylabel(("measured" if measured else "commanded") + " pressure [bar]")
+        axp.set_xlabel("time in the stage [s]")
         axp.set_ylim(bottom=0)
         for ax in (axf, axd):
             ax.tick_params(labelbottom=False)
-        if j == 0:
-            for ax in (axf, axd, axp):
-                ax.legend(loc="upper left", fontsize=7, ncol=3)
-    fig.suptitle(f"Active interaction — {run.title}: pushes along x, y, z at a fixed pose "
-                 f"(p1 red, p2 blue, p3 green)")
-    fig.tight_layout()
+        for row, ax in enumerate((axf, axd, axp)):
+            legends.setdefault(row, ax.get_legend_handles_labels())
+    for row, (h, lab) in legends.items():  # one legend per row, right of the last panel
+        fig.axes[row + 3 * (len(stages) - 1)].legend(h, lab, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    suptitle(fig, heading(run, "Active interaction: pushes at a fixed pose, one axis stiffened at a time"))
     return fig
 
 
 def compliance_figure(run):
     stages = _stages(run)
     n = max(1, len(stages))
-    fig = new_figure(min(12, 4 * n), 4.3)
+    fig = new_figure(DOUBLE if n > 1 else SINGLE, 2.9)
     for j, (cond, axis, K, pt, lg) in enumerate(stages):
         ax = fig.add_subplot(1, n, j + 1)
         f = run.col(lg, f"f{axis}")
         d = (run.col(lg, axis) - run.col(lg, f"{axis}_ref")) * 1e3
-        ax.plot(f, d, ".", color=AXIS_COLOURS[axis], ms=2.5, alpha=0.5, label="samples")
+        ax.plot(f, d, ".", color=AXIS_COLOURS[axis], ms=2.0, alpha=0.4, label="samples")
         s = (run.summary.get("stages") or {}).get(cond, {})
         ok = np.isfinite(f) & np.isfinite(d)
         if ok.sum() > 2 and np.ptp(f[ok]) > 0:
             fr = np.array([f[ok].min(), f[ok].max()])
             b, a = np.polyfit(f[ok], d[ok], 1)
-            ax.plot(fr, a + b * fr, "k-", lw=1.4, label=f"fit {fmt(b)} mm/N")
+            ax.plot(fr, a + b * fr, "k-", lw=1.1, label=f"fit {fmt(b)} mm/N")
             e = s.get("expected_mm_per_n")
             if e is not None:
-                ax.plot(fr, a + e * fr, "--", color="#d62728", lw=1.3, label=f"expected {fmt(e)} mm/N")
+                ax.plot(fr, a + e * fr, ls="--", color=DESIRED["color"], lw=1.1, label=f"expected {fmt(e)} mm/N")
+        from matplotlib.ticker import MaxNLocator
+
+        ax.xaxis.set_major_locator(MaxNLocator(4))  # a narrow panel: few force ticks, none touching
         ax.set_xlabel(f"applied force f{axis} [N]")
-        ax.set_ylabel(f"tip displacement {axis} − {axis}_ref [mm]")
-        ax.set_title(f"{cond}: {_K(K)}", fontsize=8.5)
-        ax.legend(loc="upper left", fontsize=7)
-    fig.suptitle(f"Active interaction — {run.title}: displacement against force along the pushed axis")
-    fig.tight_layout()
+        ax.set_ylabel(f"{axis} − {axis}_ref [mm]")
+        set_title(ax, f"{cond}: k_{axis} = {K['xyz'.index(axis)]:g} N/m")
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(lo, hi + 0.45 * (hi - lo))
+        ax.legend(loc="upper left")
+    suptitle(fig, heading(run, "Active interaction: tip displacement against force along the pushed axis"))
     return fig
 
 
@@ -119,9 +124,10 @@ def tables(run):
         ratio = fmt(c / e) if c is not None and e else "–"
         rows.append([cond, _K(K).replace("K = ", ""), axis, amp, fmt(s.get("max_displacement_mm")), fmt(c), fmt(e),
                      ratio])
-    return ("Per stage: the gain, the push, and the compliance seen along the pushed axis.\n\n"
+    return ("Per stage: the gain, the push, and the compliance seen along the pushed axis (one push per stage, "
+            "compliance from the least-squares slope over its samples).\n\n"
             + md_table(["stage", "K", "axis", "push amplitude [N]", "max displacement [mm]",
-                        "compliance [mm/N]", "expected [mm/N]", "measured / expected"], rows))
+                        "compliance [mm/N]", "expected [mm/N]", "measured / expected"], rows, name="interaction-stages"))
 
 
 # ----------------------------------------------------------------------------- comparison of runs
@@ -129,21 +135,22 @@ def interaction_figure(runs):
     labs = run_labels(runs)
     st0 = _stages(runs[0])
     n = max(1, len(st0))
-    fig = new_figure(12, 4.2)
+    fig = new_figure(DOUBLE if n > 1 else SINGLE, 3.0)
     for i, (cond, axis, K, pt, lg) in enumerate(st0):
         ax = fig.add_subplot(1, n, i + 1)
         for j, (r, lab) in enumerate(zip(runs, labs)):
             d = r.log[r.log["condition"] == cond]
             t = r.col(d, "t")
             if len(t):
-                ax.plot(t - t[0], (r.col(d, axis) - r.col(d, f"{axis}_ref")) * 1e3, color=run_colour(j), lw=1.0,
-                        label=lab)
+                ax.plot(t - t[0], (r.col(d, axis) - r.col(d, f"{axis}_ref")) * 1e3, lw=0.9, label=lab,
+                        **dict(run_style(j), marker=None))
         ax.set_xlabel("time in the stage [s]")
-        ax.set_ylabel(f"tip displacement {axis} − {axis}_ref [mm]")
-        ax.set_title(f"{cond}: push ±{axis}", fontsize=8.5)
-        ax.legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"Comparison — active interaction: displacement along the pushed axis, {len(runs)} runs")
-    fig.tight_layout()
+        ax.set_ylabel(f"{axis} − {axis}_ref [mm]")
+        set_title(ax, f"{cond}: push ±{axis}")
+    h, lab = fig.axes[0].get_legend_handles_labels() if fig.axes else ([], [])
+    if lab:
+        fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 4))
+    suptitle(fig, f"Comparison of {len(runs)} active-interaction runs: displacement along the pushed axis")
     return fig
 
 

@@ -324,8 +324,9 @@ def tidy_3d(ax3, nbins: int = 3) -> None:
 
     for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
         axis.set_major_locator(MaxNLocator(nbins, steps=[1, 2, 2.5, 5, 10]))
-        axis.labelpad = 10
-        axis.set_rotate_label(False)  # horizontal labels: they read, and their extents are their boxes
+        axis.labelpad = 13
+        axis.set_rotate_label(False)  # fixed labels: they read, and their extents are their boxes
+    ax3.zaxis.label.set_rotation(90)  # vertical z label: clear of the z tick labels beside it
     ax3.set_box_aspect(ax3.get_box_aspect(), zoom=0.72)
 
 
