@@ -2,23 +2,23 @@
 and the path per strategy; obstacle displacement; error outside the softened region; pressures."""
 from __future__ import annotations
 
-import textwrap
-
 import numpy as np
 from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.patches import Circle
 
-from .base import Plot, md_table, run_labels, slug
+from .base import Plot, heading, md_table, run_labels, slug
 from .rundata import fmt
-from .style import (CONTOUR, DESIRED, MEASURED, OBSTACLE, new_figure, pressure_colour, pressure_lw, run_colour,
-                    shade_region)
+from .style import (CONTOUR, DESIRED, DOUBLE, MAX_HEIGHT, MEASURED, OBSTACLE, OKABE_ITO, SINGLE, new_figure,
+                    pressure_style, run_colour, run_style, set_title, shade_region, suptitle)
 
 __all__ = ["SWEPT", "STRATEGY_COLOURS", "STRATEGY_NAMES", "top_figure", "metrics_figure", "pressures_figure",
            "plots", "tables", "avoidance_figure", "compare_plots"]
 
 SWEPT = "#d9f0d3"  # light green: the area the robot's cross-section swept
-STRATEGY_COLOURS = {"none": "#444444", "region": "#1f77b4", "full": "#ff7f0e"}
+STRATEGY_COLOURS = {"none": OKABE_ITO["black"], "region": OKABE_ITO["blue"], "full": OKABE_ITO["orange"]}
+STRATEGY_STYLES = {"none": ("-", "o"), "region": ("--", "s"), "full": (":", "^")}
 STRATEGY_NAMES = {"none": "no regulation (k = 0)", "region": "region-gated softening", "full": "full-path softening"}
+STRATEGY_SHORT = {"none": "none (k = 0)", "region": "region-gated", "full": "full path"}
 
 
 def _runs(run):
@@ -92,7 +92,7 @@ def _circles(centres, r, n=36):
 
 def top_figure(run, path, spec, strategies):
     n = len(strategies)
-    fig = new_figure(min(12, 4.1 * n + 0.4), 4.9)
+    fig = new_figure(DOUBLE if n > 1 else SINGLE, 3.7 if n > 1 else 4.2)
     R = run.outer_radius_m * 1e3
     legend = {}
     for j, (strat, cond, d) in enumerate(strategies):
@@ -121,13 +121,12 @@ def top_figure(run, path, spec, strategies):
         ax.plot(ref[:, 0], ref[:, 1], label="desired", **DESIRED)
         inr = run.col(d, "in_region") == 1
         if strat != "none" and inr.any() and not inr.all():
-            ax.plot(np.where(inr, ref[:, 0], np.nan), np.where(inr, ref[:, 1], np.nan), "-", color="#ffbf00", lw=4,
-                    alpha=0.6, label="softened region", zorder=1)
+            ax.plot(np.where(inr, ref[:, 0], np.nan), np.where(inr, ref[:, 1], np.nan), "-",
+                    color=OKABE_ITO["yellow"], lw=4, alpha=0.8, label="softened region", zorder=1)
         ax.plot(meas[:, 0], meas[:, 1], label="measured", **dict(MEASURED, lw=1.2))
         s = (run.summary.get("conditions") or {}).get(cond, {})
-        head = textwrap.fill(f"{path} — {_strategy_text(run, spec, strat)}", 58)
-        ax.set_title(f"{head}\nobstacle moved {fmt(s.get('obstacle_displacement_mm'))} mm, RMSE outside region "
-                     f"{fmt(s.get('rmse_outside_region_mm'))} mm", fontsize=8)
+        set_title(ax, f"{STRATEGY_NAMES.get(strat, strat)}\nobstacle moved {fmt(s.get('obstacle_displacement_mm'))} mm"
+                      f"\nRMSE outside: {fmt(s.get('rmse_outside_region_mm'))} mm")
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.set_aspect("equal", adjustable="box")
@@ -139,34 +138,33 @@ def top_figure(run, path, spec, strategies):
         ax.set_ylim(mid[1] - half, mid[1] + half)
         for h, lab in zip(*ax.get_legend_handles_labels()):
             legend.setdefault(lab, h)
-    fig.suptitle(f"Obstacle avoidance — {path}: top view (x-y) per strategy")
+    suptitle(fig, heading(run, f"Obstacle avoidance, {path}: top view (x-y) per strategy"))
     if legend:
-        fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=min(len(legend), 8), fontsize=7,
-                   frameon=False)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+        fig.legend(list(legend.values()), list(legend), loc="outside lower center", ncol=min(len(legend), 3))
     return fig
 
 
 def metrics_figure(run, path, spec, strategies):
-    fig = new_figure(12, 7.5)
+    fig = new_figure(DOUBLE, 5.6)
     axo = fig.add_subplot(2, 2, 1)
     axe = fig.add_subplot(2, 2, 2, sharex=axo)
     axc = fig.add_subplot(2, 2, 3, sharex=axo)
     axb = fig.add_subplot(2, 2, 4)
     for strat, cond, d in strategies:
         col = STRATEGY_COLOURS.get(strat, "0.3")
+        ls, mk = STRATEGY_STYLES.get(strat, ("-", "o"))
         i = run.col(d, "point")
-        lab = STRATEGY_NAMES.get(strat, strat)
-        axo.plot(i, run.col(d, "obstacle_shift_mm"), color=col, lw=1.4, label=lab)
-        axe.plot(i, run.col(d, "error_mm"), color=col, lw=1.1, label=lab)
-        axc.plot(i, run.col(d, "contact_n"), color=col, lw=1.1, label=lab)
+        kw = dict(color=col, ls=ls, marker=mk, ms=2.5, markevery=max(1, len(i) // 12), lw=1.0,
+                  label=STRATEGY_NAMES.get(strat, strat))
+        axo.plot(i, run.col(d, "obstacle_shift_mm"), **kw)
+        axe.plot(i, run.col(d, "error_mm"), **kw)
+        axc.plot(i, run.col(d, "contact_n"), **kw)
     d_reg = next((d for s, _, d in strategies if s == "region"), None)
     if d_reg is not None:
         for ax in (axo, axe, axc):
             _shade(run, ax, d_reg, label="region of region-gated softening")
     axo.set_ylabel("obstacle displacement [mm]")
     axo.set_title("obstacle pushed from its initial position")
-    axo.legend(loc="upper left", fontsize=7)
     axe.set_ylabel("tip error |measured − desired| [mm]")
     axe.set_title("tracking error along the path")
     axe.set_ylim(bottom=0)
@@ -181,39 +179,51 @@ def metrics_figure(run, path, spec, strategies):
     v_all = [np.nan if q.get("rmse_mm") is None else q["rmse_mm"] for _, q in sums]
     cols = [STRATEGY_COLOURS.get(s, "0.3") for s, _ in sums]
     b1 = axb.bar(x - w / 2, v_out, w, color=cols, label="outside the region")
-    b2 = axb.bar(x + w / 2, v_all, w, color=cols, alpha=0.45,
-                 hatch="//", label="whole path")
-    axb.bar_label(b1, fmt="%.2f", fontsize=7)
-    axb.bar_label(b2, fmt="%.2f", fontsize=7)
-    axb.set_xticks(x, [STRATEGY_NAMES.get(s, s) for s, _ in sums], fontsize=7.5)
+    b2 = axb.bar(x + w / 2, v_all, w, color=cols, alpha=0.45, hatch="//", label="whole path")
+    axb.bar_label(b1, fmt="%.2f", padding=1)
+    axb.bar_label(b2, fmt="%.2f", padding=1)
+    top = np.nanmax(v_out + v_all) if np.isfinite(v_out + v_all).any() else 1.0
+    axb.set_ylim(0, 1.45 * top)
+    axb.set_xticks(x, [STRATEGY_SHORT.get(s, s) for s, _ in sums])
+    axb.set_xlabel("strategy")
     axb.set_ylabel("RMSE [mm]")
-    axb.set_title("RMSE outside the softened region (solid) and over the whole path (hatched)")
-    axb.legend(loc="upper left", fontsize=7)
-    fig.suptitle(f"Obstacle avoidance — {path}: obstacle displacement, error and contact per strategy")
-    fig.tight_layout()
+    set_title(axb, "RMSE outside the softened region (solid) and over the whole path (hatched)")
+    axb.legend(loc="upper left", ncol=2)
+    h, lab = axo.get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncol=2)
+    suptitle(fig, heading(run, f"Obstacle avoidance, {path}: obstacle displacement, error and contact per strategy"))
     return fig
 
 
 def pressures_figure(run, path, spec, strategies):
     n = len(strategies)
-    fig = new_figure(12, min(8, 1.4 + 2.2 * n))
+    fig = new_figure(DOUBLE, min(MAX_HEIGHT, 1.0 + 1.6 * n))
+    axes = []
+    top = 0.0
     for j, (strat, cond, d) in enumerate(strategies):
-        ax = fig.add_subplot(n, 1, j + 1)
+        ax = fig.add_subplot(n, 1, j + 1, sharex=axes[0] if axes else None)
+        axes.append(ax)
         i = run.col(d, "point")
-        lw = 1.3 if len(d) < 200 else 0.6  # hundreds of waypoints: thin lines stay readable
+        lw = 1.0 if len(d) < 200 else 0.6  # hundreds of waypoints: thin lines stay readable
         for g in range(run.groups):
-            ax.plot(i, run.col(d, f"p{g + 1}_cmd"), color=pressure_colour(g), lw=pressure_lw(g, lw), label=f"p{g + 1}")
+            y = run.col(d, f"p{g + 1}_cmd")
+            top = max(top, float(np.nanmax(y)) if np.isfinite(y).any() else 0.0)
+            ax.plot(i, y, label=f"p{g + 1}", **pressure_style(g, len(i), lw))
         if strat == "region":
             _shade(run, ax, d)
-        elif strat == "full":
-            ax.text(0.99, 0.95, "softened everywhere", transform=ax.transAxes, ha="right", va="top", fontsize=7)
-        ax.set_ylabel("commanded pressure [bar]")
-        ax.set_ylim(bottom=0)
-        ax.set_title(f"{path} — {_strategy_text(run, spec, strat)}", fontsize=8.5)
-        ax.legend(loc="upper right", ncol=run.groups + 1, fontsize=7)
-        ax.set_xlabel("waypoint index [–]")
-    fig.suptitle(f"Obstacle avoidance — {path}: chamber pressure profiles (p1 red, p2 blue, p3 green)")
-    fig.tight_layout()
+        set_title(ax, _strategy_text(run, spec, strat) + (" (softened everywhere)" if strat == "full" else ""))
+        ax.set_ylabel("commanded\npressure [bar]")
+        if j < n - 1:
+            ax.tick_params(labelbottom=False)
+    for ax in axes:
+        ax.set_ylim(0, 1.1 * top if top > 0 else 1.0)
+    axes[-1].set_xlabel("waypoint index [–]")
+    handles = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncol=len(handles))
+    suptitle(fig, heading(run, f"Obstacle avoidance, {path}: chamber pressure profiles per strategy"))
     return fig
 
 
@@ -244,19 +254,19 @@ def tables(run):
             _, c1, _, _ = _obstacle(run, spec, d)
             rows.append([cond, _strategy_text(run, spec, strat), fmt(s.get("obstacle_displacement_mm")),
                          f"({fmt(c1[0])}, {fmt(c1[1])})", fmt(s.get("max_contact_n")), fmt(s.get("max_penetration_mm")),
-                         fmt(s.get("rmse_outside_region_mm")), fmt(s.get("rmse_mm"))])
-    return ("Per path and strategy: how far the obstacle was pushed, the contact, and how well the path was kept "
-            "outside the softened region.\n\n"
+                         fmt(s.get("rmse_outside_region_mm")), fmt(s.get("rmse_mm")), len(d)])
+    return ("Per path and strategy (one run each): how far the obstacle was pushed, the contact, and how well the "
+            "path was kept outside the softened region; n = waypoints.\n\n"
             + md_table(["condition", "strategy", "obstacle moved [mm]", "obstacle final (x, y) [mm]",
-                        "max contact [N]", "max penetration [mm]", "RMSE outside region [mm]", "RMSE [mm]"], rows))
+                        "max contact [N]", "max penetration [mm]", "RMSE outside region [mm]", "RMSE [mm]",
+                        "n (waypoints)"], rows, name="avoidance-strategies"))
 
 
 # ----------------------------------------------------------------------------- comparison of runs
 def avoidance_figure(runs, path, strategies):
-
     labs = run_labels(runs)
     n = len(strategies)
-    fig = new_figure(min(12, 4.1 * n + 0.4), 4.8)
+    fig = new_figure(DOUBLE if n > 1 else SINGLE, 3.6)
     for i, strat in enumerate(strategies):
         ax = fig.add_subplot(1, n, i + 1)
         first = True
@@ -271,18 +281,23 @@ def avoidance_figure(runs, path, strategies):
                     c0, c1, rad, _ = _obstacle(r, spec, d)
                     if first:
                         ax.plot(ref[:, 0], ref[:, 1], label="desired", **DESIRED)
-                        ax.add_patch(Circle(c0, rad, fill=False, ec="k", ls="--", lw=1.0, label="obstacle, initial"))
+                        ax.add_patch(Circle(c0, rad, fill=False, ec="k", ls="--", lw=0.8, label="obstacle, initial"))
                         first = False
-                    ax.add_patch(Circle(c1, rad, fill=False, ec=run_colour(j), lw=1.2))
-                    ax.plot(m[:, 0], m[:, 1], color=run_colour(j), lw=1.2, label=f"{lab} (obstacle final: same colour)")
+                    st = run_style(j)
+                    ax.add_patch(Circle(c1, rad, fill=False, ec=st["color"], ls=st["ls"], lw=1.0))
+                    ax.plot(m[:, 0], m[:, 1], lw=1.0, ms=2.5, markevery=max(1, len(m) // 12),
+                            label=f"{lab} (its final obstacle: same line)", **st)
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.set_aspect("equal", adjustable="datalim")
         ax.autoscale_view()
-        ax.set_title(f"{path} — {strat}", fontsize=8.5)
-        ax.legend(fontsize=6.5, loc="lower left")
-    fig.suptitle(f"Comparison — obstacle avoidance, {path}: measured paths and final obstacle per run")
-    fig.tight_layout()
+        set_title(ax, STRATEGY_NAMES.get(strat, strat))
+    handles = {}
+    for ax in fig.axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncol=min(3, len(handles)))
+    suptitle(fig, f"Comparison of {len(runs)} obstacle-avoidance runs, {path}: measured paths and the final obstacle")
     return fig
 
 

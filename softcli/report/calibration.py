@@ -5,15 +5,18 @@ import math
 
 import numpy as np
 
-from .base import Plot, md_table, run_labels
+from .base import Plot, heading, md_table, run_labels
 from .rundata import fmt
-from .style import P_COLOURS, Z_LABEL, new_figure, run_colour, z_down
+from .style import (DOUBLE, OKABE_ITO, P_COLOURS, SINGLE, Z_LABEL, new_figure, run_style, set_title, suptitle,
+                    z_down)
 
 __all__ = ["test_colour", "unfold", "angles_figure", "tips_figure", "modulus_figure", "refinement_figure", "plots",
-           "tables", "calibration_figure", "compare_plots"]
+           "tables", "better_worse", "calibration_figure", "compare_plots"]
 
 # dual tests get the mix of their two groups' colours (12: red+blue = purple, ...)
-_DUAL = {"12": "#7b3294", "23": "#008b8b", "31": "#b8860b", "13": "#b8860b"}
+_DUAL = {"12": OKABE_ITO["reddish purple"], "23": OKABE_ITO["sky blue"], "31": OKABE_ITO["orange"],
+         "13": OKABE_ITO["orange"]}
+_MARK = {"1": "o", "2": "s", "3": "^", "12": "D", "23": "v", "31": "P", "13": "P"}
 
 
 def test_colour(groups: str) -> str:
@@ -59,7 +62,7 @@ def unfold(p, th_model, th):
 def angles_figure(run):
     tests = _tests(run)
     kinds = [k for k in ("single", "dual") if any(t[1] == k for t in tests)] or ["single"]
-    fig = new_figure(12, 7.5)
+    fig = new_figure(DOUBLE if len(kinds) > 1 else SINGLE, 5.2)
     gs = fig.add_gridspec(2, len(kinds), height_ratios=[2, 1])
     any_folded = False
     for j, kind in enumerate(kinds):
@@ -73,24 +76,26 @@ def angles_figure(run):
             thm, th, f = unfold(p, run.col(d, "theta_model_deg"), run.col(d, "theta_deg"))
             any_folded |= f
             s = (run.summary.get("conditions") or {}).get(cond, {})
-            ax.plot(p, th, "o", color=col, ms=4, label=f"{cond} measured")
-            ax.plot(p, thm, "-", color=col, lw=1.3, label=f"{cond} model (RMSE {fmt(s.get('angle_rmse_deg'))}°)")
-            axe.plot(p, th - thm, "o-", color=col, ms=3, lw=0.9, label=cond)
-        ax.set_ylabel("bending angle [deg]" + (" (unfolded past 180°)" if any_folded else ""))
-        ax.set_title(f"{kind}-chamber actuation: measured (dots) vs model (lines)")
-        ax.legend(loc="upper left", fontsize=7)
+            mk = _MARK.get(groups, "o")
+            ax.plot(p, th, mk, color=col, ms=3.5, mfc="none", mew=0.9)
+            ax.plot(p, thm, "-", color=col, lw=1.0, marker=mk, ms=3.5, markevery=[len(p) - 1] if len(p) else None,
+                    label=f"{cond}: RMSE {fmt(s.get('angle_rmse_deg'))}°")
+            axe.plot(p, th - thm, ls="-", marker=mk, color=col, ms=3, lw=0.8, mfc="none", label=cond)
+        ax.set_ylabel("bending angle [deg]" + ("\n(unfolded past 180°)" if any_folded else ""))
+        set_title(ax, f"{kind}-chamber actuation")
+        ax.legend(loc="upper left")
         ax.tick_params(labelbottom=False)
-        axe.axhline(0, color="k", lw=0.7)
+        axe.axhline(0, color="k", lw=0.6)
         axe.set_xlabel("chamber pressure [bar]")
         axe.set_ylabel("measured − model [deg]")
         axe.set_title(f"{kind}: angle error")
-    fig.suptitle(f"Bending calibration — {run.title}: predicted vs measured bending angle")
-    fig.tight_layout()
+    suptitle(fig, heading(run, "Bending calibration: bending angle against pressure, measured (open markers) and "
+                               "model (lines)"))
     return fig
 
 
 def tips_figure(run):
-    fig = new_figure(12, 5)
+    fig = new_figure(DOUBLE, 3.8)
     axt = fig.add_subplot(1, 2, 1)
     axs = fig.add_subplot(1, 2, 2)
     for cond, test, groups, d in _tests(run):
@@ -98,20 +103,21 @@ def tips_figure(run):
         m, mm = run.xyz(d, ""), run.xyz(d, "_model")
         ls = "-" if test == "single" else "--"
         for ax, (i, j) in ((axt, (0, 1)), (axs, (0, 2))):
-            ax.plot(m[:, i], m[:, j], "o", color=col, ms=3, label=f"{cond} measured")
-            ax.plot(mm[:, i], mm[:, j], ls, color=col, lw=1.1, label=f"{cond} model")
+            ax.plot(m[:, i], m[:, j], _MARK.get(groups, "o"), color=col, ms=3, mfc="none", mew=0.8)
+            ax.plot(mm[:, i], mm[:, j], ls, color=col, lw=1.0, label=cond)
     axt.set_xlabel("x [mm]")
     axt.set_ylabel("y [mm]")
     axt.set_aspect("equal", adjustable="datalim")
-    axt.set_title("top view (x-y) of the tip, each test from 0 bar outward")
-    axt.legend(fontsize=6.5, ncol=2, loc="best")
+    set_title(axt, "top view (x-y), each test from 0 bar outward")
     axs.set_xlabel("x [mm]")
     axs.set_ylabel(Z_LABEL)
     axs.set_aspect("equal", adjustable="datalim")
     z_down(axs, "y")
     axs.set_title("side view (x-z)")
-    fig.suptitle(f"Bending calibration — {run.title}: tip positions, measured (dots) and model (lines)")
-    fig.tight_layout()
+    h, lab = axt.get_legend_handles_labels()
+    if lab:
+        fig.legend(h, lab, loc="outside right center", title="test (model line)")
+    suptitle(fig, heading(run, "Bending calibration: tip positions, measured (markers) and model (lines)"))
     return fig
 
 
@@ -140,37 +146,38 @@ def _tanh(fit, p):
 
 
 def modulus_figure(run):
-    fig = new_figure(8, 5)
+    fig = new_figure(SINGLE, 3.4)
     ax = fig.add_subplot(1, 1, 1)
     p = np.linspace(0, run.pressure_max_bar, 200)
     cfg = run.robot_cfg
     if cfg is not None:
         E = np.array([cfg.modulus.e_kpa(x) for x in p])
         mod = cfg.modulus
-        lab = (f"robot config: {mod.a_kpa:g} + {mod.b_kpa:g} tanh({mod.c:g} − {mod.d_per_bar:g} p)"
-               + (f" {mod.delta_kpa:+g}" if mod.delta_kpa else "") if mod.law == "tanh"
-               else f"robot config: constant {mod.constant_kpa:g} kPa")
-        ax.plot(p, E, "k-", lw=1.5, label=lab + " kPa")
+        lab = (f"config: {mod.a_kpa:g} + {mod.b_kpa:g} tanh({mod.c:g}\n− {mod.d_per_bar:g} p)"
+               + (f" {mod.delta_kpa:+g}" if mod.delta_kpa else "") + " kPa" if mod.law == "tanh"
+               else f"config: constant {mod.constant_kpa:g} kPa")
+        ax.plot(p, E, "k-", lw=1.2, label=lab)
     rows, fit = _identification(run)
     for test, marker in (("single", "o"), ("dual", "s"), (None, "^")):
         sel = [r for r in rows if (r.get("test") == test if test else r.get("test") not in ("single", "dual"))]
         pp = np.array([float(r.get("pressure_bar", np.nan) or np.nan) for r in sel])
         ee = np.array([float(r.get("e_kpa", np.nan) or np.nan) for r in sel])
         if len(sel):
-            ax.plot(pp, ee, marker, ls="none", ms=5, color="#1f77b4" if test == "single" else "#d62728",
+            ax.plot(pp, ee, marker, ls="none", ms=4, mfc="none",
+                    color=OKABE_ITO["blue"] if test == "single" else OKABE_ITO["vermillion"],
                     label=f"identified E, {test or 'all'} tests")
     if fit is not None:
         Ef = _tanh(fit, p)
         if Ef is not None:
-            ax.plot(p, Ef, "--", color="#2ca02c", lw=1.5, label="fit (summary.json identification)")
-    if not rows:
-        ax.text(0.98, 0.04, "no per-pressure identification in summary.json: the curve is the run's model",
-                transform=ax.transAxes, ha="right", fontsize=7.5, color="0.4")
+            ax.plot(p, Ef, "--", color=OKABE_ITO["bluish green"], lw=1.2, label="fit (summary.json identification)")
     ax.set_xlabel("pressure [bar]")
     ax.set_ylabel("Young's modulus E [kPa]")
-    ax.set_title(f"Bending calibration — {run.title}: pressure-dependent modulus E(p)")
+    set_title(ax, "pressure-dependent modulus E(p)" + ("" if rows else ": the run's model (no identification in "
+                                                                      "summary.json)"))
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi + 0.5 * (hi - lo))
     ax.legend(loc="upper right")
-    fig.tight_layout()
+    suptitle(fig, heading(run, "Bending calibration"))
     return fig
 
 
@@ -183,26 +190,39 @@ def refinement_figure(run):
     c = _calib(run)
     before, after = c.get("rmse_before_mm") or {}, c.get("rmse_after_mm") or {}
     paths = list(dict.fromkeys(list(before) + list(after)))
-    fig = new_figure(8, 4.8)
+    fig = new_figure(SINGLE, 3.2)
     ax = fig.add_subplot(1, 1, 1)
     x = np.arange(len(paths))
     vb = [np.nan if before.get(k) is None else before[k] for k in paths]
     va = [np.nan if after.get(k) is None else after[k] for k in paths]
-    b1 = ax.bar(x - 0.2, vb, 0.4, color="#999999", label="nominal E(p) (before)")
-    b2 = ax.bar(x + 0.2, va, 0.4, color="#1f77b4", label="calibrated E(p) (after)")
-    ax.bar_label(b1, fmt="%.2f", fontsize=7)
-    ax.bar_label(b2, fmt="%.2f", fontsize=7)
+    b1 = ax.bar(x - 0.2, vb, 0.4, color="0.6", label="nominal E(p) (before)")
+    b2 = ax.bar(x + 0.2, va, 0.4, color=OKABE_ITO["blue"], hatch="//", edgecolor="white", lw=0.3,
+                label="calibrated E(p) (after)")
+    ax.bar_label(b1, fmt="%.2f", padding=1)
+    ax.bar_label(b2, fmt="%.2f", padding=1)
     floor = c.get("noise_floor_mm")
     if floor:
         ax.axhline(floor, color="k", ls=":", lw=1, label=f"noise floor {fmt(floor)} mm")
     ax.set_xticks(x, paths)
+    ax.set_xlabel("path")
     ax.set_ylabel("tracking RMSE [mm]")
+    top = np.nanmax(vb + va) if np.isfinite(vb + va).any() else 1.0
+    ax.set_ylim(0, 1.6 * top)
     red = c.get("reduction_pct") or {}
-    ax.set_title(f"Calibration — {run.title}: tracking before and after "
-                 + ", ".join(f"{k} {v:+.0f} %" for k, v in red.items() if v is not None)[:90])
+    set_title(ax, "tracking before and after: " + ", ".join(f"{k} {better_worse(v)}" for k, v in red.items()
+                                                             if v is not None))
     ax.legend(loc="upper right")
-    fig.tight_layout()
+    suptitle(fig, heading(run, "Calibration"))
     return fig
+
+
+def better_worse(reduction_pct) -> str:
+    """A reduction of the RMSE in words: "43.6 % better" (RMSE down), "7.0 % worse" (RMSE up)."""
+    if reduction_pct is None or not np.isfinite(reduction_pct):
+        return "–"
+    if abs(reduction_pct) < 0.05:
+        return "no change"
+    return f"{abs(reduction_pct):.1f} % {'better' if reduction_pct > 0 else 'worse'}"
 
 
 def plots(run):
@@ -230,8 +250,8 @@ def tables(run):
         rows.append([cond, test, groups, len(d), fmt(s.get("angle_rmse_deg")),
                      fmt(float(np.mean(e)) if len(e) else math.nan), fmt(mx)])
     out = ("Bending angle: measured against the model of the run's robot config (angles past 180° unfolded).\n\n"
-           + md_table(["test", "kind", "groups", "pressures", "angle RMSE [deg]", "mean error [deg]",
-                       "max angle [deg]"], rows))
+           + md_table(["test", "kind", "groups", "n (pressures)", "angle RMSE [deg]", "mean error [deg]",
+                       "max angle [deg]"], rows, name="calibration-angles"))
     for kind in ("single", "dual"):
         errs = [r for r in _tests(run) if r[1] == kind]
         if errs:
@@ -246,15 +266,15 @@ def tables(run):
         law = [[k, fmt(c.get(k), 5), fmt(u.get(k)) if u.get(k) is not None else "–"]
                for k in ("a_kpa", "b_kpa", "c", "d_per_bar", "delta_kpa") if k in c]
         out += ("\n\nCalibrated law E(p) = a + b tanh(c − d p) + ΔE (summary.json `calibration`):\n\n"
-                + md_table(["parameter", "value", "1σ"], law))
+                + md_table(["parameter", "value", "1σ"], law, name="calibration-law"))
         if c.get("fit_rms_kpa") is not None:
             out += f"\nFit residual: {fmt(c['fit_rms_kpa'])} kPa RMS."
         before, after, red = c.get("rmse_before_mm") or {}, c.get("rmse_after_mm") or {}, c.get("reduction_pct") or {}
         if before or after:
             out += "\n\nTracking with the nominal and the calibrated law:\n\n" + md_table(
-                ["path", "RMSE before [mm]", "RMSE after [mm]", "reduction"],
-                [[k, fmt(before.get(k)), fmt(after.get(k)), "–" if red.get(k) is None else f"{red[k]:+.1f} %"]
-                 for k in dict.fromkeys(list(before) + list(after))])
+                ["path", "RMSE before [mm]", "RMSE after [mm]", "after vs before"],
+                [[k, fmt(before.get(k)), fmt(after.get(k)), better_worse(red.get(k))]
+                 for k in dict.fromkeys(list(before) + list(after))], name="calibration-tracking")
         if c.get("noise_floor_mm") is not None:
             out += f"\nTracker noise floor on the refinement path: {fmt(c['noise_floor_mm'])} mm."
     rows_i, fit = _identification(run)
@@ -269,9 +289,10 @@ def tables(run):
         tests = sorted({t for v in by_p.values() for t in v}, key=lambda t: ({"single": 0, "dual": 1}.get(t, 2), t))
         out += ("\n\nIdentified modulus E* per pressure, mean over the tests of each kind (summary.json "
                 "`identification`):\n\n" + md_table(
-                    ["pressure [bar]"] + [f"E* {t} [kPa]" for t in tests] + ["steps"],
+                    ["pressure [bar]"] + [f"E* {t} [kPa]" for t in tests] + ["n (steps)"],
                     [[fmt(pk)] + [fmt(float(np.mean(v[t]))) if t in v else "–" for t in tests]
-                     + [sum(len(x) for x in v.values())] for pk, v in sorted(by_p.items())]))
+                     + [sum(len(x) for x in v.values())] for pk, v in sorted(by_p.items())],
+                    name="calibration-identification"))
     if fit:
         out += "\nFit: " + ", ".join(f"{k} = {fmt(v, 5)}" for k, v in fit.items()
                                      if not isinstance(v, (list, dict))) + "\n"
@@ -281,22 +302,23 @@ def tables(run):
 # ----------------------------------------------------------------------------- comparison of runs
 def calibration_figure(runs):
     labs = run_labels(runs)
-    fig = new_figure(12, 4.8)
+    fig = new_figure(DOUBLE, 3.2)
     kinds = ("single", "dual")
     for i, kind in enumerate(kinds):
         ax = fig.add_subplot(1, 2, i + 1)
         for j, (r, lab) in enumerate(zip(runs, labs)):
             for n, (cond, test, groups, d) in enumerate(t for t in _tests(r) if t[1] == kind):
                 e = r.col(d, "theta_deg") - r.col(d, "theta_model_deg")
-                ax.plot(r.col(d, "pressure_bar"), e, "o-", color=run_colour(j), lw=0.9, ms=2.5,
-                        alpha=0.8, label=lab if n == 0 else None)
-        ax.axhline(0, color="k", lw=0.7)
+                ax.plot(r.col(d, "pressure_bar"), e, lw=0.8, ms=2.5, alpha=0.9, label=lab if n == 0 else None,
+                        **run_style(j))
+        ax.axhline(0, color="k", lw=0.6)
         ax.set_xlabel("chamber pressure [bar]")
-        ax.set_ylabel("bending angle, measured − model [deg]")
-        ax.set_title(f"{kind}-chamber tests (every test of a run in its colour)")
-        ax.legend(fontsize=7)
-    fig.suptitle(f"Comparison — bending calibration: model error, {len(runs)} runs")
-    fig.tight_layout()
+        ax.set_ylabel("measured − model [deg]")
+        set_title(ax, f"{kind}-chamber tests (every test of a run in its style)")
+    h, lab = fig.axes[0].get_legend_handles_labels()
+    if lab:
+        fig.legend(h, lab, loc="outside lower center", ncol=min(4, len(lab)))
+    suptitle(fig, f"Comparison of {len(runs)} bending-calibration runs: bending angle error")
     return fig
 
 

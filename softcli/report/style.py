@@ -80,7 +80,7 @@ STYLE = {
     "xtick.labelsize": FONT_PT,
     "ytick.labelsize": FONT_PT,
     "figure.titlesize": TITLE_PT,
-    "axes.titlepad": 3.0,
+    "axes.titlepad": 5.0,
     "axes.labelpad": 2.0,
     "axes.linewidth": 0.6,
     "axes.grid": True,
@@ -160,10 +160,10 @@ def new_figure(width: float = DOUBLE, height: float = 3.0) -> Figure:
 
 
 def fit_text(text: str, width_in: float, pt: float = FONT_PT) -> str:
-    """`text` wrapped to lines that fit `width_in` inches at `pt` points (DejaVu Sans averages about 0.52 em)."""
+    """`text` wrapped to lines that fit `width_in` inches at `pt` points (at most about 0.6 em a character in DejaVu Sans)."""
     import textwrap
 
-    n = max(12, int(width_in * 72.0 / (0.52 * pt)))
+    n = max(12, int(width_in * 72.0 / (0.6 * pt)))
     return "\n".join(textwrap.fill(part, n) for part in str(text).split("\n"))
 
 

@@ -143,8 +143,8 @@ def tables(run):
         rows.append([c, s.get("points", "–"), fmt(s.get("rmse_mm")), fmt(s.get("model_rmse_mm")),
                      fmt(s.get("max_error_mm")), s.get("unreachable_points", "–")])
     return ("Tip position error per path (measured vs desired; model = the IK solution the pressures came from).\n\n"
-            + md_table(["path", "points", "RMSE [mm]", "RMSE vs model [mm]", "max error [mm]",
-                        "unreachable points"], rows))
+            + md_table(["path", "n (points)", "RMSE [mm]", "RMSE vs model [mm]", "max error [mm]",
+                        "unreachable points"], rows, name="tracking-paths"))
 
 
 # ----------------------------------------------------------------------------- comparison of runs
