@@ -345,6 +345,14 @@ def emulate(
 @user_errors
 def report(
     run_dirs: List[Path] = typer.Argument(..., help="RUN_DIR [RUN_B ...]: one run, or runs to overlay on the first."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Write the report here (needed to overlay runs; never "
+                                                           "inside an input run). Default: the run directory."),
+    label: Optional[List[str]] = typer.Option(None, "--label", help="Legend label of each run, once per run, in order "
+                                                                    "(default: the run directory names)."),
+    fmt: Optional[List[str]] = typer.Option(None, "--format", help="Figure format, png, pdf or svg; repeat for "
+                                                                   "several (default png; pdf and svg are vectors)."),
+    dpi: Optional[int] = typer.Option(None, "--dpi", help="Resolution of the PNG figures [dots per inch], >= 300 "
+                                                          "(default 300)."),
 ):
     """(Re)build the figures, tables and report.md of finished runs, from their recorded data alone."""
     from .errors import InputError
@@ -353,8 +361,10 @@ def report(
     for d in run_dirs:
         if not (d / "run.yaml").is_file():
             raise InputError(f"{d}: not a run directory (no run.yaml)")
-    _check_writable(run_dirs[0], "the report's run directory")
-    path = build_report(run_dirs[0], others=tuple(run_dirs[1:]))
+    if out is None:
+        _check_writable(run_dirs[0], "the report's run directory")
+    path = build_report(run_dirs[0], others=tuple(run_dirs[1:]), out=out, labels=label or None,
+                        formats=tuple(fmt) if fmt else None, dpi=dpi)
     typer.echo(str(path))
 
 

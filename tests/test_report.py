@@ -4,7 +4,7 @@ Each run is made once per module with the real runner on the simulated rig (repo
 build_report writes figures/*.png and report.md. The figures are checked as matplotlib objects
 (Plot.build() returns the Figure that build_report saves): units on every axis, one line per
 series of the data, titles naming the condition, the thesis pressure colours; the files: under
-300 KB, every embedded PNG present and every PNG embedded; a copied run reports byte for byte
+1 MB at >= 300 dpi, every embedded PNG present and every PNG embedded; a copied run reports byte for byte
 the same; a broken run directory is one InputError.
 """
 from __future__ import annotations
@@ -49,7 +49,7 @@ EXPERIMENTS = {
                     "dwell_s": 0.15, "average_samples": 2},
 }
 UNIT = re.compile(r"\[[^\]]+\]")
-PRESSURE_HEX = ["#d62728", "#1f77b4", "#2ca02c"]
+PRESSURE_HEX = ["#d55e00", "#0072b2", "#009e73"]  # p1 red, p2 blue, p3 green in the Okabe-Ito palette
 
 
 @pytest.fixture(scope="module")
@@ -112,9 +112,13 @@ def test_every_figure_has_units_titles_and_is_small(runs):
         for name, fig in figs.items():
             check_units(name, fig)
             w, h = fig.get_size_inches()
-            assert w <= 12 and h <= 8, (name, w, h)
+            assert w in (3.5, 7.0) and h <= 8.5, (name, w, h)  # one or two journal columns
         for png in (d / "figures").glob("*.png"):
-            assert png.stat().st_size < 300 * 1024, (png, png.stat().st_size)
+            assert png.stat().st_size < 1024 * 1024, (png, png.stat().st_size)
+            from PIL import Image
+
+            with Image.open(png) as im:
+                assert min(im.info["dpi"]) >= 299.9, (png, im.info.get("dpi"))  # print resolution
 
 
 def test_report_md_embeds_every_png_and_each_exists(runs):
@@ -173,17 +177,24 @@ def test_stiffness_lines_per_gain_table_and_settling(runs):
     ax = figs["stiffness-deflection"].axes[0]
     assert "z-p08" in ax.get_title()
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert len(legend) == 2 and legend[0].startswith("k_z = 0 N/m") and legend[1].startswith("k_z = 20 N/m")
-    assert all("mm/g" in t for t in legend)
+    assert len(legend) == 2 and legend[0].startswith("0: ") and legend[1].startswith("20: ")
+    assert ax.get_legend().get_title().get_text() == "k_z [N/m]: slope [mm/g]"
     ax = figs["stiffness-compliance"].axes[0]
     assert len(ax.get_lines()) == 2 + 1  # measured, expected, the k = 0 marker line
     ax = figs["stiffness-settling"].axes[0]
-    assert len([ln for ln in ax.get_lines() if ln.get_label().startswith("k_z")]) == 2
+    traces = [ln.get_label() for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+    assert len(traces) == 2
+    # each gain's own loads (scaled with the gain) in its legend entry, not the first gain's for all
+    pts = pd.read_csv(d / "points.csv")
+    for lab, k in zip(traces, (0, 20)):
+        loads = sorted(set(pts[pts.gain_n_m == k].load_g.round(6)))
+        assert lab == f"{k}: " + ", ".join(f"{x:.3g}" for x in loads), (lab, loads)
     ax = figs["stiffness-pressures"].axes[0]
     cols = {to_hex(ln.get_color()) for ln in ax.get_lines() if ln.get_label() != "_nolegend_"}
     assert set(PRESSURE_HEX) <= cols
     text = (d / "report.md").read_text()
     assert "Compliance along the z-axis" in text and "variation" in text and "+0.00 %" in text
+    assert "n (repeats)" in text
 
 
 def test_avoidance_obstacle_contour_and_strategies(runs):
@@ -223,21 +234,23 @@ def test_holding_paths_rmse_welch_and_model(runs):
     rm = figs["holding-line-rmse"]
     bars = rm.axes[0]
     assert "0 g" in bars.get_title() and len(bars.patches) == 2
-    assert any(t.get_text().startswith("p=") for t in rm.axes[2].texts)  # Welch p of k=5 vs k=0, 10 g
-    pr = figs["holding-line-pressures"].axes[0]
-    assert len(pr.get_lines()) == 6 and "10 g" in pr.get_title()
+    # 2 repeats per gain: too few to test, and the figure says so instead of printing a p-value
+    assert [t.get_text() for t in rm.axes[2].texts] == ["n<3"]
+    pr = figs["holding-line-pressures"]  # lowest and highest gain in two panels: p2 never hides under p3
+    assert [len(ax.get_lines()) for ax in pr.axes] == [3, 3] and "10 g" in pr._suptitle.get_text()
+    assert len({(ln.get_linestyle(), ln.get_marker()) for ln in pr.axes[0].get_lines()}) == 3
     ell = figs["holding-line-ellipsoids"]
     top = next(ax for ax in ell.axes if ax.get_title().startswith("top view"))
     assert any(ln.get_label().startswith("commanded k_x = 5") for ln in top.get_lines())
     text = (d / "report.md").read_text()
-    assert "Welch" in text and "k=0/0/0" in text
+    assert "Welch" in text and "k=0/0/0" in text and "Holm" in text and "not tested (n < 3 per group)" in text
 
 
 def test_interaction_and_calibration(runs):
     figs = figures(runs["interaction"])
     fig = figs["interaction-time"]
     assert len(fig.axes) == 6  # force, displacement, pressures per stage
-    assert "stage1-x" in fig.axes[0].get_title() and "K = diag(10, 0, 0)" in fig.axes[0].get_title()
+    assert "stage1-x" in fig.axes[0].get_title() and "k_x = 10 N/m" in fig.axes[0].get_title()
     assert [to_hex(ln.get_color()) for ln in fig.axes[2].get_lines()] == PRESSURE_HEX
     comp = figs["interaction-compliance"].axes[1]
     assert {"samples"} <= set(lines_by_label(comp)) and any(k.startswith("expected") for k in lines_by_label(comp))
@@ -318,8 +331,9 @@ def test_compare_overlays_runs(runs, tmp_path):
     pts = pd.read_csv(b / "points.csv")
     pts["x"] += 0.001  # a run 1 mm off in x
     pts.to_csv(b / "points.csv", index=False)
-    build_report(a, others=[b])
-    text = (a / "report.md").read_text()
+    out = tmp_path / "cmp"
+    build_report(a, others=[b], out=out)
+    text = (out / "report.md").read_text()
     assert "## Comparison" in text and "compare-tracking-circle.png" in text
     from softcli.report import compare_plots
 
@@ -328,8 +342,7 @@ def test_compare_overlays_runs(runs, tmp_path):
     measured = [ln for ln in top.get_lines() if ln.get_label() != "desired"]
     assert len(measured) == 2
     np.testing.assert_allclose(measured[1].get_xdata() - measured[0].get_xdata(), 1.0, atol=1e-9)
-    for p in (a / "figures").glob("compare-*.png"):
-        assert p.stat().st_size < 300 * 1024
+    assert sorted(out.glob("figures/compare-*.png")) and not list(a.glob("figures/compare-*"))
 
 
 def test_calibration_identification_and_unfolded_angles(runs, tmp_path):
@@ -348,7 +361,7 @@ def test_calibration_identification_and_unfolded_angles(runs, tmp_path):
                         "reduction_pct": {"circle": 43.6}, "noise_floor_mm": 0.5}
     (d / "summary.json").write_text(json.dumps(s))
     text = build_report(d).read_text()
-    assert "calibration-tracking.png" in text and "+43.6 %" in text and "E* single [kPa]" in text
+    assert "calibration-tracking.png" in text and "43.6 % better" in text and "E* single [kPa]" in text
     figs = figures(d)
     ax = figs["calibration-modulus"].axes[0]
     labels = set(lines_by_label(ax))

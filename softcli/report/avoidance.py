@@ -8,6 +8,7 @@ from matplotlib.patches import Circle
 
 from .base import Plot, heading, md_table, run_labels, slug
 from .rundata import fmt
+from .style import figure_legend  # noqa: I001
 from .style import (CONTOUR, DESIRED, DOUBLE, MAX_HEIGHT, MEASURED, OBSTACLE, OKABE_ITO, SINGLE, new_figure,
                     pressure_style, run_colour, run_style, set_title, shade_region, suptitle)
 
@@ -140,7 +141,7 @@ def top_figure(run, path, spec, strategies):
             legend.setdefault(lab, h)
     suptitle(fig, heading(run, f"Obstacle avoidance, {path}: top view (x-y) per strategy"))
     if legend:
-        fig.legend(list(legend.values()), list(legend), loc="outside lower center", ncol=min(len(legend), 3))
+        figure_legend(fig, list(legend.values()), list(legend), max_cols=3)
     return fig
 
 
@@ -190,7 +191,7 @@ def metrics_figure(run, path, spec, strategies):
     set_title(axb, "RMSE outside the softened region (solid) and over the whole path (hatched)")
     axb.legend(loc="upper left", ncol=2)
     h, lab = axo.get_legend_handles_labels()
-    fig.legend(h, lab, loc="outside lower center", ncol=2)
+    figure_legend(fig, h, lab)
     suptitle(fig, heading(run, f"Obstacle avoidance, {path}: obstacle displacement, error and contact per strategy"))
     return fig
 
@@ -222,7 +223,7 @@ def pressures_figure(run, path, spec, strategies):
     for ax in axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)
-    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncol=len(handles))
+    figure_legend(fig, list(handles.values()), list(handles), max_cols=6)
     suptitle(fig, heading(run, f"Obstacle avoidance, {path}: chamber pressure profiles per strategy"))
     return fig
 
@@ -296,7 +297,7 @@ def avoidance_figure(runs, path, strategies):
     for ax in fig.axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)
-    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncol=min(3, len(handles)))
+    figure_legend(fig, list(handles.values()), list(handles), max_cols=3)
     suptitle(fig, f"Comparison of {len(runs)} obstacle-avoidance runs, {path}: measured paths and the final obstacle")
     return fig
 

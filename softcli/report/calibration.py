@@ -7,6 +7,7 @@ import numpy as np
 
 from .base import Plot, heading, md_table, run_labels
 from .rundata import fmt
+from .style import figure_legend  # noqa: I001
 from .style import (DOUBLE, OKABE_ITO, P_COLOURS, SINGLE, Z_LABEL, new_figure, run_style, set_title, suptitle,
                     z_down)
 
@@ -317,7 +318,7 @@ def calibration_figure(runs):
         set_title(ax, f"{kind}-chamber tests (every test of a run in its style)")
     h, lab = fig.axes[0].get_legend_handles_labels()
     if lab:
-        fig.legend(h, lab, loc="outside lower center", ncol=min(4, len(lab)))
+        figure_legend(fig, h, lab)
     suptitle(fig, f"Comparison of {len(runs)} bending-calibration runs: bending angle error")
     return fig
 

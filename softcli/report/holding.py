@@ -14,6 +14,7 @@ from ..analysis.metrics import MIN_N, rmse_mm, welch_pairs
 from .base import Plot, heading, md_table, run_labels, slug
 from .modelviews import centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt, fmt_p, stars
+from .style import figure_legend  # noqa: I001
 from .style import (DESIRED, DOUBLE, MAX_HEIGHT, OKABE_ITO, grid_with_3d, label_top_and_side, new_figure,
                     pressure_style, run_style, series_colours, series_style, set_title, suptitle, views)
 
@@ -113,7 +114,7 @@ def paths_figure(run, H, path, load):
     gs, c = grid_with_3d(fig, 2)
     views(fig, (gs[0, c[0]], gs[0, c[1]], gs[0, c[2]]), series)
     h, lab = fig.axes[1].get_legend_handles_labels()
-    fig.legend(h, lab, loc="outside lower center", ncol=min(4, len(lab)))
+    figure_legend(fig, h, lab)
     reps = len(set(run.col(d0, "repeat").tolist()))
     suptitle(fig, f"Trajectory holding, {path} under {load:g} g ({H.load_text()}): desired and measured paths per "
                   f"gain (mean of n = {reps} repeat{'s' if reps != 1 else ''})")
@@ -402,7 +403,7 @@ def holding_figure(runs, path):
             axs.plot(m[:, 0], m[:, 2], **st)
     label_top_and_side(axt, axs, "top view (x-y)", legend=False)
     h, lab = axt.get_legend_handles_labels()
-    fig.legend(h, lab, loc="outside lower center", ncol=2)
+    figure_legend(fig, h, lab)
     suptitle(fig, f"Comparison of {len(runs)} trajectory-holding runs, {path} at the largest load: lowest gain "
                   f"(solid) and highest gain (dashed)")
     return fig

@@ -5,6 +5,7 @@ import numpy as np
 
 from .base import Plot, heading, md_table, run_labels
 from .rundata import AXES, fmt
+from .style import figure_legend  # noqa: I001
 from .style import (AXIS_COLOURS, AXIS_STYLES, DESIRED, DOUBLE, SINGLE, new_figure, note, pressure_style, run_style,
                     set_title, suptitle)
 
@@ -57,10 +58,9 @@ def time_figure(run):
         s = (run.summary.get("stages") or {}).get(cond, {})
         set_title(axf, f"{cond}: push ±{axis}, k_{axis} = {K['xyz'.index(axis)]:g} N/m")
         set_title(axd, f"{fmt(s.get('compliance_mm_per_n'))} mm/N (expected {fmt(s.get('expected_mm_per_n'))})")
-        if j == 0:
-            axf.set_ylabel("applied tip force [N]")
-            axd.set_ylabel("tip displacement [mm]")
-            axp.set_ylabel(("measured" if measured else "commanded") + " pressure [bar]")
+        axf.set_ylabel("tip force [N]")
+        axd.set_ylabel("tip displacement [mm]")
+        axp.set_ylabel(("measured" if measured else "commanded") + " pressure [bar]")
         axp.set_xlabel("time in the stage [s]")
         axp.set_ylim(bottom=0)
         for ax in (axf, axd):
@@ -123,11 +123,12 @@ def tables(run):
         c, e = s.get("compliance_mm_per_n"), s.get("expected_mm_per_n")
         ratio = fmt(c / e) if c is not None and e else "–"
         rows.append([cond, _K(K).replace("K = ", ""), axis, amp, fmt(s.get("max_displacement_mm")), fmt(c), fmt(e),
-                     ratio])
+                     ratio, len(lg)])
     return ("Per stage: the gain, the push, and the compliance seen along the pushed axis (one push per stage, "
-            "compliance from the least-squares slope over its samples).\n\n"
+            "compliance from the least-squares slope over its n samples).\n\n"
             + md_table(["stage", "K", "axis", "push amplitude [N]", "max displacement [mm]",
-                        "compliance [mm/N]", "expected [mm/N]", "measured / expected"], rows, name="interaction-stages"))
+                        "compliance [mm/N]", "expected [mm/N]", "measured / expected", "n (samples)"], rows,
+                       name="interaction-stages"))
 
 
 # ----------------------------------------------------------------------------- comparison of runs
@@ -149,7 +150,7 @@ def interaction_figure(runs):
         set_title(ax, f"{cond}: push ±{axis}")
     h, lab = fig.axes[0].get_legend_handles_labels() if fig.axes else ([], [])
     if lab:
-        fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 4))
+        figure_legend(fig, h, lab)
     suptitle(fig, f"Comparison of {len(runs)} active-interaction runs: displacement along the pushed axis")
     return fig
 

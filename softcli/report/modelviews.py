@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from .style import figure_legend  # noqa: I001
 from .style import (DESIRED, DOUBLE, MEASURED, OKABE_ITO, Z_LABEL, equal_3d, new_figure, note, series_colours, set_title,
                     grid_with_3d, suptitle, tidy_3d, z_down)
 
@@ -114,7 +115,7 @@ def centreline_figure(run, title, cases, path_mm=None, measured_mm=None):
     axt.set_title("top view (x-y)")
     h, lab = axs.get_legend_handles_labels()
     if lab:
-        fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 3))
+        figure_legend(fig, h, lab)
     suptitle(fig, title)
     return fig
 
@@ -215,6 +216,6 @@ def ellipsoid_figure(run, title, pressures, centres_mm, idx, path_mm=None, force
     set_title(axs, f"side view (x-z), {len(mats)} points")
     h, lab = axt.get_legend_handles_labels()
     if lab:
-        fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 3))
+        figure_legend(fig, h, lab)
     suptitle(fig, title)
     return fig

@@ -9,6 +9,7 @@ import pandas as pd
 
 from .base import Plot, heading, md_table, run_labels
 from .rundata import fmt
+from .style import figure_legend  # noqa: I001
 from .style import (DOUBLE, MAX_HEIGHT, RUN_MARKERS, SINGLE, new_figure, pressure_style, run_colour, run_style,
                     series_style, set_title, suptitle)
 
@@ -213,7 +214,7 @@ def pressures_figure(run):
         if labelled and handles is None:
             handles = ax.get_legend_handles_labels()
     if handles:
-        fig.legend(*handles, loc="outside lower center", ncol=run.groups)
+        figure_legend(fig, *handles)
     suptitle(fig, heading(run, "Directional stiffness: chamber pressures under each gain's largest load "
                                "(first repeat)"))
     return fig
@@ -356,7 +357,7 @@ def stiffness_figure(runs):
         set_title(ax, name)
     h, lab = fig.axes[0].get_legend_handles_labels() if fig.axes else ([], [])
     if lab:
-        fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 4))
+        figure_legend(fig, h, lab)
     suptitle(fig, f"Comparison of {len(runs)} directional-stiffness runs: compliance per gain")
     return fig
 

@@ -37,7 +37,7 @@ __all__ = ["SINGLE", "DOUBLE", "MAX_HEIGHT", "DPI", "MIN_DPI", "FORMATS", "OKABE
            "P_MARKERS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE", "Z_LABEL", "STYLE",
            "FONT_PT", "TITLE_PT", "pressure_colour", "pressure_lw", "pressure_style", "series_colours",
            "series_style", "RUN_COLOURS", "RUN_STYLES", "RUN_MARKERS", "run_colour", "run_style", "new_figure", "save",
-           "check_formats", "fit_text", "panel_width", "set_title", "suptitle", "tidy_3d", "grid_with_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
+           "check_formats", "figure_legend", "fit_text", "panel_width", "set_title", "suptitle", "tidy_3d", "grid_with_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
            "shade_region", "ellipse_2d", "note"]
 
 SINGLE = 3.5  # in: one journal column
@@ -163,8 +163,14 @@ def fit_text(text: str, width_in: float, pt: float = FONT_PT) -> str:
     """`text` wrapped to lines that fit `width_in` inches at `pt` points (at most about 0.6 em a character in DejaVu Sans)."""
     import textwrap
 
+    import re
+
     n = max(12, int(width_in * 72.0 / (0.6 * pt)))
-    return "\n".join(textwrap.fill(part, n) for part in str(text).split("\n"))
+    nb = "\u00a0"  # "k = 5 N/m", "|F| = 0.02 N", "20 g" are not broken across lines
+    glued = re.sub(r"(\S+) = (\S+)", lambda m: f"{m.group(1)}{nb}={nb}{m.group(2)}", str(text))
+    glued = re.sub(r"(\d) (N/m|N|mm|g|bar|mm/g|mm/N|s|%)\b", rf"\1{nb}\2", glued)
+    out = "\n".join(textwrap.fill(part, n, break_on_hyphens=False) for part in glued.split("\n"))
+    return out.replace(nb, " ")
 
 
 def panel_width(ax) -> float:
@@ -188,6 +194,16 @@ def set_title(ax, text: str, **kw) -> None:
 def suptitle(fig, text: str) -> None:
     """The figure title wrapped to the figure's width."""
     fig.suptitle(fit_text(text, fig.get_figwidth() * 0.95, TITLE_PT))
+
+
+def figure_legend(fig, handles, labels, loc: str = "outside lower center", max_cols: int = 4, **kw):
+    """One legend for the whole figure, outside the panels, in as many columns as fit its width."""
+    if not labels:
+        return None
+    longest = max(len(str(x)) for x in labels) + 5  # the handle and the gap, in characters
+    fits = int(fig.get_figwidth() * 72.0 / (0.6 * FONT_PT) / longest)
+    ncol = max(1, min(len(labels), max_cols, fits))
+    return fig.legend(handles, labels, loc=loc, ncol=ncol, **kw)
 
 
 _METADATA = {"png": {"Software": None}, "pdf": {"Creator": None, "Producer": None, "CreationDate": None},

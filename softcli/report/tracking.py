@@ -6,6 +6,7 @@ import numpy as np
 from .base import Plot, run_labels, slug
 from .modelviews import N_ELLIPSOIDS, N_SNAPSHOTS, centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt
+from .style import figure_legend  # noqa: I001
 from .style import (DESIRED, DOUBLE, MAX_HEIGHT, MEASURED, MODEL, label_top_and_side, new_figure, pressure_lines,
                     run_style, set_title, suptitle, views)
 
@@ -44,7 +45,7 @@ def path_figure(run, cond):
     ax.set_title("error along the path")
     ax.legend(loc="upper left", ncol=2)
     h, lab = axt.get_legend_handles_labels()
-    fig.legend(h, lab, loc="outside lower center", ncol=len(lab))
+    figure_legend(fig, h, lab)
     suptitle(fig, f"Tracking, {cond}: {len(df)} points, RMSE {fmt(rmse)} mm, max {fmt(s.get('max_error_mm'))} mm"
              + (f", {int(unr.sum())} unreachable" if unr.any() else ""))
     return fig
@@ -182,7 +183,7 @@ def path_overlay_figure(runs, cond, title):
     axe.set_ylim(bottom=0)
     axe.set_title("error along the path")
     h, lab = axt.get_legend_handles_labels()
-    fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 4))
+    figure_legend(fig, h, lab)
     suptitle(fig, title)
     return fig
 
