@@ -300,3 +300,27 @@ def test_holding_report_shows_holm_p_and_effect_sizes_with_cis(tiny_runs, tmp_pa
         assert cells["95 % CI [mm]"] == f"[{fmt(w['ci_low'])}, {fmt(w['ci_high'])}]"
         lo, hi = w["ci_low"], w["ci_high"]
         assert lo <= w["diff"] <= hi
+
+
+# ----------------------------------------------------------------------------- gallery
+def test_gallery_quotes_the_numbers_its_runs_produced(tmp_path):
+    import json
+
+    from softcli.report.gallery import GALLERY, build_gallery
+
+    docs, runs = tmp_path / "docs", tmp_path / "runs"
+    data = build_gallery(docs, reduced=True, runs_dir=runs)
+    md = (docs / "gallery.md").read_text() + (docs / "statistics.md").read_text()
+    saved = json.loads((docs / "gallery" / "gallery.json").read_text())
+    assert saved["numbers"].keys() == data["numbers"].keys() and saved["reduced"] is True
+    assert len(saved["numbers"]) >= 20
+    for name, q in saved["numbers"].items():
+        s = json.loads((Path(data["run_dirs"][q["protocol"]]) / "summary.json").read_text())
+        for k in q["summary_path"]:
+            s = s[k]
+        assert s == pytest.approx(q["value"], rel=1e-12), name  # the number the run produced
+        assert q["text"] in md, (name, q["text"])  # ... and the page quotes it
+    for kind, name in GALLERY:
+        assert (docs / "gallery" / f"{name}.png").read_bytes()[:4] == b"\x89PNG", name
+        assert f"](gallery/{name}.png)" in md, name
+    assert "{" not in md.replace("`{", "").replace("{}", ""), "a template field was left unfilled"
