@@ -1,8 +1,19 @@
-"""Headless figures (Agg, no pyplot state), the thesis colours, and the views every kind shares.
+"""The house style of every report figure: column widths, fonts, colour-blind-safe colours with
+distinct line styles and markers, headless figures (Agg, no pyplot state), and the views every kind shares.
+
+Publication rules (softcli's, for every kind's figures):
+
+- a figure is one journal column wide (SINGLE, 3.5 in) or two (DOUBLE, 7 in), at most MAX_HEIGHT tall;
+- text is 8 pt (titles 9 pt) at that size, so it is 8-9 pt in print when the figure is placed at 100 %;
+- colours are the Okabe-Ito palette (distinguishable with the common colour-vision deficiencies),
+  and every series that could be confused also differs in line style and marker;
+- every numeric axis names its quantity and its unit in brackets, "[mm]";
+- PDF and SVG are true vectors (nothing rasterised); PNG is written at >= 300 dpi.
 
 Conventions: positions in mm in the robot base frame; the robot hangs, +z points down from the
 clamp, so every axis showing z is inverted (the tip is drawn below the clamp, as on the bench).
-Pressures: p1 red, p2 blue, p3 green (thesis), wherever they are drawn.
+Pressures: p1 vermillion solid with circles, p2 blue dashed with squares, p3 bluish green dotted with
+triangles (the thesis's red, blue, green, in colour-blind-safe shades), wherever they are drawn.
 """
 from __future__ import annotations
 
@@ -15,41 +26,83 @@ if "matplotlib.pyplot" not in sys.modules:  # headless whatever the environment 
     matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
+from cycler import cycler  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402,F401  (registers the 3d projection)
 
 from ..serialize import atomic_path  # noqa: E402
 
-__all__ = ["DPI", "MAX_BYTES", "P_COLOURS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE",
-           "Z_LABEL", "STYLE", "pressure_colour", "pressure_lw", "series_colours", "RUN_COLOURS", "run_colour",
-           "new_figure", "save", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines", "shade_region",
-           "ellipse_2d", "note"]
+__all__ = ["SINGLE", "DOUBLE", "MAX_HEIGHT", "DPI", "MIN_DPI", "FORMATS", "OKABE_ITO", "P_COLOURS", "P_STYLES",
+           "P_MARKERS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE", "Z_LABEL", "STYLE",
+           "FONT_PT", "TITLE_PT", "pressure_colour", "pressure_lw", "pressure_style", "series_colours",
+           "series_style", "RUN_COLOURS", "RUN_STYLES", "RUN_MARKERS", "run_colour", "run_style", "new_figure", "save",
+           "check_formats", "figure_legend", "fit_text", "panel_width", "set_title", "suptitle", "tidy_3d", "grid_with_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
+           "shade_region", "ellipse_2d", "note"]
 
-DPI = 100
-MAX_BYTES = 300 * 1024
+SINGLE = 3.5  # in: one journal column
+DOUBLE = 7.0  # in: two columns (the page width)
+MAX_HEIGHT = 8.5  # in: a page less its caption
+DPI = 300  # raster output (PNG): at least MIN_DPI
+MIN_DPI = 300
+FORMATS = ("png", "pdf", "svg")
+FONT_PT = 8
+TITLE_PT = 9
 
-P_COLOURS = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]  # p1 red, p2 blue, p3 green
-AXIS_COLOURS = {"x": "#7b3294", "y": "#e66101", "z": "#018571"}  # x, y, z components (not pressures)
-DESIRED = dict(color="#d62728", ls="--", lw=1.6)  # thesis: desired path red
-MEASURED = dict(color="#1f77b4", ls="-", lw=1.4)  # measured blue
-MODEL = dict(color="#2ca02c", ls=":", lw=1.8)  # model green
-CONTOUR = "#2ca02c"  # the robot's outer contour (thesis: green)
+# Okabe & Ito (2008), "Color Universal Design": safe for the common colour-vision deficiencies
+OKABE_ITO = {"black": "#000000", "orange": "#E69F00", "sky blue": "#56B4E9", "bluish green": "#009E73",
+             "yellow": "#F0E442", "blue": "#0072B2", "vermillion": "#D55E00", "reddish purple": "#CC79A7"}
+_O = OKABE_ITO
+# p1 red, p2 blue, p3 green as in the thesis, in the palette's shades; more groups: purple, orange, sky blue
+P_COLOURS = [_O["vermillion"], _O["blue"], _O["bluish green"], _O["reddish purple"], _O["orange"], _O["sky blue"]]
+P_STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 2))]
+P_MARKERS = ["o", "s", "^", "D", "v", "P"]
+AXIS_COLOURS = {"x": _O["reddish purple"], "y": _O["orange"], "z": _O["bluish green"]}  # x, y, z components
+AXIS_STYLES = {"x": "-", "y": "--", "z": ":"}
+DESIRED = dict(color=_O["vermillion"], ls="--", lw=1.2)  # thesis: desired path red
+MEASURED = dict(color=_O["blue"], ls="-", lw=1.0)  # measured blue
+MODEL = dict(color=_O["bluish green"], ls=":", lw=1.4)  # model green
+CONTOUR = _O["bluish green"]  # the robot's outer contour (thesis: green)
 OBSTACLE = "0.45"
 Z_LABEL = "z [mm] (down)"  # +z points down from the clamp
 
+RUN_COLOURS = [_O["blue"], _O["orange"], _O["reddish purple"], _O["sky blue"], _O["vermillion"], _O["bluish green"],
+               _O["black"]]
+RUN_STYLES = ["-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1)), (0, (1, 1))]
+RUN_MARKERS = ["o", "s", "^", "D", "v", "P", "X"]
+
 STYLE = {
-    "font.size": 9,
-    "axes.titlesize": 9.5,
-    "axes.labelsize": 9,
-    "legend.fontsize": 7.5,
-    "xtick.labelsize": 8,
-    "ytick.labelsize": 8,
-    "figure.titlesize": 11,
+    "font.size": FONT_PT,
+    "axes.titlesize": FONT_PT,
+    "axes.labelsize": FONT_PT,
+    "legend.fontsize": FONT_PT,
+    "legend.title_fontsize": FONT_PT,
+    "xtick.labelsize": FONT_PT,
+    "ytick.labelsize": FONT_PT,
+    "figure.titlesize": TITLE_PT,
+    "axes.titlepad": 5.0,
+    "axes.labelpad": 2.0,
+    "axes.linewidth": 0.6,
     "axes.grid": True,
     "grid.alpha": 0.3,
+    "grid.linewidth": 0.4,
+    "xtick.major.width": 0.6,
+    "ytick.major.width": 0.6,
+    "xtick.major.size": 2.5,
+    "ytick.major.size": 2.5,
+    "lines.linewidth": 1.0,
     "lines.markersize": 3,
+    "legend.frameon": True,
+    "legend.framealpha": 0.9,
+    "legend.borderpad": 0.3,
+    "legend.handlelength": 2.2,
+    "legend.labelspacing": 0.25,
+    "axes.prop_cycle": cycler(color=RUN_COLOURS) + cycler(linestyle=RUN_STYLES),
     "savefig.dpi": DPI,
+    "pdf.fonttype": 42,  # TrueType embedded: text stays text in the PDF
+    "svg.fonttype": "none",  # text stays text in the SVG
+    "svg.hashsalt": "softcli",  # same figure, same SVG ids
+    "path.simplify": True,
 }
 
 
@@ -57,43 +110,130 @@ def pressure_colour(i: int) -> str:
     return P_COLOURS[i % len(P_COLOURS)]
 
 
-def pressure_lw(i: int, base: float = 1.3) -> float:
+def pressure_lw(i: int, base: float = 1.0) -> float:
     """Later groups a little thinner, so equal pressures (p2 = p3 on a symmetric path) stay visible."""
-    return base + 0.8 - 0.4 * min(i, 2)
+    return base + 0.4 - 0.2 * min(i, 2)
 
 
-def series_colours(n: int, cmap: str = "plasma", lo: float = 0.0, hi: float = 0.82) -> list:
-    """n ordered colours (gains, loads, runs): dark to light, never the unreadable yellow end."""
+def pressure_style(i: int, n: int = 0, base: float = 1.0) -> dict:
+    """Line keywords of chamber group i (0-based) for a series of n samples: colour, line style, a few
+    markers (about 12 along the line), so p2 on top of p3 is still told apart."""
+    kw = dict(color=pressure_colour(i), ls=P_STYLES[i % len(P_STYLES)], lw=pressure_lw(i, base),
+              marker=P_MARKERS[i % len(P_MARKERS)], ms=3.0, mfc="none" if i % 2 else None, mew=0.8)
+    if n:
+        step = max(1, n // 12)
+        kw["markevery"] = (i * max(1, step // 3) % step, step)  # staggered: coincident lines keep both markers
+    return {k: v for k, v in kw.items() if v is not None}
+
+
+def series_colours(n: int, cmap: str = "viridis", lo: float = 0.0, hi: float = 0.85) -> list:
+    """n ordered colours (gains, loads, snapshots): dark to light along viridis (perceptually uniform, colour-blind
+    safe), never its pale yellow end."""
     cm = matplotlib.colormaps[cmap]
     if n <= 1:
         return [cm(lo)]
     return [cm(lo + (hi - lo) * i / (n - 1)) for i in range(n)]
 
 
-RUN_COLOURS = ["#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
+def series_style(i: int, n: int) -> dict:
+    """Line keywords of the i-th of n ordered series (gains, loads): its colour, a line style and a marker."""
+    return dict(color=series_colours(n)[i], ls=RUN_STYLES[i % len(RUN_STYLES)], marker=RUN_MARKERS[i % len(RUN_MARKERS)])
 
 
 def run_colour(i: int) -> str:
     return RUN_COLOURS[i % len(RUN_COLOURS)]
 
 
-def new_figure(w: float = 12, h: float = 8) -> Figure:
-    fig = Figure(figsize=(min(w, 12), min(h, 8)), dpi=DPI)
+def run_style(i: int) -> dict:
+    """Line keywords of the i-th run of an overlay: colour, line style and marker all differ."""
+    return dict(color=run_colour(i), ls=RUN_STYLES[i % len(RUN_STYLES)], marker=RUN_MARKERS[i % len(RUN_MARKERS)])
+
+
+def new_figure(width: float = DOUBLE, height: float = 3.0) -> Figure:
+    """An empty figure one column (width <= SINGLE) or two columns wide, `height` inches tall (at most
+    MAX_HEIGHT), laid out by matplotlib's constrained layout (titles, labels and legends kept apart)."""
+    w = SINGLE if width <= SINGLE else DOUBLE
+    fig = Figure(figsize=(w, min(float(height), MAX_HEIGHT)), dpi=100, layout="constrained")
+    fig.get_layout_engine().set(w_pad=2 / 72, h_pad=2 / 72, wspace=0.03, hspace=0.03)
     FigureCanvasAgg(fig)
     return fig
 
 
-def save(fig: Figure, path: Path) -> int:
-    """PNG at ~100 dpi, no metadata that varies (same data, same bytes); under 300 KB."""
-    dpi = DPI
-    with atomic_path(path) as tmp:
-        for _ in range(4):
-            fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
-            size = tmp.stat().st_size
-            if size <= MAX_BYTES:
-                break
-            dpi = int(dpi * 0.8)
-    return size
+def fit_text(text: str, width_in: float, pt: float = FONT_PT) -> str:
+    """`text` wrapped to lines that fit `width_in` inches at `pt` points (at most about 0.6 em a character in DejaVu Sans)."""
+    import textwrap
+
+    import re
+
+    n = max(12, int(width_in * 72.0 / (0.6 * pt)))
+    nb = "\u00a0"  # "k = 5 N/m", "|F| = 0.02 N", "20 g" are not broken across lines
+    glued = re.sub(r"(\S+) = (\S+)", lambda m: f"{m.group(1)}{nb}={nb}{m.group(2)}", str(text))
+    glued = re.sub(r"(\d) (N/m|N|mm|g|bar|mm/g|mm/N|s|%)\b", rf"\1{nb}\2", glued)
+    out = "\n".join(textwrap.fill(part, n, break_on_hyphens=False) for part in glued.split("\n"))
+    return out.replace(nb, " ")
+
+
+def panel_width(ax) -> float:
+    """The width [in] of the grid cell(s) an axes occupies (before layout), for wrapping its title."""
+    fig = ax.figure
+    try:
+        ss = ax.get_subplotspec()
+        ncols = ss.get_gridspec().ncols
+        cols = ss.colspan
+        frac = (cols.stop - cols.start) / ncols
+    except (AttributeError, TypeError):
+        frac = 1.0
+    return fig.get_figwidth() * frac * 0.92
+
+
+def set_title(ax, text: str, **kw) -> None:
+    """An axes title wrapped to its panel's width."""
+    ax.set_title(fit_text(text, panel_width(ax)), **kw)
+
+
+def suptitle(fig, text: str) -> None:
+    """The figure title wrapped to the figure's width."""
+    fig.suptitle(fit_text(text, fig.get_figwidth() * 0.95, TITLE_PT))
+
+
+def figure_legend(fig, handles, labels, loc: str = "outside lower center", max_cols: int = 4, **kw):
+    """One legend for the whole figure, outside the panels, in as many columns as fit its width."""
+    if not labels:
+        return None
+    longest = max(len(str(x)) for x in labels) + 5  # the handle and the gap, in characters
+    fits = int(fig.get_figwidth() * 72.0 / (0.6 * FONT_PT) / longest)
+    ncol = max(1, min(len(labels), max_cols, fits))
+    return fig.legend(handles, labels, loc=loc, ncol=ncol, **kw)
+
+
+_METADATA = {"png": {"Software": None}, "pdf": {"Creator": None, "Producer": None, "CreationDate": None},
+             "svg": {"Creator": None, "Date": None}}
+
+
+def check_formats(formats) -> tuple[str, ...]:
+    """The figure formats asked for, checked: a tuple of 'png', 'pdf', 'svg' (ValueError names a bad one)."""
+    if isinstance(formats, str):
+        formats = [f for f in formats.replace(",", " ").split() if f]
+    out = tuple(dict.fromkeys(str(f).lower().lstrip(".") for f in formats))
+    bad = [f for f in out if f not in FORMATS]
+    if bad or not out:
+        raise ValueError(f"figure format {', '.join(bad) or '(none)'}: allowed {', '.join(FORMATS)}")
+    return out
+
+
+def save(fig: Figure, path: Path, formats=("png",), dpi: int = DPI) -> dict:
+    """Write `fig` to path with each format's suffix (path's own suffix is replaced): PNG at `dpi` (>= MIN_DPI),
+    PDF and SVG as vectors. No metadata that varies (same data, same bytes). Returns {format: bytes written}."""
+    if dpi < MIN_DPI:
+        raise ValueError(f"dpi = {dpi}: a raster figure for print needs at least {MIN_DPI}")
+    out = {}
+    with matplotlib.rc_context(STYLE):
+        for f in check_formats(formats):
+            target = Path(path).with_suffix("." + f)
+            with atomic_path(target) as tmp:
+                fig.savefig(tmp, dpi=dpi, format=f, metadata=_METADATA[f])
+                out[f] = tmp.stat().st_size
+    return out
 
 
 # ----------------------------------------------------------------------------- shared views
@@ -136,7 +276,7 @@ def equal_3d(ax, arrays, pad: float = 2.0, min_half: float = 5.0) -> None:
     ax.set_xlim(mid[0] - half, mid[0] + half)
     ax.set_ylim(mid[1] - half, mid[1] + half)
     ax.set_zlim(mid[2] + half, mid[2] - half)  # inverted: z down
-    ax.set_box_aspect((1, 1, 1), zoom=0.85)  # room for the z label inside the axes
+    ax.set_box_aspect((1, 1, 1), zoom=0.72)  # room for the tick and axis labels inside the panel
 
 
 def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_side="side view (x-z)",
@@ -170,8 +310,8 @@ def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_s
         ax3.set_ylabel("y [mm]")
         ax3.set_zlabel("z [mm]")
         equal_3d(ax3, [P for _, P, _, _ in series])
-        ax3.set_title(title_3d)
-        ax3.tick_params(labelsize=7)
+        set_title(ax3, title_3d)
+        tidy_3d(ax3)
     if axt is not None:
         axt.set_xlabel("x [mm]")
         axt.set_ylabel("y [mm]")
@@ -183,41 +323,64 @@ def views(fig, slots, series, title_3d="3D", title_top="top view (x-y)", title_s
         else:  # a line: equal axes would leave a thin stripe; widen the flat axis instead
             min_span(axt, "y", 10.0)
             min_span(axt, "x", 10.0)
-        axt.set_title(title_top)
+        set_title(axt, title_top)
     if axs is not None:
         axs.set_xlabel(f"{'xyz'[i]} [mm]")
         axs.set_ylabel(Z_LABEL)
         min_span(axs, "y", 10.0)
         z_down(axs, "y")
-        axs.set_title(title_side)
+        set_title(axs, title_side)
     return ax3, axt, axs
 
 
-def label_top_and_side(axt, axs, title_top: str = "top view (x-y)", legend_size: float = 7) -> None:
+def tidy_3d(ax3, nbins: int = 3) -> None:
+    """A 3D axes at the house style's size: few ticks (their labels must not run into each other) and the box
+    drawn a little smaller than its panel, so tick and axis labels stay inside it."""
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        axis.set_major_locator(MaxNLocator(nbins, steps=[1, 2, 2.5, 5, 10]))
+        axis.labelpad = 13
+        axis.set_rotate_label(False)  # fixed labels: they read, and their extents are their boxes
+    ax3.zaxis.label.set_rotation(90)  # vertical z label: clear of the z tick labels beside it
+    ax3.set_box_aspect(ax3.get_box_aspect(), zoom=0.72)
+
+
+def grid_with_3d(fig, n_flat: int, ratio_3d: float = 1.15, height_ratios=None, rows: int = 1):
+    """A gridspec of one 3D panel and n_flat flat panels in a row, with a spacer column after the 3D one:
+    constrained layout does not see a 3D axes' z labels, the spacer keeps them off the next panel.
+    Returns (gridspec, [column indices of the 3D panel and of each flat panel])."""
+    gs = fig.add_gridspec(rows, n_flat + 2, width_ratios=[ratio_3d, 0.3] + [1.0] * n_flat,
+                          height_ratios=height_ratios)
+    return gs, [0] + list(range(2, n_flat + 2))
+
+
+def label_top_and_side(axt, axs, title_top: str = "top view (x-y)", legend: bool = True) -> None:
     """Labels, equal aspect, legend and titles of a top (x-y) and a side (x-z) view drawn by hand."""
     axt.set_xlabel("x [mm]")
     axt.set_ylabel("y [mm]")
     axt.set_aspect("equal", adjustable="datalim")
-    axt.set_title(title_top)
-    axt.legend(fontsize=legend_size, loc="best")
+    set_title(axt, title_top)
+    if legend:
+        axt.legend(loc="best")
     axs.set_xlabel("x [mm]")
     axs.set_ylabel(Z_LABEL)
     z_down(axs, "y")
-    axs.set_title("side view (x-z)")
+    set_title(axs, "side view (x-z)")
 
 
-def pressure_lines(ax, x, P, labels=None, ls="-", lw=1.3, alpha=1.0, suffix=""):
-    """One line per chamber group, thesis colours. P: (n, G) in bar."""
+def pressure_lines(ax, x, P, labels=None, lw=1.0, alpha=1.0, suffix=""):
+    """One line per chamber group in its house style (colour, line style, markers). P: (n, G) in bar."""
     P = np.atleast_2d(np.asarray(P, float))
     out = []
     for g in range(P.shape[1]):
         lab = labels[g] if labels else f"p{g + 1}{suffix}"
-        out += ax.plot(x, P[:, g], color=pressure_colour(g), ls=ls, lw=pressure_lw(g, lw), alpha=alpha, label=lab)
+        out += ax.plot(x, P[:, g], alpha=alpha, label=lab, **pressure_style(g, len(P), lw))
     ax.set_ylabel("pressure [bar]")
     return out
 
 
-def shade_region(ax, first, last, label="softened region", color="#ffbf00", alpha=0.15):
+def shade_region(ax, first, last, label="softened region", color=OKABE_ITO["yellow"], alpha=0.3):
     ax.axvspan(first - 0.5, last + 0.5, color=color, alpha=alpha, lw=0, label=label)
 
 
@@ -229,6 +392,6 @@ def ellipse_2d(M2: np.ndarray, centre, n: int = 60) -> np.ndarray:
 
 def note(ax, text: str) -> None:
     """A centred message in an empty panel (no data of that kind in this run)."""
-    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=9, color="0.4")
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.4", wrap=True)
     ax.set_xticks([])
     ax.set_yticks([])
