@@ -403,6 +403,26 @@ RigConfigOpt = typer.Option(None, "--rig-config", help="Rig YAML (default ./conf
                                                        "./configs/rig-serial.yaml, else the packaged one).")
 
 
+FormatOpt = typer.Option(None, "--format", help="Figure format of the report: png, pdf or svg (repeat for several; default png).")
+DpiOpt = typer.Option(None, "--dpi", min=300, help="Raster resolution of the report's figures (default 300).")
+
+
+def _figure_options(fmt, dpi) -> None:
+    """The report subscriber's figure formats and resolution (read by softcli.report.build_report)."""
+    import os
+
+    if fmt:
+        allowed = {"png", "pdf", "svg"}
+        bad = [f for f in fmt if f.lower() not in allowed]
+        if bad:
+            from .errors import InputError
+
+            raise InputError(f"--format {bad[0]!r}: allowed png, pdf, svg")
+        os.environ["SOFTCLI_FIG_FORMATS"] = ",".join(f.lower() for f in fmt)
+    if dpi:
+        os.environ["SOFTCLI_FIG_DPI"] = str(dpi)
+
+
 def _experiment_command(name: str, kind: str | None, default: str | None, doc: str):
     def command(
         experiment: Optional[Path] = typer.Argument(None if default else ..., help="Experiment YAML" + (
@@ -419,10 +439,13 @@ def _experiment_command(name: str, kind: str | None, default: str | None, doc: s
                                                               "duration; move nothing, make no run directory."),
         allow_unreachable: bool = typer.Option(False, "--allow-unreachable",
                                                help="Run even if none of the waypoints is reachable."),
+        fmt: Optional[List[str]] = FormatOpt,
+        dpi: Optional[int] = DpiOpt,
         as_json: bool = JsonOpt,
     ):
         from . import defaults
 
+        _figure_options(fmt, dpi)
         path = experiment if experiment is not None else defaults.experiment_file(default)
         _run_file(path, kind, config, rig, rig_config, out, seed, resume, realtime, as_json, not no_report,
                   dry_run=dry_run, allow_unreachable=allow_unreachable)
@@ -724,6 +747,20 @@ def sweep(
         _emit_json({"sweep_dir": str(path)})
     else:
         typer.echo(str(path))
+
+
+@app.command()
+@user_errors
+def gallery(
+    directory: Path = typer.Argument(Path("docs"), metavar="DIR", help="Where gallery.md, statistics.md and gallery/ go (default docs)."),
+    reduced: bool = typer.Option(False, "--reduced", help="Shortened protocols (a quick look, not the published figures)."),
+    runs: Optional[Path] = typer.Option(None, "--runs", help="Keep the protocol runs here (default: a temporary directory)."),
+):
+    """Run the protocols on the simulated rig and regenerate the gallery: its figures and every number it quotes."""
+    from .report.gallery import build_gallery
+
+    d = build_gallery(directory, reduced=reduced, runs_dir=runs)
+    typer.echo(f"{directory / 'gallery.md'}: {len(d.get('figures', []))} figures, {len(d.get('numbers', []))} numbers")
 
 
 @app.callback(invoke_without_command=True)
