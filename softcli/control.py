@@ -105,7 +105,8 @@ class ComplianceController:
 
     def __init__(self, model, law: str = "observer", filter_tau_s: float = 0.15,
                  known_force=None, max_excursion_m: float = 0.03,
-                 force_damping_m_per_n: float = 0.05, max_force_step_n: float = 0.05):
+                 force_damping_m_per_n: float = 0.05, max_force_step_n: float = 0.05,
+                 allow_unreachable: bool = False):
         if law not in LAWS:
             raise InputError(f"law = {law!r}: allowed {', '.join(LAWS)}")
         self.model = model
@@ -119,6 +120,8 @@ class ComplianceController:
         self.max_force_step_n = float(max_force_step_n)
         self._t_last = None
         self.p_ref = None
+        # a reference out of the model's reach: hold the nearest admissible tip instead of refusing
+        self.allow_unreachable = bool(allow_unreachable)
 
     def set_reference(self, p_ref, K_d, where: str = "") -> np.ndarray:
         """Aim at p_ref [m] with stiffness gains K_d (3x3 or 3 diag) [N/m]; returns the pressures."""
@@ -126,9 +129,11 @@ class ComplianceController:
         ik = self.model.inverse(p_ref, tip_force=self.known_force)
         if not ik.converged:  # a warm start left far away (a wild run before): decide cold
             ik = self.model.inverse(p_ref, tip_force=self.known_force, warm=False)
-        if not ik.converged:
+        if not ik.converged and not (self.allow_unreachable and np.all(np.isfinite(ik.tip))):
             raise InfeasibleError(f"reference {np.round(np.asarray(p_ref) * 1e3, 2).tolist()} mm{where} is "
                                   f"{ik.error_m * 1e3:.2f} mm out of reach")
+        if not ik.converged:  # the spring is centred where the model can be: its nearest admissible tip
+            p_ref = ik.tip
         fr = self.model.forward(ik.pressures_bar, tip_force=self.known_force, compliance=True)
         self.C_ref = fr.compliance
         self.K_nat = natural_stiffness(fr.compliance)

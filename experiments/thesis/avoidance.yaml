@@ -8,6 +8,10 @@ kind: avoidance
 # The controller's model (configs/robot.yaml) cannot reach these waypoints at z = 0.11 m; the thesis
 # drove them with that model's IK anyway (nearest admissible pressures), so this file runs them as published.
 allow_unreachable: true
+# The thesis's own virtual-spring law (the seed law): its steady state is what Tables 5-6 and the holding
+# RMSEs measured. (The observer law estimates the tip force from the model; with a model 3x too soft it
+# reads the mismatch as a load and runs away, see docs/thesis.md.)
+law: seed
 name: thesis-avoidance
 description: Region-gated softening around a movable cylinder (thesis 4.4.3)
 reference_data: data/thesis/measurements.yaml

@@ -88,7 +88,8 @@ def pressure_columns(p, suffix="_cmd"):
 
 
 def start_controller(ctx, p_ref, K, where=""):
-    ctl = ComplianceController(ctx.model, law=ctx.exp.law, filter_tau_s=ctx.exp.filter_tau_s)
+    ctl = ComplianceController(ctx.model, law=ctx.exp.law, filter_tau_s=ctx.exp.filter_tau_s,
+                               allow_unreachable=getattr(ctx.exp, "allow_unreachable", False))
     P = ctl.set_reference(p_ref, K, where)
     return ctl, P
 
@@ -97,7 +98,8 @@ def track_with_controller(ctx, cond, pts, schedule, load, region=None, extra_fn=
     """Follow waypoints with the compliance controller; one points.csv row per waypoint."""
     exp, rig, model = ctx.exp, ctx.rig, ctx.model
     model.reset()
-    ctl = ComplianceController(model, law=exp.law, filter_tau_s=exp.filter_tau_s)
+    ctl = ComplianceController(model, law=exp.law, filter_tau_s=exp.filter_tau_s,
+                               allow_unreachable=getattr(exp, "allow_unreachable", False))
     rig.set_load(load)
     for i, q in enumerate(pts):
         K = schedule.at(i)
