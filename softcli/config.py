@@ -16,7 +16,7 @@ from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fi
 
 from .effects import EFFECTS, Parameter
 
-__all__ = ["ConfigError", "Invalid", "ConfigModel", "number", "integer", "Finite",
+__all__ = ["ConfigError", "Invalid", "ConfigModel", "number", "integer", "list_of", "Finite",
            "Angle", "Length", "NonNegLength", "Vec3", "Robot", "Group", "Chambers", "Modulus", "Solver",
            "EFFECT_MODELS", "EffectsModel", "EFFECT_PARAMETERS", "validate_effects", "RobotConfig",
            "model_from_dict", "read_yaml", "load_config", "robot_config_from_dict", "load_robot_config",
@@ -82,6 +82,15 @@ def integer(lo: int, hi: int):
         return v
 
     return Annotated[int, BeforeValidator(_not_bool), AfterValidator(check)]
+
+
+def list_of(n: int):
+    """A validator: the list has exactly n items (experiment files, evidence files, configs)."""
+    def check(v):
+        if len(v) != n:
+            raise Invalid(f"must be a list of {n} numbers")
+        return v
+    return AfterValidator(check)
 
 
 def _three(v: list) -> list:

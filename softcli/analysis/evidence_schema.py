@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictBool
 
-from ..config import ConfigError, ConfigModel, Invalid, load_robot_config, model_from_dict, number, read_yaml
+from ..config import ConfigError, ConfigModel, Invalid, list_of, load_robot_config, model_from_dict, number, read_yaml
 from ..errors import InputError
 
 __all__ = ["FITTABLE", "CONTEXT", "KINDS", "UNITS", "Entry", "EvidenceFile", "load_evidence",
@@ -25,12 +25,6 @@ Grams = number(ge=0, unit="grams")
 Gain = number(unit="N/m")
 
 
-def _len(n):
-    def check(v):
-        if len(v) != n:
-            raise Invalid(f"must be a list of {n} numbers")
-        return v
-    return AfterValidator(check)
 
 
 def _nonempty(v):
@@ -41,7 +35,7 @@ def _nonempty(v):
     return v
 
 
-Vec3 = Annotated[list[Real], _len(3)]
+Vec3 = Annotated[list[Real], list_of(3)]
 
 
 class ELaw(ConfigModel):
@@ -114,7 +108,7 @@ class HoldingRmse(_Modelled):
     load: HoldingLoad
     point_assumed: StrictBool = False
     load_g: Grams
-    gains_n_m: Annotated[list[Gain], _len(3)] = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    gains_n_m: Annotated[list[Gain], list_of(3)] = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     value: number(gt=0, unit="mm")
     unit: Literal["mm"]
 

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, Field, StrictBool, field_validator
+from pydantic import Field, StrictBool, field_validator
 
-from ..config import ConfigModel, Invalid, integer, model_from_dict, number
+from ..config import ConfigModel, integer, list_of, model_from_dict, number
 
 __all__ = ["Pos", "NonNeg", "Real", "Grams", "Gain", "list_of", "Vec2", "Vec3", "Gains3", "PathSpec",
            "Common", "Field", "StrictBool", "integer", "number"]
@@ -21,13 +21,6 @@ Grams = number(ge=0, unit="grams")
 Gain = number(unit="N/m")
 
 
-def list_of(n):
-    """A validator: the list has exactly n items."""
-    def check(v):
-        if len(v) != n:
-            raise Invalid(f"must be a list of {n} numbers")
-        return v
-    return AfterValidator(check)
 
 
 Vec2 = Annotated[list[Real], list_of(2)]

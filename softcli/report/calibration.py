@@ -40,24 +40,11 @@ def _tests(run):
 
 
 def unfold(p, th_model, th):
-    """Angles past 180 deg: acos(R33) folds them back (a test that keeps bending reads 170, 178,
-    175, ...). Along a test at rising pressure, the model's angle is unfolded (360 - theta) from
-    the step where it turns back near 180 deg; each measured angle takes the branch nearer the
-    model's. Returns (model, measured, whether anything was unfolded)."""
-    order = np.argsort(p, kind="stable")
-    tm = np.asarray(th_model, float).copy()
-    t = np.asarray(th, float).copy()
-    folded = np.zeros(len(tm), bool)
-    peak = False
-    for a, b in zip(order[:-1], order[1:]):
-        if not peak and np.isfinite(tm[a]) and np.isfinite(tm[b]) and tm[a] > 150 and tm[b] < tm[a]:
-            peak = True
-        folded[b] = peak
-    tm[folded] = 360.0 - tm[folded]
-    alt = 360.0 - t
-    use_alt = np.isfinite(tm) & (np.abs(alt - tm) < np.abs(t - tm))
-    t[use_alt] = alt[use_alt]
-    return tm, t, bool(folded.any())
+    """Angles past 180 deg unfolded along a test (softcli.analysis.calibration.unfold_bending_angles,
+    which the CLI's summary uses too, so both quote the same angles)."""
+    from ..analysis.calibration import unfold_bending_angles
+
+    return unfold_bending_angles(p, th_model, th)
 
 
 def angles_figure(run):
