@@ -13,7 +13,7 @@ name: thesis-stiffness-softening
 description: Thesis Tables 5-6 softening gains (refused on the thesis model's compliance)
 reference_data: data/thesis/measurements.yaml
 rig: {robot: configs/robot-thesis.yaml}
-law: observer
+law: seed
 repeats: 3
 hold_s: 3.0
 settle_fraction: 0.5

@@ -10,15 +10,17 @@
 # !!! passes at only two of the four axis/pose pairs). They are kept, unchanged, in
 # !!! stiffness-softening.yaml, which the run refuses before anything moves (exit 2). See docs/thesis.md.
 #
-# Law: the observer (softcli's default). The thesis's own law is `law: seed`; with configs/robot.yaml's
-# compliance the seed iteration's loop gain C_ff K_d is above 1 for k >= 5 N/m laterally (C_ff about
-# 0.2 m/N), so it oscillates, as the thesis says of high gains on its robot. Loads are not scaled.
+# Law: the thesis's own (`law: seed`, its virtual-spring iteration), as published. With configs/robot.yaml's
+# compliance (C_ff about 0.2 m/N laterally) its loop gain C_ff K_d reaches 1 at k = 5 N/m, so at the
+# lateral gains it oscillates or runs to the bounds: that is what the thesis's law does with the thesis's
+# model, and the run shows it (docs/thesis.md). The observer law (softcli's default) is no closer: it
+# reads a model 3x too soft as a load (slopes that grow with k or go negative). Loads are not scaled.
 kind: stiffness
 name: thesis-stiffness
 description: Thesis Tables 5-6 protocol (admissible gains) on the identified thesis robot
 reference_data: data/thesis/measurements.yaml
 rig: {robot: configs/robot-thesis.yaml}
-law: observer
+law: seed
 repeats: 3
 hold_s: 3.0
 settle_fraction: 0.5
