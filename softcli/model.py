@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from time import perf_counter as _clock
+
 import numpy as np
 
 from .config import RobotConfig, load_robot_config
@@ -136,6 +138,20 @@ class RobotModel:
         self.n_groups = len(self.gfz)
         self._to_pa = BAR * self._gain  # commanded bar -> delivered Pa (regulator_gain effect)
         self._m0 = np.zeros(3)
+        # the kernels' warm state (stored Jacobian, sensitivity dm0/dP, last P) and preallocated
+        # scratch: the Python around a warm forward call builds no arrays but its results
+        from .core.kernels import warm_size
+
+        self._ws = np.zeros(int(warm_size(self.n_groups)))
+        self._ws_cold = np.zeros_like(self._ws)
+        self._m0_cold = np.zeros(3)
+        self._m0_try = np.zeros(3)
+        self._M0 = np.zeros(3)
+        self._M0.flags.writeable = False
+        self._F0.flags.writeable = False
+        self._wL = self.geo[7:10] * self.length_m  # n(0) from the rod's weight
+        self._F0_base = self._F0 + self._wL
+        self._kernel_s = 0.0  # time inside the forward kernel of the last forward call [s]
         self._ik_P = np.zeros(self.n_groups)
         self._ik_m0 = np.zeros(3)
         self._yL = np.empty(15)
@@ -148,6 +164,9 @@ class RobotModel:
         from .core import ensure_compiled
 
         ensure_compiled()
+        from .core.kernels import forward as _kforward
+
+        self._kforward = _kforward
 
     def _packed_robot(self) -> RobotParams:
         """The config's robot in the solver core's units, before any effect (MODEL.md)."""
@@ -183,8 +202,13 @@ class RobotModel:
     def pressures_pa(self, pressures_bar) -> np.ndarray:
         """Delivered pressures [Pa] of commanded ones [bar], validated (count, 0..p_max, finite)."""
         # plain-float checks: on the hot path this costs less than one numpy reduction
-        p = np.array(pressures_bar, dtype=float).ravel()
-        vals = p.tolist()
+        if isinstance(pressures_bar, np.ndarray) and pressures_bar.ndim == 1:
+            vals = pressures_bar.tolist()
+        elif isinstance(pressures_bar, (list, tuple)) and all(type(x) is float or type(x) is int
+                                                            for x in pressures_bar):
+            vals = [float(x) for x in pressures_bar]
+        else:
+            vals = np.array(pressures_bar, dtype=float).ravel().tolist()
         if len(vals) != self.n_groups:
             raise InputError(
                 f"pressures_bar = {vals}: this robot has {self.n_groups} pressure groups, "
@@ -193,11 +217,14 @@ class RobotModel:
             if not (0.0 <= x <= self._pmax_eps):  # NaN fails too
                 raise InputError(
                     f"pressure p{i + 1} = {x:g} bar: allowed 0 to {self.pressure_max_bar:g} bar")
-        return p * self._to_pa
+        k = self._to_pa
+        return np.array([x * k for x in vals])
 
     def _tip_load(self, tip_force, tip_moment):
+        """(F, M) [N, N m] at p(L) with the effects' constant tip force; read-only when no load
+        is given (the kernels never write them)."""
         if tip_force is None and tip_moment is None:
-            return self._F0.copy(), np.zeros(3)
+            return self._F0, self._M0
         F = np.zeros(3) if tip_force is None else np.array(tip_force, dtype=float).reshape(3)
         M = np.zeros(3) if tip_moment is None else np.array(tip_moment, dtype=float).reshape(3)
         if not (np.all(np.isfinite(F)) and np.all(np.isfinite(M))):
@@ -217,8 +244,9 @@ class RobotModel:
         node_forces: (steps+1, 3) point forces [N] at the integration nodes s_k = k L / steps
         (contact with an obstacle, base frame); the compliance is then taken with them held fixed.
         """
-        from .core.kernels import centreline as _centreline, forward as _forward
+        from .core.kernels import centreline as _centreline
 
+        _forward = self._kforward
         P = self.pressures_pa(pressures_bar)
         F, M = self._tip_load(tip_force, tip_moment)
         if node_forces is None:
@@ -227,16 +255,27 @@ class RobotModel:
             Fn = np.ascontiguousarray(node_forces, dtype=float)
             if Fn.shape != (self.steps + 1, 3) or not np.all(np.isfinite(Fn)):
                 raise InputError(f"node_forces: need a finite ({self.steps + 1}, 3) array, got {Fn.shape}")
-        m0 = self._m0 if warm else np.zeros(3)
-        m0 = m0.copy()
-        ok = _forward(P, F, M, Fn, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol,
+        if warm:
+            m0, ws = self._m0_try, self._ws
+            m0[:] = self._m0
+        else:
+            m0, ws = self._m0_cold, self._ws_cold
+            m0[:] = 0.0
+            ws[:] = 0.0
+        t0 = _clock()
+        ok = _forward(P, F, M, Fn, m0, ws, self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol,
                       self.max_iter, compliance, self._yL, self._C, self._info)
         if not ok:  # a warm start far from the answer: one cold retry before saying no
-            m0 = np.zeros(3)
-            ok = _forward(P, F, M, Fn, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps,
+            m0 = self._m0_cold
+            m0[:] = 0.0
+            ws[:] = 0.0
+            ok = _forward(P, F, M, Fn, m0, ws, self.geo, self.gfz, self.gl, self.elaw, self.steps,
                           self.tol, self.max_iter, compliance, self._yL, self._C, self._info)
+        self._kernel_s = _clock() - t0
         if ok:
-            self._m0 = m0
+            self._m0[:] = m0
+            if not warm:  # a cold solve's Jacobian and P serve the next warm one
+                self._ws[:] = ws
         y = self._yL
         Rm = y[3:12].reshape(3, 3).copy()
         end = y[0:3].copy()
@@ -252,10 +291,13 @@ class RobotModel:
             store = np.empty((self.steps + 1, 15))
             _centreline(m0, P, F, Fn, self.geo, self.gfz, self.gl, self.elaw, self.steps, store)
             cl = store
-        base_force = F + self.geo[7:10] * self.length_m + Fn.sum(axis=0)
+        if F is self._F0 and node_forces is None:
+            base_force = self._F0_base.copy()
+        else:
+            base_force = F + self._wL + Fn.sum(axis=0)
         return ForwardResult(
-            pressures_bar=P / (BAR * self._gain), tip=tip, rotation=Rm,
-            bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, Rm[2, 2])))),
+            pressures_bar=P / self._to_pa, tip=tip, rotation=Rm,
+            bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, y[11])))),
             base_force=base_force, base_moment=m0.copy(), converged=bool(ok),
             residual=float(self._info[1]), iterations=int(self._info[2]),
             integrations=int(self._info[3]),
@@ -455,7 +497,14 @@ class RobotModel:
         self._ik_last = (tp.copy(), dist, mode[1])
         if self._info[4] < 1e-6:  # remember only equilibria
             self._ik_P, self._ik_m0 = P_cmd.copy(), m0.copy()
-            self._m0 = m0.copy()
+            self._m0[:] = m0
+            # a forward solve at these pressures starts from this equilibrium with IK's
+            # (quasi-Newton) dm(L)/dm0: one integration without tangents confirms it
+            ws = self._ws
+            ws[:] = 0.0
+            ws[0] = 1.0
+            ws[2:11] = self._J[:3, :3].ravel()
+            ws[11:11 + self.n_groups] = P
         y = self._yL
         Rm = y[3:12].reshape(3, 3).copy()
         tip = self._tracked_yL()
@@ -495,9 +544,24 @@ class RobotModel:
         m0s = np.empty((B, 3))
         conv = np.empty(B, dtype=np.bool_)
         _batch(np.ascontiguousarray(Pb * BAR * self._gain), F, M, self._no_nodes, self.geo, self.gfz, self.gl,
-               self.elaw, self.steps, self.tol, self.max_iter, nch, tips, Rs, m0s, conv)
+               self.elaw, self.steps, self.tol, self.max_iter, nch, self._neighbour_order(Pb), tips, Rs, m0s, conv)
         Rs = Rs.reshape(B, 3, 3)
         return BatchResult(tips=self.tracked_point(tips, Rs) if tracked else tips, rotations=Rs, converged=conv)
+
+    def _neighbour_order(self, Pb: np.ndarray) -> np.ndarray:
+        """A permutation of the rows that visits neighbouring pressure sets one after another
+        (boustrophedon over a grid of about one set per cell), so that each solve of a batch
+        warm-starts from a nearby one whatever order the sets came in."""
+        B, G = Pb.shape
+        q = max(1, int(round(B ** (1.0 / G))))
+        span = max(self.pressure_max_bar, 1e-12)
+        bins = np.minimum((Pb * (q / span)).astype(np.int64), q - 1)
+        lin = np.zeros(B, dtype=np.int64)
+        for d in range(G):
+            idx = bins[:, d]
+            idx = np.where(lin % 2 == 1, q - 1 - idx, idx)
+            lin = lin * q + idx
+        return np.argsort(lin, kind="stable")
 
     @property
     def last_ik_pressures_bar(self) -> np.ndarray:
@@ -507,6 +571,7 @@ class RobotModel:
     def reset(self) -> None:
         """Forget the warm starts (next solves start from zero)."""
         self._m0[:] = 0.0
+        self._ws[:] = 0.0
         self._ik_P[:] = 0.0
         self._ik_m0[:] = 0.0
         self._ik_last = None

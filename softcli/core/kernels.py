@@ -19,7 +19,7 @@ map, so Jacobians and the compliance are exact for the discretised problem, not 
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["modulus", "integrate", "solve_small", "fluid_loads", "base_force", "moment_scale", "forward",
+__all__ = ["modulus", "integrate", "integrate0", "warm_size", "solve_small", "fluid_loads", "base_force", "moment_scale", "forward",
            "compliance", "centreline", "forward_batch", "inverse"]
 
 # indices into geo
@@ -63,14 +63,17 @@ def modulus(P, elaw, dEdP):
 
 
 @njit(cache=True)
-def _strains(y, n, E, fz, lP, geo, v, u):
-    """v, u of the constitutive law (body frame) at state y under internal force n."""
+def _strains(y, n, fz, lP, inv, v, u):
+    """v, u of the constitutive law (body frame) at state y under internal force n.
+
+    inv = [1/(E kse_j), 1/(E kbt_j)]: reciprocals taken once per integration (divisions cost
+    more than the rest of the right-hand side)."""
     for j in range(3):
         nb = y[3 + j] * n[0] + y[6 + j] * n[1] + y[9 + j] * n[2]
         mb = y[3 + j] * y[12] + y[6 + j] * y[13] + y[9 + j] * y[14]
         fb = fz if j == 2 else 0.0
-        v[j] = (nb + fb) / (E * geo[_KSE + j])
-        u[j] = (mb + lP[j]) / (E * geo[_KBT + j])
+        v[j] = (nb + fb) * inv[j]
+        u[j] = (mb + lP[j]) * inv[3 + j]
     v[2] += 1.0
 
 
@@ -91,10 +94,10 @@ def _deriv(y, n, v, u, k, st):
 
 
 @njit(cache=True)
-def _deriv_tan(y, n, E, geo, v, u, k, st, Ts, d, dn, dE, dfz, dlP, kt, dv, du):
+def _deriv_tan(y, n, inv, v, u, k, st, Ts, d, dn, dEr, dfz, dlP, kt, dv, du):
     """Directional derivative of y' (= k[st]) along tangent Ts[d] with seeds dn[d], dE[d], ...
 
-    Result in kt[st, d]. Indices instead of slices and caller-owned scratch dv, du: no
+    dEr[d] = dE[d] / E. Result in kt[st, d]. Indices instead of slices and caller-owned scratch dv, du: no
     allocation or view in the innermost loop (this is where the time goes).
     """
     for j in range(3):
@@ -104,8 +107,8 @@ def _deriv_tan(y, n, E, geo, v, u, k, st, Ts, d, dn, dE, dfz, dlP, kt, dv, du):
                + y[3 + j] * Ts[d, 12] + y[6 + j] * Ts[d, 13] + y[9 + j] * Ts[d, 14])
         dfb = dfz[d] if j == 2 else 0.0
         ve = v[j] - 1.0 if j == 2 else v[j]
-        dv[j] = (dnb + dfb) / (E * geo[_KSE + j]) - ve * dE[d] / E
-        du[j] = (dmb + dlP[d, j]) / (E * geo[_KBT + j]) - u[j] * dE[d] / E
+        dv[j] = (dnb + dfb) * inv[j] - ve * dEr[d]
+        du[j] = (dmb + dlP[d, j]) * inv[3 + j] - u[j] * dEr[d]
     for i in range(3):
         r0 = y[3 + 3 * i]
         r1 = y[4 + 3 * i]
@@ -159,6 +162,13 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store, Fn):
     do_store = store.shape[0] == N + 1
     has_Fn = Fn.shape[0] == N + 1
     cum = np.zeros(3)
+    inv = np.empty(6)
+    for j in range(3):
+        inv[j] = 1.0 / (E * geo[_KSE + j])
+        inv[3 + j] = 1.0 / (E * geo[_KBT + j])
+    dEr = np.empty(nd)
+    for d in range(nd):
+        dEr[d] = dE[d] / E
     if do_store:
         store[0, :] = y
     for i in range(N):
@@ -190,10 +200,10 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store, Fn):
                 for d in range(nd):
                     for q in range(15):
                         Ts[d, q] = T[d, q] + c * kt[st - 1, d, q]
-            _strains(ys, n, E, fz, lP, geo, v, u)
+            _strains(ys, n, fz, lP, inv, v, u)
             _deriv(ys, n, v, u, k, st)
             for d in range(nd):
-                _deriv_tan(ys, n, E, geo, v, u, k, st, Ts, d, dn, dE, dfz, dlP, kt, dv, du)
+                _deriv_tan(ys, n, inv, v, u, k, st, Ts, d, dn, dEr, dfz, dlP, kt, dv, du)
         for q in range(15):
             y[q] += h / 6.0 * (k[0, q] + 2.0 * k[1, q] + 2.0 * k[2, q] + k[3, q])
         for d in range(nd):
@@ -201,6 +211,100 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store, Fn):
                 T[d, q] += h / 6.0 * (kt[0, d, q] + 2.0 * kt[1, d, q] + 2.0 * kt[2, d, q] + kt[3, d, q])
         if do_store:
             store[i + 1, :] = y
+    for q in range(15):
+        yL[q] = y[q]
+
+
+@njit(cache=True)
+def _rhs0(y0, y1, y2, y3, y4, y5, y6, y7, y8, y9, y10, y11, y12, y13, y14, n0, n1, n2, fz, l0, l1, l2,
+          a0, a1, a2, b0, b1, b2):
+    """y' of MODEL.md's ODE on scalars (a_j = 1/(E kse_j), b_j = 1/(E kbt_j)): no arrays, so the
+    tangent-free integration stays in registers. Same law as _strains + _deriv."""
+    v0 = (y3 * n0 + y6 * n1 + y9 * n2) * a0
+    v1 = (y4 * n0 + y7 * n1 + y10 * n2) * a1
+    v2 = (y5 * n0 + y8 * n1 + y11 * n2 + fz) * a2 + 1.0
+    u0 = (y3 * y12 + y6 * y13 + y9 * y14 + l0) * b0
+    u1 = (y4 * y12 + y7 * y13 + y10 * y14 + l1) * b1
+    u2 = (y5 * y12 + y8 * y13 + y11 * y14 + l2) * b2
+    p0 = y3 * v0 + y4 * v1 + y5 * v2
+    p1 = y6 * v0 + y7 * v1 + y8 * v2
+    p2 = y9 * v0 + y10 * v1 + y11 * v2
+    return (p0, p1, p2,
+            y4 * u2 - y5 * u1, y5 * u0 - y3 * u2, y3 * u1 - y4 * u0,
+            y7 * u2 - y8 * u1, y8 * u0 - y6 * u2, y6 * u1 - y7 * u0,
+            y10 * u2 - y11 * u1, y11 * u0 - y9 * u2, y9 * u1 - y10 * u0,
+            -(p1 * n2 - p2 * n1), -(p2 * n0 - p0 * n2), -(p0 * n1 - p1 * n0))
+
+
+@njit(cache=True)
+def integrate0(m0, n0, E, fz, lP, geo, N, yL, Fn):
+    """`integrate` without tangents and without storing nodes: the same RK4 map (same result to
+    rounding), on scalars and tuples, 3-4x cheaper than integrate with nd = 0. Fn as there."""
+    L = geo[_L]
+    h = L / N
+    a0 = 1.0 / (E * geo[_KSE])
+    a1 = 1.0 / (E * geo[_KSE + 1])
+    a2 = 1.0 / (E * geo[_KSE + 2])
+    b0 = 1.0 / (E * geo[_KBT])
+    b1 = 1.0 / (E * geo[_KBT + 1])
+    b2 = 1.0 / (E * geo[_KBT + 2])
+    w0 = geo[_W]
+    w1 = geo[_W + 1]
+    w2 = geo[_W + 2]
+    l0 = lP[0]
+    l1 = lP[1]
+    l2 = lP[2]
+    y = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, m0[0], m0[1], m0[2])
+    has_Fn = Fn.shape[0] == N + 1
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    for i in range(N):
+        s0 = i * h
+        if has_Fn:
+            c0 += Fn[i, 0]
+            c1 += Fn[i, 1]
+            c2 += Fn[i, 2]
+        na = (n0[0] - w0 * s0 - c0, n0[1] - w1 * s0 - c1, n0[2] - w2 * s0 - c2)
+        sm = s0 + 0.5 * h
+        nm = (n0[0] - w0 * sm - c0, n0[1] - w1 * sm - c1, n0[2] - w2 * sm - c2)
+        se = s0 + h
+        nb = (n0[0] - w0 * se - c0, n0[1] - w1 * se - c1, n0[2] - w2 * se - c2)
+        k1 = _rhs0(*y, *na, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        y2 = (y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1], y[2] + 0.5 * h * k1[2],
+              y[3] + 0.5 * h * k1[3], y[4] + 0.5 * h * k1[4], y[5] + 0.5 * h * k1[5],
+              y[6] + 0.5 * h * k1[6], y[7] + 0.5 * h * k1[7], y[8] + 0.5 * h * k1[8],
+              y[9] + 0.5 * h * k1[9], y[10] + 0.5 * h * k1[10], y[11] + 0.5 * h * k1[11],
+              y[12] + 0.5 * h * k1[12], y[13] + 0.5 * h * k1[13], y[14] + 0.5 * h * k1[14])
+        k2 = _rhs0(*y2, *nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        y3 = (y[0] + 0.5 * h * k2[0], y[1] + 0.5 * h * k2[1], y[2] + 0.5 * h * k2[2],
+              y[3] + 0.5 * h * k2[3], y[4] + 0.5 * h * k2[4], y[5] + 0.5 * h * k2[5],
+              y[6] + 0.5 * h * k2[6], y[7] + 0.5 * h * k2[7], y[8] + 0.5 * h * k2[8],
+              y[9] + 0.5 * h * k2[9], y[10] + 0.5 * h * k2[10], y[11] + 0.5 * h * k2[11],
+              y[12] + 0.5 * h * k2[12], y[13] + 0.5 * h * k2[13], y[14] + 0.5 * h * k2[14])
+        k3 = _rhs0(*y3, *nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        y4 = (y[0] + h * k3[0], y[1] + h * k3[1], y[2] + h * k3[2],
+              y[3] + h * k3[3], y[4] + h * k3[4], y[5] + h * k3[5],
+              y[6] + h * k3[6], y[7] + h * k3[7], y[8] + h * k3[8],
+              y[9] + h * k3[9], y[10] + h * k3[10], y[11] + h * k3[11],
+              y[12] + h * k3[12], y[13] + h * k3[13], y[14] + h * k3[14])
+        k4 = _rhs0(*y4, *nb, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        q = h / 6.0
+        y = (y[0] + q * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+             y[1] + q * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+             y[2] + q * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+             y[3] + q * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+             y[4] + q * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+             y[5] + q * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+             y[6] + q * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+             y[7] + q * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+             y[8] + q * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+             y[9] + q * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+             y[10] + q * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+             y[11] + q * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
+             y[12] + q * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12]),
+             y[13] + q * (k1[13] + 2.0 * k2[13] + 2.0 * k3[13] + k4[13]),
+             y[14] + q * (k1[14] + 2.0 * k2[14] + 2.0 * k3[14] + k4[14]))
     for q in range(15):
         yL[q] = y[q]
 
@@ -316,19 +420,50 @@ def _tip_rotation_tangent(yL, T, d, out):
 
 
 @njit(cache=True)
-def forward(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
+def forward(P, F, M, Fn, m0, ws, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
     """Shooting solve of MODEL.md's statics for group pressures P [Pa] and tip wrench (F, M).
 
-    m0 (3) is the warm start on entry and the solution on exit. Newton from the given start;
+    m0 (3) is the warm start on entry and the solution on exit. ws (12 + 4G, see warm_size) is
+    the warm state of a trajectory, zeros for none: [have_A, have_S, A = dm(L)/dm0 (9), the last
+    P (G), S = dm0/dP (3G)]. With have_A the solve starts from m0 + S (P - P_last) (have_S;
+    S is a secant estimate of the solution's sensitivity, updated after every solve) and first
+    integrates once without tangents: if that already meets tol (the same point again, or a
+    good prediction) no tangent integration runs at all; otherwise Broyden steps from the
+    stored A, an exact Jacobian only when they stall. Newton from the given start;
     if that fails (a cold start under a large load or pressure), continuation from the unloaded
     straight rod: load and pressures ramped in 4, then 16 stages, each warm-started from the last.
     yL: tip state (15). C (6,6): exact tip compliance when want_C. info = [converged,
     residual (dimensionless, |m(L)-M| / moment_scale), iterations, integrations].
     """
     m_in = m0.copy()
-    ok = _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info)
+    G = P.shape[0]
+    A = ws[2:11].reshape(3, 3)
+    Pl = ws[11:11 + G]
+    S = ws[11 + G:11 + 4 * G].reshape(3, G)
+    warm = ws[0] == 1.0
+    if warm and ws[1] == 1.0:
+        dpmax = 0.0
+        for g in range(G):
+            dpmax = max(dpmax, abs(P[g] - Pl[g]))
+        if dpmax < 0.2e5:  # a step along a trajectory, not a jump: predict
+            for i in range(3):
+                a = m0[i]
+                for g in range(G):
+                    a += S[i, g] * (P[g] - Pl[g])
+                m0[i] = a
+    ok = _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info, A, warm)
+    if not ok and warm:  # a stored Jacobian or a prediction that led astray: Newton afresh
+        its0 = info[2]
+        nint0 = info[3]
+        m0[:] = m_in
+        ok = _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info, A, False)
+        info[2] += its0
+        info[3] += nint0
     if ok:
+        _secant_update(P, m_in, m0, ws)
         return True
+    ws[0] = 0.0
+    ws[1] = 0.0
     its = info[2]
     nint = info[3]
     Ps = np.empty_like(P)
@@ -348,7 +483,7 @@ def forward(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
                 for j in range(3):
                     Fns[q, j] = f * Fn[q, j]
             ok = _newton(Ps, Fs, Ms, Fns, m0, geo, gfz, gl, elaw, N, tol, max_iter,
-                         want_C and k == stages, yL, C, info)
+                         want_C and k == stages, yL, C, info, A, False)
             its += info[2]
             nint += info[3]
             if not ok:
@@ -357,9 +492,49 @@ def forward(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
             break
     if not ok:
         m0[:] = m_in
+    else:
+        ws[0] = 1.0
+        for g in range(G):
+            Pl[g] = P[g]
     info[2] = its
     info[3] = nint
     return ok
+
+
+@njit(cache=True)
+def warm_size(G):
+    """Length of forward's warm state ws for G pressure groups."""
+    return 11 + 4 * G
+
+
+@njit(cache=True)
+def _secant_update(P, m_prev, m0, ws):
+    """After a converged warm solve: S += (dm - S dP) dP^T / dP^T dP (Broyden on the solution
+    map P -> m0, P in bar), the last P := P; have_A set (A was left by _newton)."""
+    G = P.shape[0]
+    Pl = ws[11:11 + G]
+    S = ws[11 + G:11 + 4 * G].reshape(3, G)
+    had = ws[0] == 1.0
+    ws[0] = 1.0
+    if had:
+        dd = 0.0
+        for g in range(G):
+            dd += ((P[g] - Pl[g]) * 1e-5) ** 2
+        if dd > 1e-16:
+            if ws[1] != 1.0:
+                for i in range(3):
+                    for g in range(G):
+                        S[i, g] = 0.0
+            for i in range(3):
+                Sd = 0.0
+                for g in range(G):
+                    Sd += S[i, g] * (P[g] - Pl[g])
+                f = (m0[i] - m_prev[i] - Sd) / dd
+                for g in range(G):
+                    S[i, g] += f * (P[g] - Pl[g]) * 1e-10
+            ws[1] = 1.0
+    for g in range(G):
+        Pl[g] = P[g]
 
 
 @njit(cache=True)
@@ -378,9 +553,10 @@ def _exact_jacobian(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore,
 
 
 @njit(cache=True)
-def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
+def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info, Aw, warmA):
     """Newton on the unknown base
-    moment with the exact Jacobian at the start, then Broyden updates (cheap integrations
+    moment with the exact Jacobian at the start (or, with warmA, the Jacobian Aw of the last
+    solve and a first integration without tangents), then Broyden updates (cheap integrations
     without tangents) and a fresh exact Jacobian whenever the residual stops falling fast;
     backtracking keeps every step a descent step, so it never diverges to NaN.
     yL: tip state (15). C (6,6): exact tip compliance when want_C. info = [converged,
@@ -399,9 +575,6 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
     dE = np.zeros(nd)
     dfz = np.zeros(nd)
     dlP = np.zeros((nd, 3))
-    T0 = np.zeros((0, 15))
-    none3 = np.zeros((0, 3))
-    none1 = np.zeros(0)
     nostore = np.zeros((0, 15))
     A = np.empty((3, 3))
     r = np.empty(3)
@@ -412,10 +585,19 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
     nint = 0
     it = 0
 
-    res = _exact_jacobian(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn, M, r, A, scale)
+    if warmA:
+        integrate0(m0, n0, E, fz, lP, geo, N, yL, Fn)
+        for i in range(3):
+            r[i] = yL[12 + i] - M[i]
+            for d in range(3):
+                A[i, d] = Aw[i, d]
+        res = _residual(r, scale, yL)
+        fresh = False
+    else:
+        res = _exact_jacobian(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn, M, r, A, scale)
+        fresh = True
     nint += 1
     converged = res < tol
-    fresh = True
     while not converged and it < max_iter:
         it += 1
         ok = solve_small(A, -r, dx)
@@ -426,7 +608,7 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
         for _ls in range(12):
             for i in range(3):
                 mt[i] = m0[i] + step * dx[i]
-            integrate(mt, n0, E, fz, lP, geo, N, T0, none3, none1, none1, none3, yt, nostore, Fn)
+            integrate0(mt, n0, E, fz, lP, geo, N, yt, Fn)
             nint += 1
             for i in range(3):
                 rt[i] = yt[12 + i] - M[i]
@@ -469,8 +651,12 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
         fresh = True
         converged = res < tol
     if want_C and converged:
-        compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn)
+        compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn, A)
         nint += 1
+    if converged:
+        for i in range(3):
+            for d in range(3):
+                Aw[i, d] = A[i, d]
     info[0] = 1.0 if converged else 0.0
     info[1] = res
     info[2] = it
@@ -479,8 +665,10 @@ def _newton(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C
 
 
 @njit(cache=True)
-def compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn):
+def compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn, A):
     """Exact 6x6 tip compliance (base frame) at the equilibrium with base moment m0.
+
+    A (3x3) receives the exact dm(L)/dm0 there (the next warm solve's Jacobian).
 
     Six tangents: unit n0 (a tip force) and unit m0. Holding m(L) fixed, a tip force dF moves
     m0 by -A^-1 (dm_L/dn0) dF and a tip moment dM by A^-1 dM (A = dm_L/dm0); the tip twist
@@ -505,7 +693,6 @@ def compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn):
         _tip_rotation_tangent(yL, T, d, th)
         for i in range(3):
             Z[3 + i, d] = th[i]
-    A = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
             A[i, j] = Z[6 + i, 3 + j]
@@ -539,25 +726,31 @@ def centreline(m0, P, F, Fn, geo, gfz, gl, elaw, N, store):
 
 
 @njit(parallel=True, cache=True)
-def forward_batch(Ps, F, M, Fn, geo, gfz, gl, elaw, N, tol, max_iter, nchunks, tips, Rs, m0s, conv):
+def forward_batch(Ps, F, M, Fn, geo, gfz, gl, elaw, N, tol, max_iter, nchunks, order, tips, Rs, m0s, conv):
     """Forward solves of many pressure sets (rows of Ps, Pa) over all cores.
 
-    Rows are split into nchunks contiguous chunks; within a chunk each solve warm-starts from the
-    previous one, so ordered sweeps cost little more than warm solves. Failed solves restart cold.
+    Rows are solved in the sequence `order` (a permutation of the rows: the caller puts
+    neighbouring pressure sets next to each other), split into nchunks contiguous chunks; within
+    a chunk each solve warm-starts from the previous one (with its Jacobian and sensitivity), so
+    any set costs little more than a warm solve. Failed solves restart cold. Results go to the
+    rows' own places.
     """
     B = Ps.shape[0]
     for c in prange(nchunks):
         lo = c * B // nchunks
         hi = (c + 1) * B // nchunks
         m0 = np.zeros(3)
+        ws = np.zeros(warm_size(Ps.shape[1]))
         yL = np.empty(15)
         C = np.empty((6, 6))
         info = np.empty(4)
-        for b in range(lo, hi):
-            ok = forward(Ps[b], F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
+        for b0 in range(lo, hi):
+            b = order[b0]
+            ok = forward(Ps[b], F, M, Fn, m0, ws, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
             if not ok:
                 m0[:] = 0.0
-                ok = forward(Ps[b], F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
+                ws[:] = 0.0
+                ok = forward(Ps[b], F, M, Fn, m0, ws, geo, gfz, gl, elaw, N, tol, max_iter, False, yL, C, info)
             for j in range(3):
                 tips[b, j] = yL[j]
                 m0s[b, j] = m0[j]
@@ -566,6 +759,7 @@ def forward_batch(Ps, F, M, Fn, geo, gfz, gl, elaw, N, tol, max_iter, nchunks, t
             conv[b] = ok
             if not ok:
                 m0[:] = 0.0
+                ws[:] = 0.0
 
 
 @njit(cache=True)
@@ -656,7 +850,10 @@ def _ik_eval(m0, P, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, tangen
             dfz[d] = gfz[d - 3]
             for j in range(3):
                 dlP[d, j] = gl[d - 3, j]
-    integrate(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, np.zeros((0, 15)), Fn)
+    if nd == 0:
+        integrate0(m0, n0, E, fz, lP, geo, N, yL, Fn)
+    else:
+        integrate(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, np.zeros((0, 15)), Fn)
     q = np.empty(3)
     dq = np.empty((nd, 3))
     for j in range(3):
@@ -903,7 +1100,7 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, off, lo, hi, geo, gfz, gl, elaw, N,
         # leave the answer in equilibrium, whatever the iteration left
         C = np.empty((6, 6))
         finfo = np.empty(4)
-        forward(P, F, M, Fn, m0, geo, gfz, gl, elaw, N, tol, 50, False, yL, C, finfo)
+        forward(P, F, M, Fn, m0, np.zeros(warm_size(G)), geo, gfz, gl, elaw, N, tol, 50, False, yL, C, finfo)
         res_m = finfo[1]
     perr = 0.0
     for j in range(3):
