@@ -44,6 +44,18 @@ def _timed(fn, items):
     return float(np.median(ts))
 
 
+def _timed_split(model, fn, items):
+    """(median API time, median time inside the forward kernel) [s] of model.forward calls."""
+    ts = np.empty(len(items))
+    ks = np.empty(len(items))
+    for i, it in enumerate(items):
+        t0 = time.perf_counter()
+        fn(it)
+        ts[i] = time.perf_counter() - t0
+        ks[i] = model._kernel_s
+    return float(np.median(ts)), float(np.median(ks)), float(np.median(ts - ks))
+
+
 def _baseline_params(cfg):
     """The same robot for softcli.baseline (plain dict, SI), or None if it cannot express it."""
     from .baseline import default_params
@@ -151,13 +163,17 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
     model.inverse(spec_circle[0], warm=False)
     model.forward_batch(path[:8])
     figs: dict[str, list] = {k: [] for k in (
-        "fk_us", "fk_cold_us", "compliance_us", "ik_us", "ik_reachable_us", "control_step_us",
+        "fk_us", "fk_kernel_us", "fk_python_us", "fk_same_us", "fk_cold_us", "compliance_us", "ik_us", "ik_reachable_us", "control_step_us",
         "baseline_fk_us", "baseline_fk_cold_us", "baseline_ik_us", "batch_fk_per_s", "batch_fk_random_per_s")}
     for run in range(runs):
         say(f"bench: run {run + 1}/{runs}")
         model.reset()
         model.forward(path[0])
-        figs["fk_us"].append(_timed(lambda p: model.forward(p), path) * 1e6)
+        api, ker, py = _timed_split(model, lambda p: model.forward(p), path)
+        figs["fk_us"].append(api * 1e6)
+        figs["fk_kernel_us"].append(ker * 1e6)
+        figs["fk_python_us"].append(py * 1e6)
+        figs["fk_same_us"].append(_timed(lambda p: model.forward(path[-1]), path) * 1e6)
         figs["fk_cold_us"].append(_timed(lambda p: model.forward(p, warm=False), cold) * 1e6)
         model.forward(path[0])
         figs["compliance_us"].append(_timed(lambda p: model.forward(p, compliance=True), path) * 1e6)
@@ -216,6 +232,9 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
     out["runs"] = runs
     out["spread"] = spread
     out["notes"] = {
+        "fk_kernel_us": "time inside the numba forward kernel of the fk_us calls; fk_python_us: the rest "
+                        "of each call (validation, buffers, the result), median of the per-call differences",
+        "fk_same_us": "the same pressures again: one integration without tangents confirms the stored answer",
         "ik_us": "80-point circle r=30 mm at z=0.11 m (PROTOCOLS.md); under MODEL.md's defaults it is "
                  "3.6-7.2 mm out of reach, so this times the nearest-admissible solve",
         "ik_reachable_us": "the same circle at z=0.12 m, reachable: solved to 1e-8 m",
@@ -226,21 +245,24 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
 
 def format_table(res: dict) -> str:
     rows = [
-        ("forward, warm-started", res["fk_us"], "us", "<= 50"),
+        ("forward, warm-started", res["fk_us"], "us", "<= 20"),
+        ("  of which inside the kernel", res.get("fk_kernel_us"), "us", ""),
+        ("  of which Python around it", res.get("fk_python_us"), "us", "<= 5"),
+        ("forward, the same point again", res.get("fk_same_us"), "us", ""),
         ("forward, cold (zero guess)", res["fk_cold_us"], "us", "<= 300"),
-        ("forward + exact compliance", res["compliance_us"], "us", "<= 80"),
-        ("IK, spec circle z=0.11 (unreachable)", res["ik_us"], "us", "<= 100"),
-        ("IK, circle z=0.12 (reachable)", res["ik_reachable_us"], "us", "<= 100"),
-        ("compliance-control step", res["control_step_us"], "us", "<= 200"),
-        ("batch forward, grid sweep", res["batch_fk_per_s"], "/s", ">= 20000"),
-        ("batch forward, random sets", res["batch_fk_random_per_s"], "/s", ""),
+        ("forward + exact compliance", res["compliance_us"], "us", "<= 40"),
+        ("IK, spec circle z=0.11 (unreachable)", res["ik_us"], "us", "<= 60"),
+        ("IK, circle z=0.12 (reachable)", res["ik_reachable_us"], "us", "<= 50"),
+        ("compliance-control step", res["control_step_us"], "us", "<= 80"),
+        ("batch forward, grid sweep", res["batch_fk_per_s"], "/s", ">= 100000"),
+        ("batch forward, random sets", res["batch_fk_random_per_s"], "/s", ">= 100000"),
         ("baseline forward (scipy), warm", res["baseline_fk_us"], "us", ""),
         ("baseline forward (scipy), cold", res["baseline_fk_cold_us"], "us", ""),
         ("baseline IK (scipy)", res["baseline_ik_us"], "us", ""),
         ("interaction protocol (25 s sim, 1 kHz loop)", res["interaction_25s_wall_s"], "s", "< 15"),
         ("Aurora client vs emulator, pose rate", res["aurora_pose_hz"], "Hz", ">= 40"),
         ("softcli --help", res["help_s"], "s", "< 1"),
-        ("softcli fk 0.5 0 0 (cached)", res["fk_cli_s"], "s", "< 3"),
+        ("softcli fk 0.5 0 0 (cached)", res["fk_cli_s"], "s", "<= 1"),
     ]
     lines = [f"softcli bench: medians of {res['runs']} runs, {res['steps']} RK4 steps, on {res['machine']}", ""]
     lines.append(f"{'what':40s} {'median':>12s}  {'target':>9s}")

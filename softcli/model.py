@@ -201,6 +201,11 @@ class RobotModel:
     # ---- edges: units and validation -------------------------------------------------------
     def pressures_pa(self, pressures_bar) -> np.ndarray:
         """Delivered pressures [Pa] of commanded ones [bar], validated (count, 0..p_max, finite)."""
+        k = self._to_pa
+        return np.array([x * k for x in self._bar_values(pressures_bar)])
+
+    def _bar_values(self, pressures_bar) -> list:
+        """Commanded pressures [bar] as a validated list of plain floats (count, 0..p_max, finite)."""
         # plain-float checks: on the hot path this costs less than one numpy reduction
         if isinstance(pressures_bar, np.ndarray) and pressures_bar.ndim == 1:
             vals = pressures_bar.tolist()
@@ -217,8 +222,7 @@ class RobotModel:
             if not (0.0 <= x <= self._pmax_eps):  # NaN fails too
                 raise InputError(
                     f"pressure p{i + 1} = {x:g} bar: allowed 0 to {self.pressure_max_bar:g} bar")
-        k = self._to_pa
-        return np.array([x * k for x in vals])
+        return vals
 
     def _tip_load(self, tip_force, tip_moment):
         """(F, M) [N, N m] at p(L) with the effects' constant tip force; read-only when no load
@@ -244,10 +248,10 @@ class RobotModel:
         node_forces: (steps+1, 3) point forces [N] at the integration nodes s_k = k L / steps
         (contact with an obstacle, base frame); the compliance is then taken with them held fixed.
         """
-        from .core.kernels import centreline as _centreline
-
         _forward = self._kforward
-        P = self.pressures_pa(pressures_bar)
+        vals = self._bar_values(pressures_bar)
+        k = self._to_pa
+        P = np.array([x * k for x in vals])
         F, M = self._tip_load(tip_force, tip_moment)
         if node_forces is None:
             Fn = self._no_nodes
@@ -255,9 +259,8 @@ class RobotModel:
             Fn = np.ascontiguousarray(node_forces, dtype=float)
             if Fn.shape != (self.steps + 1, 3) or not np.all(np.isfinite(Fn)):
                 raise InputError(f"node_forces: need a finite ({self.steps + 1}, 3) array, got {Fn.shape}")
-        if warm:
-            m0, ws = self._m0_try, self._ws
-            m0[:] = self._m0
+        if warm:  # the kernel leaves m0 as it was when it fails
+            m0, ws = self._m0, self._ws
         else:
             m0, ws = self._m0_cold, self._ws_cold
             m0[:] = 0.0
@@ -272,13 +275,13 @@ class RobotModel:
             ok = _forward(P, F, M, Fn, m0, ws, self.geo, self.gfz, self.gl, self.elaw, self.steps,
                           self.tol, self.max_iter, compliance, self._yL, self._C, self._info)
         self._kernel_s = _clock() - t0
-        if ok:
+        if ok and m0 is not self._m0:
             self._m0[:] = m0
-            if not warm:  # a cold solve's Jacobian and P serve the next warm one
+            if ws is not self._ws:  # a cold solve's Jacobian and P serve the next warm one
                 self._ws[:] = ws
-        y = self._yL
-        Rm = y[3:12].reshape(3, 3).copy()
-        end = y[0:3].copy()
+        y = self._yL.copy()  # one copy; the result's arrays are views of it
+        Rm = y[3:12].reshape(3, 3)
+        end = y[0:3]
         C = self._C.copy() if (compliance and ok) else None
         if self._offset:
             tip = end + Rm @ self.tip_offset_m
@@ -288,6 +291,8 @@ class RobotModel:
             tip = end
         cl = None
         if centreline and ok:
+            from .core.kernels import centreline as _centreline
+
             store = np.empty((self.steps + 1, 15))
             _centreline(m0, P, F, Fn, self.geo, self.gfz, self.gl, self.elaw, self.steps, store)
             cl = store
@@ -295,12 +300,12 @@ class RobotModel:
             base_force = self._F0_base.copy()
         else:
             base_force = F + self._wL + Fn.sum(axis=0)
+        info = self._info.tolist()
         return ForwardResult(
-            pressures_bar=P / self._to_pa, tip=tip, rotation=Rm,
-            bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, y[11])))),
+            pressures_bar=np.array(vals), tip=tip, rotation=Rm,
+            bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, float(y[11]))))),
             base_force=base_force, base_moment=m0.copy(), converged=bool(ok),
-            residual=float(self._info[1]), iterations=int(self._info[2]),
-            integrations=int(self._info[3]),
+            residual=info[1], iterations=int(info[2]), integrations=int(info[3]),
             compliance=C, centreline=cl, end=end)
 
     # ---- the tracked point (tip_offset) ----------------------------------------------------------
