@@ -19,7 +19,7 @@ map, so Jacobians and the compliance are exact for the discretised problem, not 
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["modulus", "integrate", "integrate0", "warm_size", "solve_small", "fluid_loads", "base_force", "moment_scale", "forward",
+__all__ = ["modulus", "integrate", "integrate0", "integrate_tan", "warm_size", "solve_small", "fluid_loads", "base_force", "moment_scale", "forward",
            "compliance", "centreline", "forward_batch", "inverse"]
 
 # indices into geo
@@ -310,6 +310,187 @@ def integrate0(m0, n0, E, fz, lP, geo, N, yL, Fn):
 
 
 @njit(cache=True)
+def _axpy15(y, c, k):
+    """y + c k on 15-tuples."""
+    return (y[0] + c * k[0], y[1] + c * k[1], y[2] + c * k[2], y[3] + c * k[3], y[4] + c * k[4],
+            y[5] + c * k[5], y[6] + c * k[6], y[7] + c * k[7], y[8] + c * k[8], y[9] + c * k[9],
+            y[10] + c * k[10], y[11] + c * k[11], y[12] + c * k[12], y[13] + c * k[13], y[14] + c * k[14])
+
+
+@njit(cache=True)
+def _rk15(y, q, k1, k2, k3, k4):
+    """y + q (k1 + 2 k2 + 2 k3 + k4) on 15-tuples: the RK4 update."""
+    return (y[0] + q * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            y[1] + q * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            y[2] + q * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            y[3] + q * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            y[4] + q * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            y[5] + q * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+            y[6] + q * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+            y[7] + q * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+            y[8] + q * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+            y[9] + q * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+            y[10] + q * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+            y[11] + q * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
+            y[12] + q * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12]),
+            y[13] + q * (k1[13] + 2.0 * k2[13] + 2.0 * k3[13] + k4[13]),
+            y[14] + q * (k1[14] + 2.0 * k2[14] + 2.0 * k3[14] + k4[14]))
+
+
+@njit(cache=True)
+def _row15(A, i):
+    return (A[i, 0], A[i, 1], A[i, 2], A[i, 3], A[i, 4], A[i, 5], A[i, 6], A[i, 7], A[i, 8], A[i, 9],
+            A[i, 10], A[i, 11], A[i, 12], A[i, 13], A[i, 14])
+
+
+@njit(cache=True)
+def _tan_rhs(t, S, ix, dn0, dn1, dn2, dEr, dfz, dl0, dl1, dl2, a0, a1, a2, b0, b1, b2):
+    """Directional derivative of y' along tangent t (15-tuple) at stage ix of the stored base pass
+    S (rows: y 0:15, v 15:18, u 18:21, n 21:24, p' 24:27). Same law as _deriv_tan, on scalars."""
+    y3 = S[ix, 3]
+    y4 = S[ix, 4]
+    y5 = S[ix, 5]
+    y6 = S[ix, 6]
+    y7 = S[ix, 7]
+    y8 = S[ix, 8]
+    y9 = S[ix, 9]
+    y10 = S[ix, 10]
+    y11 = S[ix, 11]
+    y12 = S[ix, 12]
+    y13 = S[ix, 13]
+    y14 = S[ix, 14]
+    v0 = S[ix, 15]
+    v1 = S[ix, 16]
+    v2 = S[ix, 17]
+    u0 = S[ix, 18]
+    u1 = S[ix, 19]
+    u2 = S[ix, 20]
+    n0 = S[ix, 21]
+    n1 = S[ix, 22]
+    n2 = S[ix, 23]
+    q0 = S[ix, 24]
+    q1 = S[ix, 25]
+    q2 = S[ix, 26]
+    dv0 = (t[3] * n0 + t[6] * n1 + t[9] * n2 + y3 * dn0 + y6 * dn1 + y9 * dn2) * a0 - v0 * dEr
+    dv1 = (t[4] * n0 + t[7] * n1 + t[10] * n2 + y4 * dn0 + y7 * dn1 + y10 * dn2) * a1 - v1 * dEr
+    dv2 = (t[5] * n0 + t[8] * n1 + t[11] * n2 + y5 * dn0 + y8 * dn1 + y11 * dn2 + dfz) * a2 - (v2 - 1.0) * dEr
+    du0 = (t[3] * y12 + t[6] * y13 + t[9] * y14 + y3 * t[12] + y6 * t[13] + y9 * t[14] + dl0) * b0 - u0 * dEr
+    du1 = (t[4] * y12 + t[7] * y13 + t[10] * y14 + y4 * t[12] + y7 * t[13] + y10 * t[14] + dl1) * b1 - u1 * dEr
+    du2 = (t[5] * y12 + t[8] * y13 + t[11] * y14 + y5 * t[12] + y8 * t[13] + y11 * t[14] + dl2) * b2 - u2 * dEr
+    p0 = t[3] * v0 + t[4] * v1 + t[5] * v2 + y3 * dv0 + y4 * dv1 + y5 * dv2
+    p1 = t[6] * v0 + t[7] * v1 + t[8] * v2 + y6 * dv0 + y7 * dv1 + y8 * dv2
+    p2 = t[9] * v0 + t[10] * v1 + t[11] * v2 + y9 * dv0 + y10 * dv1 + y11 * dv2
+    return (p0, p1, p2,
+            t[4] * u2 - t[5] * u1 + y4 * du2 - y5 * du1,
+            t[5] * u0 - t[3] * u2 + y5 * du0 - y3 * du2,
+            t[3] * u1 - t[4] * u0 + y3 * du1 - y4 * du0,
+            t[7] * u2 - t[8] * u1 + y7 * du2 - y8 * du1,
+            t[8] * u0 - t[6] * u2 + y8 * du0 - y6 * du2,
+            t[6] * u1 - t[7] * u0 + y6 * du1 - y7 * du0,
+            t[10] * u2 - t[11] * u1 + y10 * du2 - y11 * du1,
+            t[11] * u0 - t[9] * u2 + y11 * du0 - y9 * du2,
+            t[9] * u1 - t[10] * u0 + y9 * du1 - y10 * du0,
+            -(p1 * n2 - p2 * n1 + q1 * dn2 - q2 * dn1),
+            -(p2 * n0 - p0 * n2 + q2 * dn0 - q0 * dn2),
+            -(p0 * n1 - p1 * n0 + q0 * dn1 - q1 * dn0))
+
+
+@njit(cache=True)
+def _store_stage(S, ix, y, na, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2, k):
+    """Row ix of the base pass: stage state y, strains v, u, internal force na, p' = k[0:3]."""
+    for q in range(15):
+        S[ix, q] = y[q]
+    S[ix, 15] = (y[3] * na[0] + y[6] * na[1] + y[9] * na[2]) * a0
+    S[ix, 16] = (y[4] * na[0] + y[7] * na[1] + y[10] * na[2]) * a1
+    S[ix, 17] = (y[5] * na[0] + y[8] * na[1] + y[11] * na[2] + fz) * a2 + 1.0
+    S[ix, 18] = (y[3] * y[12] + y[6] * y[13] + y[9] * y[14] + l0) * b0
+    S[ix, 19] = (y[4] * y[12] + y[7] * y[13] + y[10] * y[14] + l1) * b1
+    S[ix, 20] = (y[5] * y[12] + y[8] * y[13] + y[11] * y[14] + l2) * b2
+    S[ix, 21] = na[0]
+    S[ix, 22] = na[1]
+    S[ix, 23] = na[2]
+    S[ix, 24] = k[0]
+    S[ix, 25] = k[1]
+    S[ix, 26] = k[2]
+
+
+@njit(cache=True)
+def integrate_tan(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, Fn):
+    """`integrate` with tangents but without storing nodes, restructured for speed: one base pass
+    (tuples, its 4N stage states stored), then each tangent direction along it on scalars.
+    The same discrete RK4 map and its exact forward-mode derivative (equal to rounding).
+    """
+    nd = T.shape[0]
+    L = geo[_L]
+    h = L / N
+    a0 = 1.0 / (E * geo[_KSE])
+    a1 = 1.0 / (E * geo[_KSE + 1])
+    a2 = 1.0 / (E * geo[_KSE + 2])
+    b0 = 1.0 / (E * geo[_KBT])
+    b1 = 1.0 / (E * geo[_KBT + 1])
+    b2 = 1.0 / (E * geo[_KBT + 2])
+    w0 = geo[_W]
+    w1 = geo[_W + 1]
+    w2 = geo[_W + 2]
+    l0 = lP[0]
+    l1 = lP[1]
+    l2 = lP[2]
+    S = np.empty((4 * N, 27))
+    y = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, m0[0], m0[1], m0[2])
+    has_Fn = Fn.shape[0] == N + 1
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    hh = 0.5 * h
+    for i in range(N):
+        s0 = i * h
+        if has_Fn:
+            c0 += Fn[i, 0]
+            c1 += Fn[i, 1]
+            c2 += Fn[i, 2]
+        na = (n0[0] - w0 * s0 - c0, n0[1] - w1 * s0 - c1, n0[2] - w2 * s0 - c2)
+        sm = s0 + hh
+        nm = (n0[0] - w0 * sm - c0, n0[1] - w1 * sm - c1, n0[2] - w2 * sm - c2)
+        se = s0 + h
+        nb = (n0[0] - w0 * se - c0, n0[1] - w1 * se - c1, n0[2] - w2 * se - c2)
+        k1 = _rhs0(*y, *na, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        _store_stage(S, 4 * i, y, na, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2, k1)
+        y2 = _axpy15(y, hh, k1)
+        k2 = _rhs0(*y2, *nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        _store_stage(S, 4 * i + 1, y2, nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2, k2)
+        y3 = _axpy15(y, hh, k2)
+        k3 = _rhs0(*y3, *nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        _store_stage(S, 4 * i + 2, y3, nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2, k3)
+        y4 = _axpy15(y, h, k3)
+        k4 = _rhs0(*y4, *nb, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        _store_stage(S, 4 * i + 3, y4, nb, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2, k4)
+        y = _rk15(y, h / 6.0, k1, k2, k3, k4)
+    for q in range(15):
+        yL[q] = y[q]
+    for d in range(nd):
+        t = _row15(T, d)
+        dEr = dE[d] / E
+        dn0 = dn[d, 0]
+        dn1 = dn[d, 1]
+        dn2 = dn[d, 2]
+        dfd = dfz[d]
+        dl0 = dlP[d, 0]
+        dl1 = dlP[d, 1]
+        dl2 = dlP[d, 2]
+        for i in range(N):
+            j1 = _tan_rhs(t, S, 4 * i, dn0, dn1, dn2, dEr, dfd, dl0, dl1, dl2, a0, a1, a2, b0, b1, b2)
+            j2 = _tan_rhs(_axpy15(t, hh, j1), S, 4 * i + 1, dn0, dn1, dn2, dEr, dfd, dl0, dl1, dl2,
+                          a0, a1, a2, b0, b1, b2)
+            j3 = _tan_rhs(_axpy15(t, hh, j2), S, 4 * i + 2, dn0, dn1, dn2, dEr, dfd, dl0, dl1, dl2,
+                          a0, a1, a2, b0, b1, b2)
+            j4 = _tan_rhs(_axpy15(t, h, j3), S, 4 * i + 3, dn0, dn1, dn2, dEr, dfd, dl0, dl1, dl2,
+                          a0, a1, a2, b0, b1, b2)
+            t = _rk15(t, h / 6.0, j1, j2, j3, j4)
+        for q in range(15):
+            T[d, q] = t[q]
+
+
+@njit(cache=True)
 def solve_small(A, b, x):
     """x = A^-1 b by Gaussian elimination with partial pivoting (n <= ~10); False if singular."""
     n = b.shape[0]
@@ -544,7 +725,7 @@ def _exact_jacobian(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore,
         for q in range(15):
             T[d, q] = 0.0
         T[d, 12 + d] = 1.0
-    integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, nostore, Fn)
+    integrate_tan(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, Fn)
     for i in range(3):
         r[i] = yL[12 + i] - M[i]
         for d in range(3):
@@ -682,7 +863,7 @@ def compliance(m0, n0, E, fz, lP, geo, N, yL, C, Fn, A):
         T[3 + j, 12 + j] = 1.0
     z1 = np.zeros(6)
     z3 = np.zeros((6, 3))
-    integrate(m0, n0, E, fz, lP, geo, N, T, dn, z1, z1, z3, yL, np.zeros((0, 15)), Fn)
+    integrate_tan(m0, n0, E, fz, lP, geo, N, T, dn, z1, z1, z3, yL, Fn)
     # columns: twist of each seed, rows 0:3 dp, 3:6 dtheta; rows 6:9 dm_L
     Z = np.empty((9, 6))
     th = np.empty(3)
@@ -853,7 +1034,7 @@ def _ik_eval(m0, P, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, tangen
     if nd == 0:
         integrate0(m0, n0, E, fz, lP, geo, N, yL, Fn)
     else:
-        integrate(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, np.zeros((0, 15)), Fn)
+        integrate_tan(m0, n0, E, fz, lP, geo, N, Tn, dn, dE, dfz, dlP, yL, Fn)
     q = np.empty(3)
     dq = np.empty((nd, 3))
     for j in range(3):
