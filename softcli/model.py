@@ -146,9 +146,7 @@ class RobotModel:
         self._ws_cold = np.zeros_like(self._ws)
         self._m0_cold = np.zeros(3)
         self._m0_try = np.zeros(3)
-        self._M0 = np.zeros(3)
-        self._M0.flags.writeable = False
-        self._F0.flags.writeable = False
+        self._M0 = np.zeros(3)  # never written: the kernels only read F and M
         self._wL = self.geo[7:10] * self.length_m  # n(0) from the rod's weight
         self._F0_base = self._F0 + self._wL
         self._kernel_s = 0.0  # time inside the forward kernel of the last forward call [s]
@@ -164,9 +162,19 @@ class RobotModel:
         from .core import ensure_compiled
 
         ensure_compiled()
-        from .core.kernels import forward as _kforward
+        from .core.kernels import forward as _kforward, inverse as _kinverse
 
         self._kforward = _kforward
+        self._kinverse = _kinverse
+        from .core.kernels import remember_ik
+
+        self._remember_ik = remember_ik
+        self._lo_bar = np.zeros(self.n_groups)
+        self._hi_bar = np.full(self.n_groups, self.pressure_max_bar)
+        self._lo_k = self._lo_bar * (BAR * self._gain)
+        self._hi_k = self._hi_bar * (BAR * self._gain)
+        self._eye3 = np.eye(3)
+        # (writable on purpose: a read-only array is another numba type, compiled once more)
 
     def _packed_robot(self) -> RobotParams:
         """The config's robot in the solver core's units, before any effect (MODEL.md)."""
@@ -226,7 +234,7 @@ class RobotModel:
 
     def _tip_load(self, tip_force, tip_moment):
         """(F, M) [N, N m] at p(L) with the effects' constant tip force; read-only when no load
-        is given (the kernels never write them)."""
+        is given (shared arrays: the kernels never write them)."""
         if tip_force is None and tip_moment is None:
             return self._F0, self._M0
         F = np.zeros(3) if tip_force is None else np.array(tip_force, dtype=float).reshape(3)
@@ -436,40 +444,43 @@ class RobotModel:
         when a warm one ends far off, a start inside the bounds when one stops on a bound), which share
         the converted target, bounds, metric and warm-start state.
         """
-        from .core.kernels import inverse as _inverse
-
-        tp = np.asarray(target_m, dtype=float).reshape(-1)
-        if tp.shape[0] != 3 or not np.all(np.isfinite(tp)):
-            raise InputError(f"target = {tp.tolist()}: give three finite coordinates in metres")
+        _inverse = self._kinverse
+        tl = target_m.tolist() if isinstance(target_m, np.ndarray) else None
+        if not (type(tl) is list and len(tl) == 3 and all(type(x) is float for x in tl)):
+            tl = np.asarray(target_m, dtype=float).reshape(-1).tolist()
+        if len(tl) != 3 or not all(math.isfinite(x) for x in tl):
+            raise InputError(f"target = {tl}: give three finite coordinates in metres")
+        tp = np.array(tl)
         F, M = self._tip_load(tip_force, tip_moment)
         if bounds_bar is None:
-            lo = np.zeros(self.n_groups)
-            hi = np.full(self.n_groups, self.pressure_max_bar)
+            lo, hi = self._lo_bar, self._hi_bar
         else:
             lo = np.asarray(bounds_bar[0], dtype=float).reshape(self.n_groups)
             hi = np.asarray(bounds_bar[1], dtype=float).reshape(self.n_groups)
             if np.any(lo < 0) or np.any(hi > self.pressure_max_bar) or np.any(lo > hi):
                 raise InputError(f"bounds_bar = {lo.tolist()}..{hi.tolist()}: must lie in "
                                  f"0..{self.pressure_max_bar:g} bar with lower <= upper")
-        lo_pa, hi_pa = lo * BAR, hi * BAR  # bounds on commanded pressure
         Sp = self._metric_root(metric)
         if orientation is None:
-            tR, wR = np.eye(3), 0.0
+            tR, wR = self._eye3, 0.0
         else:
             tR, wR = np.asarray(orientation, dtype=float).reshape(3, 3), float(orientation_weight)
+        to_k = BAR * self._gain  # the kernel works in delivered pressure
         if guess_bar is not None:
-            P = np.asarray(guess_bar, dtype=float).reshape(self.n_groups) * BAR
+            P = np.asarray(guess_bar, dtype=float).reshape(self.n_groups) * to_k
             m0 = np.zeros(3)
         elif warm:
-            P, m0 = self._ik_P * BAR, self._ik_m0.copy()
+            P, m0 = self._ik_P * to_k, self._ik_m0.copy()
         else:
-            P, m0 = np.full(self.n_groups, 0.1 * BAR), np.zeros(3)
-        P = P * self._gain  # the kernel works in delivered pressure
+            P, m0 = np.full(self.n_groups, 0.1 * to_k), np.zeros(3)
         # the Jacobian hardly depends on a (changing) tip load: keep it across loads, not across
         # orientation weights or metrics (its rows are in their units)
         mode = (wR, None if Sp is _EYE3 else Sp.tobytes())
         have_J = bool(warm and guess_bar is None and self._J_mode == mode)
-        lo_k, hi_k = lo_pa * self._gain, hi_pa * self._gain
+        if bounds_bar is None:
+            lo_k, hi_k = self._lo_k, self._hi_k
+        else:
+            lo_k, hi_k = lo * (BAR * self._gain), hi * (BAR * self._gain)
 
         def solve(P, m0, have_J):  # P and m0: start on entry, answer on exit
             return _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, self.tip_offset_m, lo_k, hi_k, self.geo,
@@ -481,8 +492,12 @@ class RobotModel:
         # the distance the kernel minimised (in the metric) obeys the triangle inequality in it
         dist = self._metric_distance(Sp, tp)
         last = self._ik_last
-        bound = (None if last is None or last[2] != mode[1]
-                 else last[1] + float(np.linalg.norm(Sp @ (tp - last[0]))) + 1e-4)
+        if ok or last is None or last[2] != mode[1]:
+            bound = None
+        elif Sp is _EYE3:
+            bound = last[1] + math.dist(tl, last[0]) + 1e-4
+        else:
+            bound = last[1] + float(np.linalg.norm(Sp @ (tp - np.array(last[0])))) + 1e-4
         if not ok and (warm or guess_bar is not None) and (bound is None or dist > bound):
             # a warm start from far away (another load, a jump along the path) can end in a local
             # minimum: a cold start decides whether the target is really out of reach. Along an
@@ -498,28 +513,24 @@ class RobotModel:
             P = inside
             ok = solve(P, m0, False)
             dist = self._metric_distance(Sp, tp)
-        P_cmd = np.clip(P / (BAR * self._gain), lo, hi)
-        self._ik_last = (tp.copy(), dist, mode[1])
-        if self._info[4] < 1e-6:  # remember only equilibria
-            self._ik_P, self._ik_m0 = P_cmd.copy(), m0.copy()
-            self._m0[:] = m0
-            # a forward solve at these pressures starts from this equilibrium with IK's
-            # (quasi-Newton) dm(L)/dm0: one integration without tangents confirms it
-            ws = self._ws
-            ws[:] = 0.0
-            ws[0] = 1.0
-            ws[2:11] = self._J[:3, :3].ravel()
-            ws[11:11 + self.n_groups] = P
-        y = self._yL
-        Rm = y[3:12].reshape(3, 3).copy()
-        tip = self._tracked_yL()
+        P_cmd = np.empty(self.n_groups)
+        self._ik_last = (tl, dist, mode[1])
+        # commanded pressures; only equilibria become the next solves' warm starts (a forward
+        # solve at these pressures then starts from this equilibrium with IK's dm(L)/dm0: one
+        # integration without tangents confirms it)
+        self._remember_ik(P, m0, self._J, 1.0 / (BAR * self._gain), lo, hi, self._info, P_cmd,
+                          self._ik_P, self._ik_m0, self._m0, self._ws)
+        y = self._yL.copy()
+        Rm = y[3:12].reshape(3, 3)
+        tip = self.tracked_point(y[0:3], Rm)
         oerr = 0.0
         if wR > 0:
             E = tR.T @ Rm
             oerr = float(np.linalg.norm(0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])))
-        at_b = [i for i in range(self.n_groups) if P_cmd[i] <= lo[i] + 1e-9 or P_cmd[i] >= hi[i] - 1e-9]
+        pl, lol, hil = P_cmd.tolist(), lo.tolist(), hi.tolist()
+        at_b = [i for i in range(self.n_groups) if pl[i] <= lol[i] + 1e-9 or pl[i] >= hil[i] - 1e-9]
         return InverseResult(pressures_bar=P_cmd, tip=tip, rotation=Rm,
-                             error_m=float(np.linalg.norm(tip - tp)), orientation_error_rad=oerr,
+                             error_m=math.dist(tip.tolist(), tl), orientation_error_rad=oerr,
                              converged=bool(ok), iterations=int(self._info[3]), at_bounds=at_b)
 
     # ---- batch -------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ map, so Jacobians and the compliance are exact for the discretised problem, not 
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["modulus", "integrate", "integrate0", "integrate_tan", "warm_size", "solve_small", "fluid_loads", "base_force", "moment_scale", "forward",
+__all__ = ["modulus", "integrate", "integrate0", "integrate_tan", "warm_size", "remember_ik", "solve_small", "fluid_loads", "base_force", "moment_scale", "forward",
            "compliance", "centreline", "forward_batch", "inverse"]
 
 # indices into geo
@@ -1297,3 +1297,29 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, off, lo, hi, geo, gfz, gl, elaw, N,
     info[4] = res_m
     info[5] = nexact
     return converged
+
+
+@njit(cache=True)
+def remember_ik(P, m0, J, to_cmd, lo, hi, info, P_cmd, ik_P, ik_m0, fw_m0, ws):
+    """After an inverse solve: the commanded pressures P_cmd = clip(P * to_cmd, lo, hi); when
+    the answer is an equilibrium (info[4] < 1e-6), it becomes the warm start of the next inverse
+    (ik_P, ik_m0) and forward solve (fw_m0, ws with IK's dm(L)/dm0 and P). Returns that flag."""
+    G = P.shape[0]
+    for g in range(G):
+        P_cmd[g] = min(max(P[g] * to_cmd, lo[g]), hi[g])
+    if not info[4] < 1e-6:
+        return False
+    for g in range(G):
+        ik_P[g] = P_cmd[g]
+    for i in range(3):
+        ik_m0[i] = m0[i]
+        fw_m0[i] = m0[i]
+    for q in range(ws.shape[0]):
+        ws[q] = 0.0
+    ws[0] = 1.0
+    for i in range(3):
+        for d in range(3):
+            ws[2 + 3 * i + d] = J[i, d]
+    for g in range(G):
+        ws[11 + g] = P[g]
+    return True
