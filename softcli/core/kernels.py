@@ -604,7 +604,7 @@ def _tip_rotation_tangent(yL, T, d, out):
 def forward(P, F, M, Fn, m0, ws, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
     """Shooting solve of MODEL.md's statics for group pressures P [Pa] and tip wrench (F, M).
 
-    m0 (3) is the warm start on entry and the solution on exit. ws (12 + 4G, see warm_size) is
+    m0 (3) is the warm start on entry and the solution on exit. ws (11 + 4G, see warm_size) is
     the warm state of a trajectory, zeros for none: [have_A, have_S, A = dm(L)/dm0 (9), the last
     P (G), S = dm0/dP (3G)]. With have_A the solve starts from m0 + S (P - P_last) (have_S;
     S is a secant estimate of the solution's sensitivity, updated after every solve) and first
@@ -682,9 +682,15 @@ def forward(P, F, M, Fn, m0, ws, geo, gfz, gl, elaw, N, tol, max_iter, want_C, y
     return ok
 
 
-@njit(cache=True)
 def warm_size(G):
-    """Length of forward's warm state ws for G pressure groups."""
+    """Length of forward's warm state ws for G pressure groups (plain Python: calling a kernel,
+    even a cached one, costs a cache load at start-up)."""
+    return 11 + 4 * G
+
+
+@njit(cache=True)
+def _warm_size(G):
+    """warm_size inside the kernels."""
     return 11 + 4 * G
 
 
@@ -921,7 +927,7 @@ def forward_batch(Ps, F, M, Fn, geo, gfz, gl, elaw, N, tol, max_iter, nchunks, o
         lo = c * B // nchunks
         hi = (c + 1) * B // nchunks
         m0 = np.zeros(3)
-        ws = np.zeros(warm_size(Ps.shape[1]))
+        ws = np.zeros(_warm_size(Ps.shape[1]))
         yL = np.empty(15)
         C = np.empty((6, 6))
         info = np.empty(4)
@@ -1281,7 +1287,7 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, off, lo, hi, geo, gfz, gl, elaw, N,
         # leave the answer in equilibrium, whatever the iteration left
         C = np.empty((6, 6))
         finfo = np.empty(4)
-        forward(P, F, M, Fn, m0, np.zeros(warm_size(G)), geo, gfz, gl, elaw, N, tol, 50, False, yL, C, finfo)
+        forward(P, F, M, Fn, m0, np.zeros(_warm_size(G)), geo, gfz, gl, elaw, N, tol, 50, False, yL, C, finfo)
         res_m = finfo[1]
     perr = 0.0
     for j in range(3):
