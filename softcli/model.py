@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from time import perf_counter as _clock
+
 import numpy as np
 
 from .config import RobotConfig, load_robot_config
@@ -136,6 +138,18 @@ class RobotModel:
         self.n_groups = len(self.gfz)
         self._to_pa = BAR * self._gain  # commanded bar -> delivered Pa (regulator_gain effect)
         self._m0 = np.zeros(3)
+        # the kernels' warm state (stored Jacobian, sensitivity dm0/dP, last P) and preallocated
+        # scratch: the Python around a warm forward call builds no arrays but its results
+        from .core.kernels import warm_size
+
+        self._ws = np.zeros(int(warm_size(self.n_groups)))
+        self._ws_cold = np.zeros_like(self._ws)
+        self._m0_cold = np.zeros(3)
+        self._m0_try = np.zeros(3)
+        self._M0 = np.zeros(3)  # never written: the kernels only read F and M
+        self._wL = self.geo[7:10] * self.length_m  # n(0) from the rod's weight
+        self._F0_base = self._F0 + self._wL
+        self._kernel_s = 0.0  # time inside the forward kernel of the last forward call [s]
         self._ik_P = np.zeros(self.n_groups)
         self._ik_m0 = np.zeros(3)
         self._yL = np.empty(15)
@@ -148,6 +162,19 @@ class RobotModel:
         from .core import ensure_compiled
 
         ensure_compiled()
+        from .core.kernels import forward as _kforward, inverse as _kinverse
+
+        self._kforward = _kforward
+        self._kinverse = _kinverse
+        from .core.kernels import remember_ik
+
+        self._remember_ik = remember_ik
+        self._lo_bar = np.zeros(self.n_groups)
+        self._hi_bar = np.full(self.n_groups, self.pressure_max_bar)
+        self._lo_k = self._lo_bar * (BAR * self._gain)
+        self._hi_k = self._hi_bar * (BAR * self._gain)
+        self._eye3 = np.eye(3)
+        # (writable on purpose: a read-only array is another numba type, compiled once more)
 
     def _packed_robot(self) -> RobotParams:
         """The config's robot in the solver core's units, before any effect (MODEL.md)."""
@@ -182,9 +209,19 @@ class RobotModel:
     # ---- edges: units and validation -------------------------------------------------------
     def pressures_pa(self, pressures_bar) -> np.ndarray:
         """Delivered pressures [Pa] of commanded ones [bar], validated (count, 0..p_max, finite)."""
+        k = self._to_pa
+        return np.array([x * k for x in self._bar_values(pressures_bar)])
+
+    def _bar_values(self, pressures_bar) -> list:
+        """Commanded pressures [bar] as a validated list of plain floats (count, 0..p_max, finite)."""
         # plain-float checks: on the hot path this costs less than one numpy reduction
-        p = np.array(pressures_bar, dtype=float).ravel()
-        vals = p.tolist()
+        if isinstance(pressures_bar, np.ndarray) and pressures_bar.ndim == 1:
+            vals = pressures_bar.tolist()
+        elif isinstance(pressures_bar, (list, tuple)) and all(type(x) is float or type(x) is int
+                                                            for x in pressures_bar):
+            vals = [float(x) for x in pressures_bar]
+        else:
+            vals = np.array(pressures_bar, dtype=float).ravel().tolist()
         if len(vals) != self.n_groups:
             raise InputError(
                 f"pressures_bar = {vals}: this robot has {self.n_groups} pressure groups, "
@@ -193,11 +230,13 @@ class RobotModel:
             if not (0.0 <= x <= self._pmax_eps):  # NaN fails too
                 raise InputError(
                     f"pressure p{i + 1} = {x:g} bar: allowed 0 to {self.pressure_max_bar:g} bar")
-        return p * self._to_pa
+        return vals
 
     def _tip_load(self, tip_force, tip_moment):
+        """(F, M) [N, N m] at p(L) with the effects' constant tip force; read-only when no load
+        is given (shared arrays: the kernels never write them)."""
         if tip_force is None and tip_moment is None:
-            return self._F0.copy(), np.zeros(3)
+            return self._F0, self._M0
         F = np.zeros(3) if tip_force is None else np.array(tip_force, dtype=float).reshape(3)
         M = np.zeros(3) if tip_moment is None else np.array(tip_moment, dtype=float).reshape(3)
         if not (np.all(np.isfinite(F)) and np.all(np.isfinite(M))):
@@ -217,9 +256,10 @@ class RobotModel:
         node_forces: (steps+1, 3) point forces [N] at the integration nodes s_k = k L / steps
         (contact with an obstacle, base frame); the compliance is then taken with them held fixed.
         """
-        from .core.kernels import centreline as _centreline, forward as _forward
-
-        P = self.pressures_pa(pressures_bar)
+        _forward = self._kforward
+        vals = self._bar_values(pressures_bar)
+        k = self._to_pa
+        P = np.array([x * k for x in vals])
         F, M = self._tip_load(tip_force, tip_moment)
         if node_forces is None:
             Fn = self._no_nodes
@@ -227,19 +267,29 @@ class RobotModel:
             Fn = np.ascontiguousarray(node_forces, dtype=float)
             if Fn.shape != (self.steps + 1, 3) or not np.all(np.isfinite(Fn)):
                 raise InputError(f"node_forces: need a finite ({self.steps + 1}, 3) array, got {Fn.shape}")
-        m0 = self._m0 if warm else np.zeros(3)
-        m0 = m0.copy()
-        ok = _forward(P, F, M, Fn, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol,
+        if warm:  # the kernel leaves m0 as it was when it fails
+            m0, ws = self._m0, self._ws
+        else:
+            m0, ws = self._m0_cold, self._ws_cold
+            m0[:] = 0.0
+            ws[:] = 0.0
+        t0 = _clock()
+        ok = _forward(P, F, M, Fn, m0, ws, self.geo, self.gfz, self.gl, self.elaw, self.steps, self.tol,
                       self.max_iter, compliance, self._yL, self._C, self._info)
         if not ok:  # a warm start far from the answer: one cold retry before saying no
-            m0 = np.zeros(3)
-            ok = _forward(P, F, M, Fn, m0, self.geo, self.gfz, self.gl, self.elaw, self.steps,
+            m0 = self._m0_cold
+            m0[:] = 0.0
+            ws[:] = 0.0
+            ok = _forward(P, F, M, Fn, m0, ws, self.geo, self.gfz, self.gl, self.elaw, self.steps,
                           self.tol, self.max_iter, compliance, self._yL, self._C, self._info)
-        if ok:
-            self._m0 = m0
-        y = self._yL
-        Rm = y[3:12].reshape(3, 3).copy()
-        end = y[0:3].copy()
+        self._kernel_s = _clock() - t0
+        if ok and m0 is not self._m0:
+            self._m0[:] = m0
+            if ws is not self._ws:  # a cold solve's Jacobian and P serve the next warm one
+                self._ws[:] = ws
+        y = self._yL.copy()  # one copy; the result's arrays are views of it
+        Rm = y[3:12].reshape(3, 3)
+        end = y[0:3]
         C = self._C.copy() if (compliance and ok) else None
         if self._offset:
             tip = end + Rm @ self.tip_offset_m
@@ -249,16 +299,21 @@ class RobotModel:
             tip = end
         cl = None
         if centreline and ok:
+            from .core.kernels import centreline as _centreline
+
             store = np.empty((self.steps + 1, 15))
             _centreline(m0, P, F, Fn, self.geo, self.gfz, self.gl, self.elaw, self.steps, store)
             cl = store
-        base_force = F + self.geo[7:10] * self.length_m + Fn.sum(axis=0)
+        if F is self._F0 and node_forces is None:
+            base_force = self._F0_base.copy()
+        else:
+            base_force = F + self._wL + Fn.sum(axis=0)
+        info = self._info.tolist()
         return ForwardResult(
-            pressures_bar=P / (BAR * self._gain), tip=tip, rotation=Rm,
-            bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, Rm[2, 2])))),
+            pressures_bar=np.array(vals), tip=tip, rotation=Rm,
+            bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, float(y[11]))))),
             base_force=base_force, base_moment=m0.copy(), converged=bool(ok),
-            residual=float(self._info[1]), iterations=int(self._info[2]),
-            integrations=int(self._info[3]),
+            residual=info[1], iterations=int(info[2]), integrations=int(info[3]),
             compliance=C, centreline=cl, end=end)
 
     # ---- the tracked point (tip_offset) ----------------------------------------------------------
@@ -389,40 +444,43 @@ class RobotModel:
         when a warm one ends far off, a start inside the bounds when one stops on a bound), which share
         the converted target, bounds, metric and warm-start state.
         """
-        from .core.kernels import inverse as _inverse
-
-        tp = np.asarray(target_m, dtype=float).reshape(-1)
-        if tp.shape[0] != 3 or not np.all(np.isfinite(tp)):
-            raise InputError(f"target = {tp.tolist()}: give three finite coordinates in metres")
+        _inverse = self._kinverse
+        tl = target_m.tolist() if isinstance(target_m, np.ndarray) else None
+        if not (type(tl) is list and len(tl) == 3 and all(type(x) is float for x in tl)):
+            tl = np.asarray(target_m, dtype=float).reshape(-1).tolist()
+        if len(tl) != 3 or not all(math.isfinite(x) for x in tl):
+            raise InputError(f"target = {tl}: give three finite coordinates in metres")
+        tp = np.array(tl)
         F, M = self._tip_load(tip_force, tip_moment)
         if bounds_bar is None:
-            lo = np.zeros(self.n_groups)
-            hi = np.full(self.n_groups, self.pressure_max_bar)
+            lo, hi = self._lo_bar, self._hi_bar
         else:
             lo = np.asarray(bounds_bar[0], dtype=float).reshape(self.n_groups)
             hi = np.asarray(bounds_bar[1], dtype=float).reshape(self.n_groups)
             if np.any(lo < 0) or np.any(hi > self.pressure_max_bar) or np.any(lo > hi):
                 raise InputError(f"bounds_bar = {lo.tolist()}..{hi.tolist()}: must lie in "
                                  f"0..{self.pressure_max_bar:g} bar with lower <= upper")
-        lo_pa, hi_pa = lo * BAR, hi * BAR  # bounds on commanded pressure
         Sp = self._metric_root(metric)
         if orientation is None:
-            tR, wR = np.eye(3), 0.0
+            tR, wR = self._eye3, 0.0
         else:
             tR, wR = np.asarray(orientation, dtype=float).reshape(3, 3), float(orientation_weight)
+        to_k = BAR * self._gain  # the kernel works in delivered pressure
         if guess_bar is not None:
-            P = np.asarray(guess_bar, dtype=float).reshape(self.n_groups) * BAR
+            P = np.asarray(guess_bar, dtype=float).reshape(self.n_groups) * to_k
             m0 = np.zeros(3)
         elif warm:
-            P, m0 = self._ik_P * BAR, self._ik_m0.copy()
+            P, m0 = self._ik_P * to_k, self._ik_m0.copy()
         else:
-            P, m0 = np.full(self.n_groups, 0.1 * BAR), np.zeros(3)
-        P = P * self._gain  # the kernel works in delivered pressure
+            P, m0 = np.full(self.n_groups, 0.1 * to_k), np.zeros(3)
         # the Jacobian hardly depends on a (changing) tip load: keep it across loads, not across
         # orientation weights or metrics (its rows are in their units)
         mode = (wR, None if Sp is _EYE3 else Sp.tobytes())
         have_J = bool(warm and guess_bar is None and self._J_mode == mode)
-        lo_k, hi_k = lo_pa * self._gain, hi_pa * self._gain
+        if bounds_bar is None:
+            lo_k, hi_k = self._lo_k, self._hi_k
+        else:
+            lo_k, hi_k = lo * (BAR * self._gain), hi * (BAR * self._gain)
 
         def solve(P, m0, have_J):  # P and m0: start on entry, answer on exit
             return _inverse(tp, Sp, tR, wR, P, m0, F, M, self._no_nodes, self.tip_offset_m, lo_k, hi_k, self.geo,
@@ -434,8 +492,12 @@ class RobotModel:
         # the distance the kernel minimised (in the metric) obeys the triangle inequality in it
         dist = self._metric_distance(Sp, tp)
         last = self._ik_last
-        bound = (None if last is None or last[2] != mode[1]
-                 else last[1] + float(np.linalg.norm(Sp @ (tp - last[0]))) + 1e-4)
+        if ok or last is None or last[2] != mode[1]:
+            bound = None
+        elif Sp is _EYE3:
+            bound = last[1] + math.dist(tl, last[0]) + 1e-4
+        else:
+            bound = last[1] + float(np.linalg.norm(Sp @ (tp - np.array(last[0])))) + 1e-4
         if not ok and (warm or guess_bar is not None) and (bound is None or dist > bound):
             # a warm start from far away (another load, a jump along the path) can end in a local
             # minimum: a cold start decides whether the target is really out of reach. Along an
@@ -451,21 +513,24 @@ class RobotModel:
             P = inside
             ok = solve(P, m0, False)
             dist = self._metric_distance(Sp, tp)
-        P_cmd = np.clip(P / (BAR * self._gain), lo, hi)
-        self._ik_last = (tp.copy(), dist, mode[1])
-        if self._info[4] < 1e-6:  # remember only equilibria
-            self._ik_P, self._ik_m0 = P_cmd.copy(), m0.copy()
-            self._m0 = m0.copy()
-        y = self._yL
-        Rm = y[3:12].reshape(3, 3).copy()
-        tip = self._tracked_yL()
+        P_cmd = np.empty(self.n_groups)
+        self._ik_last = (tl, dist, mode[1])
+        # commanded pressures; only equilibria become the next solves' warm starts (a forward
+        # solve at these pressures then starts from this equilibrium with IK's dm(L)/dm0: one
+        # integration without tangents confirms it)
+        self._remember_ik(P, m0, self._J, 1.0 / (BAR * self._gain), lo, hi, self._info, P_cmd,
+                          self._ik_P, self._ik_m0, self._m0, self._ws)
+        y = self._yL.copy()
+        Rm = y[3:12].reshape(3, 3)
+        tip = self.tracked_point(y[0:3], Rm)
         oerr = 0.0
         if wR > 0:
             E = tR.T @ Rm
             oerr = float(np.linalg.norm(0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])))
-        at_b = [i for i in range(self.n_groups) if P_cmd[i] <= lo[i] + 1e-9 or P_cmd[i] >= hi[i] - 1e-9]
+        pl, lol, hil = P_cmd.tolist(), lo.tolist(), hi.tolist()
+        at_b = [i for i in range(self.n_groups) if pl[i] <= lol[i] + 1e-9 or pl[i] >= hil[i] - 1e-9]
         return InverseResult(pressures_bar=P_cmd, tip=tip, rotation=Rm,
-                             error_m=float(np.linalg.norm(tip - tp)), orientation_error_rad=oerr,
+                             error_m=math.dist(tip.tolist(), tl), orientation_error_rad=oerr,
                              converged=bool(ok), iterations=int(self._info[3]), at_bounds=at_b)
 
     # ---- batch -------------------------------------------------------------------------------
@@ -495,9 +560,24 @@ class RobotModel:
         m0s = np.empty((B, 3))
         conv = np.empty(B, dtype=np.bool_)
         _batch(np.ascontiguousarray(Pb * BAR * self._gain), F, M, self._no_nodes, self.geo, self.gfz, self.gl,
-               self.elaw, self.steps, self.tol, self.max_iter, nch, tips, Rs, m0s, conv)
+               self.elaw, self.steps, self.tol, self.max_iter, nch, self._neighbour_order(Pb), tips, Rs, m0s, conv)
         Rs = Rs.reshape(B, 3, 3)
         return BatchResult(tips=self.tracked_point(tips, Rs) if tracked else tips, rotations=Rs, converged=conv)
+
+    def _neighbour_order(self, Pb: np.ndarray) -> np.ndarray:
+        """A permutation of the rows that visits neighbouring pressure sets one after another
+        (boustrophedon over a grid of about one set per cell), so that each solve of a batch
+        warm-starts from a nearby one whatever order the sets came in."""
+        B, G = Pb.shape
+        q = max(1, int(round(B ** (1.0 / G))))
+        span = max(self.pressure_max_bar, 1e-12)
+        bins = np.minimum((Pb * (q / span)).astype(np.int64), q - 1)
+        lin = np.zeros(B, dtype=np.int64)
+        for d in range(G):
+            idx = bins[:, d]
+            idx = np.where(lin % 2 == 1, q - 1 - idx, idx)
+            lin = lin * q + idx
+        return np.argsort(lin, kind="stable")
 
     @property
     def last_ik_pressures_bar(self) -> np.ndarray:
@@ -507,6 +587,7 @@ class RobotModel:
     def reset(self) -> None:
         """Forget the warm starts (next solves start from zero)."""
         self._m0[:] = 0.0
+        self._ws[:] = 0.0
         self._ik_P[:] = 0.0
         self._ik_m0[:] = 0.0
         self._ik_last = None
