@@ -8,7 +8,7 @@ file from anywhere) and the robot config. The steps:
    direction of motion (`localisation`).
 2. **Noise floor** from the data itself: second differences of repeated samples within a dwell (or,
    without repeats, of the residual along neighbouring points), robust (MAD), per axis.
-3. **Candidates**: every effect of INTERFACES.md (softcli.analysis.effects), each fitted by
+3. **Candidates**: every effect of the vocabulary (softcli.effects), each fitted by
    scipy's least_squares over its parameters on top of the current model; every evaluation solves
    the statics of all rows with the batched solver (static effects), or filters the pressures /
    deflections along `t` first (actuation_lag, viscoelastic_creep, tried only when the data has

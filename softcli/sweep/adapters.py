@@ -125,7 +125,7 @@ def diagnose(table, robot_path: str | None = None) -> dict:
 
 def effect_names() -> tuple[str, ...]:
     """The effects diagnose can name (the model-effect vocabulary as implemented)."""
-    from ..analysis.effects import NAMES
+    from ..effects import NAMES
 
     return tuple(NAMES)
 
