@@ -197,7 +197,8 @@ def test_sigterm_and_sigint_stop_cleanly_keeping_finished_tasks(tmp_path, sig):
     finally:
         stop_group(proc, signal.SIGKILL)
     assert proc.returncode == 130, err
-    assert err.strip().count("\n") == 0 and "interrupted" in err
+    lines = [x for x in err.strip().splitlines() if "compiling the solver kernels" not in x]  # a cold cache's note
+    assert len(lines) == 1 and "interrupted" in err
     meta = yaml.safe_load((out / "stopped" / "sweep.yaml").read_text())
     assert meta["status"] == "interrupted" and meta["end_time"]
     kept = len(list(rows.glob("*.parquet")))

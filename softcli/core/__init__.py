@@ -13,7 +13,9 @@ def _cache_present() -> bool:
 
     try:
         # numba's own index: empty when missing or stale (source changed since it was written)
-        return all(bool(f._cache._cache_file._load_index()) for f in (kernels.forward, kernels.inverse))
+        # (forward only: every command that builds a model calls it; a command that never runs IK
+        # would otherwise be told "compiling" on every run)
+        return bool(kernels.forward._cache._cache_file._load_index())
     except Exception:  # pragma: no cover - numba internals moved: just say nothing
         return True
 
