@@ -312,8 +312,7 @@ class StiffnessScale(EffectSpec):
     doc = ("all elastic stiffnesses (K_se, K_bt) and the fluid loads (f_P, l_P) multiplied by factor: bending "
            "under pressure alone is unchanged but for gravity, tip-load compliance is divided by factor")
     parameters = (Parameter("factor", None, 1.0, rule={"gt": 0}),)
-    # up to 10: a measured robot can be several times stiffer than a modulus from bending tests alone
-    labels, lower, upper, scale, step, starts = ("factor",), (0.2,), (10.0,), (0.01,), (1e-5,), ((1.0,),)
+    labels, lower, upper, scale, step, starts = ("factor",), (0.2,), (5.0,), (0.01,), (1e-5,), ((1.0,),)
     alike = {"modulus_offset": "without known loads both show mostly as the sag under the robot's own weight; "
                                "a 10 g lateral load at p = (0.5, 0, 0) separates them (its deflection is divided "
                                "by the factor)",
