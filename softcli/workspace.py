@@ -188,6 +188,7 @@ def _figure(ws: Workspace, path: Path, title: str, force_n: float | None) -> flo
         ax3.set_ylim(mid[1] - half, mid[1] + half)
         ax3.set_zlim(mid[2] + half, mid[2] - half)  # z down
     fig.suptitle(title or "Reachable workspace", fontsize=11)
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:  # the house style lays figures out itself (constrained)
+        fig.tight_layout()
     save(fig, path)
     return force_n
