@@ -106,6 +106,17 @@ def check_experiment(d: dict, source: str):
         raise InputError(str(e)) from None
 
 
+def write_robot(robot: dict | None, directory) -> str | None:
+    """A task's robot config (a dict, or None for the default) as a YAML file in `directory`; its path."""
+    if robot is None:
+        return None
+    import yaml
+
+    path = Path(directory) / "robot.yaml"
+    path.write_text(yaml.safe_dump(robot, sort_keys=False))
+    return str(path)
+
+
 def run_experiment(d: dict, out: str, seed: int | None, report: bool, robot_path: str | None = None) -> dict:
     """Run one experiment (plain dict) on the simulated rig; {"run_dir", "status", "summary"}."""
     from ..experiments.runner import run_experiment as _run

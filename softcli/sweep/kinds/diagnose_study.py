@@ -196,14 +196,10 @@ def load(data: dict, source: str, base_dir: Path) -> Plan:
 # ------------------------------------------------------------------------------------- the worker
 def run(task: Task) -> TaskOutput:
     import pandas as pd
-    import yaml
 
     pl = task.payload
     with tempfile.TemporaryDirectory(prefix="softcli-study-") as tmp:
-        robot_path = None
-        if pl["robot"] is not None:
-            robot_path = str(Path(tmp) / "robot.yaml")
-            Path(robot_path).write_text(yaml.safe_dump(pl["robot"], sort_keys=False))
+        robot_path = adapters.write_robot(pl["robot"], tmp)
         frames = []
         for e in pl["experiments"]:
             res = adapters.run_experiment(e, out=str(Path(tmp) / "out"), seed=None, report=False,

@@ -103,14 +103,10 @@ def flatten(obj, prefix: str = "") -> dict:
 
 def run(task: Task) -> TaskOutput:
     import pandas as pd
-    import yaml
 
     pl = task.payload
     with tempfile.TemporaryDirectory(prefix="softcli-sweep-") as tmp:
-        robot_path = None
-        if pl["robot"] is not None:
-            robot_path = str(Path(tmp) / "robot.yaml")
-            Path(robot_path).write_text(yaml.safe_dump(pl["robot"], sort_keys=False))
+        robot_path = adapters.write_robot(pl["robot"], tmp)
         res = adapters.run_experiment(pl["experiment"], out=str(Path(tmp) / "out"), seed=None,
                                       report=pl["report"], robot_path=robot_path)
         if res["status"] != "complete":
