@@ -131,3 +131,44 @@ def test_forward_after_inverse_confirms_its_equilibrium_cheaply(model):
     assert fr.converged and fr.residual < model.tol
     assert fr.integrations == 1  # no tangents: IK's equilibrium and Jacobian are the warm state
     assert np.allclose(fr.tip, ik.tip, atol=1e-8)
+
+
+_BLAS_CHECK = r"""
+import sys
+import numpy as np
+import softcli.core  # loads scipy's cython_blas alone (start-up: numba's BLAS check)
+assert "scipy.linalg.cython_blas" in sys.modules, "not preloaded"
+assert "scipy.linalg" not in sys.modules, "scipy.linalg's __init__ ran anyway"
+from numba import njit
+
+@njit(cache=False)
+def dot(a, b):  # BLAS through numba: needs the real module's function pointers
+    return np.dot(a, b)
+
+rng = np.random.default_rng(0)
+a, b = rng.normal(size=(5, 4)), rng.normal(size=(4, 3))
+assert np.allclose(dot(a, b), a @ b, rtol=1e-12, atol=1e-12)
+import scipy.linalg  # the whole package later, as any user code would
+assert scipy.linalg.cython_blas is sys.modules["scipy.linalg.cython_blas"]
+from scipy.linalg import cython_blas
+assert cython_blas is scipy.linalg.cython_blas and "dgemm" in cython_blas.__pyx_capi__
+A = rng.normal(size=(4, 4)) + 4 * np.eye(4)
+x = scipy.linalg.solve(A, np.ones(4))
+assert np.allclose(A @ x, np.ones(4))
+print("ok")
+"""
+
+
+def test_preloaded_blas_module_is_the_real_one():
+    """The start-up shortcut (softcli.core: cython_blas without scipy.linalg's __init__) leaves
+    numba's BLAS calls and a later `import scipy.linalg` working, with the same module object."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _BLAS_CHECK], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+    # scipy.linalg imported first: nothing is preloaded, the submodule is scipy's own
+    first = ("import scipy.linalg, sys; import softcli.core; import scipy.linalg.cython_blas as c; "
+             "assert scipy.linalg.cython_blas is c is sys.modules['scipy.linalg.cython_blas']; print('ok')")
+    out = subprocess.run([sys.executable, "-c", first], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]

@@ -2,10 +2,86 @@
 
 `ensure_compiled()` tells the user, once, that the first run compiles the kernels; numba keeps
 them on disk (cache=True) so later runs only load them.
+
+Start-up: the first call of any numba function, cached or not, builds numba's compiler context,
+and that imports `scipy.linalg.cython_blas` only to check that a BLAS exists -- which runs all of
+`scipy.linalg/__init__` (about 0.25 s, a quarter of a cached `softcli fk`). The kernels use no
+BLAS. `_preload_cython_blas()` loads that one real extension module from its file beforehand (about
+15 ms), so numba finds it in `sys.modules`; it is the same module scipy would load, so numba code
+that does use BLAS, and a later `import scipy.linalg`, work as before (tests/test_speed_paths.py).
 """
+import importlib.machinery
+import importlib.util
+import os
 import sys
 
 _checked = False
+
+_BLAS = "scipy.linalg.cython_blas"
+
+
+def _preload_cython_blas() -> bool:
+    """Load scipy's `cython_blas` extension alone, without running `scipy/linalg/__init__`.
+
+    Returns True when the module is (now) in `sys.modules`. Any surprise -- scipy missing, another
+    layout -- leaves everything as it was: numba then imports it the usual, slower way.
+    """
+    if _BLAS in sys.modules:
+        return True
+    if "scipy.linalg" in sys.modules:
+        return False  # already paid for; numba's own import of the submodule is then cheap
+    try:
+        spec = importlib.util.find_spec("scipy")
+        if spec is None or not spec.submodule_search_locations:
+            return False
+        root = list(spec.submodule_search_locations)[0]
+        folder = os.path.join(root, "linalg")
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            path = os.path.join(folder, "cython_blas" + suffix)
+            if os.path.isfile(path):
+                break
+        else:
+            return False
+        if importlib.machinery.PathFinder.find_spec("scipy.linalg", [root]) is None:
+            return False  # scipy.linalg not importable the plain way: leave it all to numba
+        blas_spec = importlib.util.spec_from_file_location(_BLAS, path)
+        module = importlib.util.module_from_spec(blas_spec)
+        sys.modules[_BLAS] = module
+        try:
+            blas_spec.loader.exec_module(module)
+        except BaseException:
+            sys.modules.pop(_BLAS, None)
+            raise
+        sys.meta_path.insert(0, _AttachBlas)
+        return True
+    except Exception:  # pragma: no cover - an unusual scipy: numba imports it itself
+        return False
+
+
+class _AttachBlas:
+    """A one-shot import finder: when `scipy.linalg` is imported later, it gets its `cython_blas`
+    attribute, as a normal import of the submodule would have set it."""
+
+    @classmethod
+    def find_spec(cls, name, path=None, target=None):
+        if name != "scipy.linalg":
+            return None
+        sys.meta_path.remove(cls)
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
+            return spec
+        run = spec.loader.exec_module
+
+        def exec_module(module):
+            run(module)
+            if _BLAS in sys.modules:
+                module.cython_blas = sys.modules[_BLAS]
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
+_preload_cython_blas()
 
 
 def _cache_present() -> bool:
