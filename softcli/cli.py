@@ -74,6 +74,28 @@ def main() -> None:
     click_classes = {c.__name__: c for c in typer.BadParameter.__mro__}
     usage_error, click_exception = click_classes["UsageError"], click_classes["ClickException"]
     try:
+        _run(usage_error, click_exception)
+    finally:
+        _quick_exit_gc()
+
+
+def _quick_exit_gc() -> None:
+    """Collect the garbage now, then freeze what is left so the interpreter's own collections at
+    exit skip it.
+
+    Everything has been written and closed by now (every command closes its files and vents its
+    rig in its own `finally`). numba's typing and lowering registries leave ~10^5 live objects,
+    and the interpreter's shutdown collections over them cost ~0.1 s of a 0.8 s `softcli fk`
+    (`softcli bench`, fk_cli_s). `gc.freeze` is CPython's documented way to exempt them.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
+def _run(usage_error, click_exception) -> None:
+    try:
         code = app(args=split_vector_options(sys.argv[1:]), prog_name="softcli", standalone_mode=False)
     except usage_error as e:
         msg = " ".join(e.format_message().split())
