@@ -110,7 +110,7 @@ class ConfigModel(BaseModel):
     """Base of every config section softcli reads (robot, rigs, experiment files): unknown keys are
     errors that list the allowed keys, so every YAML file is validated and worded one way."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", defer_build=True)
 
     @model_validator(mode="before")
     @classmethod
