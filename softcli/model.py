@@ -136,6 +136,7 @@ class RobotModel:
         self.tip_offset_m = np.array(robot.tip_offset, float)  # the tracked point in the tip frame
         self._offset = bool(np.any(self.tip_offset_m != 0.0))
         self.n_groups = len(self.gfz)
+        self._P = np.zeros(self.n_groups)  # forward's delivered pressures [Pa], refilled per call
         self._to_pa = BAR * self._gain  # commanded bar -> delivered Pa (regulator_gain effect)
         self._m0 = np.zeros(3)
         # the kernels' warm state (stored Jacobian, sensitivity dm0/dP, last P) and preallocated
@@ -215,12 +216,15 @@ class RobotModel:
     def _bar_values(self, pressures_bar) -> list:
         """Commanded pressures [bar] as a validated list of plain floats (count, 0..p_max, finite)."""
         # plain-float checks: on the hot path this costs less than one numpy reduction
+        vals = None
         if isinstance(pressures_bar, np.ndarray) and pressures_bar.ndim == 1:
             vals = pressures_bar.tolist()
-        elif isinstance(pressures_bar, (list, tuple)) and all(type(x) is float or type(x) is int
-                                                            for x in pressures_bar):
-            vals = [float(x) for x in pressures_bar]
-        else:
+        elif isinstance(pressures_bar, (list, tuple)):
+            try:  # numbers: as numpy would read them; anything else (None, nested) goes numpy's way
+                vals = [float(x) for x in pressures_bar]
+            except (TypeError, ValueError):
+                pass
+        if vals is None:
             vals = np.array(pressures_bar, dtype=float).ravel().tolist()
         if len(vals) != self.n_groups:
             raise InputError(
@@ -259,7 +263,9 @@ class RobotModel:
         _forward = self._kforward
         vals = self._bar_values(pressures_bar)
         k = self._to_pa
-        P = np.array([x * k for x in vals])
+        P = self._P  # (a buffer: nothing returned holds it)
+        for i, x in enumerate(vals):
+            P[i] = x * k
         F, M = self._tip_load(tip_force, tip_moment)
         if node_forces is None:
             Fn = self._no_nodes
@@ -309,12 +315,13 @@ class RobotModel:
         else:
             base_force = F + self._wL + Fn.sum(axis=0)
         info = self._info.tolist()
+        # positional, in ForwardResult's field order: a third of the keyword call's cost here
         return ForwardResult(
-            pressures_bar=np.array(vals), tip=tip, rotation=Rm,
-            bending_angle_deg=math.degrees(math.acos(max(-1.0, min(1.0, float(y[11]))))),
-            base_force=base_force, base_moment=m0.copy(), converged=bool(ok),
-            residual=info[1], iterations=int(info[2]), integrations=int(info[3]),
-            compliance=C, centreline=cl, end=end)
+            np.array(vals), tip, Rm,  # pressures_bar, tip, rotation
+            math.degrees(math.acos(max(-1.0, min(1.0, y.item(11))))),  # bending_angle_deg
+            base_force, m0.copy(), bool(ok),  # base_force, base_moment, converged
+            info[1], int(info[2]), int(info[3]),  # residual, iterations, integrations
+            C, cl, end)  # compliance, centreline, end
 
     # ---- the tracked point (tip_offset) ----------------------------------------------------------
     def tracked_point(self, ends: np.ndarray, rotations: np.ndarray) -> np.ndarray:
