@@ -87,7 +87,7 @@ def control_step(model, p_ref, K_d, p_meas):
     return model.inverse(target).pressures_bar
 
 
-def _cli_seconds(args, repeats=3):
+def _cli_seconds(args, repeats=5):
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
