@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
@@ -94,6 +95,27 @@ def _cli_seconds(args, repeats=5):
         subprocess.run([sys.executable, "-m", "softcli", *args], capture_output=True, check=False)
         ts.append(time.perf_counter() - t0)
     return float(np.median(ts))
+
+
+_TOP_IMPORT = re.compile(r"import time:\s+\d+ \|\s+(\d+) \| (\S+)$")  # one space: a top-level import
+
+
+def cli_import_profile(args) -> dict:
+    """One more start of `softcli ARGS` under `python -X importtime`: the seconds of its top-level
+    imports (each with what it imports), the part that is numba's (its import and the registries
+    its compiler context imports at the first kernel call), and the eight largest. Imports run
+    slower under -X importtime than without: it is a profile, not a timing."""
+    out = subprocess.run([sys.executable, "-X", "importtime", "-m", "softcli", *args],
+                         capture_output=True, text=True, check=False)
+    tops: dict[str, float] = {}
+    for line in out.stderr.splitlines():
+        m = _TOP_IMPORT.match(line)
+        if m:
+            tops[m.group(2)] = tops.get(m.group(2), 0.0) + int(m.group(1)) * 1e-6
+    numba = sum(v for k, v in tops.items()
+                if k.split(".")[0] in ("numba", "llvmlite") or k == "softcli.core.kernels")
+    top = sorted(tops.items(), key=lambda kv: -kv[1])[:8]
+    return {"total_s": sum(tops.values()), "numba_s": numba, "top": [[k, v] for k, v in top]}
 
 
 def rig_figures(quick: bool = False) -> dict:
@@ -226,6 +248,7 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
     say("bench: command-line start-up")
     out["help_s"] = _cli_seconds(["--help"])
     out["fk_cli_s"] = _cli_seconds(["fk", "0.5", "0", "0"])
+    out["fk_cli_imports"] = cli_import_profile(["fk", "0.5", "0", "0"])
     out["machine"] = machine_string()
     out["threads"] = numba.get_num_threads()
     out["steps"] = model.steps
@@ -239,6 +262,8 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
                  "3.6-7.2 mm out of reach, so this times the nearest-admissible solve",
         "ik_reachable_us": "the same circle at z=0.12 m, reachable: solved to 1e-8 m",
         "baseline": "softcli.baseline: solve_ivp (RK45, rtol 1e-8) + scipy.optimize.root; IK with least_squares",
+        "fk_cli_imports": "one start of `softcli fk 0.5 0 0` under python -X importtime: seconds of its "
+                          "top-level imports; numba_s: numba's import and its compiler context's registries",
     }
     return out
 
@@ -269,6 +294,11 @@ def format_table(res: dict) -> str:
     for name, v, unit, tgt in rows:
         val = "n/a" if v is None else (f"{v:,.0f} {unit}" if unit == "/s" else f"{v:,.1f} {unit}" if unit in ("us", "Hz") else f"{v:.2f} {unit}")
         lines.append(f"{name:40s} {val:>12s}  {tgt:>9s}")
+    imp = res.get("fk_cli_imports")
+    if imp and imp.get("total_s"):
+        lines.append(f"{'  its imports (python -X importtime)':40s} {imp['total_s']:>10.2f} s")
+        lines.append(f"{'    of which numba (import and context)':40s} {imp['numba_s']:>10.2f} s")
+        lines.append("    largest: " + ", ".join(f"{k} {v:.2f} s" for k, v in imp["top"][:5]))
     if res.get("ratio_fk_baseline"):
         lines.append("")
         lines.append(f"speed-up over plain scipy: forward x{res['ratio_fk_baseline']:,.0f}, "

@@ -262,3 +262,9 @@ def test_run_bench_quick_has_interfaces_shape():
         assert math.isfinite(v) and v > 0, (key, v)
     assert isinstance(res.get("machine"), str) and res["machine"].strip(), res.get("machine")
     assert res["baseline_fk_us"] > res["fk_us"], (res["baseline_fk_us"], res["fk_us"])
+    # the start-up profile read from -X importtime: the CLI module is a top-level import, numba's
+    # share is part of the whole, and the process was not killed by a parse error
+    imp = res["fk_cli_imports"]
+    names = [k for k, _ in imp["top"]]
+    assert "softcli.cli" in names and "softcli.core.kernels" in names, names
+    assert 0 < imp["numba_s"] < imp["total_s"] < res["fk_cli_s"] * 3, imp
