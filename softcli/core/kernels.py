@@ -237,76 +237,22 @@ def _rhs0(y0, y1, y2, y3, y4, y5, y6, y7, y8, y9, y10, y11, y12, y13, y14, n0, n
 
 
 @njit(cache=True)
-def integrate0(m0, n0, E, fz, lP, geo, N, yL, Fn):
-    """`integrate` without tangents and without storing nodes: the same RK4 map (same result to
-    rounding), on scalars and tuples, 3-4x cheaper than integrate with nd = 0. Fn as there."""
-    L = geo[_L]
-    h = L / N
-    a0 = 1.0 / (E * geo[_KSE])
-    a1 = 1.0 / (E * geo[_KSE + 1])
-    a2 = 1.0 / (E * geo[_KSE + 2])
-    b0 = 1.0 / (E * geo[_KBT])
-    b1 = 1.0 / (E * geo[_KBT + 1])
-    b2 = 1.0 / (E * geo[_KBT + 2])
-    w0 = geo[_W]
-    w1 = geo[_W + 1]
-    w2 = geo[_W + 2]
-    l0 = lP[0]
-    l1 = lP[1]
-    l2 = lP[2]
-    y = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, m0[0], m0[1], m0[2])
-    has_Fn = Fn.shape[0] == N + 1
-    c0 = 0.0
-    c1 = 0.0
-    c2 = 0.0
-    for i in range(N):
-        s0 = i * h
-        if has_Fn:
-            c0 += Fn[i, 0]
-            c1 += Fn[i, 1]
-            c2 += Fn[i, 2]
-        na = (n0[0] - w0 * s0 - c0, n0[1] - w1 * s0 - c1, n0[2] - w2 * s0 - c2)
-        sm = s0 + 0.5 * h
-        nm = (n0[0] - w0 * sm - c0, n0[1] - w1 * sm - c1, n0[2] - w2 * sm - c2)
-        se = s0 + h
-        nb = (n0[0] - w0 * se - c0, n0[1] - w1 * se - c1, n0[2] - w2 * se - c2)
-        k1 = _rhs0(*y, *na, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
-        y2 = (y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1], y[2] + 0.5 * h * k1[2],
-              y[3] + 0.5 * h * k1[3], y[4] + 0.5 * h * k1[4], y[5] + 0.5 * h * k1[5],
-              y[6] + 0.5 * h * k1[6], y[7] + 0.5 * h * k1[7], y[8] + 0.5 * h * k1[8],
-              y[9] + 0.5 * h * k1[9], y[10] + 0.5 * h * k1[10], y[11] + 0.5 * h * k1[11],
-              y[12] + 0.5 * h * k1[12], y[13] + 0.5 * h * k1[13], y[14] + 0.5 * h * k1[14])
-        k2 = _rhs0(*y2, *nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
-        y3 = (y[0] + 0.5 * h * k2[0], y[1] + 0.5 * h * k2[1], y[2] + 0.5 * h * k2[2],
-              y[3] + 0.5 * h * k2[3], y[4] + 0.5 * h * k2[4], y[5] + 0.5 * h * k2[5],
-              y[6] + 0.5 * h * k2[6], y[7] + 0.5 * h * k2[7], y[8] + 0.5 * h * k2[8],
-              y[9] + 0.5 * h * k2[9], y[10] + 0.5 * h * k2[10], y[11] + 0.5 * h * k2[11],
-              y[12] + 0.5 * h * k2[12], y[13] + 0.5 * h * k2[13], y[14] + 0.5 * h * k2[14])
-        k3 = _rhs0(*y3, *nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
-        y4 = (y[0] + h * k3[0], y[1] + h * k3[1], y[2] + h * k3[2],
-              y[3] + h * k3[3], y[4] + h * k3[4], y[5] + h * k3[5],
-              y[6] + h * k3[6], y[7] + h * k3[7], y[8] + h * k3[8],
-              y[9] + h * k3[9], y[10] + h * k3[10], y[11] + h * k3[11],
-              y[12] + h * k3[12], y[13] + h * k3[13], y[14] + h * k3[14])
-        k4 = _rhs0(*y4, *nb, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
-        q = h / 6.0
-        y = (y[0] + q * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-             y[1] + q * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-             y[2] + q * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-             y[3] + q * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-             y[4] + q * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-             y[5] + q * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-             y[6] + q * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-             y[7] + q * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-             y[8] + q * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
-             y[9] + q * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
-             y[10] + q * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
-             y[11] + q * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
-             y[12] + q * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12]),
-             y[13] + q * (k1[13] + 2.0 * k2[13] + 2.0 * k3[13] + k4[13]),
-             y[14] + q * (k1[14] + 2.0 * k2[14] + 2.0 * k3[14] + k4[14]))
-    for q in range(15):
-        yL[q] = y[q]
+def _compliances(E, geo):
+    """a_j = 1/(E kse_j) and b_j = 1/(E kbt_j): the shear/extension and bending-torsion
+    compliances per unit length of MODEL.md's constitutive law, as the scalar integrators use them."""
+    return (1.0 / (E * geo[_KSE]), 1.0 / (E * geo[_KSE + 1]), 1.0 / (E * geo[_KSE + 2]),
+            1.0 / (E * geo[_KBT]), 1.0 / (E * geo[_KBT + 1]), 1.0 / (E * geo[_KBT + 2]))
+
+
+@njit(cache=True)
+def _step_loads(n0, w0, w1, w2, c0, c1, c2, s0, h):
+    """n(s) = n0 - w s - (node forces passed, c) at the start, middle and end of the RK4 step
+    [s0, s0 + h], as 3-tuples."""
+    sm = s0 + 0.5 * h
+    se = s0 + h
+    return ((n0[0] - w0 * s0 - c0, n0[1] - w1 * s0 - c1, n0[2] - w2 * s0 - c2),
+            (n0[0] - w0 * sm - c0, n0[1] - w1 * sm - c1, n0[2] - w2 * sm - c2),
+            (n0[0] - w0 * se - c0, n0[1] - w1 * se - c1, n0[2] - w2 * se - c2))
 
 
 @njit(cache=True)
@@ -335,6 +281,36 @@ def _rk15(y, q, k1, k2, k3, k4):
             y[12] + q * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12]),
             y[13] + q * (k1[13] + 2.0 * k2[13] + 2.0 * k3[13] + k4[13]),
             y[14] + q * (k1[14] + 2.0 * k2[14] + 2.0 * k3[14] + k4[14]))
+
+
+@njit(cache=True)
+def integrate0(m0, n0, E, fz, lP, geo, N, yL, Fn):
+    """`integrate` without tangents and without storing nodes: the same RK4 map (same result to
+    rounding), on scalars and tuples, 3-4x cheaper than integrate with nd = 0. Fn as there."""
+    h = geo[_L] / N
+    a0, a1, a2, b0, b1, b2 = _compliances(E, geo)
+    w0, w1, w2 = geo[_W], geo[_W + 1], geo[_W + 2]
+    l0, l1, l2 = lP[0], lP[1], lP[2]
+    y = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, m0[0], m0[1], m0[2])
+    has_Fn = Fn.shape[0] == N + 1
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    hh = 0.5 * h
+    for i in range(N):
+        s0 = i * h
+        if has_Fn:
+            c0 += Fn[i, 0]
+            c1 += Fn[i, 1]
+            c2 += Fn[i, 2]
+        na, nm, nb = _step_loads(n0, w0, w1, w2, c0, c1, c2, s0, h)
+        k1 = _rhs0(*y, *na, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        k2 = _rhs0(*_axpy15(y, hh, k1), *nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        k3 = _rhs0(*_axpy15(y, hh, k2), *nm, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        k4 = _rhs0(*_axpy15(y, h, k3), *nb, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
+        y = _rk15(y, h / 6.0, k1, k2, k3, k4)
+    for q in range(15):
+        yL[q] = y[q]
 
 
 @njit(cache=True)
@@ -421,20 +397,10 @@ def integrate_tan(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, Fn):
     The same discrete RK4 map and its exact forward-mode derivative (equal to rounding).
     """
     nd = T.shape[0]
-    L = geo[_L]
-    h = L / N
-    a0 = 1.0 / (E * geo[_KSE])
-    a1 = 1.0 / (E * geo[_KSE + 1])
-    a2 = 1.0 / (E * geo[_KSE + 2])
-    b0 = 1.0 / (E * geo[_KBT])
-    b1 = 1.0 / (E * geo[_KBT + 1])
-    b2 = 1.0 / (E * geo[_KBT + 2])
-    w0 = geo[_W]
-    w1 = geo[_W + 1]
-    w2 = geo[_W + 2]
-    l0 = lP[0]
-    l1 = lP[1]
-    l2 = lP[2]
+    h = geo[_L] / N
+    a0, a1, a2, b0, b1, b2 = _compliances(E, geo)
+    w0, w1, w2 = geo[_W], geo[_W + 1], geo[_W + 2]
+    l0, l1, l2 = lP[0], lP[1], lP[2]
     S = np.empty((4 * N, 27))
     y = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, m0[0], m0[1], m0[2])
     has_Fn = Fn.shape[0] == N + 1
@@ -448,11 +414,7 @@ def integrate_tan(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, Fn):
             c0 += Fn[i, 0]
             c1 += Fn[i, 1]
             c2 += Fn[i, 2]
-        na = (n0[0] - w0 * s0 - c0, n0[1] - w1 * s0 - c1, n0[2] - w2 * s0 - c2)
-        sm = s0 + hh
-        nm = (n0[0] - w0 * sm - c0, n0[1] - w1 * sm - c1, n0[2] - w2 * sm - c2)
-        se = s0 + h
-        nb = (n0[0] - w0 * se - c0, n0[1] - w1 * se - c1, n0[2] - w2 * se - c2)
+        na, nm, nb = _step_loads(n0, w0, w1, w2, c0, c1, c2, s0, h)
         k1 = _rhs0(*y, *na, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2)
         _store_stage(S, 4 * i, y, na, fz, l0, l1, l2, a0, a1, a2, b0, b1, b2, k1)
         y2 = _axpy15(y, hh, k1)
