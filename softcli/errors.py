@@ -39,3 +39,11 @@ class ProtocolError(HardwareError):
 
 class ToolMissing(HardwareError):
     """The tracked tool is missing, disabled or out of the measurement volume for too long."""
+
+
+class ControllerDiverged(SoftcliError):
+    """The run's supervisor saw the closed loop diverge (tip error growing over its window, a
+    pressure pinned at a bound, an estimate at its bound) and stopped the run (exit 5): vented,
+    the data kept, `status: interrupted` with the reason."""
+
+    exit_code = 5

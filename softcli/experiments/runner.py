@@ -30,7 +30,7 @@ import yaml
 from .. import defaults
 from ..version import __version__
 from ..defaults import file_record
-from ..errors import HardwareError, InfeasibleError, InputError
+from ..errors import ControllerDiverged, HardwareError, InfeasibleError, InputError
 from ..rig.base import TruthSource
 from ..rig.registry import make_rig
 from ..serialize import plain, write_atomic
@@ -232,6 +232,8 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
         outcome = _stopped("interrupted by the user (Ctrl-C)", 130)
     except HardwareError as e:
         outcome = _stopped(f"hardware fault: {e}", 4)
+    except ControllerDiverged as e:
+        outcome = _stopped(f"controller diverged: {e}", ControllerDiverged.exit_code)
     except InfeasibleError as e:
         outcome = _stopped(f"infeasible: {e}", 3)
     except OSError as e:
