@@ -785,6 +785,33 @@ def gallery(
     typer.echo(f"{directory / 'gallery.md'}: {len(d.get('figures', []))} figures, {len(d.get('numbers', []))} numbers")
 
 
+@app.command()
+@user_errors
+def soak(
+    duration_s: float = typer.Option(3600.0, "--duration-s", help="How long the closed loop runs [s] (default one hour)."),
+    out: Path = typer.Option(Path("results"), "--out", help="Where the soak directory goes (default results/)."),
+    seed: int = typer.Option(0, "--seed", help="Random seed of the simulated rig behind the emulators."),
+    config: Optional[Path] = ConfigOpt,
+    rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Simulated rig behind the emulators "
+                                              "(default ./configs/rig-sim.yaml, else the packaged one)."),
+    dwell_s: float = typer.Option(0.5, "--dwell-s", help="Time at each waypoint of the soak's circle [s]."),
+    sample_s: float = typer.Option(5.0, "--sample-s", help="How often both processes' memory is sampled [s]."),
+    as_json: bool = JsonOpt,
+):
+    """Closed loop over `softcli emulate both` in real time: frames expected and recorded, gaps,
+    watchdog vents, retries, host and emulator memory (soak.json in the soak directory)."""
+    from .soak import run_soak, soak_rows
+
+    fig = run_soak(duration_s, out=out, seed=seed, config=config, rig_sim_config=rig_config, dwell_s=dwell_s,
+                   sample_s=sample_s, progress=(not as_json) and sys.stdout.isatty())
+    if as_json:
+        _emit_json({k: v for k, v in fig.items() if k != "memory_samples"})
+    else:
+        typer.echo(text_table(f"soak over the emulators ({fig['run_dir']})", ["", "value"], soak_rows(fig)))
+    if fig["status"] != "complete":
+        _fail(f"soak stopped: {fig.get('reason')}", 4)
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):
     if version:

@@ -1,0 +1,257 @@
+"""`softcli soak`: a closed-loop protocol over the device emulators, in real time, for a stated time.
+
+What a lab wants to know before it leaves a robot running for an afternoon: does the serial path
+lose tracker frames, does the pressure controller's watchdog ever vent, do retries happen, and does
+either side grow in memory? The soak answers it end to end, through the same code a lab runs:
+
+1. it starts `softcli emulate both` as a child process (the Aurora and Teensy emulators backed by
+   the simulated rig, following the wall clock), and reads its two port paths;
+2. it writes a serial rig config for those ports (no operator prompts) into the soak directory;
+3. it runs a closed-loop holding experiment (a circle under the compliance controller, repeated
+   until the stated duration is filled) with `--rig serial` through the run engine, so the run
+   directory is an ordinary one (run.yaml, log.csv, points.csv, summary.json);
+4. meanwhile a sampler records both processes' resident memory every `sample_s`;
+5. it then counts, from log.csv, the tracker frames expected (frame numbers from the first to the
+   last) against those recorded, the gaps, and reads watchdog events and retries from the run's
+   summary and the emulator's own report on exit.
+
+The figures go to soak.json in the soak directory and are printed as a table.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .errors import HardwareError, InputError
+from .serialize import plain, write_atomic
+
+__all__ = ["run_soak", "rss_kb", "frame_gaps", "soak_experiment", "memory_drift_kb"]
+
+TRACKER_HZ = 40.0
+EMULATOR_START_S = 60.0  # a cold kernel cache compiles in the emulator's simulated rig first
+
+
+def rss_kb(pid: int | str = "self") -> float | None:
+    """Resident memory of a process [kB] from /proc (None where there is no /proc or no process)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return float(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def frame_gaps(frames) -> dict:
+    """Tracker frame numbers as logged -> expected (first to last), recorded, missing, gaps, the
+    longest gap [frames], and frames seen twice. A tracker numbers its frames contiguously."""
+    f = np.asarray([x for x in frames if np.isfinite(x)], dtype=np.int64)
+    if f.size == 0:
+        return {"expected": 0, "recorded": 0, "missing": 0, "gaps": 0, "longest_gap_frames": 0, "duplicates": 0}
+    d = np.diff(f)
+    expected = int(f.max() - f.min() + 1)
+    unique = int(np.unique(f).size)
+    holes = d[d > 1] - 1
+    return {"expected": expected, "recorded": int(f.size), "missing": int(expected - unique),
+            "gaps": int(holes.size), "longest_gap_frames": int(holes.max()) if holes.size else 0,
+            "duplicates": int(f.size - unique)}
+
+
+def memory_drift_kb(samples: list, skip_s: float) -> dict:
+    """Per process: the RSS at the first sample after `skip_s` (the start, once the loop runs) and
+    the largest and last later ones, in kB; the drift is the largest minus the start."""
+    out = {}
+    for key in ("host_kb", "emulator_kb"):
+        rows = [(s["t_s"], s[key]) for s in samples if s.get(key) is not None]
+        later = [r for r in rows if r[0] >= skip_s] or rows
+        if not later:
+            out[key.replace("_kb", "")] = None
+            continue
+        start = later[0][1]
+        peak = max(v for _, v in later)
+        out[key.replace("_kb", "")] = {"start_kb": start, "peak_kb": peak, "end_kb": later[-1][1],
+                                       "drift_kb": peak - start}
+    return out
+
+
+def soak_experiment(duration_s: float, dwell_s: float = 0.5, points: int = 20, radius_m: float = 0.02,
+                    z_m: float = 0.12, gain_n_m: float = 2.0, law: str | None = None) -> dict:
+    """A closed-loop holding experiment long enough to fill `duration_s`: a circle of `points`
+    waypoints, each held `dwell_s` under the compliance controller (K_d = gain on x and y),
+    repeated. No load (the soak is about the link, not the physics)."""
+    per_condition = points * dwell_s
+    repeats = max(1, math.ceil(duration_s / per_condition))
+    if repeats > 100:  # a condition per repeat is capped at 100 by the schema: lengthen the circle instead
+        points = int(math.ceil(duration_s / (100 * dwell_s)))
+        repeats = max(1, math.ceil(duration_s / (points * dwell_s)))
+    exp = {"kind": "holding", "name": "soak", "description": f"soak: {duration_s:g} s closed loop over the emulators",
+           "dwell_s": dwell_s, "average_samples": 3, "repeats": repeats,
+           "paths": [{"name": "circle", "shape": "circle", "radius_m": radius_m, "z_m": z_m, "n": points}],
+           "load": {"kind": "hanging"}, "loads_g": [0], "gains_n_m": [[gain_n_m, gain_n_m, 0]]}
+    if law is not None:
+        exp["law"] = law
+    return exp
+
+
+class _Sampler(threading.Thread):
+    def __init__(self, emulator_pid: int, every_s: float):
+        super().__init__(name="soak-memory", daemon=True)
+        self.pid, self.every_s = emulator_pid, every_s
+        self.samples: list = []
+        self.t0 = time.monotonic()
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            self.samples.append({"t_s": round(time.monotonic() - self.t0, 2), "host_kb": rss_kb(),
+                                 "emulator_kb": rss_kb(self.pid)})
+            self._halt.wait(self.every_s)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=2 * self.every_s + 1)
+
+
+def _start_emulators(seed: int, rig_sim_config, log_path: Path):
+    cmd = [sys.executable, "-m", "softcli", "emulate", "both", "--seed", str(seed)]
+    if rig_sim_config is not None:
+        cmd += ["--rig-config", str(rig_sim_config)]
+    err = open(log_path, "w")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True, start_new_session=True)
+    paths, deadline = [], time.monotonic() + EMULATOR_START_S
+    while len(paths) < 2:
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            err.close()
+            raise HardwareError(f"softcli emulate both did not start (see {log_path})")
+        line = proc.stdout.readline()
+        if line.strip():
+            paths.append(line.strip())
+    return proc, err, paths[0], paths[1]
+
+
+def _stop_emulators(proc, err) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    err.close()
+
+
+def _serial_config(aurora: str, teensy: str, base=None) -> dict:
+    from . import defaults
+    from .config import load_rig_serial_config
+
+    cfg = load_rig_serial_config(defaults.rig_config("serial", base)).model_dump()
+    cfg["aurora"]["port"], cfg["teensy"]["port"] = aurora, teensy
+    cfg["operator_prompts"] = False
+    return cfg
+
+
+def run_soak(duration_s: float, out="results", seed: int = 0, config=None, rig_sim_config=None,
+             serial_config=None, dwell_s: float = 0.5, sample_s: float = 5.0, law: str | None = None,
+             progress: bool = True) -> dict:
+    """Run the soak (see the module docstring); returns the figures (also in SOAK_DIR/soak.json)."""
+    from .experiments.runner import run_experiment
+    from .experiments.spec import experiment_from_dict
+
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise InputError(f"--duration-s = {duration_s}: allowed a positive number of seconds")
+    if not 0.1 <= sample_s <= 600:
+        raise InputError(f"--sample-s = {sample_s}: allowed 0.1 to 600 s")
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    soak_dir = Path(out) / f"{stamp}-soak"
+    soak_dir.mkdir(parents=True, exist_ok=False)
+    exp_dict = soak_experiment(duration_s, dwell_s=dwell_s, law=law)
+    exp = experiment_from_dict(exp_dict, "soak experiment")
+    (soak_dir / "soak-experiment.yaml").write_text(yaml.safe_dump(exp_dict, sort_keys=False))
+    proc, err, aurora, teensy = _start_emulators(seed, rig_sim_config, soak_dir / "emulator.log")
+    sampler = _Sampler(proc.pid, sample_s)
+    t_wall = time.monotonic()
+    try:
+        rig_cfg = soak_dir / "rig-serial.yaml"
+        rig_cfg.write_text(yaml.safe_dump(plain(_serial_config(aurora, teensy, serial_config)), sort_keys=False))
+        sampler.start()
+        res = run_experiment(exp, str(soak_dir / "soak-experiment.yaml"), config, "serial", str(soak_dir), seed,
+                             progress=progress, rig_config=str(rig_cfg), report=False)
+    finally:
+        sampler.stop()
+        wall_s = time.monotonic() - t_wall
+        _stop_emulators(proc, err)
+    return _figures(res, soak_dir, sampler.samples, wall_s, duration_s)
+
+
+def _figures(res: dict, soak_dir: Path, samples: list, wall_s: float, duration_s: float) -> dict:
+    import pandas as pd
+
+    run_dir = Path(res["run_dir"])
+    log = pd.read_csv(run_dir / "log.csv") if (run_dir / "log.csv").is_file() else pd.DataFrame()
+    frames = frame_gaps(log["frame"].to_numpy(float) if "frame" in log else [])
+    t = log["t"].to_numpy(float) if "t" in log else np.array([])
+    rig_s = float(t.max() - t.min()) if t.size else 0.0
+    summary = res.get("summary") or {}
+    io = summary.get("io") or {}
+    emu = _emulator_report(soak_dir / "emulator.log")
+    # the first minute is start-up (kernels loaded, the first condition's solves): memory is judged after it
+    mem = memory_drift_kb(samples, skip_s=min(60.0, 0.1 * wall_s))
+    figures = {
+        "run_dir": str(run_dir), "status": res.get("status"), "reason": res.get("reason"),
+        "duration_s": duration_s, "wall_s": round(wall_s, 1), "logged_span_s": round(rig_s, 1),
+        "tracker_hz": TRACKER_HZ, "frames": frames,
+        "frames_expected_at_40hz": int(round(rig_s * TRACKER_HZ)) + 1 if t.size else 0,
+        "tracker_frames_skipped": summary.get("tracker_frames_skipped"),
+        "io": io, "emulator": emu,
+        "watchdog_vents": emu.get("watchdog_vents") if emu else io.get("watchdog_vents"),
+        "memory": mem, "memory_samples": samples,
+    }
+    write_atomic(soak_dir / "soak.json", json.dumps(plain(figures), indent=2))
+    return figures
+
+
+def _emulator_report(path: Path) -> dict:
+    """The emulator's own last words, if it printed a JSON report on stderr at exit."""
+    try:
+        lines = path.read_text().splitlines()
+    except OSError:
+        return {}
+    for line in reversed(lines):
+        line = line.strip()
+        if line.startswith("{") and line.endswith("}"):
+            try:
+                return json.loads(line)
+            except ValueError:
+                continue
+    return {}
+
+
+def soak_rows(fig: dict) -> list:
+    """The soak's figures as (what, value) rows for a table."""
+    fr, mem = fig["frames"], fig["memory"]
+
+    def mb(d, k):
+        return None if not d else round(d[k] / 1024, 2)
+
+    return [["status", fig["status"]], ["wall time [s]", fig["wall_s"]], ["logged span [s]", fig["logged_span_s"]],
+            ["frames expected (first to last)", fr["expected"]], ["frames recorded", fr["recorded"]],
+            ["frames missing", fr["missing"]], ["gaps", fr["gaps"]], ["longest gap [frames]", fr["longest_gap_frames"]],
+            ["frames seen twice", fr["duplicates"]], ["watchdog vents", fig["watchdog_vents"]],
+            ["retries", (fig["io"] or {}).get("retries")],
+            ["host memory start / peak / end [MB]",
+             None if not mem.get("host") else f"{mb(mem['host'], 'start_kb')} / {mb(mem['host'], 'peak_kb')} / {mb(mem['host'], 'end_kb')}"],
+            ["emulator memory start / peak / end [MB]",
+             None if not mem.get("emulator") else f"{mb(mem['emulator'], 'start_kb')} / {mb(mem['emulator'], 'peak_kb')} / {mb(mem['emulator'], 'end_kb')}"]]

@@ -1,0 +1,85 @@
+"""softcli soak: its counting (frames, gaps, memory drift) on sequences whose answer is known, the
+experiment it builds, and a short real soak over `softcli emulate both`."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softcli.experiments.kinds import get_kind
+from softcli.experiments.plans import build
+from softcli.experiments.spec import experiment_from_dict
+from softcli.model import RobotModel
+from softcli.config import load_robot_config
+from softcli.soak import frame_gaps, memory_drift_kb, rss_kb, soak_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_frame_gaps_counts_holes_and_repeats():
+    assert frame_gaps(range(100, 140))["missing"] == 0
+    f = list(range(0, 10)) + list(range(13, 21)) + [20] + list(range(25, 30))
+    g = frame_gaps(f)
+    # 0..29 expected; 10-12 and 21-24 missing (7 frames, 2 gaps, the longest 4); 20 seen twice
+    assert g["expected"] == 30 and g["recorded"] == len(f)
+    assert g["missing"] == 7 and g["gaps"] == 2 and g["longest_gap_frames"] == 4 and g["duplicates"] == 1
+
+
+def test_frame_gaps_by_hand():
+    f = [0, 1, 2, 5, 6, 6, 7, 10]
+    g = frame_gaps(f)
+    # expected 0..10 = 11 frames; seen {0,1,2,5,6,7,10} = 7 -> 4 missing (3, 4, 8, 9); two gaps
+    assert g == {"expected": 11, "recorded": 8, "missing": 4, "gaps": 2, "longest_gap_frames": 2, "duplicates": 1}
+    assert frame_gaps([])["expected"] == 0
+    assert frame_gaps([np.nan, 3.0, 4.0])["missing"] == 0
+
+
+def test_memory_drift_after_start_up():
+    samples = [{"t_s": t, "host_kb": 1000.0 + (500 if t < 10 else 0) + t, "emulator_kb": 2000.0}
+               for t in range(0, 100, 5)]
+    m = memory_drift_kb(samples, skip_s=10)
+    assert m["host"]["start_kb"] == 1010.0 and m["host"]["peak_kb"] == 1095.0
+    assert m["host"]["drift_kb"] == pytest.approx(85.0)
+    assert m["emulator"]["drift_kb"] == 0.0
+
+
+def test_rss_of_this_process_is_plausible():
+    kb = rss_kb()
+    if kb is None:
+        pytest.skip("no /proc here")
+    assert 10_000 < kb < 10_000_000
+    assert rss_kb(2**22 + 12345) is None  # no such process
+
+
+@pytest.mark.parametrize("duration", [30.0, 3600.0, 7 * 3600.0])
+def test_soak_experiment_fills_the_duration(duration):
+    d = soak_experiment(duration)
+    exp = experiment_from_dict(d, "soak")
+    model = RobotModel(load_robot_config(ROOT / "configs" / "robot.yaml"))
+    conds = build(exp, model)
+    est = get_kind("holding").estimate_s(exp, conds)
+    assert duration <= est <= duration + 0.5 * len(conds[0:1]) * conds[0].points + 60
+    assert all(c.points == conds[0].points for c in conds)
+
+
+@pytest.mark.slow
+def test_short_soak_over_the_emulators(tmp_path):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    out = subprocess.run([sys.executable, "-m", "softcli", "soak", "--duration-s", "6", "--dwell-s", "0.3",
+                          "--sample-s", "1", "--out", str(tmp_path), "--json"],
+                         capture_output=True, text=True, timeout=240, cwd=tmp_path, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    fig = json.loads(out.stdout)
+    assert fig["status"] == "complete"
+    fr = fig["frames"]
+    assert fr["recorded"] >= 0.9 * 6 * 40
+    # the tracker's frame numbers advance at 40 Hz of the logged span
+    assert abs(fr["expected"] - fig["frames_expected_at_40hz"]) <= 0.05 * fr["expected"] + 2
+    soak_json = next(tmp_path.glob("*-soak/soak.json"))
+    assert json.loads(soak_json.read_text())["frames"] == fr
+    assert fig["memory"]["emulator"]["start_kb"] > 0
