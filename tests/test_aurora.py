@@ -192,20 +192,23 @@ def test_out_of_volume_bit_is_0x40():
 def test_bring_up_sequence_and_close(aurora):
     server, emu = aurora
     client = client_for(server)
-    assert emu.commands == ["INIT:", "COMM:50000", "PHSR:01", "PHSR:02", "PINIT:0A", "PHSR:02",
-                            "PHSR:03", "PENA:0AD", "PHSR:04", "TSTART:"]
+    assert list(emu.commands) == ["INIT:", "COMM:50000", "VER:4", "PHSR:01", "PHSR:02", "PINIT:0A",
+                                  "PHSR:02", "PHSR:03", "PENA:0AD", "PHSR:04", "TSTART:"]
     assert emu.baud == 115200 and emu.tracking and client.handles == [0x0A]
+    # a fresh tracker is at 9600: the INIT at the configured 115200 was noise to it
+    assert client.found_at == "9600 baud" and emu.garbled_bytes == len(ndi.frame_command("INIT:"))
+    assert client.serial_number == emu.serial_number
     assert client.command("BEEP:1") == "1"
     client.close()
-    assert emu.commands[-2:] == ["TSTOP:", "COMM:00000"] and emu.baud == 9600 and not emu.tracking
+    assert list(emu.commands)[-2:] == ["TSTOP:", "COMM:00000"] and emu.baud == 9600 and not emu.tracking
     client.close()  # twice is harmless
 
 
-def test_init_retried_after_break(aurora):
+def test_init_answered_with_an_error_is_asked_again(aurora):
     server, emu = aurora
-    emu.inject("error", code=0x15)  # the first INIT fails, as a tracker left at another baud would
+    emu.inject("error", code=0x15)  # the first INIT the tracker hears fails
     with client_for(server) as client:
-        assert emu.commands.count("INIT:") == 2 and client.tracking
+        assert list(emu.commands).count("INIT:") == 2 and client.tracking
 
 
 def test_sustained_rate_no_frame_twice_and_every_skip_counted(aurora):
@@ -303,14 +306,24 @@ def test_out_of_volume_reported_with_pose_but_flagged(aurora):
 
 
 @pytest.mark.parametrize("mode", ["tx", "bx"])
-def test_corrupted_crc_is_a_protocol_error(aurora, mode):
+def test_one_corrupted_crc_is_retried_a_burst_is_a_protocol_error(aurora, mode):
     server, emu = aurora
+    tol = TX_POS_MM if mode == "tx" else 1e-4
     with client_for(server, mode=mode) as client:
         before = [client.next_frame() for _ in range(5)]
+        sent = emu.commands_received
         emu.inject("corrupt_crc")
-        with pytest.raises(ProtocolError, match="CRC"):
+        after = client.next_frame()  # asked again: the run goes on
+        assert after.tools[0].ok and client.retries == 1
+        assert emu.commands_received - sent >= 2  # the tracker really was asked twice
+        (t, what), = client.retry_log
+        assert f"aurora on {server.path}" in what and "CRC" in what and t <= time.monotonic()
+        assert_truthful(emu, before + [after], tol_mm=tol)
+        emu.inject("corrupt_crc", replies=50)  # a burst: beyond the retries allowed in a row
+        with pytest.raises(ProtocolError, match=f"aurora on {server.path}: .*CRC"):
             client.next_frame()
-        assert_truthful(emu, before, tol_mm=TX_POS_MM if mode == "tx" else 1e-4)
+        assert client.retries == 3  # 1 + the 2 a poll may use
+        emu._corrupt_replies = 0
         assert client.next_frame().tools[0].ok  # the next exchange is clean again
 
 
@@ -333,9 +346,10 @@ def test_stalled_device_times_out(aurora):
     before = [client.next_frame() for _ in range(3)]
     emu.inject("stall")
     start = time.monotonic()
-    with pytest.raises(DeviceTimeout):
+    with pytest.raises(DeviceTimeout, match=f"aurora on {server.path}: no complete reply"):
         client.next_frame()
-    assert 0.25 <= time.monotonic() - start <= 1.5  # the timeout, plus slack for a loaded machine
+    # the poll and its 2 retries, each waiting the timeout (plus slack for a loaded machine)
+    assert 0.85 <= time.monotonic() - start <= 3.0 and client.retries == 2
     assert_truthful(emu, before)
     client.close()  # never raises; TSTOP times out once
     assert client._serial is None

@@ -6,7 +6,17 @@ number changes, so a caller looping at the tracker's 40 Hz gets every frame exac
 the same frame twice. Faults surface as the typed errors of softcli.errors so that a SerialRig can
 vent and stop: a reply that fails its CRC or says ERRORxx -> ProtocolError; no reply in time ->
 DeviceTimeout; the port failing or vanishing -> DeviceLost; the tool missing for too many frames
--> ToolMissing. A single missing or out-of-volume frame is a flagged reading, not an error.
+-> ToolMissing. A single missing or out-of-volume frame is a flagged reading, not an error. Every
+message starts "aurora on <port>:".
+
+Transient faults of a tracking poll (a reply failing its CRC, no reply, a frame number that does
+not move) are retried, since a TX/BX poll is safe to repeat: within a budget of `retries_per_s`
+(a token bucket holding max(1, retries_per_s)) and at most MAX_RETRIES_PER_POLL times in a row.
+Each is counted in `retries` and noted in `retry_log`; beyond the budget the error is raised.
+
+open() finds the tracker at whatever rate it was left at (a host killed while tracking leaves it
+at the session's rate): INIT at the configured baud, then at 9600, then after a serial break
+(which resets it to 9600 and makes it answer RESET), and the unit's serial number is read (VER).
 
 Positions leave this module in metres, in the robot base frame (`to_base`, `sample`); the
 tracker's millimetres stay in ToolReading.position_mm.
@@ -16,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -34,6 +45,10 @@ except ImportError:  # not POSIX
 INIT_SETTLE_S = 0.1  # ndicapi pauses 100 ms after INIT and after COMM before the next command
 BREAK_S = 0.25  # a serial break resets the tracker to 9600 baud; it answers RESET
 MIN_FRAME_WAIT_S = 0.1  # next_frame waits at least this (4 Aurora frames) for a new frame number
+PROBE_TIMEOUT_S = 0.3  # INIT probe at a guessed baud (ndicapi's probe waits 100 ms + 100 ms)
+RESET_TIMEOUT_S = 7.0  # wait for RESET after a break (ndicapi's ndiSerialProbe allows 7 s)
+MAX_RETRIES_PER_POLL = 2  # one poll is tried at most 1 + this many times, whatever the budget
+RETRY_LOG_LEN = 64  # retry_log keeps the latest this many (monotonic_t, what)
 _FRAME_MODULUS = 1 << 32
 
 
@@ -47,14 +62,25 @@ class AuroraClient:
 
     def __init__(self, port: str, baud: int = 115200, timeout_s: float = 0.5, mode: str = "tx",
                  registration=None, max_missing_frames: int = 20, poll_interval_s: float = 0.002,
-                 reply_option: int = ndi.REPLY_TRANSFORMS):
+                 reply_option: int = ndi.REPLY_TRANSFORMS, retries_per_s: float = 3.0,
+                 reset_timeout_s: float = RESET_TIMEOUT_S):
         _check_mode(mode)
         ndi.comm_command(baud)  # validates baud
         if reply_option not in (ndi.REPLY_TRANSFORMS, ndi.REPLY_TRANSFORMS | ndi.REPLY_ALL_TRANSFORMS):
             raise InputError(f"Aurora reply_option = {reply_option:#06x}: allowed 0x0001, 0x0801")
         if not timeout_s > 0 or max_missing_frames < 0:
             raise InputError("Aurora timeout_s must be > 0 and max_missing_frames >= 0")
+        if not (math.isfinite(retries_per_s) and retries_per_s >= 0):
+            raise InputError(f"Aurora retries_per_s = {retries_per_s!r}: allowed a finite number >= 0")
+        if not reset_timeout_s > 0:
+            raise InputError(f"Aurora reset_timeout_s = {reset_timeout_s!r}: allowed > 0")
         self.port, self.baud, self.timeout_s, self.mode = port, baud, float(timeout_s), mode
+        self.retries_per_s, self.reset_timeout_s = float(retries_per_s), float(reset_timeout_s)
+        self.retries = 0  # transient faults retried (CRC, no reply, frame stuck), over this client's life
+        self.retry_log: deque[tuple[float, str]] = deque(maxlen=RETRY_LOG_LEN)  # (monotonic_t, what)
+        self._tokens, self._tokens_t = max(1.0, self.retries_per_s), time.monotonic()
+        self.serial_number: str | None = None  # VER's "NDI S/N:", read at open()
+        self.found_at: str | None = None  # how open() found the tracker, e.g. "115200" or "break"
         self.max_missing_frames = int(max_missing_frames)
         self.poll_interval_s = float(poll_interval_s)
         self.reply_option = reply_option
@@ -70,18 +96,20 @@ class AuroraClient:
 
     # ---- lifecycle ----------------------------------------------------------------------------
     def open(self) -> "AuroraClient":
-        """INIT at 9600 8N1 (break and retry once), COMM to `baud`, PINIT/PENA every tool, TSTART."""
+        """Find the tracker (INIT at `baud`, at 9600, after a break), COMM to `baud`, read its serial
+        number (VER), PINIT/PENA every tool, TSTART."""
         self._last_frame, self.frames_dropped, self.warnings = None, 0, []
+        self.serial_number = self.found_at = None
         try:
             with self._io("open"):
-                self._serial = serial.Serial(self.port, 9600, bytesize=8, parity="N", stopbits=1,
+                self._serial = serial.Serial(self.port, self.baud, bytesize=8, parity="N", stopbits=1,
                                              timeout=self.timeout_s, write_timeout=self.timeout_s,
                                              exclusive=True)
             self._initialise()
             self._expect_okay(ndi.comm_command(self.baud))
             time.sleep(INIT_SETTLE_S)
-            with self._io("switch baud"):
-                self._serial.baudrate = self.baud
+            self._set_baud(self.baud)
+            self.serial_number = self._read_serial_number()
             self._enable_tools()
             self._expect_okay("TSTART:")
             self.tracking = True
@@ -91,7 +119,7 @@ class AuroraClient:
         return self
 
     def close(self) -> None:
-        """TSTOP, COMM back to 9600 (so the next open needs no break), close. Never raises."""
+        """TSTOP, COMM back to 9600 (so the next open finds it at once), close. Never raises."""
         if self._serial is None:
             return
         try:
@@ -115,37 +143,84 @@ class AuroraClient:
         return False
 
     # ---- commands -----------------------------------------------------------------------------
-    def command(self, cmd: str) -> str:
+    def command(self, cmd: str, timeout_s: float | None = None) -> str:
         """Send one text command (CRC added) and return the checked reply text without its CRC."""
         self._send(cmd)
-        return ndi.check_reply(self._read_text())
+        return self._checked(ndi.check_reply, self._read_text(timeout_s))
 
-    def _expect_okay(self, cmd: str) -> None:
-        reply = self.command(cmd)
+    def _expect_okay(self, cmd: str, timeout_s: float | None = None) -> None:
+        reply = self.command(cmd, timeout_s)
         if reply.startswith("WARNING"):
             self.warnings.append(f"{cmd} -> {reply}")
         elif reply != "OKAY":
-            raise ProtocolError(f"Aurora {cmd}: expected OKAY, got {reply[:40]!r}")
+            raise ProtocolError(f"{self._who}: {cmd}: expected OKAY, got {reply[:40]!r}")
 
     def _initialise(self) -> None:
-        """INIT; if it fails (e.g. the tracker is still at another session's baud), break and retry."""
-        try:
-            self._expect_okay("INIT:")
-        except (DeviceTimeout, ProtocolError):
-            self._reset_by_break()
-            self._expect_okay("INIT:")
-        time.sleep(INIT_SETTLE_S)
+        """INIT wherever the tracker is: at `baud` (a session that died left it there), at 9600
+        (power-on, or a clean close), then after a serial break (resets it to 9600, answers RESET)."""
+        tried = []
+        for baud in dict.fromkeys((self.baud, 9600)):
+            self._set_baud(baud)
+            if self._init_at(f"{baud} baud", min(self.timeout_s, PROBE_TIMEOUT_S)):
+                return
+            tried.append(f"INIT at {baud} baud")
+        reset = self._reset_by_break()
+        if self._init_at("break", self.timeout_s):
+            return
+        tried.append(f"a serial break ({'answered RESET' if reset else 'no RESET'}) and INIT at 9600")
+        raise DeviceTimeout(f"{self._who}: no tracker answered: tried {', '.join(tried)} "
+                            f"(is it powered and connected, and is {self.port} its port?)")
 
-    def _reset_by_break(self) -> None:
-        """Serial break at 9600: the tracker resets and answers RESET (a pty passes no break, so an
-        absent answer is tolerated and the INIT retry decides)."""
+    def _init_at(self, where: str, timeout_s: float) -> bool:
+        """INIT at the port's current rate. A tracker that answers with an error (it was left with
+        part of a command in its buffer, which our INIT completed) is asked once more."""
+        for attempt in range(2):
+            try:
+                self._expect_okay("INIT:", timeout_s)
+            except DeviceTimeout:
+                return False  # nobody at this rate (or noise without a CR)
+            except ProtocolError:
+                if attempt:
+                    raise
+                time.sleep(INIT_SETTLE_S)
+                continue
+            self.found_at = where
+            time.sleep(INIT_SETTLE_S)
+            return True
+        return False
+
+    def _reset_by_break(self) -> bool:
+        """Serial break at 9600: the tracker resets and answers RESET (within reset_timeout_s, as
+        ndicapi allows). Whether RESET came back; a pty passes no break, and INIT decides anyway."""
+        self._set_baud(9600)
         with self._io("serial break"):
-            self._serial.baudrate = 9600
             self._serial.reset_input_buffer()
             self._serial.send_break(BREAK_S)
-        with contextlib.suppress(DeviceTimeout, ProtocolError):
-            ndi.check_reply(self._read_text())
+        try:
+            reply = self._checked(ndi.check_reply, self._read_text(self.reset_timeout_s))
+        except (DeviceTimeout, ProtocolError):
+            return False
         time.sleep(INIT_SETTLE_S)
+        return reply == "RESET"
+
+    def _set_baud(self, baud: int) -> None:
+        with self._io(f"set the port to {baud} baud"):
+            if self._serial.baudrate != baud:
+                self._serial.baudrate = baud
+
+    def _read_serial_number(self) -> str | None:
+        """The unit's serial number: the "NDI S/N:" line of VER:4 (VER:0 where 4 is refused);
+        None if neither carries one."""
+        for option in (4, 0):
+            try:
+                text = self.command(f"VER:{option}")
+            except ndi.NDIError:
+                continue
+            for line in text.splitlines():
+                if line.startswith("NDI S/N:"):
+                    return line.split(":", 1)[1].strip() or None
+            return None
+        return None
 
     def _handles(self, which: str) -> list[int]:
         return [h for h, _ in ndi.parse_phsr(self.command(f"PHSR:{which}"))]
@@ -165,35 +240,74 @@ class AuroraClient:
             self._expect_okay(f"PENA:{h:02X}D")
         self.handles = self._handles("04")
         if not self.handles:
-            raise ToolMissing(f"Aurora on {self.port}: no tool enabled (is a sensor plugged in?)")
+            raise ToolMissing(f"{self._who}: no tool enabled (is a sensor plugged in?)")
         self._missing_run = {h: 0 for h in self.handles}
 
     # ---- tracking -----------------------------------------------------------------------------
     def poll(self, mode: str | None = None) -> TrackingFrame:
-        """One TX or BX request: the tracker's latest frame, whether or not it is new."""
+        """One TX or BX request: the tracker's latest frame, whether or not it is new. A reply that
+        fails its CRC, or none in time, is asked for again within the retry budget."""
         mode = _check_mode(mode or self.mode)
         cmd = f"{mode.upper()}:{self.reply_option:04X}"
+        for attempt in range(MAX_RETRIES_PER_POLL + 1):
+            try:
+                return self._poll_once(mode, cmd)
+            except (ndi.NDIError, DeviceLost):
+                raise  # the tracker said no, or the port is gone: repeating cannot help
+            except (ProtocolError, DeviceTimeout) as e:
+                if not self._transient(e) or not self._may_retry(str(e), attempt):
+                    raise
+        raise AssertionError("unreachable")
+
+    def _poll_once(self, mode: str, cmd: str) -> TrackingFrame:
         self._send(cmd)
         if mode == "bx":
-            return ndi.parse_bx(self._read_binary())
-        return ndi.parse_tx(ndi.check_reply(self._read_text()))
+            return self._checked(ndi.parse_bx, self._read_binary())
+        return self._checked(ndi.parse_tx, self._checked(ndi.check_reply, self._read_text()))
+
+    @staticmethod
+    def _transient(e: Exception) -> bool:
+        """A CRC error or a missing/incomplete reply: noise on the line, safe to ask again. A reply
+        with a good CRC that does not parse is the device's fault and is not retried."""
+        return isinstance(e, DeviceTimeout) or "CRC" in str(e)
+
+    def _may_retry(self, what: str, attempt: int) -> bool:
+        """Spend one retry: False (raise) after MAX_RETRIES_PER_POLL in a row or once the budget of
+        retries_per_s is spent. Logged either way."""
+        now = time.monotonic()
+        cap = max(1.0, self.retries_per_s)
+        self._tokens = min(cap, self._tokens + (now - self._tokens_t) * self.retries_per_s)
+        self._tokens_t = now
+        if attempt >= MAX_RETRIES_PER_POLL or self._tokens < 1.0:
+            self.retry_log.append((now, f"not retried (budget {self.retries_per_s:g}/s, "
+                                        f"{attempt} in a row): {what}"))
+            return False
+        self._tokens -= 1.0
+        self.retries += 1
+        self.retry_log.append((now, what))
+        return True
 
     def read(self) -> list[ToolReading]:
         """The readings of the latest frame (no waiting, no missing-frame accounting)."""
         return list(self.poll().tools)
 
     def next_frame(self) -> TrackingFrame:
-        """Poll until the frame number changes; return that frame. ToolMissing once a tool has not
-        been usable for more than max_missing_frames consecutive frames."""
+        """Poll until the frame number changes; return that frame. A frame number stuck for
+        max(timeout_s, 0.1 s) is waited for again within the retry budget, then DeviceTimeout.
+        ToolMissing once a tool has not been usable for more than max_missing_frames consecutive
+        frames."""
         wait_s = max(self.timeout_s, MIN_FRAME_WAIT_S)
-        deadline = time.monotonic() + wait_s
+        deadline, stuck = time.monotonic() + wait_s, 0
         while True:
             frame = self.poll()
             if self._is_new(frame.frame):
                 break
             if time.monotonic() > deadline:
-                raise DeviceTimeout(f"Aurora on {self.port}: frame number stuck at {frame.frame} "
-                                    f"for {wait_s:g} s")
+                e = DeviceTimeout(f"{self._who}: frame number stuck at {frame.frame} for {wait_s:g} s")
+                if not self._may_retry(str(e), stuck):
+                    raise e
+                stuck += 1
+                deadline = time.monotonic() + wait_s
             time.sleep(self.poll_interval_s)
         self._count_missing(frame)
         return frame
@@ -217,14 +331,14 @@ class AuroraClient:
             self._missing_run[h] = run
             if run > self.max_missing_frames:
                 why = "absent from the reply" if reading is None else _flags(reading)
-                raise ToolMissing(f"Aurora tool {h:02X}: {why} for {run} consecutive frames "
+                raise ToolMissing(f"{self._who}: tool {h:02X}: {why} for {run} consecutive frames "
                                   f"(max_missing_frames = {self.max_missing_frames})")
 
     # ---- frames -------------------------------------------------------------------------------
     def to_base(self, reading: ToolReading) -> tuple[np.ndarray, np.ndarray]:
         """(position [m], quaternion w,x,y,z) of a reading in the robot base frame."""
         if reading.position_mm is None or reading.quaternion is None:
-            raise ToolMissing(f"Aurora tool {reading.handle:02X} is {reading.status}: no pose to convert")
+            raise ToolMissing(f"{self._who}: tool {reading.handle:02X} is {reading.status}: no pose to convert")
         R, t = self.registration[:3, :3], self.registration[:3, 3]
         position = R @ (reading.position_mm * 1e-3) + t
         q = _quaternion_multiply(self._q_registration, reading.quaternion / np.linalg.norm(reading.quaternion))
@@ -248,43 +362,73 @@ class AuroraClient:
                       rms_mm=reading.rms_mm, flags=_flags(reading))
 
     # ---- serial I/O ---------------------------------------------------------------------------
+    @property
+    def _who(self) -> str:
+        return f"aurora on {self.port}"
+
+    def _checked(self, parse, data):
+        """parse(data), its ProtocolError (or NDIError) carrying the device and the port."""
+        try:
+            return parse(data)
+        except ProtocolError as e:
+            if not str(e).startswith(self._who):
+                e.args = (f"{self._who}: {e}",)
+            raise
+
     @contextlib.contextmanager
     def _io(self, what: str):
         """Map pyserial's and the OS's failures to the rig's typed errors."""
         try:
             yield
         except serial.SerialTimeoutException as e:
-            raise DeviceTimeout(f"Aurora on {self.port}: {what}: write timed out") from e
+            raise DeviceTimeout(f"{self._who}: {what}: write timed out") from e
         except (serial.SerialException, OSError, _TermiosError) as e:
-            raise DeviceLost(f"Aurora on {self.port}: {what}: {e}") from e
+            raise DeviceLost(f"{self._who}: {what}: {e}") from e
 
     def _send(self, cmd: str) -> None:
         """Drop stale input (a late or partial reply of a failed command), then send."""
         if self._serial is None:
-            raise DeviceLost(f"Aurora on {self.port}: port is not open")
+            raise DeviceLost(f"{self._who}: port is not open")
         with self._io(f"send {cmd}"):
             self._serial.reset_input_buffer()
             self._serial.write(ndi.frame_command(cmd))
 
-    def _read_text(self) -> bytes:
-        """Bytes up to and including CR, within timeout_s (chunked: pyserial's read_until reads 1 byte
-        per call)."""
-        deadline = time.monotonic() + self.timeout_s
+    def _read_text(self, timeout_s: float | None = None) -> bytes:
+        """Bytes up to and including CR, within timeout_s (default self.timeout_s; chunked:
+        pyserial's read_until reads 1 byte per call)."""
+        timeout_s = self.timeout_s if timeout_s is None else float(timeout_s)
+        patient = timeout_s > self.timeout_s  # an empty read is not yet the end (RESET after a break)
+        deadline = time.monotonic() + timeout_s
         buf = bytearray()
-        with self._io("read"):
+        with self._io("read"), self._read_timeout(min(timeout_s, self.timeout_s)):
             while not buf.endswith(b"\r"):
                 chunk = self._serial.read(max(1, self._serial.in_waiting))
                 buf += chunk
-                if not chunk or time.monotonic() > deadline:
-                    raise DeviceTimeout(f"Aurora on {self.port}: no complete reply within "
-                                        f"{self.timeout_s:g} s (got {bytes(buf[:24])!r})")
+                if (not chunk and not patient) or time.monotonic() > deadline:
+                    raise DeviceTimeout(f"{self._who}: no complete reply within {timeout_s:g} s "
+                                        f"(got {bytes(buf[:24])!r})")
         return bytes(buf)
+
+    @contextlib.contextmanager
+    def _read_timeout(self, seconds: float):
+        """The port's read timeout set to `seconds` for a probe, then back (untouched when equal:
+        pyserial reconfigures the port on every change)."""
+        before = self._serial.timeout
+        if before == seconds:
+            yield
+            return
+        self._serial.timeout = seconds
+        try:
+            yield
+        finally:
+            with contextlib.suppress(Exception):
+                self._serial.timeout = before
 
     def _read_exact(self, n: int) -> bytes:
         with self._io("read"):
             data = self._serial.read(n)
         if len(data) < n:
-            raise DeviceTimeout(f"Aurora on {self.port}: BX reply incomplete after {self.timeout_s:g} s "
+            raise DeviceTimeout(f"{self._who}: BX reply incomplete after {self.timeout_s:g} s "
                                 f"({len(data)} of {n} bytes)")
         return data
 

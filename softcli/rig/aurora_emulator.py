@@ -1,15 +1,31 @@
 """A software Aurora behind a pseudo-terminal: the device side of AuroraClient's serial port.
 
 It speaks the subset of the NDI Combined API that the client uses (INIT, COMM, PHSR, PHF, PINIT,
-PENA, TSTART, TSTOP, TX, BX, BEEP, VER and RESET in place of a serial break, which a pty cannot
-carry), checks command CRCs, answers ERRORxx where a tracker would, and injects faults on demand, so
-the client's bring-up, rates and failure paths can be tested without the hardware; clients nobody
-here wrote (ndicapi, scikit-surgerynditracker) drive it too.
+PENA, TSTART, TSTOP, TX, BX, BEEP, VER, and RESET as a stand-in for a serial break), checks command
+CRCs, answers ERRORxx where a tracker would, and injects faults on demand, so the client's bring-up,
+rates and failure paths can be tested without the hardware; clients nobody here wrote (ndicapi,
+scikit-surgerynditracker) drive it too.
 
 Baud rate, as on the tracker: it powers up at 9600 baud; after COMM it answers OKAY at the old rate
 and from then on hears only a client whose line is set to the new rate (the pty's shared termios
-tells the rate the client set), until RESET. Bytes sent at another rate are noise to it: they are
-dropped unanswered and counted in `garbled_bytes`. Replies are built
+tells the rate the client set), until a break. Bytes sent at another rate are noise to it: they are
+dropped unanswered and counted in `garbled_bytes`; a reply sent while the client's line is at
+another rate reaches it as NUL bytes (framing errors, as a POSIX port without IGNPAR delivers them).
+So a tracker left at 115200 by a host that died stays at 115200 for the next session, as a real one
+does, until that session finds it there or sends a break.
+
+The serial break: a pty carries none (Linux's pty driver has no break_ctl, so tcsendbreak on the
+client's end is a silent no-op the emulator cannot see). `serial_break()` is what the tracker does
+when it sees one (power-on state, 9600 baud, then `RESET` + CRC sent at 9600); whoever can observe
+the client's break calls it (tests patch pyserial's send_break to do so). The `RESET:` command does
+the same for clients in other processes; it is not part of NDI's API.
+
+VER answers every reply option with the layout of a VER:0/VER:4 reply, including the
+`NDI S/N: <serial_number>` line third-party NDI wrappers read the serial number from.
+
+Memory stays flat however long it serves: `commands` keeps only the last COMMAND_LOG commands
+(`commands_received` counts all), a line without CR is dropped beyond MAX_LINE bytes, and nothing
+else grows per command or frame. Replies are built
 with the same ndi.format_* functions the parsers invert; the tests also check them against
 hand-written layouts, so a shared mistake does not go unseen.
 
@@ -22,6 +38,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -41,20 +58,29 @@ _PHSR_FILTERS = {  # PHSR reply option -> which handles (by port status)
 }
 FREEZE_TAG = " AURORA Rev 008"  # a firmware whose Combined API has TX and BX (as read after "Freeze Tag:")
 FAULT_KINDS = ("missing", "out_of_volume", "corrupt_crc", "stall", "error", "vanish")
+SERIAL_NUMBER = "EMU00001"  # VER's "NDI S/N:" field (8 characters, as on NDI's units)
+COMMAND_LOG = 512  # commands kept in AuroraEmulator.commands (the tests read the recent ones)
+MAX_LINE = 4096  # bytes without a CR kept before they are dropped as noise (a command is < 100)
 
 
 class AuroraEmulator:
     """PtyServer handler: feed(bytes) in, replies out through the `write` given to bind()."""
 
     def __init__(self, pose_source, rate_hz: float = 40.0, handles=(0x0A,), clock=time.monotonic,
-                 rms_mm: float = 0.05, freeze_tag: str = FREEZE_TAG):
+                 rms_mm: float = 0.05, freeze_tag: str = FREEZE_TAG, serial_number: str = SERIAL_NUMBER):
         if not rate_hz > 0 or not handles:
             raise InputError("AuroraEmulator needs rate_hz > 0 and at least one handle")
         self.pose_source, self.rate_hz, self.clock, self.rms_mm = pose_source, float(rate_hz), clock, rms_mm
         self.handles = tuple(int(h) for h in handles)
         self.freeze_tag = str(freeze_tag)
+        self.serial_number = str(serial_number)
+        if not self.serial_number or not self.serial_number.isprintable() or " " in self.serial_number:
+            raise InputError(f"AuroraEmulator serial_number = {serial_number!r}: allowed a non-empty "
+                             f"printable string without spaces")
         self.garbled_bytes = 0  # bytes heard while the client's line rate differed from ours
-        self.commands: list[str] = []  # every command received (CRC stripped): the tests read it
+        self.commands: deque[str] = deque(maxlen=COMMAND_LOG)  # the latest commands (CRC stripped)
+        self.commands_received = 0  # all of them
+        self.breaks = 0  # serial breaks seen (serial_break calls)
         self.last_exception: BaseException | None = None  # from pose_source, answered as ERROR1A
         self._write, self._vanish, self._line_baud = None, None, None
         self._lock = threading.Lock()
@@ -157,11 +183,34 @@ class AuroraEmulator:
             reply = reply[:end] + wrong + reply[end + len(wrong):]
         return reply
 
+    # ---- the line ------------------------------------------------------------------------------
+    def _client_baud(self) -> int | None:
+        return None if self._line_baud is None else self._line_baud()
+
+    def _send(self, reply: bytes, baud: int) -> None:
+        """Write `reply` as sent at `baud`: NULs (framing errors) if the client listens at another rate."""
+        if self._write is None:
+            return
+        client = self._client_baud()
+        if client is not None and client != baud:
+            reply = b"\0" * max(1, len(reply) * min(client, baud) // max(client, baud))
+        self._write(reply)
+
+    def serial_break(self) -> None:
+        """What the tracker does on a serial break (at any rate): power-on state at 9600 baud, then
+        `RESET` + CRC, sent at 9600. A pty carries no break: call this where the break is seen."""
+        with self._lock:
+            self.breaks += 1
+            self._buffer.clear()
+            self._power_on()
+            if self.clock() >= self._stall_until:
+                self._send(ndi.encode_reply("RESET"), 9600)
+
     # ---- PtyServer handler --------------------------------------------------------------------
     def feed(self, data: bytes) -> None:
         """Bytes from the client: answer each CR-terminated command (none while stalled)."""
         with self._lock:
-            client_baud = None if self._line_baud is None else self._line_baud()
+            client_baud = self._client_baud()
             if client_baud is not None and client_baud != self.baud:
                 self.garbled_bytes += len(data)  # framing errors on a real line: nothing to answer
                 self._buffer.clear()
@@ -172,15 +221,18 @@ class AuroraEmulator:
                 del self._buffer[:end + 1]
                 if self.clock() < self._stall_until:
                     continue
-                reply = self._faulted(*self._answer(line))
-                if self._write is not None:
-                    self._write(reply)
+                baud = self.baud  # the reply goes at the rate the command came at (COMM's OKAY too)
+                self._send(self._faulted(*self._answer(line)), baud)
+            if len(self._buffer) > MAX_LINE:  # no CR in sight: noise, not a command
+                self.garbled_bytes += len(self._buffer)
+                self._buffer.clear()
 
     def _answer(self, line: bytes) -> tuple[bytes, bool]:
         """(reply bytes, is binary). A tracker answers every bad command with an ERRORxx."""
         try:
             name, args = ndi.parse_command(line)
             self.commands.append(f"{name}:{args}")
+            self.commands_received += 1
             if name not in _WITHOUT_INIT and not self.initialised:
                 raise NDIError(0x10, name)
             handler = self._HANDLERS.get(name)
@@ -225,7 +277,8 @@ class AuroraEmulator:
         return "OKAY"
 
     def _cmd_reset(self, args: str) -> str:
-        """What a serial break does: back to power-on state at 9600 baud."""
+        """Not an NDI command: the stand-in for a serial break that a client in another process can
+        send over the pty (at the current rate); back to power-on state at 9600 baud."""
         self._power_on()
         return "RESET"
 
@@ -290,10 +343,13 @@ class AuroraEmulator:
         return "1"
 
     def _cmd_ver(self, args: str) -> str:
-        # the layout of a tracker's VER:0 reply; clients read the "Freeze Tag:" line to tell the
-        # firmware (scikit-surgerynditracker picks TX over BX by it)
-        return (f"Aurora Control Unit (softcli emulator, no hardware)\nFreeze Tag:{self.freeze_tag}\n"
-                f"Freeze Date: 01/01/2026\nReply Option: {args or '0'}\n")
+        # the layout of a tracker's VER:0 / VER:4 reply; clients read the "Freeze Tag:" line to tell
+        # the firmware (scikit-surgerynditracker picks TX over BX by it) and "NDI S/N:" for the unit
+        option = self._option(args, "VER", 0)
+        if option > 5:
+            raise NDIError(0x23, "VER")
+        return (f"Aurora Control Unit (softcli emulator, no hardware)\nNDI S/N: {self.serial_number}\n"
+                f"Freeze Tag:{self.freeze_tag}\nFreeze Date: 01/01/2026\nReply Option: {option}\n")
 
     _HANDLERS = {
         "INIT": _cmd_init, "RESET": _cmd_reset, "COMM": _cmd_comm, "PHSR": _cmd_phsr, "PHF": _cmd_phf,
