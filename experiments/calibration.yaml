@@ -17,3 +17,12 @@ refine_delta_kpa: [0, -15, -30, -45]
 validate_paths:
   - {name: square, shape: square, half_side_m: 0.03, z_m: 0.12, n: 80}
   - {name: heart, shape: heart, width_m: 0.06, height_m: 0.055, z_m: 0.12, n: 80}
+# absolute stiffness (softcli calibrate): known weights at the tip, open loop, at three poses; x, y over a
+# pulley, z hanging. Fits stiffness_scale (and axial_stiffness_scale where the data see it) given E(p).
+# On the simulated rig the rig applies them; on hardware the operator hangs each weight when asked.
+loaded:
+  poses_bar: [[0, 0, 0], [0.8, 0, 0], [1.0, 1.0, 1.0]]
+  loads_g: [0, 10, 20]
+  directions: [x, y, z]
+  hold_s: 1.0
+  repeats: 1

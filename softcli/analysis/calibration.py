@@ -16,6 +16,11 @@ modulus_dict, e_curve_kpa, robot_with_modulus
     The identified law as a config's `modulus:` section, its curve, a robot config using it.
 noise_floor(run_dir, condition, robot_dict)
     What no model can remove from a tracking run's RMSE (tracker scatter, regulator resolution).
+identify_stiffness_scale(points, robot_cfg)
+    Absolute stiffness from the loaded stage (known tip weights at a few poses), given E(p):
+    stiffness_scale s and axial_stiffness_scale a by nonlinear least squares on the measured tips
+    (the deflections from each unloaded reference, and the unloaded tips themselves), with
+    uncertainties s^2 (J^T J)^-1; a is fitted only where the data see it.
 
 The bending angle is folded (acos of the tip tangent's z component, 0..180 deg) while a soft
 robot at 2 bar bends past 180 deg; each step is therefore solved on both branches (theta_m and
@@ -36,7 +41,8 @@ import pandas as pd
 from ..errors import InfeasibleError, InputError
 
 __all__ = ["identify_modulus", "unfold_bending_angles", "modulus_dict", "e_curve_kpa", "robot_with_modulus", "noise_floor", "PARAMS",
-           "E_BOUNDS_KPA"]
+           "E_BOUNDS_KPA", "bending_rows", "loaded_rows", "identify_stiffness_scale", "robot_with_scales",
+           "loaded_predictions", "SCALE_REL_SIGMA_MAX"]
 
 E_BOUNDS_KPA = (20.0, 2000.0)  # the search interval of E* (the seed's robot: ~190-260 kPa)
 SCAN_FACTOR = 1.25  # geometric step of the bracketing scan of E from stiff to soft
@@ -277,7 +283,7 @@ def identify_modulus(points: pd.DataFrame, robot_cfg=None) -> dict:
     cfg = _as_config(robot_cfg)
     warnings: list[str] = []
     notes: list[str] = []
-    steps = _modulus_per_step(points, cfg)
+    steps = _modulus_per_step(bending_rows(points), cfg)
     _note_skipped_steps(steps, warnings, notes)
     _exclude_faulty_angles(steps, warnings)
     _check_bending_planes(steps, warnings)
@@ -729,3 +735,238 @@ def noise_floor(run_dir, condition: str, robot_dict: dict, average_samples: int 
         quant = float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1)))) * 1e3
     return {"total_mm": float(math.hypot(meas, quant)), "measurement_mm": meas, "quantisation_mm": quant,
             "resolution_bar": float(res) if res else None}
+
+
+# =============================================================================================
+# absolute stiffness: stiffness_scale and axial_stiffness_scale from the loaded stage
+# =============================================================================================
+LOADED_TEST = "loaded"  # the `test` of the loaded stage's rows (experiments.kinds.calibration)
+SCALE_BOUNDS = {"stiffness_scale": (0.05, 20.0), "axial_stiffness_scale": (0.05, 50.0)}
+SCALE_REL_SIGMA_MAX = 0.05  # a scale whose 1-sigma exceeds this fraction of it is not identified
+SCALE_CORR_MAX = 0.98  # |correlation| of s and a above this: the data cannot tell them apart
+
+
+def bending_rows(points: pd.DataFrame) -> pd.DataFrame:
+    """The bending-test rows of a calibration run's points (the loaded stage's rows left out)."""
+    if "test" not in points.columns:
+        return points
+    return points[points["test"].astype(str) != LOADED_TEST]
+
+
+def loaded_rows(points: pd.DataFrame) -> pd.DataFrame:
+    """The loaded stage's rows that measured something (a load source, a tracker reading)."""
+    if "test" not in points.columns:
+        return points.iloc[:0]
+    d = points[points["test"].astype(str) == LOADED_TEST]
+    if "load_source" in d.columns:
+        d = d[pd.to_numeric(d["load_source"], errors="coerce") == 1]
+    return d
+
+
+def robot_with_scales(base: dict, scales: dict) -> dict:
+    """The robot config dict `base` with effects stiffness_scale / axial_stiffness_scale set to
+    the given factors (a None factor leaves that effect as `base` has it)."""
+    d = copy.deepcopy(base)
+    eff = dict(d.get("effects") or {})
+    for name, f in scales.items():
+        if f is not None:
+            eff[name] = {"factor": float(f)}
+    d["effects"] = eff
+    return d
+
+
+def _config_scale(robot_dict: dict, name: str) -> float:
+    return float(((robot_dict.get("effects") or {}).get(name) or {}).get("factor", 1.0))
+
+
+def _loaded_arrays(rows: pd.DataFrame, G: int):
+    """Per loaded row: delivered pressures [bar] (the regulators' readings, else the command),
+    tip force [N], measured tip [m]; and the groups (condition) with each one's reference row."""
+    d = rows.reset_index(drop=True)
+    pm = [f"p{i + 1}" for i in range(G)]
+    pc = [f"p{i + 1}_cmd" for i in range(G)]
+    P = d[pc].to_numpy(float)
+    if all(c in d.columns for c in pm):
+        Pm = d[pm].to_numpy(float)
+        P = np.where(np.isfinite(Pm), Pm, P)
+    F = d[["fx_n", "fy_n", "fz_n"]].to_numpy(float)
+    X = d[["x", "y", "z"]].to_numpy(float)
+    groups = []
+    for _, g in d.groupby("condition", sort=False):
+        g = g.sort_values("point")
+        idx = g.index.to_numpy()
+        ref = idx[np.argmin(np.abs(g["load_g"].to_numpy(float)))]
+        groups.append((int(ref), [int(i) for i in idx if i != ref]))
+    return P, F, X, groups
+
+
+def loaded_predictions(robot_dict: dict, P, F, groups, scales: dict) -> tuple[np.ndarray, int]:
+    """Model tips [m] of the loaded rows with the given scale factors; and how many solves did
+    not converge. Each group is solved from its unloaded reference (cold) up its weights (warm),
+    as the weights went on: a continuation, never a jump to another equilibrium."""
+    from ..config import robot_config_from_dict
+    from ..model import RobotModel
+
+    m = RobotModel(robot_config_from_dict(robot_with_scales(robot_dict, scales), "loaded-stage candidate"))
+    tips = np.full((len(P), 3), np.nan)
+    bad = 0
+    for ref, rest in groups:
+        for k, i in enumerate([ref] + rest):
+            r = m.forward(np.clip(P[i], 0.0, m.pressure_max_bar), tip_force=F[i], warm=k > 0)
+            if not r.converged:
+                r = m.forward(np.clip(P[i], 0.0, m.pressure_max_bar), tip_force=F[i], warm=False)
+                bad += not r.converged
+            tips[i] = r.tip
+    return tips, bad
+
+
+def _loaded_residuals(tips, X, groups) -> np.ndarray:
+    """Measured minus model [m]: each loaded tip's deflection from its group's unloaded tip, and
+    the unloaded tips themselves (they see the elongation under pressure, hence E A)."""
+    out = []
+    for ref, rest in groups:
+        out.append(X[ref] - tips[ref])
+        for i in rest:
+            out.append((X[i] - X[ref]) - (tips[i] - tips[ref]))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def identify_stiffness_scale(points: pd.DataFrame, robot_cfg, axial: str | bool = "auto") -> dict:
+    """stiffness_scale s (and axial_stiffness_scale a where the data see it) from the loaded stage.
+
+    points: a calibration run's points (the loaded stage's rows are used: load_g, fx_n..fz_n,
+    the measured tip x, y, z, the delivered pressures p1..pG or the commanded p1_cmd..).
+    robot_cfg: the robot with the identified E(p) (dict, RobotConfig or path); the fit is of the
+    scales given that E(p), because the loaded deflections depend on E(p) times the scale.
+    axial: "auto" (fit a, keep it only if identified), True (always report it), False (fix a at
+    the config's value).
+
+    Least squares over x = (ln s, ln a) of the residuals of _loaded_residuals (scipy trf); the
+    covariance s_r^2 (J^T J)^-1 from a central-difference Jacobian at the optimum, s_r^2 =
+    SSR / (n - k). A scale is `identified` when its relative 1-sigma is at most 5 % (and, for two,
+    their correlation below 0.98) and it is not on a bound. Returns {"scales": {name: {factor,
+    sigma, identified, why}}, "fit": {...}, "per_condition": [...], "warnings", "notes"}.
+    """
+    from scipy.optimize import least_squares
+
+    cfg = _as_config(robot_cfg)
+    base = cfg.to_dict()
+    rows = loaded_rows(points)
+    rows = rows[np.isfinite(rows[["x", "y", "z"]].to_numpy(float)).all(axis=1)] if len(rows) else rows
+    warnings: list[str] = []
+    notes: list[str] = []
+    if rows.empty or not (pd.to_numeric(rows["load_g"], errors="coerce") > 0).any():
+        raise InfeasibleError("absolute stiffness: the loaded stage has no measured tip under a load")
+    G = len(cfg.chambers.groups)
+    P, F, X, groups = _loaded_arrays(rows, G)
+    groups = [(r, rest) for r, rest in groups if rest]
+    names = ["stiffness_scale", "axial_stiffness_scale"]
+    prior = {n: _config_scale(base, n) for n in names}
+
+    def run(free: list[str]):
+        lb = np.log([SCALE_BOUNDS[n][0] for n in free])
+        ub = np.log([SCALE_BOUNDS[n][1] for n in free])
+        x0 = np.clip(np.log([prior[n] for n in free]), lb + 1e-6, ub - 1e-6)
+        fails = [0]
+
+        def res(x):
+            sc = {**prior, **{n: float(np.exp(v)) for n, v in zip(free, x)}}
+            tips, bad = loaded_predictions(base, P, F, groups, sc)
+            fails[0] = bad
+            return _loaded_residuals(tips, X, groups)
+
+        r = least_squares(res, x0, bounds=(lb, ub), method="trf", x_scale=1.0, diff_step=1e-4,
+                          xtol=1e-8, ftol=1e-10, gtol=1e-10, max_nfev=200)
+        x = r.x
+        h = 1e-3
+        J = np.empty((len(r.fun), len(free)))
+        for k in range(len(free)):
+            e = np.zeros(len(free))
+            e[k] = h
+            J[:, k] = (res(x + e) - res(x - e)) / (2 * h)
+        fun = res(x)
+        n, k = len(fun), len(free)
+        dof = n - k
+        s2 = float(fun @ fun / dof) if dof > 0 else float("nan")
+        try:
+            cov = s2 * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            cov = np.full((k, k), np.inf)
+        return {"free": free, "x": x, "cov": cov, "fun": fun, "dof": dof, "s2": s2, "result": r,
+                "fails": fails[0], "on_bound": [nm for nm, v, a, b in zip(free, x, lb, ub) if min(v - a, b - v) < 1e-4]}
+
+    def judge(fit, name):
+        i = fit["free"].index(name)
+        f = float(np.exp(fit["x"][i]))
+        sd_log = float(np.sqrt(fit["cov"][i, i])) if np.isfinite(fit["cov"][i, i]) and fit["cov"][i, i] >= 0 else float("inf")
+        why = None
+        if not np.isfinite(sd_log) or sd_log > SCALE_REL_SIGMA_MAX:
+            why = (f"its 1-sigma is {100 * sd_log:.0f} % of it (more than {100 * SCALE_REL_SIGMA_MAX:g} %)"
+                   if np.isfinite(sd_log) else "the data do not change with it (a singular Jacobian)")
+        elif name in fit["on_bound"]:
+            why = f"the fit ends on its bound ({f:.3g}; allowed {SCALE_BOUNDS[name][0]:g} to {SCALE_BOUNDS[name][1]:g})"
+        elif len(fit["free"]) == 2:
+            c = fit["cov"]
+            rho = float(c[0, 1] / np.sqrt(c[0, 0] * c[1, 1]))
+            if abs(rho) > SCALE_CORR_MAX:
+                why = f"it is {rho:+.3f} correlated with the other scale: the data cannot tell them apart"
+        return {"factor": f, "sigma": f * sd_log if np.isfinite(sd_log) else None,
+                "rel_sigma_pct": 100 * sd_log if np.isfinite(sd_log) else None, "identified": why is None, "why": why}
+
+    fit_axial = axial is True or axial == "auto"
+    fit = run(names if fit_axial else names[:1])
+    scales = {n: judge(fit, n) for n in fit["free"]}
+    if fit_axial and axial == "auto" and not scales["axial_stiffness_scale"]["identified"]:
+        seen = scales["axial_stiffness_scale"]
+        notes.append(f"axial_stiffness_scale is not seen by these loads and poses ({seen['why']}): it is not "
+                     f"identified, and is kept at the config's {prior['axial_stiffness_scale']:g}; stiffness_scale is "
+                     "fitted alone (vertical loads at a bent pose and poses with every group pressurised see it)")
+        fit = run(names[:1])
+        scales = {"stiffness_scale": judge(fit, "stiffness_scale"),
+                  "axial_stiffness_scale": {**seen, "identified": False, "fitted_jointly": True}}
+    elif not fit_axial:
+        scales["axial_stiffness_scale"] = {"factor": prior["axial_stiffness_scale"], "sigma": None,
+                                           "rel_sigma_pct": None, "identified": False, "why": "not fitted (axial: false)"}
+    if not scales["stiffness_scale"]["identified"]:
+        warnings.append(f"stiffness_scale is not identified by the loaded stage ({scales['stiffness_scale']['why']}): "
+                        "use heavier weights, more poses or repeats")
+    if fit["fails"]:
+        warnings.append(f"{fit['fails']} model solve(s) of the loaded stage did not converge at the fitted scales")
+    if not fit["result"].success:
+        warnings.append(f"the stiffness-scale fit did not converge ({fit['result'].message})")
+    per_cond = _loaded_per_condition(rows.reset_index(drop=True), base, P, F, X, groups,
+                                     {n: v["factor"] if v["identified"] or n == "stiffness_scale" else prior[n]
+                                      for n, v in scales.items()}, prior)
+    fun = fit["fun"]
+    rms = float(np.sqrt(np.mean(fun**2))) * 1e3 if len(fun) else float("nan")
+    return {"scales": scales, "prior": prior,
+            "fit": {"free": fit["free"], "n_residuals": int(len(fun)), "dof": int(fit["dof"]),
+                    "rms_mm": rms, "converged": bool(fit["result"].success), "nfev": int(fit["result"].nfev),
+                    "covariance_log": np.asarray(fit["cov"]).tolist(), "conditions": len(groups),
+                    "loads": int(sum(len(r) for _, r in groups))},
+            "per_condition": per_cond, "warnings": warnings, "notes": notes}
+
+
+def _loaded_per_condition(rows, base, P, F, X, groups, fitted: dict, prior: dict) -> list[dict]:
+    """Per loaded condition: the measured compliance along the load and the model's before and
+    after (the config's scales, the fitted ones) [mm/g]."""
+    before, _ = loaded_predictions(base, P, F, groups, prior)
+    after, _ = loaded_predictions(base, P, F, groups, fitted)
+    out = []
+    for ref, rest in groups:
+        f = F[rest]
+        g = np.linalg.norm(f, axis=1) / 9.81e-3
+        u = f / np.linalg.norm(f, axis=1, keepdims=True)
+
+        def slope(T):
+            dfl = np.einsum("ij,ij->i", T[rest] - T[ref], u) * 1e3
+            return float(np.sum(g * dfl) / np.sum(g * g))
+
+        r = rows.loc[ref]
+        out.append({"condition": str(r["condition"]), "direction": str(r["direction"]),
+                    "pose_bar": [float(x) for x in P[ref]], "loads_g": [float(x) for x in g],
+                    "measured_mm_per_g": slope(X), "model_before_mm_per_g": slope(before),
+                    "model_after_mm_per_g": slope(after),
+                    "unloaded_miss_before_mm": float(np.linalg.norm(X[ref] - before[ref]) * 1e3),
+                    "unloaded_miss_after_mm": float(np.linalg.norm(X[ref] - after[ref]) * 1e3)})
+    return out

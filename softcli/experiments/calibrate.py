@@ -1,7 +1,9 @@
 """`softcli calibrate`: the runs of a calibration, in order, and what they come to.
 
-bending run (the calibration kind) -> E(p) identified from its points (analysis.calibration)
--> tracking with the nominal model ("before") -> dE refined on `refine_path` (tracking runs on a
+bending run (the calibration kind, with its loaded stage when the experiment has one) -> E(p)
+identified from its points (analysis.calibration) -> stiffness_scale and axial_stiffness_scale
+from the loaded stage given E(p), then E(p) again given them, until both settle (absolute
+stiffness; said plainly when there is no load source) -> tracking with the nominal model ("before") -> dE refined on `refine_path` (tracking runs on a
 grid, then a bounded 1-D search) -> tracking with the calibrated model ("after") on the
 refinement and validation paths -> noise floor -> calibrated robot config written.
 
@@ -13,6 +15,7 @@ from __future__ import annotations
 import copy
 import datetime as _dt
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +25,8 @@ import pandas as pd
 import yaml
 
 from .. import defaults
-from ..analysis.calibration import identify_modulus, modulus_dict, noise_floor, robot_with_modulus
+from ..analysis.calibration import (identify_modulus, identify_stiffness_scale, loaded_rows, modulus_dict, noise_floor,
+                                    robot_with_modulus, robot_with_scales)
 from ..config import ConfigError, load_rig_sim_config, load_robot_config
 from ..errors import HardwareError, InfeasibleError, InputError
 from ..serialize import plain, write_atomic
@@ -32,11 +36,14 @@ from .spec import experiment_from_dict, load_experiment
 __all__ = ["calibrate", "TrackingRunner", "Tracked", "refine_offset", "verdict_warnings", "write_robot_yaml"]
 
 
-def write_robot_yaml(path: Path, data: dict, comment: str) -> None:
-    """A robot config YAML headed by a one-line comment (what wrote it), replaced atomically."""
+def write_robot_yaml(path: Path, data: dict, comment) -> None:
+    """A robot config YAML headed by a comment (what wrote it: one line, or a list of lines),
+    replaced atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, f"# {comment}\n" + yaml.safe_dump(plain(data), sort_keys=False))
+    lines = [comment] if isinstance(comment, str) else list(comment)
+    head = "".join(f"# {ln}\n" for ln in lines)
+    write_atomic(path, head + yaml.safe_dump(plain(data), sort_keys=False))
 
 
 def _dump(run_dir: Path, data: dict) -> None:
@@ -192,15 +199,17 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
     clock["bending"] = time.perf_counter()
     nominal_path = run_dir / "robot.nominal.yaml"
     write_robot_yaml(nominal_path, nominal.to_dict(), "the nominal robot softcli calibrate started from")
-    ident, ident_mod, ident_dict = _identify(run_dir, nominal)
+    ident, ident_mod, ident_dict, absolute = _identify_with_absolute_stiffness(exp, run_dir, nominal)
     clock["identification"] = time.perf_counter()
     tracker = TrackingRunner(exp, run_dir / "tracking", nominal_path, rig_kind, seed, rig_config, progress)
     tracked = _track_refine_validate(exp, tracker, nominal.to_dict(), ident_mod, ident_dict, refine_evaluations)
-    warnings = list(ident["warnings"]) + tracked.warnings + verdict_warnings(exp, tracked)
-    written = _write_calibrated_config(write_config, run_dir, tracked)
-    result = _calibration_result(run_dir, ident, tracked, tracker, warnings, written, clock)
+    warnings = (list(ident["warnings"]) + absolute["warnings"] + tracked.warnings
+                + verdict_warnings(exp, tracked))
+    written = _write_calibrated_config(write_config, run_dir, tracked, absolute)
+    result = _calibration_result(run_dir, ident, tracked, tracker, warnings, written, clock, absolute)
     _dump(run_dir, result)
-    result["summary"] = _write_calibration_summary(run_dir, bending["summary"], ident, tracked, warnings, written)
+    result["summary"] = _write_calibration_summary(run_dir, bending["summary"], ident, tracked, warnings, written,
+                                                   absolute)
     if report:
         report_subscriber(result)
     return result
@@ -248,17 +257,21 @@ def _calibration_experiment(exp, exp_path):
     return exp, exp_path
 
 
-def _identify(run_dir: Path, nominal):
+def _identify(run_dir: Path, nominal, points=None, base: dict | None = None):
     """E(p) from the bending run's points: (identification, its modulus, the robot config with it).
-    An identification that fails is recorded in calibration.json before the error goes up."""
+    base: the robot config (dict) the model of the identification is (default: the nominal one;
+    with the scales of the loaded stage once they are known). An identification that fails is
+    recorded in calibration.json before the error goes up."""
+    base = nominal.to_dict() if base is None else base
+    points = pd.read_csv(run_dir / "points.csv") if points is None else points
     try:
-        ident = identify_modulus(pd.read_csv(run_dir / "points.csv"), nominal)
+        ident = identify_modulus(points, base)
     except InfeasibleError as e:
         _dump(run_dir, {"run_dir": str(run_dir), "status": "infeasible", "reason": str(e)})
         raise
     ident_mod = modulus_dict(ident, 0.0, nominal.modulus.pressure)
     try:
-        ident_dict = robot_with_modulus(nominal.to_dict(), ident_mod)
+        ident_dict = robot_with_modulus(base, ident_mod)
     except ConfigError as e:  # E(p) <= 0 somewhere in range
         _dump(run_dir, {"run_dir": str(run_dir), "status": "infeasible", "identification": ident,
                         "warnings": list(ident["warnings"])})
@@ -266,6 +279,91 @@ def _identify(run_dir: Path, nominal):
     # what is known so far survives an interruption of the tracking runs
     _dump(run_dir, {"run_dir": str(run_dir), "status": "identified", "identification": ident})
     return ident, ident_mod, ident_dict
+
+
+SCALES = ("stiffness_scale", "axial_stiffness_scale")
+ABSOLUTE_ITERATIONS = 6  # E(p) given the scales, the scales given E(p): at most this many rounds
+ABSOLUTE_TOL = 1e-3  # ... until no scale moves by more than this (relative)
+NOT_CALIBRATED = "absolute stiffness was not calibrated"
+
+
+def _identify_with_absolute_stiffness(exp, run_dir: Path, nominal):
+    """E(p), and the absolute stiffness from the loaded stage where there is one.
+
+    The loaded deflections depend on E(p) times the scale, and the bending angles depend a little
+    on the scales too (the rod's own weight sags it by 1 / stiffness_scale, the elongation under
+    pressure is divided by axial_stiffness_scale and lengthens the bend): the scales are fitted
+    given E(p), E(p) again given the scales, until neither moves. Returns (identification, its
+    modulus, the robot config with both, the absolute-stiffness record)."""
+    points = pd.read_csv(run_dir / "points.csv")
+    base = nominal.to_dict()
+    ident, ident_mod, ident_dict = _identify(run_dir, nominal, points, base)
+    absent = _no_load_source(exp, points)
+    if absent:
+        return ident, ident_mod, ident_dict, {"calibrated": False, "reason": absent, "warnings": [
+            f"{NOT_CALIBRATED}: {absent}; the config keeps its stiffness_scale and axial_stiffness_scale "
+            f"({_scales_text(base)})"], "notes": []}
+    history = []
+    fitted: dict = {}
+    stiff = None
+    for it in range(ABSOLUTE_ITERATIONS):
+        try:
+            stiff = identify_stiffness_scale(points, ident_dict)
+        except InfeasibleError as e:
+            return ident, ident_mod, ident_dict, {"calibrated": False, "reason": str(e),
+                                                  "warnings": [f"{NOT_CALIBRATED}: {e}"], "notes": []}
+        new = {n: v["factor"] for n, v in stiff["scales"].items() if v["identified"]}
+        history.append({"iteration": it + 1, **{n: v["factor"] for n, v in stiff["scales"].items()},
+                        "identified": [n for n in SCALES if n in new], "a_kpa": ident["a_kpa"],
+                        "e0_kpa": ident["e0_kpa"]})
+        moved = max([abs(math.log(new[n] / fitted.get(n, new[n] * 2.0))) for n in new] or [0.0])
+        fitted = new
+        if not new or moved < ABSOLUTE_TOL:
+            break
+        ident, ident_mod, ident_dict = _identify(run_dir, nominal, points, robot_with_scales(base, fitted))
+    scales = stiff["scales"]
+    # the config carries exactly the scales reported (the last fit's), the others as the nominal had them
+    ident_dict = robot_with_modulus(robot_with_scales(base, fitted), ident_mod)
+    ok = scales["stiffness_scale"]["identified"]
+    ax = scales["axial_stiffness_scale"]
+    notes = list(stiff["notes"])
+    if ok:
+        parts = [f"stiffness_scale = {_pm(scales['stiffness_scale'])}"]
+        parts.append(f"axial_stiffness_scale = {_pm(ax)}" if ax["identified"] else
+                     f"axial_stiffness_scale not identified ({ax['why']}), kept at {stiff['prior']['axial_stiffness_scale']:g}")
+        notes.append("absolute stiffness from the loaded stage (1 sigma, given E(p)): " + "; ".join(parts)
+                     + f"; {len(history)} round(s) of E(p) and scales")
+    warnings = list(stiff["warnings"])
+    if not ok:
+        warnings.append(f"{NOT_CALIBRATED}: {scales['stiffness_scale']['why']}")
+    return ident, ident_mod, ident_dict, {
+        "calibrated": bool(ok), "reason": None if ok else scales["stiffness_scale"]["why"],
+        "scales": scales, "prior": stiff["prior"], "fit": stiff["fit"], "per_condition": stiff["per_condition"],
+        "iterations": history, "warnings": warnings, "notes": notes,
+        "effects": {n: {"factor": float(f"{v['factor']:.5g}")} for n, v in scales.items() if v["identified"]}}
+
+
+def _no_load_source(exp, points) -> str | None:
+    """Why the run has no loads to identify absolute stiffness from (None: it has them)."""
+    if getattr(exp, "loaded", None) is None:
+        return "the experiment has no loaded stage (`loaded:`: known weights at the tip at a few poses)"
+    if "test" in points.columns:
+        stage = points[points["test"].astype(str) == "loaded"]
+        if len(stage) and not len(loaded_rows(points)):
+            notes = [str(n) for n in stage.get("note", pd.Series(dtype=str)).dropna().unique() if str(n)]
+            return notes[0] if notes else "no loaded-stage row has a load source"
+    if not len(loaded_rows(points)):
+        return "the loaded stage recorded nothing"
+    return None
+
+
+def _pm(v: dict) -> str:
+    return f"{v['factor']:.4g} +/- {v['sigma']:.2g}" if v.get("sigma") is not None else f"{v['factor']:.4g}"
+
+
+def _scales_text(d: dict) -> str:
+    eff = d.get("effects") or {}
+    return ", ".join(f"{n} {float((eff.get(n) or {}).get('factor', 1.0)):g}" for n in SCALES)
 
 
 def _track_refine_validate(exp, tracker, nominal_dict, ident_mod, ident_dict, refine_evaluations) -> Tracked:
@@ -280,7 +378,7 @@ def _track_refine_validate(exp, tracker, nominal_dict, ident_mod, ident_dict, re
         out.final_mod = dict(ident_mod, delta_kpa=out.refine["best_delta_kpa"])
     else:
         out.warnings.append("the experiment has no refine_path: dE is not refined (0)")
-    out.final_dict = robot_with_modulus(nominal_dict, out.final_mod)
+    out.final_dict = robot_with_modulus(ident_dict, out.final_mod)  # with the scales of the loaded stage
     if paths:
         out.after = tracker.run("after", out.final_dict, paths)
         out.floors = {pth.name: noise_floor(out.after["run_dir"], pth.name, out.final_dict,
@@ -317,18 +415,25 @@ def verdict_warnings(exp, tracked: Tracked) -> list[str]:
     return warnings
 
 
-def _write_calibrated_config(write_config, run_dir: Path, tracked: Tracked) -> str | None:
+def _write_calibrated_config(write_config, run_dir: Path, tracked: Tracked, absolute: dict | None = None) -> str | None:
     if not write_config:
         return None
     m = tracked.final_mod
     e_txt = (f"E(p) = {m['a_kpa']:.4g} + {m['b_kpa']:.4g} tanh({m['c']:.4g} - "
              f"{m['d_per_bar']:.4g} p) {m['delta_kpa']:+.4g} kPa")
     when = _dt.datetime.now().isoformat(timespec="seconds")
-    write_robot_yaml(Path(write_config), tracked.final_dict, f"written by softcli calibrate ({run_dir}, {when}): {e_txt}")
+    lines = [f"written by softcli calibrate ({run_dir}, {when}): {e_txt}"]
+    if absolute is not None and absolute.get("calibrated"):
+        for n, v in absolute["scales"].items():
+            lines.append(f"  {n}: factor = {_pm(v)} (1 sigma, from the loaded stage given E(p))" if v["identified"]
+                         else f"  {n}: not identified ({v['why']}): not written")
+    elif absolute is not None:
+        lines.append(f"  {NOT_CALIBRATED}: {absolute['reason']}")
+    write_robot_yaml(Path(write_config), tracked.final_dict, lines)
     return str(write_config)
 
 
-def _calibration_result(run_dir, ident, tracked: Tracked, tracker, warnings, written, clock) -> dict:
+def _calibration_result(run_dir, ident, tracked: Tracked, tracker, warnings, written, clock, absolute=None) -> dict:
     """calibration.json: the law, its uncertainty, the runs and their RMSEs, the timings."""
     before, after, floor = tracked.before, tracked.after, tracked.floor
     end = time.perf_counter()
@@ -349,7 +454,9 @@ def _calibration_result(run_dir, ident, tracked: Tracked, tracker, warnings, wri
         "unreachable_before": before["unreachable_points"] if before else {},
         "noise_floor_mm": floor,
         "noise_floor_by_path_mm": {k: v["total_mm"] for k, v in tracked.floors.items()},
-        "warnings": warnings, "notes": ident["notes"],
+        "absolute_stiffness": {k: v for k, v in (absolute or {}).items() if k not in ("warnings", "notes")},
+        "effects": (tracked.final_dict.get("effects") or {}),
+        "warnings": warnings, "notes": list(ident["notes"]) + list((absolute or {}).get("notes", [])),
         "runs": {"bending": str(run_dir), "tracking": [r["run_dir"] for r in tracker.runs],
                  "before": before["run_dir"] if before else None, "after": after["run_dir"] if after else None},
         "config_written": written,
@@ -359,7 +466,8 @@ def _calibration_result(run_dir, ident, tracked: Tracked, tracker, warnings, wri
     return plain(result)
 
 
-def _write_calibration_summary(run_dir: Path, summary: dict, ident, tracked: Tracked, warnings, written) -> dict:
+def _write_calibration_summary(run_dir: Path, summary: dict, ident, tracked: Tracked, warnings, written,
+                               absolute=None) -> dict:
     """The bending run's summary.json plus the calibration in short and the shape the report's
     E(p) figure reads (per-step E* and the final law)."""
     m, floor = tracked.final_mod, tracked.floor
@@ -371,6 +479,7 @@ def _write_calibration_summary(run_dir: Path, summary: dict, ident, tracked: Tra
         "rmse_before_mm": tracked.rmse_before, "rmse_after_mm": tracked.rmse_after,
         "reduction_pct": tracked.reduction_pct,
         "noise_floor_mm": floor["total_mm"] if floor else None,
+        "absolute_stiffness": _absolute_summary(absolute),
         "warnings": len(warnings), "config_written": written})
     summary["identification"] = plain({
         "points": [{k: r[k] for k in ("condition", "test", "pressure_bar", "e_kpa")}
@@ -378,3 +487,18 @@ def _write_calibration_summary(run_dir: Path, summary: dict, ident, tracked: Tra
         "fit": {k: m[k] for k in ("a_kpa", "b_kpa", "c", "d_per_bar", "delta_kpa")}})
     write_atomic(run_dir / "summary.json", json.dumps(plain(summary), indent=2))
     return summary
+
+
+def _absolute_summary(absolute: dict | None) -> dict:
+    """summary.json's short account of absolute stiffness: each scale with its 1 sigma, or why not."""
+    if not absolute:
+        return {"calibrated": False, "reason": "not attempted"}
+    if not absolute.get("scales"):
+        return {"calibrated": False, "reason": f"{NOT_CALIBRATED}: {absolute.get('reason')}"}
+    out = {"calibrated": bool(absolute["calibrated"])}
+    for n, v in absolute["scales"].items():
+        out[n] = {"factor": v["factor"], "sigma": v["sigma"], "identified": v["identified"],
+                  "written": bool(v["identified"] and absolute["calibrated"]), "why_not": v.get("why")}
+    if not absolute["calibrated"]:
+        out["reason"] = f"{NOT_CALIBRATED}: {absolute.get('reason')}"
+    return out
