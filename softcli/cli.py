@@ -718,6 +718,9 @@ def calibrate(
                      write_config=str(write_config), rig_config=rig_config, report=not no_report,
                      exp_path=str(path))
     code = res.pop("exit_code", 0)
+    absolute = res.get("absolute_stiffness")
+    if isinstance(absolute, dict) and not absolute.get("calibrated"):  # said plainly, whatever the output format
+        typer.echo(f"softcli: absolute stiffness was not calibrated: {absolute.get('reason')}", err=True)
     if as_json:
         _emit_json(res)
     else:
