@@ -521,3 +521,45 @@ def test_fuzz_parse_bx(raw):
     frame = parse_or_protocol_error(ndi.parse_bx, raw)
     if frame is not None:
         assert_well_formed(frame)
+
+
+# ---- memory: the emulator stays flat over a long run (issue 21, item 8) -------------------------
+def test_emulator_retains_nothing_per_poll():
+    """Many thousand polls straight through the handler (no pty): the emulator keeps a bounded
+    command log and a bounded line buffer, and its allocations do not grow with the polls."""
+    import tracemalloc
+
+    from softcli.rig.aurora_emulator import COMMAND_LOG, MAX_LINE
+
+    now = [0.0]
+    sink = []
+    emu = AuroraEmulator(circle_pose, clock=lambda: now[0]).bind(lambda b: sink.append(len(b)))
+    for cmd in ("INIT:", "PINIT:0A", "PENA:0AD", "TSTART:"):
+        emu.feed(ndi.frame_command(cmd))
+    tx, bx = ndi.frame_command("TX:0001"), ndi.frame_command("BX:0001")
+
+    def polls(n):
+        for i in range(n):
+            now[0] += 1 / 40  # a new frame every poll: the pose is computed afresh each time
+            emu.feed(tx if i % 2 else bx)
+        sink.clear()
+
+    polls(4 * COMMAND_LOG)  # warm: the log is full, every cache populated
+    tracemalloc.start()
+    try:
+        polls(COMMAND_LOG + 100)  # the log's entries now all allocated while traced
+        base = tracemalloc.take_snapshot()
+        polls(2000)
+        emu.feed(b"\x00" * (3 * MAX_LINE))  # a stream of noise without a CR
+        grown = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(base, "filename")
+                    if "aurora_emulator" in s.traceback[0].filename or "ndi.py" in s.traceback[0].filename)
+    finally:
+        tracemalloc.stop()
+    assert emu.commands_received == 4 + 5 * COMMAND_LOG + 100 + 2000
+    assert len(emu.commands) == COMMAND_LOG and list(emu.commands)[-1] == "TX:0001"
+    assert len(emu._buffer) <= MAX_LINE and emu.garbled_bytes >= 2 * MAX_LINE
+    lists = {k: len(v) for k, v in vars(emu).items() if isinstance(v, (list, dict, bytearray))}
+    assert all(n <= 16 for k, n in lists.items() if k != "_buffer"), lists
+    # keeping every command (as before issue 21) retains ~64 bytes a poll: 125 KiB here
+    print(f"\nAurora emulator: {grown / 1024:.1f} KiB retained by its code over 2000 polls")
+    assert grown < 16 * 1024

@@ -11,7 +11,7 @@ message starts "aurora on <port>:".
 
 Transient faults of a tracking poll (a reply failing its CRC, no reply, a frame number that does
 not move) are retried, since a TX/BX poll is safe to repeat: within a budget of `retries_per_s`
-(a token bucket holding max(1, retries_per_s)) and at most MAX_RETRIES_PER_POLL times in a row.
+(a token bucket holding max(1, retries_per_s); 0 turns retries off) and at most MAX_RETRIES_PER_POLL times in a row.
 Each is counted in `retries` and noted in `retry_log`; beyond the budget the error is raised.
 
 open() finds the tracker at whatever rate it was left at (a host killed while tracking leaves it
@@ -78,7 +78,7 @@ class AuroraClient:
         self.retries_per_s, self.reset_timeout_s = float(retries_per_s), float(reset_timeout_s)
         self.retries = 0  # transient faults retried (CRC, no reply, frame stuck), over this client's life
         self.retry_log: deque[tuple[float, str]] = deque(maxlen=RETRY_LOG_LEN)  # (monotonic_t, what)
-        self._tokens, self._tokens_t = max(1.0, self.retries_per_s), time.monotonic()
+        self._tokens, self._tokens_t = self._retry_capacity(), time.monotonic()
         self.serial_number: str | None = None  # VER's "NDI S/N:", read at open()
         self.found_at: str | None = None  # how open() found the tracker, e.g. "115200" or "break"
         self.max_missing_frames = int(max_missing_frames)
@@ -271,12 +271,15 @@ class AuroraClient:
         with a good CRC that does not parse is the device's fault and is not retried."""
         return isinstance(e, DeviceTimeout) or "CRC" in str(e)
 
+    def _retry_capacity(self) -> float:
+        """Retries that may come at once: max(1, retries_per_s); none when retries_per_s is 0."""
+        return max(1.0, self.retries_per_s) if self.retries_per_s > 0 else 0.0
+
     def _may_retry(self, what: str, attempt: int) -> bool:
         """Spend one retry: False (raise) after MAX_RETRIES_PER_POLL in a row or once the budget of
         retries_per_s is spent. Logged either way."""
         now = time.monotonic()
-        cap = max(1.0, self.retries_per_s)
-        self._tokens = min(cap, self._tokens + (now - self._tokens_t) * self.retries_per_s)
+        self._tokens = min(self._retry_capacity(), self._tokens + (now - self._tokens_t) * self.retries_per_s)
         self._tokens_t = now
         if attempt >= MAX_RETRIES_PER_POLL or self._tokens < 1.0:
             self.retry_log.append((now, f"not retried (budget {self.retries_per_s:g}/s, "
