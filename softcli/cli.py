@@ -606,6 +606,8 @@ def emulate(
                                                  "./configs/rig-serial.yaml, else the packaged one)."),
     link: Optional[Path] = typer.Option(None, "--link", help="File shared by separate aurora/teensy emulator processes."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed of the simulated rig."),
+    load_link: Optional[Path] = typer.Option(None, "--load-link", help="Create this file and apply the known "
+                                             "loads a serial run writes to it (its rig-serial `load_link:`)."),
 ):
     """Serve a pseudo-terminal that speaks the device's serial protocol, backed by the simulated rig.
 
@@ -621,8 +623,10 @@ def emulate(
     from . import defaults
 
     link_path = None if device == "both" else (link or default_link_path())
+    if load_link is not None and device != "both":
+        raise InputError(f"--load-link {load_link}: only with `emulate both` (one simulated robot for both ports)")
     backend = make_backend(defaults.rig_config("sim", rig_config), defaults.rig_config("serial", serial_config), seed,
-                           link_path, follow_link=device == "aurora")
+                           link_path, follow_link=device == "aurora", load_link_path=load_link)
     run_forever(serve(device, backend))
 
 

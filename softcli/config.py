@@ -519,6 +519,7 @@ class AuroraPort(ConfigModel):
     timeout_s: number(gt=0, le=10, unit="seconds") = 0.5
     mode: Literal["tx", "bx"] = "tx"
     max_missing_frames: integer(1, 100000) = 20
+    max_retries_per_s: integer(0, 100) = 3  # CRC errors / lost replies resent in any second
 
 
 class TeensyPort(ConfigModel):
@@ -526,6 +527,7 @@ class TeensyPort(ConfigModel):
     baud: integer(9600, 12000000) = 115200
     timeout_s: number(gt=0, le=10, unit="seconds") = 0.2
     watchdog_ms: integer(50, 5000) = 500
+    max_retries_per_s: integer(0, 100) = 3  # garbled or lost replies resent in any second
 
 
 class RigSerialConfig(ConfigModel):
@@ -539,6 +541,9 @@ class RigSerialConfig(ConfigModel):
     registration: Annotated[list[list[Finite]], AfterValidator(_four_by_four)] = Field(
         default_factory=lambda: np.eye(4).tolist())
     operator_prompts: StrictBool = True  # ask the operator to hang each known load
+    # emulators only: a file `softcli emulate --load-link` maps; known loads (and obstacle places)
+    # reach the simulated robot through it, and no operator is asked (softcli.rig.loadlink)
+    load_link: str | None = None
 
     def to_dict(self) -> dict:
         return self.model_dump()

@@ -83,7 +83,8 @@ def test_any_single_changed_body_byte_fails_the_checksum(body, data):
 def test_bring_up_identifies_the_device_and_sets_the_watchdog(served):
     _, emulator = served
     with TeensyClient(served[0].path, [1.5, 1.5, 1.5], watchdog_ms=300) as c:
-        assert (c.info.groups, c.info.pmax_bar, c.info.firmware) == (3, 2.0, "1.0.0")
+        assert (c.info.groups, c.info.pmax_bar, c.info.firmware) == (3, 2.0, "1.1.0")
+        assert c.info.extra["sn"] == f"{emulator.serial_number:08X}" and c.use_setr
         assert emulator.watchdog_ms == 300
         assert emulator.vent_reasons == ["power-up", "command"]  # open() starts from a known state
 
@@ -213,18 +214,36 @@ def test_close_vents_and_is_idempotent(served):
     assert not c.is_open and c.vent() is False
 
 
-def test_a_corrupted_reply_is_a_protocol_error_and_set_is_never_resent(client, served):
+def test_a_corrupted_reply_is_resent_within_the_budget_then_a_protocol_error(client, served):
+    """A garbled reply: the same SET goes out again (idempotent), counted; the device executed it
+    both times and ends at the setpoint. Past max_retries_per_s in one second the error goes up,
+    naming the device and port."""
     _, emulator = served
     emulator.inject("corrupt")
     commands = emulator.commands
-    with pytest.raises(ProtocolError, match="bad checksum"):
-        client.set_pressures([0.4, 0.4, 0.4])
-    assert emulator.commands == commands + 1
+    client.set_pressures([0.4, 0.4, 0.4])
+    assert emulator.commands == commands + 2 and emulator.setpoint_bar == [0.4, 0.4, 0.4]
+    assert client.retries == 1
     emulator.inject("corrupt")
-    client.measured()  # a query is resent once
-    emulator.inject("corrupt", n=2)
-    with pytest.raises(ProtocolError):
+    client.measured()  # a query is resent too
+    assert client.retries == 2
+    time.sleep(1.05)  # a fresh second: the full budget (3) again
+    emulator.inject("corrupt", n=4)
+    with pytest.raises(ProtocolError, match="bad checksum") as err:
         client.measured()
+    assert f"teensy on {served[0].path}" in str(err.value) and "retry budget of 3/s" in str(err.value)
+    assert client.retries == 5  # 2 before, 3 more: the fourth garbled reply in a second is an error
+
+
+def test_a_watchdog_refusal_is_never_resent(client, served):
+    _, emulator = served
+    client.set_pressures([0.3, 0.3, 0.3])
+    emulator._last_command -= 10.0  # as if the host had been silent for 10 s
+    emulator.tick()
+    commands = emulator.commands
+    with pytest.raises(WatchdogVented):
+        client.set_pressures([0.3, 0.3, 0.3])
+    assert emulator.commands == commands + 1 and client.retries == 0
 
 
 def test_a_device_error_reply_carries_the_device_text(client, served):
@@ -233,12 +252,19 @@ def test_a_device_error_reply_carries_the_device_text(client, served):
         client.set_pressures([0.4, 0.4, 0.4])
 
 
-def test_a_stalled_device_is_a_timeout_within_the_timeout(client, served):
-    served[1].inject("stall")
+def test_a_stalled_device_is_retried_then_a_timeout(client, served):
+    served[1].inject("stall")  # one lost reply: resent, answered
+    client.measured()
+    assert client.retries == 1
+    time.sleep(1.05)
+    served[1].inject("stall", n=10)
     t0 = time.monotonic()
-    with pytest.raises(DeviceTimeout):
+    with pytest.raises(DeviceTimeout, match="retry budget of 3/s"):
         client.measured()
-    assert 0.9 * client.timeout_s <= time.monotonic() - t0 < client.timeout_s + 0.5
+    # the first try and three retries, each one timeout long
+    assert 0.9 * 4 * client.timeout_s <= time.monotonic() - t0 < 4 * client.timeout_s + 1.0
+    served[1].clear_faults()
+    time.sleep(1.05)
     client.ping()  # the link recovers once the device answers again
 
 
@@ -339,3 +365,65 @@ def test_random_command_lines_never_crash_the_emulator_and_each_gets_one_reply(l
 def test_errors_are_hardware_errors_with_exit_code_4():
     for cls in (ProtocolError, DeviceTimeout, DeviceLost, WatchdogVented, GarbledLine):
         assert issubclass(cls, HardwareError) and cls.exit_code == 4
+
+
+# ---- SETR (firmware 1.1.0) and the old firmware ---------------------------------------------------
+def test_setr_sets_and_reads_in_one_exchange(client, served):
+    _, emulator = served
+    commands = emulator.commands
+    sent, measured = client.set_and_read([0.8, 0.4, 0.0])
+    assert emulator.commands == commands + 1 and emulator.setpoint_bar == [0.8, 0.4, 0.0]
+    assert sent.tolist() == [0.8, 0.4, 0.0] and measured.shape == (3,)
+    time.sleep(0.4)  # the 50 ms regulator lag has settled
+    _, measured = client.set_and_read([0.8, 0.4, 0.0])
+    assert np.allclose(measured, [0.8, 0.4, 0.0], atol=0.011)
+    assert client.stats["SETR"] == 2 and client.stats["GET?"] == 0
+
+
+def test_setr_refuses_like_set():
+    """The latch, the argument form and the range are checked as for SET (docs: same order)."""
+    emulator = TeensyEmulator(clock=FakeClock())
+    got = send(emulator, "SETR 1.00 2.01 0.00", "SETR 1.00", "SETR 0.50 0.50 0.50")
+    assert [r.code for r in got[:2]] == [2, 4] and got[2].kind == "P"
+    assert emulator.setpoint_bar == [0.5, 0.5, 0.5] and emulator.armed
+
+
+def test_old_firmware_gets_set_then_get_and_no_setr():
+    assert send(TeensyEmulator(firmware="1.0.0"), "SETR 0.10 0.10 0.10")[0].code == 3  # unknown to 1.0.0
+    server, emulator = serve_teensy(firmware="1.0.0")
+    try:
+        with TeensyClient(server.path, [2.0] * 3) as c:
+            assert c.info.firmware == "1.0.0" and "sn" not in c.info.extra and not c.use_setr
+            commands = emulator.commands
+            sent, measured = c.set_and_read([0.5, 0.0, 0.0])
+            assert emulator.commands == commands + 2 and emulator.setpoint_bar == [0.5, 0.0, 0.0]
+            assert c.stats["SET"] == 1 and c.stats["GET?"] == 1 and measured.shape == (3,)
+    finally:
+        server.close()
+
+
+def test_id_reply_with_a_serial_number_fits_the_line():
+    for groups, pmax in ((3, 2.0), (16, 99.99)):
+        emulator = TeensyEmulator(groups=groups, pmax_bar=pmax, serial_number=0xFFFFFFFF)
+        line = frame(emulator._cmd_id([]))
+        assert len(line) - 1 <= 64
+        assert parse_reply(line).info.extra == {"sn": "FFFFFFFF"}
+
+
+def test_the_emulator_keeps_no_per_command_state():
+    """Its memory stays flat: 20000 commands and 3000 vents later nothing has grown with them."""
+    import tracemalloc
+
+    emulator = TeensyEmulator(clock=FakeClock())
+    send(emulator, "SET 0.50 0.00 0.00", "GET?", "VENT")
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    for k in range(3000):
+        for c in ("SETR 0.50 0.10 0.00", "GET?", "PING", "SET 0.40 0.10 0.00", "SETR 0.20 0.00 0.00", "VENT"):
+            emulator.feed(frame(c))
+        emulator.outbox.clear()
+    grown = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(before, "filename")
+                if "teensy" in s.traceback[0].filename)
+    tracemalloc.stop()
+    assert emulator.vent_count >= 3000 and len(emulator.vent_reasons) <= 1000
+    assert grown < 100_000

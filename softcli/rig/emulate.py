@@ -6,6 +6,10 @@ registration in configs/rig-serial.yaml). Run as two processes (`emulate aurora`
 teensy`), the two share the commands through a small memory-mapped link file, so each process
 simulates the same robot under the same command stream; `emulate both` serves both ports from
 one process.
+
+With `--load-link FILE` (softcli.rig.loadlink) the known loads and obstacle places a serial run's
+plan sets reach the simulated robot: the serial rig writes them there instead of asking an
+operator, and the backend applies them before each measurement.
 """
 from __future__ import annotations
 
@@ -54,8 +58,12 @@ class Link:
 class SimBackend:
     """Thread-safe face of a wall-clock SimRig for both emulators (sink and pose source)."""
 
-    def __init__(self, sim, registration=None, link: Link | None = None, follow_link: bool = False):
+    def __init__(self, sim, registration=None, link: Link | None = None, follow_link: bool = False,
+                 load_link=None):
         self.sim = sim
+        self.load_link = load_link  # a loadlink.LoadLink (reader end), or None
+        self._load_seq = -1.0
+        self._obstacle_seq = 0
         self.lock = threading.Lock()
         T = np.eye(4) if registration is None else np.asarray(registration, float)
         self.T_inv = np.linalg.inv(T)  # base -> tracker
@@ -81,7 +89,23 @@ class SimBackend:
         if self.link is not None:
             self.link.write(np.zeros(self.sim.n_groups))
 
+    def _pull_loads(self) -> None:
+        """Apply what the serial rig last wrote to the load link (once per record)."""
+        if self.load_link is None:
+            return
+        seq, head, table = self.load_link.read()
+        if seq == self._load_seq:
+            return
+        self._load_seq = seq
+        with self.lock:
+            self.sim.set_load(self.load_link.load_of(head, table, self.sim._wall0))
+            obs_seq, centre, radius, height = self.load_link.obstacle_of(head)
+            if obs_seq != self._obstacle_seq:
+                self._obstacle_seq = obs_seq
+                self.sim.place_obstacle(centre, radius, height)
+
     def _pull(self) -> None:
+        self._pull_loads()
         if self.follow_link and self.link is not None:
             seq, p = self.link.read(self.sim.n_groups)
             if seq != self._seq:
@@ -101,18 +125,22 @@ class SimBackend:
         return p * 1e3, rot_to_quat(R)
 
 
-def make_backend(rig_sim_config=None, rig_serial_config=None, seed=None, link_path=None, follow_link=False):
+def make_backend(rig_sim_config=None, rig_serial_config=None, seed=None, link_path=None, follow_link=False,
+                 load_link_path=None):
     from ..config import load_rig_serial_config, load_rig_sim_config
+    from .loadlink import LoadLink
     from .sim import SimRig
 
     sim = SimRig(load_rig_sim_config(rig_sim_config), seed=seed, clock="wall").open()
     reg = load_rig_serial_config(rig_serial_config).registration
     link = Link(link_path) if link_path else None
-    return SimBackend(sim, reg, link, follow_link)
+    load_link = LoadLink(load_link_path, create=True) if load_link_path else None
+    return SimBackend(sim, reg, link, follow_link, load_link)
 
 
-def serve(which: str, backend: SimBackend, out=sys.stdout) -> list:
-    """Start the emulators; print each pty path on its own line (flushed); return the servers."""
+def serve(which: str, backend: SimBackend, out=sys.stdout, **teensy_kw) -> list:
+    """Start the emulators; print each pty path on its own line (flushed); return the servers.
+    `teensy_kw` go to the Teensy emulator (firmware=, serial_number=, monitor=)."""
     from .aurora_emulator import serve_aurora
     from .teensy_emulator import serve_teensy
 
@@ -122,7 +150,7 @@ def serve(which: str, backend: SimBackend, out=sys.stdout) -> list:
         servers.append(srv)
         print(srv.path, file=out, flush=True)
     if which in ("teensy", "both"):
-        srv, _ = serve_teensy(backend, groups=backend.sim.n_groups, pmax_bar=backend.sim.pressure_max_bar)
+        srv, _ = serve_teensy(backend, groups=backend.sim.n_groups, pmax_bar=backend.sim.pressure_max_bar, **teensy_kw)
         servers.append(srv)
         print(srv.path, file=out, flush=True)
     return servers

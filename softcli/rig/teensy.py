@@ -9,13 +9,18 @@ never raises, because it is called on every way out.
 The framing helpers (`checksum`, `frame`, `unframe`) and the reply parser live here and are shared
 with the emulator, so both ends of the link cannot disagree on the wire format.
 
-Not thread-safe: one owner (the rig) sends every command.
+Thread-safe: one lock covers each exchange (a command, its reply and any resend of it), so a
+keep-alive thread may feed the watchdog while the main thread sets pressures; no other line can
+fall between a command and its resend.
 """
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import re
+import threading
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -204,9 +209,41 @@ def expect(reply: Reply, kind: str, command: str) -> Reply:
 _ERR_CLASSES = {ERR_WATCHDOG: WatchdogVented, ERR_FRAME: GarbledLine}
 
 
-def format_set(pressures_bar) -> str:
-    """The SET command for pressures already on the 0.01 bar grid."""
-    return "SET " + " ".join(f"{p:.2f}" for p in pressures_bar)
+def format_set(pressures_bar, word: str = "SET") -> str:
+    """The SET (or SETR) command for pressures already on the 0.01 bar grid."""
+    return word + " " + " ".join(f"{p:.2f}" for p in pressures_bar)
+
+
+def firmware_at_least(firmware: str, version: tuple) -> bool:
+    """Whether a firmware string `X.Y.Z` (anything after a `-` or `+` ignored) is `version` or later."""
+    head = re.split(r"[-+]", firmware, maxsplit=1)[0]
+    try:
+        parts = tuple(int(x) for x in head.split("."))
+    except ValueError:
+        return False
+    return parts >= tuple(version)
+
+
+SETR_SINCE = (1, 1, 0)  # firmware that knows SETR (set and read in one exchange)
+
+
+class RetryBudget:
+    """At most `per_s` retries in any sliding second; `count` is every retry ever taken."""
+
+    def __init__(self, per_s: int):
+        self.per_s = int(per_s)
+        self.count = 0
+        self._times: collections.deque = collections.deque()
+
+    def take(self) -> bool:
+        now = time.monotonic()
+        while self._times and now - self._times[0] >= 1.0:
+            self._times.popleft()
+        if len(self._times) >= self.per_s:
+            return False
+        self._times.append(now)
+        self.count += 1
+        return True
 
 
 # ---- the client ------------------------------------------------------------------------------------
@@ -217,24 +254,35 @@ class TeensyClient:
     `limits_field` is that field's name as the user wrote it, so a refusal names it.
     """
 
-    # Commands that change nothing when repeated may be resent once after a garbled reply.
-    # SET is deliberately absent: see set_pressures.
-    QUERY_RETRIES = 1
-
     def __init__(self, port: str, limits_bar, baud: int = 115200, timeout_s: float = 0.2,
-                 watchdog_ms: int = 500, limits_field: str = "limits_bar"):
+                 watchdog_ms: int = 500, limits_field: str = "limits_bar", max_retries_per_s: int = 3,
+                 use_setr: bool | None = None):
         self.port = port
         self.limits_field = limits_field
         self.limits_bar = _check_limits(limits_bar, limits_field)
         self.baud = int(baud)
         self.timeout_s = float(timeout_s)
         self.watchdog_ms = _check_watchdog(watchdog_ms)
+        self.retry_budget = RetryBudget(_check_retries(max_retries_per_s))
+        self.use_setr = use_setr  # None: from the firmware version ID? reports
         self.info: DeviceInfo | None = None
         self.last_sent_bar: np.ndarray | None = None
         self.last_clamped = False  # the last set_pressures had to clamp
         self.clamp_count = 0  # how many set_pressures calls clamped, for the run record
         self.last_device_ms: int | None = None
+        self.last_exchange = 0.0  # time.monotonic() of the last complete exchange (fed the watchdog)
+        self.pressurised = False  # a SET went out since the last confirmed VENT
+        self.stats = collections.Counter()  # exchanges by command word, timeouts, garbled, err5
+        self._lock = threading.RLock()
         self._ser: serial.Serial | None = None
+
+    @property
+    def retries(self) -> int:
+        return self.retry_budget.count
+
+    @property
+    def where(self) -> str:
+        return f"teensy on {self.port}"
 
     @property
     def n_groups(self) -> int:
@@ -255,10 +303,13 @@ class TeensyClient:
             return self
         self._ser = self._open_port()
         try:
-            self._ser.reset_input_buffer()
-            self._ser.write(b"\n")  # ends any half line a previous session left in the device buffer
+            with self._lock:
+                self._ser.reset_input_buffer()
+                self._ser.write(b"\n")  # ends any half line a previous session left in the device buffer
             self.info = self._query("ID?", "ID").info
             self._check_device(self.info)
+            if self.use_setr is None:
+                self.use_setr = firmware_at_least(self.info.firmware, SETR_SINCE)
             self._query(f"WDT {self.watchdog_ms}", "OK")
             self._query("VENT", "OK")
         except BaseException:
@@ -274,7 +325,8 @@ class TeensyClient:
             return
         if not getattr(self, "_vent_tried", False):  # vented (or tried: said once) since the last SET
             self.vent()
-        ser, self._ser = self._ser, None
+        with self._lock:
+            ser, self._ser = self._ser, None
         try:
             ser.close()
         except PORT_ERRORS as exc:
@@ -294,22 +346,42 @@ class TeensyClient:
         Clamping, not refusing: the controller may ask for a little more than the limit and the
         safe answer is the limit. `last_clamped`/`clamp_count` record that it happened.
 
-        No retry: if the reply is lost we do not know whether the SET was applied, and a
-        resent SET can land after the controller (or a VENT on the exit path) has moved on,
-        re-pressurising the robot with a stale setpoint. The error goes up; the caller's next
-        tick sends a fresh setpoint, or the runner vents.
+        A lost or garbled reply is retried within the retry budget with the same setpoints: a
+        SET is idempotent, and the resend goes out under the same lock as the first line, so no
+        VENT of this host can fall between the two (the device handles lines in order).
         """
         sent = self._clamp(pressures_bar)
         self._vent_tried = False  # pressurised again: the next exit must vent
-        self._command(format_set(sent), "OK")
+        self.pressurised = True
+        self._query(format_set(sent), "OK")
         self.last_sent_bar = sent
         return sent
 
+    def set_and_read(self, pressures_bar) -> tuple[np.ndarray, np.ndarray]:
+        """Command group pressures and read the delivered ones in the same tick: (sent, measured).
+
+        One `SETR` exchange on firmware that has it (ID? reports 1.1.0 or later), else `SET`
+        then `GET?` (protocol 1.0). Both are retried within the budget like any other command.
+        """
+        sent = self._clamp(pressures_bar)
+        self._vent_tried = False
+        self.pressurised = True
+        with self._lock:
+            if self.use_setr:
+                reply = self._query(format_set(sent, "SETR"), "P")
+                self.last_sent_bar = sent
+                return sent, self._pressures_of(reply)
+            self._query(format_set(sent), "OK")
+            self.last_sent_bar = sent
+            return sent, self.measured()
+
     def measured(self) -> np.ndarray:
         """Delivered pressures [bar] as the device measures them (GET?)."""
-        reply = self._query("GET?", "P")
+        return self._pressures_of(self._query("GET?", "P"))
+
+    def _pressures_of(self, reply: Reply) -> np.ndarray:
         if len(reply.pressures_bar) != self.n_groups:
-            raise ProtocolError(f"teensy sent {len(reply.pressures_bar)} pressures, expected "
+            raise ProtocolError(f"{self.where}: sent {len(reply.pressures_bar)} pressures, expected "
                                 f"{self.n_groups}: {reply.body!r}")
         self.last_device_ms = reply.t_ms
         return np.array(reply.pressures_bar, dtype=float)
@@ -330,6 +402,7 @@ class TeensyClient:
         self._vent_tried = True
         try:
             self._query("VENT", "OK")
+            self.pressurised = False
             return True
         except Exception as exc:  # noqa: BLE001 - whatever went wrong, the exit path must go on
             log.warning("teensy %s: VENT not confirmed (%s); the device watchdog vents within %d ms",
@@ -343,13 +416,13 @@ class TeensyClient:
             return serial.Serial(self.port, self.baud, timeout=self.timeout_s,
                                  write_timeout=self.timeout_s, exclusive=True)
         except PORT_ERRORS as exc:
-            raise DeviceLost(f"teensy port {self.port}: cannot open ({exc})") from exc
+            raise DeviceLost(f"{self.where}: cannot open the port ({exc})") from exc
 
     def _check_device(self, info: DeviceInfo) -> None:
         """Refuse limits the device itself does not allow: its pmax is the firmware's hard stop."""
         if info.groups != self.n_groups:
             raise InputError(f"{self.limits_field} = {self.limits_bar.tolist()} has {self.n_groups} "
-                             f"groups but the device on {self.port} reports groups={info.groups}")
+                             f"groups but the {self.where} reports groups={info.groups}")
         for i, limit in enumerate(self.limits_bar.tolist()):
             if limit > info.pmax_bar + 1e-9:
                 raise InputError(f"{self.limits_field}[{i}] = {limit:g} bar (group {i + 1}) exceeds the device's "
@@ -369,26 +442,47 @@ class TeensyClient:
         return sent
 
     def _query(self, command: str, kind: str) -> Reply:
-        """A command that is harmless to repeat: resent once if its reply (or our line) was garbled."""
-        for attempt in range(self.QUERY_RETRIES + 1):
-            try:
-                return self._command(command, kind)
-            except GarbledLine as exc:
-                if attempt == self.QUERY_RETRIES:
+        """One exchange, resent after a garbled reply (or ERR 1) or no reply within the timeout,
+        while the retry budget (max_retries_per_s in any second) lasts; beyond it the error goes up.
+
+        Every command of the protocol is safe to repeat: queries change nothing, SET/SETR carry
+        the same setpoints, VENT and WDT end in the same state. An ERR 5 (watchdog vented) or any
+        other refusal is never resent: it is an answer, not a glitch.
+        """
+        with self._lock:
+            self.stats[command.split(" ", 1)[0]] += 1
+            while True:
+                try:
+                    reply = self._command(command, kind)
+                    self.last_exchange = time.monotonic()
+                    return reply
+                except (GarbledLine, DeviceTimeout) as exc:
+                    self.stats["timeouts" if isinstance(exc, DeviceTimeout) else "garbled"] += 1
+                    if self._ser is None or not self.retry_budget.take():
+                        if self.retry_budget.count:
+                            raise type(exc)(f"{exc} (retry budget of {self.retry_budget.per_s}/s spent; "
+                                            f"{self.retry_budget.count} retries in this session)") from None
+                        raise
+                    log.warning("%s: %s failed (%s); retry %d", self.where, command.split(" ", 1)[0], exc,
+                                self.retry_budget.count)
+                except WatchdogVented:
+                    self.stats["err5"] += 1
+                    self.last_exchange = time.monotonic()
                     raise
-                log.info("teensy %s: %s garbled (%s); resending", self.port, command, exc)
-        raise AssertionError("unreachable")
 
     def _command(self, command: str, kind: str) -> Reply:
         """Send one line, read exactly one reply line, check it is the reply `command` calls for."""
         if self._ser is None:
-            raise DeviceLost(f"teensy {self.port}: port not open")
+            raise DeviceLost(f"{self.where}: port not open")
         line = self._transact(frame(command))
         try:
             reply = parse_reply(line)
         except ProtocolError as exc:  # same class, with the port and command added
-            raise type(exc)(f"teensy {self.port}, reply to {command!r}: {exc}") from None
-        return expect(reply, kind, command)
+            raise type(exc)(f"{self.where}, reply to {command!r}: {exc}") from None
+        try:
+            return expect(reply, kind, command)
+        except ProtocolError as exc:
+            raise type(exc)(f"{self.where}: {exc}") from None
 
     def _transact(self, data: bytes) -> bytes:
         """Write a line and read the one reply; map pyserial's failures onto softcli's errors.
@@ -401,13 +495,15 @@ class TeensyClient:
             self._ser.write(data)
             line = self._ser.read_until(b"\n", MAX_LINE + 2)
         except serial.SerialTimeoutException as exc:
-            raise DeviceTimeout(f"teensy {self.port}: write blocked for {self.timeout_s:g} s") from exc
+            raise DeviceTimeout(f"{self.where}: write blocked for {self.timeout_s:g} s") from exc
         except PORT_ERRORS as exc:
-            raise DeviceLost(f"teensy {self.port}: port failed ({exc})") from exc
+            raise DeviceLost(f"{self.where}: port failed ({exc})") from exc
+        except (TypeError, AttributeError) as exc:  # the port was closed under us by another thread
+            raise DeviceLost(f"{self.where}: port closed ({exc})") from exc
         if not line.endswith(b"\n"):
             if len(line) > MAX_LINE:
-                raise ProtocolError(f"teensy {self.port}: reply longer than {MAX_LINE} bytes: {_show(line)}")
-            raise DeviceTimeout(f"teensy {self.port}: no reply to {data.decode().strip()!r} within "
+                raise ProtocolError(f"{self.where}: reply longer than {MAX_LINE} bytes: {_show(line)}")
+            raise DeviceTimeout(f"{self.where}: no reply to {data.decode().strip()!r} within "
                                 f"{self.timeout_s:g} s" + (f" (partial {_show(line)})" if line else ""))
         return line
 
@@ -420,6 +516,12 @@ def _check_limits(limits_bar, name: str) -> np.ndarray:
     if limits.size == 0 or not all(math.isfinite(x) and x >= 0 for x in limits.tolist()):
         raise InputError(f"{name} = {limits.tolist()}: need one finite maximum >= 0 bar per group")
     return limits
+
+
+def _check_retries(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 100:
+        raise InputError(f"max_retries_per_s = {value!r}: allowed 0 to 100 (integer)")
+    return value
 
 
 def _check_watchdog(watchdog_ms) -> int:

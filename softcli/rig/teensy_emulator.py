@@ -21,7 +21,7 @@ from .teensy import (DEVICE_NAME, ERR_ARGUMENT, ERR_FAULT, ERR_FRAME, ERR_RANGE,
                      ERR_UNKNOWN, ERR_WATCHDOG, MAX_LINE, WATCHDOG_MAX_MS, WATCHDOG_MIN_MS, frame,
                      unframe)
 
-FIRMWARE_VERSION = "1.0.0"
+FIRMWARE_VERSION = "1.1.0"  # 1.1.0: SETR and the sn= field of ID?; "1.0.0" emulates the old firmware
 DEFAULT_WATCHDOG_MS = 500
 FAULT_KINDS = ("corrupt", "stall", "error")
 
@@ -79,9 +79,16 @@ class TeensyEmulator:
     Thread-safe: the pty thread feeds and ticks while a test injects faults and reads state.
     """
 
-    def __init__(self, sink=None, groups: int = 3, pmax_bar: float = 2.0, clock=time.monotonic):
+    def __init__(self, sink=None, groups: int = 3, pmax_bar: float = 2.0, clock=time.monotonic,
+                 firmware: str = FIRMWARE_VERSION, serial_number: int | None = None, monitor: bool = True):
         if not 1 <= int(groups) <= 16 or not 0 < pmax_bar < 100:
             raise InputError(f"groups = {groups}, pmax_bar = {pmax_bar}: allowed 1..16 groups, 0 < pmax < 100 bar")
+        if firmware not in ("1.0.0", "1.1.0"):
+            raise InputError(f"firmware = {firmware!r}: allowed 1.0.0, 1.1.0")
+        self.firmware = firmware
+        # the board's own id (a Teensy's is burnt into its OTP fuses): 32 bits, 8 hex digits in ID?
+        self.serial_number = (id(self) * 2654435761) % 2**32 if serial_number is None else int(serial_number) % 2**32
+        self.monitor = bool(monitor)  # False: the monitor outputs are unwired, every reading is 0.00
         self.groups = int(groups)
         self.pmax_cbar = round(pmax_bar * 100)
         self.sink = sink if sink is not None else FirstOrderRegulators(self.groups, clock=clock)
@@ -98,10 +105,16 @@ class TeensyEmulator:
         self.setpoint_bar = [0.0] * self.groups
         self.armed = False  # a SET was applied since the last vent: the watchdog is running
         self.latched = False  # vented by the watchdog: the next SET is refused with ERR 5
+        # why it vented, oldest first; bounded (a soak vents on every condition): the newest 500 to
+        # 1000, while `vent_count` and `watchdog_vents` count all of them
         self.vent_reasons: list[str] = []
+        self._vents = 0
+        self._watchdog_vents = 0
         self.commands = 0  # valid commands received (checksum right, command known)
         self._commands = {"ID?": self._cmd_id, "SET": self._cmd_set, "GET?": self._cmd_get,
                           "VENT": self._cmd_vent, "WDT": self._cmd_wdt, "PING": self._cmd_ping}
+        if firmware != "1.0.0":
+            self._commands["SETR"] = self._cmd_setr
         self._vent("power-up")
 
     # ---- PtyServer handler interface -------------------------------------------------------------
@@ -138,7 +151,11 @@ class TeensyEmulator:
 
     @property
     def vent_count(self) -> int:
-        return len(self.vent_reasons)
+        return self._vents
+
+    @property
+    def watchdog_vents(self) -> int:
+        return self._watchdog_vents
 
     @property
     def last_vent_reason(self) -> str:
@@ -212,12 +229,18 @@ class TeensyEmulator:
         self.armed = False
         self.latched = reason == "watchdog"
         self.vent_reasons.append(reason)
+        if len(self.vent_reasons) > 1000:
+            del self.vent_reasons[:500]
+        self._vents += 1
+        self._watchdog_vents += reason == "watchdog"
 
     # ---- commands --------------------------------------------------------------------------------
     def _cmd_id(self, args) -> str:
         _no_args("ID?", args)
-        return (f"ID {DEVICE_NAME} {FIRMWARE_VERSION} groups={self.groups} "
-                f"pmax_bar={self.pmax_cbar / 100:.2f}")
+        body = f"ID {DEVICE_NAME} {self.firmware} groups={self.groups} pmax_bar={self.pmax_cbar / 100:.2f}"
+        if self.firmware != "1.0.0":
+            body += f" sn={self.serial_number:08X}"
+        return body
 
     def _cmd_set(self, args) -> str:
         if self.latched:
@@ -234,9 +257,15 @@ class TeensyEmulator:
         self.armed = True
         return "OK"
 
+    def _cmd_setr(self, args) -> str:
+        """SET, then the GET? reply: one exchange per control tick (firmware 1.1.0)."""
+        self._cmd_set(args)
+        return self._cmd_get([])
+
     def _cmd_get(self, args) -> str:
         _no_args("GET?", args)
-        values = " ".join(f"{p:.2f}" for p in self.sink.measured_pressures_bar())
+        readings = self.sink.measured_pressures_bar() if self.monitor else [0.0] * self.groups
+        values = " ".join(f"{p:.2f}" for p in readings)
         return f"P {values} t={self.device_ms()}"
 
     def _cmd_vent(self, args) -> str:
