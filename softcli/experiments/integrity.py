@@ -11,6 +11,11 @@ The runner calls these; each is a small rule with a reason:
 - set_aside_unfinished: rows of a condition that was not finished are moved to partial/ (kept,
   never counted), so after any interruption each condition has exactly its points.
 - signals_as_interrupts: SIGTERM and SIGHUP end a run as Ctrl-C does (vent, `interrupted`).
+- RunSignals: SIGINT, SIGTERM and SIGHUP stop a run once: the first raises where the run is, every
+  later one (a double Ctrl-C) is noted and ignored until the run has vented and recorded its end;
+  `shield()` defers them around what must not be cut short (the vent, the end record).
+- without_port_paths: what a resume compares of the rig leaves out where its devices are plugged
+  in (a re-enumerated /dev/ttyUSB1 is the same rig); devices are matched by identity instead.
 """
 from __future__ import annotations
 
@@ -28,7 +33,8 @@ from ..errors import InputError
 
 __all__ = ["RunLock", "SignalInterrupt", "fingerprint", "first_difference", "check_same_experiment",
            "repair_torn_tail", "set_aside_unfinished", "log_clock_end", "signals_as_interrupts",
-           "is_disk_full", "SpaceReserve", "LOCK_NAME", "PARTIAL_DIR"]
+           "is_disk_full", "SpaceReserve", "LOCK_NAME", "PARTIAL_DIR", "RunSignals", "without_port_paths",
+           "lock_holder", "check_devices", "comparable"]
 
 LOCK_NAME = "run.lock"
 PARTIAL_DIR = "partial"
@@ -96,11 +102,65 @@ class RunLock:
         self.release()
 
 
+def lock_holder(run_dir) -> int | None:
+    """The pid of a live process that holds `run_dir`'s run.lock, else None (no lock, or a stale one)."""
+    lock = RunLock(run_dir)
+    pid = lock._holder()
+    if pid is None or pid == os.getpid() or not _alive(pid):
+        return None
+    return pid
+
+
 # ---- the same experiment on resume ------------------------------------------------------------
 def fingerprint(*parts) -> str:
     """sha256 of the canonical JSON of the parts (the experiment, the robot, the rig as run)."""
     text = json.dumps(parts, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+PORT_KEYS = ("port", "load_link", "link", "link_path")
+
+
+def _is_port_key(key) -> bool:
+    k = str(key)
+    return k in PORT_KEYS or k.endswith("_port") or k.endswith("_link")
+
+
+def without_port_paths(rig: dict):
+    """The rig as run.yaml records it, minus the paths its devices are plugged in at
+    (aurora.port, teensy.port, a load link): a resume compares this, and the devices' identity."""
+    if isinstance(rig, dict):
+        return {k: without_port_paths(v) for k, v in rig.items() if not _is_port_key(k)}
+    if isinstance(rig, list):
+        return [without_port_paths(v) for v in rig]
+    return rig
+
+
+def comparable(as_run: dict) -> dict:
+    """The run as a resume compares it (and the fingerprint hashes it): the rig without port paths."""
+    return {k: (without_port_paths(v) if k == "rig" else v) for k, v in as_run.items()}
+
+
+def check_devices(recorded: dict | None, now: dict | None, run_dir) -> None:
+    """Refuse to resume `run_dir` on devices other than those it was measured with (by identity:
+    the tracker's serial number, the controller's ID), whatever port they are on now."""
+    if not recorded or not now:
+        return
+    for name in sorted(set(recorded) & set(now)):
+        a, b = recorded[name], now[name]
+        if a is None or b is None or a == b:
+            continue
+        raise InputError(f"--resume {run_dir}: the {name} is {_plain_text(b)}, but the run was measured with "
+                         f"{_plain_text(a)}; connect that device (any port will do), or start a new run")
+
+
+def _plain_text(v) -> str:
+    from ..serialize import plain
+
+    v = plain(v)
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {x}" for k, x in v.items()) + "}"
+    return repr(v) if isinstance(v, str) else str(v)
 
 
 def first_difference(a, b, where: str = "") -> str | None:
@@ -137,7 +197,8 @@ def check_same_experiment(meta: dict, now: dict, run_dir) -> None:
     """Refuse to resume `run_dir` if the experiment, robot or rig config differ from those recorded.
 
     `now` maps the run.yaml keys ("experiment", "robot", "rig") to what this process would run."""
-    recorded = {k: meta.get(k) for k in now}
+    now = comparable(now)
+    recorded = comparable({k: meta.get(k) for k in now})
     if meta.get("fingerprint") and meta["fingerprint"] == fingerprint(*(now[k] for k in now)):
         return
     key = first_difference(recorded, now)
@@ -269,6 +330,87 @@ def signals_as_interrupts(signals=(signal.SIGTERM, signal.SIGHUP)):
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+
+
+class RunSignals:
+    """SIGINT, SIGTERM and SIGHUP during a run (main thread only; elsewhere a no-op).
+
+    The first signal raises where the run is (KeyboardInterrupt for SIGINT, SignalInterrupt for
+    the others), so the run stops as Ctrl-C stops it. From then on the run is `stopping`: every
+    further signal is noted on stderr and ignored, so a double Ctrl-C cannot cut short the vent or
+    the end record. Inside `shield()` a first signal is held and raised when the block ends."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self):
+        self.stopping = False
+        self.first: int | None = None
+        self._held: int | None = None
+        self._shields = 0
+        self._announcing = False
+        self._previous: dict = {}
+
+    def _raise(self, signum: int):
+        self.stopping = True
+        self.first = signum
+        self._announcing = True  # a signal that lands while this is said is ignored without a line before it
+        _write_stderr(f"softcli: {signal.Signals(signum).name}: stopping: venting and recording the run "
+                      "(a further signal is ignored until that is done)\n")
+        self._announcing = False
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SignalInterrupt(signum)
+
+    def _handler(self, signum, frame):
+        if self.stopping:
+            if self._announcing:
+                return
+            _write_stderr(f"softcli: {signal.Signals(signum).name} ignored: already stopping "
+                          "(venting and recording the run)\n")
+            return
+        if self._shields:
+            self._held = self._held or signum
+            return
+        self._raise(signum)
+
+    def stop_now(self) -> None:
+        """The run is ending (any reason): later signals are noted, not raised."""
+        self.stopping = True
+
+    @contextlib.contextmanager
+    def shield(self):
+        self._shields += 1
+        try:
+            yield
+        finally:
+            self._shields -= 1
+        if not self._shields and self._held is not None and not self.stopping:
+            signum, self._held = self._held, None
+            self._raise(signum)
+
+    def __enter__(self) -> "RunSignals":
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                if s == signal.SIGINT and signal.getsignal(s) is signal.SIG_IGN:
+                    continue  # started with Ctrl-C ignored (a background job): leave it so
+                try:
+                    self._previous[s] = signal.signal(s, self._handler)
+                except (OSError, ValueError):
+                    pass
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+        self._previous = {}
+
+
+def _write_stderr(text: str) -> None:
+    """From a signal handler: one os.write, never a buffered print (that is not reentrant)."""
+    with contextlib.suppress(OSError):
+        os.write(2, text.encode())
 
 
 class SpaceReserve:

@@ -6,6 +6,10 @@
   configured robot, no load), with the unreachable ones named;
 - refuse_all_unreachable: an experiment none of whose waypoints the robot can reach is refused
   (exit 3) before a run directory is made, unless the user asks for it (`--allow-unreachable`);
+- warm_up: the solves a run's loop makes (forward with compliance, inverse with a metric and a tip
+  force, as the compliance controller calls them) done once, so numba's kernels are compiled or
+  loaded from its cache before the first pressure is commanded, never while the robot is
+  pressurised (on a serial rig the Teensy's watchdog would go unfed); compiling is said on stderr;
 - estimate_s: how long the conditions take on the rig (the kind's estimate; the simulated rig
   runs faster than this unless --realtime).
 """
@@ -19,7 +23,8 @@ from .paths import make_path
 from .spec import path_specs
 
 __all__ = ["check_actuated", "check_rig_groups", "reachability", "refuse_all_unreachable", "estimate_s",
-           "describe_duration"]
+           "describe_duration", "warm_up", "kernel_signatures"]
+
 
 
 def check_actuated(model, robot_path=None) -> None:
@@ -79,6 +84,83 @@ def refuse_all_unreachable(exp, model) -> None:
     raise InfeasibleError(f"none of the {total} waypoints ({names}) is reachable by this robot (the nearest misses by "
                           f"up to {max(r['worst_mm'] for r in rows):.1f} mm): check the robot config and the paths "
                           "(`softcli run FILE --dry-run` lists them), or give --allow-unreachable to run anyway")
+
+
+def kernel_signatures() -> dict:
+    """{kernel name: number of compiled (or cache-loaded) signatures} of softcli's numba kernels."""
+    from ..core import kernels
+
+    out = {}
+    for name in dir(kernels):
+        sigs = getattr(getattr(kernels, name), "signatures", None)
+        if isinstance(sigs, list):
+            out[name] = len(sigs)
+    return out
+
+
+def _cached(*names) -> bool:
+    """Whether numba's on-disk cache has an index for each named kernel (False: it will compile)."""
+    import os
+
+    from ..core import kernels
+
+    for name in names:
+        try:
+            if not os.path.exists(getattr(kernels, name)._cache._cache_file._index_path):
+                return False
+        except AttributeError:  # another numba: say nothing beforehand, the after-the-fact line still comes
+            continue
+    return True
+
+
+def _cache_misses() -> int:
+    from ..core import kernels
+
+    n = 0
+    for name in dir(kernels):
+        stats = getattr(getattr(kernels, name), "stats", None)
+        misses = getattr(stats, "cache_misses", None)
+        if misses:
+            n += sum(misses.values())
+    return n
+
+
+def warm_up(model, exp=None) -> dict:
+    """The solves the run's loop will make, once, before the rig opens: forward with a tip force and
+    the exact compliance (and with node forces and the centreline, as the simulated rig's contact
+    does), inverse with a tip force and a stiffness metric, and a plain inverse (tracking).
+    Returns {"seconds", "compiled"}; says on stderr when numba compiles (an empty kernel cache).
+    The model's warm starts are reset afterwards, so the run starts exactly as it would have."""
+    import sys
+    import time
+
+    def say(msg):
+        print(f"softcli: {msg}", file=sys.stderr, flush=True)
+
+    t0 = time.perf_counter()
+    misses0 = _cache_misses()
+    if not _cached("forward", "inverse"):
+        say("compiling the solver kernels before the rig opens (once after an install or upgrade; up to a minute)")
+    try:
+        n = model.n_groups
+        pmax = float(getattr(model, "pressure_max_bar", 1.0) or 1.0)
+        P = [0.25 * pmax] + [0.0] * (n - 1) if n else []
+        F = np.array([0.0, 0.0, -0.01])
+        with np.errstate(all="ignore"):
+            fr = model.forward(P, tip_force=F, compliance=True)
+            model.forward(P, tip_force=F, compliance=True, centreline=True,
+                          node_forces=np.zeros((model.steps + 1, 3)))
+            if n:
+                target = np.asarray(fr.tip, dtype=float)
+                model.inverse(target, tip_force=F, metric=np.eye(3))
+                model.inverse(target)
+    finally:
+        model.reset()
+    seconds = time.perf_counter() - t0
+    compiled = _cache_misses() > misses0
+    if compiled:
+        say(f"compiled the solver kernels in {seconds:.0f} s (cached for later runs)")
+    return {"seconds": seconds, "compiled": compiled}
 
 
 def estimate_s(exp, conditions) -> float:

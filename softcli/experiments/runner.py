@@ -35,8 +35,8 @@ from ..rig.base import TruthSource
 from ..rig.registry import make_rig
 from ..serialize import plain, write_atomic
 from . import plans, preflight
-from .integrity import (RunLock, SignalInterrupt, check_same_experiment, fingerprint, is_disk_full, log_clock_end,
-                        repair_torn_tail, set_aside_unfinished, signals_as_interrupts, SpaceReserve)
+from .integrity import (RunLock, RunSignals, SignalInterrupt, check_devices, check_same_experiment, comparable,
+                        fingerprint, is_disk_full, log_clock_end, repair_torn_tail, set_aside_unfinished, SpaceReserve)
 from .runtypes import Condition, Context, CsvLog, Progress
 
 __all__ = ["run_experiment", "report_subscriber", "git_commit", "Condition", "Context", "CsvLog", "Progress"]
@@ -98,31 +98,114 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     files = _files_used(exp_path, robot_cfg_path, rig_config, rig)
     if resume:
         check_same_experiment(meta, as_run, resume)
+    preflight.warm_up(model, exp)  # the kernels compiled and the loop's first solves done before the rig opens
+    _preload_summary_modules()
     run_dir = Path(resume) if resume else _new_run_dir(out, exp.name)
     lock, reserve = RunLock(run_dir), SpaceReserve(run_dir)
-    try:
-        lock.acquire()
-        reserve.hold()
-        done, clock = _prepare_resume(run_dir, meta) if resume else (set(), None)
-        _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume), files=files)
-        write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
-    except BaseException:
-        lock.release()
-        reserve.release()
-        if not resume:  # a run that failed at start-up leaves no directory behind
-            shutil.rmtree(run_dir, ignore_errors=True)
-        raise
-    try:
-        with signals_as_interrupts():
-            outcome = _execute_conditions(plan, done, meta, run_dir, rig, model, exp, progress, clock, reserve)
+    signals = RunSignals()  # one signal stops the run; more are ignored until its end is recorded
+    with signals:
+        try:
+            lock.acquire()
+            reserve.hold()
+            done, clock = _prepare_resume(run_dir, meta) if resume else (set(), None)
+            _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume), files=files)
+            write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
+        except BaseException:
+            signals.stop_now()
+            lock.release()
+            reserve.release()
+            if not resume:  # a run that failed at start-up leaves no directory behind
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise
+        phase = "conditions"
+        try:
+            outcome = _execute_conditions(plan, done, meta, run_dir, rig, model, exp, progress, clock, reserve,
+                                          signals)
+            phase = "summary"
             summary = _finish(exp, run_dir, rig, meta, outcome)
-    finally:
-        reserve.release()
-        lock.release()
+        except _RigNotOpened as e:  # nothing was measured: a new run leaves no directory (a resumed one stays)
+            if not resume:
+                lock.release()
+                reserve.release()
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise e.error from None
+        except BaseException as e:  # a signal or an error outside the conditions: the end is still recorded
+            signals.stop_now()
+            with signals.shield():
+                outcome, summary = _record_end(run_dir, rig, meta, e, phase)
+            if phase == "summary" and outcome["status"] != "complete":
+                phase = "stopped in the summary"
+        finally:
+            with signals.shield():
+                reserve.release()
+                lock.release()
     result = _result(run_dir, outcome, summary)
+    if phase == "stopped in the summary":  # the user wants out (a resume writes the summary and the report)
+        report = False
     for callback in [*subscribers, *([report_subscriber] if report else [])]:
-        callback(result)
+        try:
+            callback(result)
+        except KeyboardInterrupt:
+            print(f"softcli: report interrupted; the run is recorded ({result['status']}) in {run_dir}; build its "
+                  f"report with `softcli report {run_dir}`", file=sys.stderr, flush=True)
+            raise
     return result
+
+
+def _preload_summary_modules() -> None:
+    """What the summary imports, imported before the rig opens: a Ctrl-C that lands inside an import
+    leaves a module half initialised (pandas' C extensions then crash the report)."""
+    import pandas  # noqa: F401
+
+
+class _RigNotOpened(Exception):
+    """The rig could not be opened: nothing was measured (carries the reason)."""
+
+    def __init__(self, error: BaseException):
+        super().__init__(str(error))
+        self.error = error
+
+
+def _record_end(run_dir: Path, rig, meta: dict, exc: BaseException, phase: str) -> tuple[dict, dict]:
+    """The end of a run that left its normal path (a signal in the summary, an error outside the
+    conditions): run.yaml `interrupted` with the reason, vented and end time; then the outcome
+    and summary of a stopped run, or the error raised again."""
+    when = (" while writing the summary (every condition is finished: --resume writes it)"
+            if phase == "summary" else "")
+    if isinstance(exc, SignalInterrupt):
+        outcome = _stopped(f"terminated by {exc.name}{when}", exc.exit_code)
+    elif isinstance(exc, KeyboardInterrupt):
+        outcome = _stopped(f"interrupted by the user (Ctrl-C){when}", 130)
+    else:
+        outcome = None
+    if meta.get("status") == "complete":  # stopped in the last write of a complete run: make sure it is on disk
+        _write_record(run_dir, meta)
+        if outcome is None:
+            raise exc
+        return {"status": "complete", "reason": None, "exit_code": 0}, _read_summary(run_dir)
+    meta["status"] = "interrupted"
+    meta["reason"] = outcome["reason"] if outcome else f"error{when}: {type(exc).__name__}: {exc}"
+    if meta.get("vented") is None:
+        meta["vented"] = getattr(rig, "vented", None)
+    meta["end_time"] = _dt.datetime.now().isoformat(timespec="seconds")
+    _write_record(run_dir, meta)
+    summary = {"status": "interrupted", "reason": meta["reason"]}
+    if phase == "summary":  # a summary.json half made (or marked complete) must not outlive this
+        try:
+            write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
+        except OSError as e:
+            if not is_disk_full(e):
+                raise
+    if outcome is None:
+        raise exc
+    return outcome, summary
+
+
+def _read_summary(run_dir: Path) -> dict:
+    try:
+        return json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return {}
 
 
 def _read_run(resume, exp) -> dict:
@@ -194,7 +277,7 @@ def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None) 
     now = _dt.datetime.now().isoformat(timespec="seconds")
     meta.update({
         "softcli_version": __version__, "git_commit": git_commit(), "experiment_file": exp_path,
-        **as_run, "fingerprint": fingerprint(*as_run.values()), "files": files or {},
+        **as_run, "fingerprint": fingerprint(*comparable(as_run).values()), "files": files or {},
         "seed": seed, "start_time": meta.get("start_time") or now,
         "end_time": None, "status": "running", "reason": None, "finished_conditions": sorted(done),
         "command": " ".join(sys.argv),
@@ -203,10 +286,62 @@ def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None) 
         meta.setdefault("resumed", []).append(now)
 
 
+class _RigSession:
+    """`with rig:` whose way out (the vent and close) cannot be cut short by a further signal."""
+
+    def __init__(self, rig, signals: RunSignals | None):
+        self.rig, self.signals = rig, signals
+        self.opened = False
+
+    def _shield(self):
+        import contextlib
+
+        return self.signals.shield() if self.signals is not None else contextlib.nullcontext()
+
+    def __enter__(self):
+        out = self.rig.__enter__()
+        self.opened = True
+        return out
+
+    def __exit__(self, *exc):
+        if exc[0] is not None and self.signals is not None:
+            self.signals.stop_now()
+        with self._shield():
+            return self.rig.__exit__(*exc)
+
+
+def _record_devices(rig, meta: dict, run_dir: Path) -> None:
+    """The devices' identity (serial numbers, IDs) in run.yaml once the rig is open; a resume on other
+    devices than the run's is refused here, before any pressure, whatever port they are on."""
+    ident = getattr(rig, "device_identity", None)
+    if not callable(ident):
+        return
+    now = plain(ident() or {})
+    if not now:
+        return
+    check_devices(meta.get("devices"), now, run_dir)
+    meta["devices"] = {**(meta.get("devices") or {}), **{k: v for k, v in now.items() if v is not None}}
+    write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
+
+
+def _io_stats(rig) -> dict | None:
+    stats = getattr(rig, "io_stats", None)
+    if not callable(stats):
+        return None
+    try:
+        return plain(stats())
+    except Exception as e:  # noqa: BLE001 - counters must never cost the run's record
+        return {"error": f"{type(e).__name__}: {e}"}
+
+
 def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: Path, rig, model, exp,
-                        progress: bool, clock: tuple[float, int] | None = None, reserve=None) -> dict:
+                        progress: bool, clock: tuple[float, int] | None = None, reserve=None,
+                        signals: RunSignals | None = None) -> dict:
     """Run the unfinished conditions inside the rig (vented on every way out); run.yaml records
-    each finished one. Returns the outcome: status, reason, exit code, points.csv rows written now."""
+    each finished one. Returns the outcome: status, reason, exit code, points.csv rows written now.
+    Raises _RigNotOpened when the rig could not be opened (nothing measured)."""
+    import contextlib
+
     todo = [c for c in plan if c.id not in done]
     bar = Progress(progress, len(todo), sum(c.points for c in todo))
     log, pts = CsvLog(run_dir / "log.csv"), CsvLog(run_dir / "points.csv")
@@ -215,8 +350,10 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
         ctx.t_offset, ctx.frame_offset = clock[0] + FRAME_GAP_S, clock[1] + 1
     outcome = {"status": "complete", "reason": None, "exit_code": 0}
     error = None
+    session = _RigSession(rig, signals)
     try:
-        with rig:
+        with session:
+            _record_devices(rig, meta, run_dir)
             for cond in todo:
                 bar.condition(cond.label)
                 plans.execute(cond, ctx)
@@ -231,13 +368,20 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
     except KeyboardInterrupt:
         outcome = _stopped("interrupted by the user (Ctrl-C)", 130)
     except HardwareError as e:
+        if not session.opened:
+            error = e
+            raise _RigNotOpened(e) from None
         outcome = _stopped(f"hardware fault: {e}", 4)
     except ControllerDiverged as e:
         outcome = _stopped(f"controller diverged: {e}", ControllerDiverged.exit_code)
     except InfeasibleError as e:
         outcome = _stopped(f"infeasible: {e}", 3)
     except OSError as e:
+        if not session.opened and not is_disk_full(e):
+            error = e
+            raise _RigNotOpened(e) from None
         if not is_disk_full(e):
+            error = e
             raise
         outcome = _stopped(f"disk full: {e.strerror or e} (data up to the last flush is kept)", 4)
         if reserve is not None:
@@ -246,14 +390,20 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
         error = e
         raise
     finally:
-        bar.stop()
-        _close_quietly(log, pts)
-        meta["vented"] = getattr(rig, "vented", None)
-        meta["end_time"] = _dt.datetime.now().isoformat(timespec="seconds")
-        if outcome["status"] != "complete" or error is not None:
-            meta["status"] = "interrupted"
-            meta["reason"] = outcome["reason"] or f"error: {error}"
-            _write_record(run_dir, meta)
+        if signals is not None and (error is not None or outcome["status"] != "complete"):
+            signals.stop_now()
+        with (signals.shield() if signals is not None else contextlib.nullcontext()):
+            bar.stop()
+            _close_quietly(log, pts)
+            meta["vented"] = getattr(rig, "vented", None)
+            meta["end_time"] = _dt.datetime.now().isoformat(timespec="seconds")
+            io = _io_stats(rig)
+            if io is not None:
+                meta["io"] = io
+            if outcome["status"] != "complete" or error is not None:
+                meta["status"] = "interrupted"
+                meta["reason"] = outcome["reason"] or f"error: {error}"
+                _write_record(run_dir, meta)
     outcome["points_rows"] = pts.rows
     return outcome
 
@@ -300,6 +450,8 @@ def _finish(exp, run_dir: Path, rig, meta: dict, outcome: dict) -> dict:
         summary["reason"] = outcome["reason"]
     if not isinstance(rig, TruthSource):  # a simulation delivers every frame; a real tracker may not
         summary["tracker_frames_skipped"] = rig.frames_skipped
+    if meta.get("io") is not None:  # the serial links' counters (frames, retries, timeouts), as run.yaml's io
+        summary["io"] = meta["io"]
     try:
         write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
     except OSError as e:
