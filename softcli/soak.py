@@ -190,9 +190,11 @@ def run_soak(duration_s: float, out="results", seed: int = 0, config=None, rig_s
         res = run_experiment(exp, str(soak_dir / "soak-experiment.yaml"), config, "serial", str(soak_dir), seed,
                              progress=progress, rig_config=str(rig_cfg), report=False)
     finally:
-        sampler.stop()
         wall_s = time.monotonic() - t_wall
-        _stop_emulators(proc, err)
+        try:
+            sampler.stop()
+        finally:  # the child emulators never outlive the soak
+            _stop_emulators(proc, err)
     return _figures(res, soak_dir, sampler.samples, wall_s, duration_s)
 
 
