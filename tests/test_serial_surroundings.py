@@ -1,0 +1,153 @@
+"""Around the serial path (issue 21): what a run records of its devices and what a resume compares,
+kernels ready before the first pressure, and the list of item 9 (sweep parts, scheduler addresses,
+diagnose's unit check, report and run.lock, plain numbers in messages, binary CSVs, device-open
+failures)."""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from softcli.errors import InputError
+
+REPO = Path(__file__).resolve().parents[1]
+ENV = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+
+TRACK = {"kind": "tracking", "name": "devices", "dwell_s": 0.1, "average_samples": 2,
+         "paths": [{"name": "circle", "shape": "circle", "radius_m": 0.03, "z_m": 0.12, "n": 4},
+                   {"name": "line", "shape": "line", "half_length_m": 0.03, "z_m": 0.12, "n": 4}]}
+
+
+def cli(*args, cwd=REPO, timeout=120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "softcli", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, env=ENV, timeout=timeout)
+
+
+def error_lines(stderr: str) -> list[str]:
+    return [ln for ln in stderr.splitlines() if ln.startswith("softcli: error:")]
+
+
+# ---- resume: devices by identity, not by port (item 7) -----------------------------------------
+def _serial_as_run(**aurora):
+    from softcli.config import RigSerialConfig
+
+    cfg = RigSerialConfig(aurora={"port": "/dev/ttyUSB0", **aurora}, teensy={"port": "/dev/ttyACM0"})
+    return {"experiment": {"kind": "tracking", "name": "x"}, "robot": {"robot": {"length_m": 0.15}},
+            "rig": {"kind": "serial", **cfg.model_dump()}}
+
+
+def test_the_fingerprint_holds_no_port_path_and_a_resume_accepts_a_changed_port():
+    from softcli.experiments.integrity import check_same_experiment, comparable, fingerprint
+
+    was = _serial_as_run()
+    meta = {**copy.deepcopy(was), "fingerprint": fingerprint(*comparable(was).values())}
+    moved = copy.deepcopy(was)
+    moved["rig"]["aurora"]["port"], moved["rig"]["teensy"]["port"] = "/dev/ttyUSB1", "/dev/ttyACM3"
+    assert fingerprint(*comparable(moved).values()) == meta["fingerprint"]
+    check_same_experiment(meta, moved, "results/r")  # a re-enumerated port: the same rig
+    # a run recorded before this rule (its fingerprint over the ports) resumes on another port too
+    old = {**copy.deepcopy(was), "fingerprint": fingerprint(*was.values())}
+    check_same_experiment(old, moved, "results/r")
+    # what the devices do is still compared
+    with pytest.raises(InputError, match=r"rig\.aurora\.baud = 9600 differs from the run's 115200"):
+        check_same_experiment(meta, _serial_as_run(baud=9600), "results/r")
+
+
+class _Stop(KeyboardInterrupt):
+    pass
+
+
+def _run(tmp_path, identity, resume=None, stop_in=None, io=None):
+    """A run on the simulated rig given a device identity (and io counters) as SerialRig has them."""
+    from softcli.experiments import runner
+    from softcli.experiments.spec import experiment_from_dict
+
+    real_make = runner.make_rig
+
+    def make_rig(*a, **k):
+        rig = real_make(*a, **k)
+        rig.device_identity = lambda: dict(identity)
+        if io is not None:
+            rig.io_stats = lambda: dict(io)
+        if stop_in:
+            orig, state = rig.set_pressures, {"n": 0}
+
+            def set_pressures(p):
+                state["n"] += 1
+                if state["n"] == 6:  # inside the second condition (four points each)
+                    raise _Stop()
+                return orig(p)
+            rig.set_pressures = set_pressures
+        return rig
+
+    runner.make_rig = make_rig
+    try:
+        return runner.run_experiment(experiment_from_dict(copy.deepcopy(TRACK)), None, out=str(tmp_path / "out"),
+                                     progress=False, report=False, resume=resume)
+    finally:
+        runner.make_rig = real_make
+
+
+def test_devices_are_recorded_and_a_resume_on_another_device_is_refused_naming_it(tmp_path):
+    ident = {"teensy": "TEENSY-0042", "aurora": "P9-01234"}
+    res = _run(tmp_path, ident, stop_in=True)
+    rd = Path(res["run_dir"])
+    meta = yaml.safe_load((rd / "run.yaml").read_text())
+    assert res["status"] == "interrupted" and meta["devices"] == ident
+    with pytest.raises(InputError) as e:
+        _run(tmp_path, {**ident, "aurora": "P9-09999"}, resume=str(rd))
+    msg = str(e.value)
+    assert "aurora" in msg and "P9-09999" in msg and "P9-01234" in msg, msg
+    meta = yaml.safe_load((rd / "run.yaml").read_text())
+    assert meta["status"] == "interrupted" and meta["devices"] == ident and meta["vented"] is True
+    # the same devices (wherever they are plugged in) resume and complete the run
+    res = _run(tmp_path, ident, resume=str(rd))
+    assert res["status"] == "complete"
+    assert yaml.safe_load((rd / "run.yaml").read_text())["finished_conditions"] == ["circle", "line"]
+
+
+def test_the_rigs_io_counters_are_in_summary_json_and_run_yaml(tmp_path):
+    io = {"aurora": {"frames": 120, "crc_retries": 1}, "teensy": {"commands": 64, "timeouts": 0}}
+    res = _run(tmp_path, {"teensy": "T-1"}, io=io)
+    rd = Path(res["run_dir"])
+    assert json.loads((rd / "summary.json").read_text())["io"] == io
+    assert yaml.safe_load((rd / "run.yaml").read_text())["io"] == io
+
+
+# ---- kernels compiled and the first solves done before the first pressure (item 2) --------------
+WARM_CHECK = r'''
+import json, sys
+from softcli.experiments import preflight, runner
+from softcli.experiments.spec import experiment_from_dict
+from softcli.rig import sim
+seen = {}
+orig = sim.SimRig.set_pressures
+def set_pressures(self, p):
+    seen.setdefault("first", preflight.kernel_signatures())
+    return orig(self, p)
+sim.SimRig.set_pressures = set_pressures
+exp = experiment_from_dict({"kind": "stiffness", "name": "warm", "law": "observer", "repeats": 1, "hold_s": 0.3,
+    "configurations": [{"name": "x", "pressures_bar": [0.5, 0, 0], "axis": "x", "gains_n_m": [0, 5], "loads_g": [1]}]})
+res = runner.run_experiment(exp, None, out=sys.argv[1], progress=False, report=False)
+end = preflight.kernel_signatures()
+print(json.dumps({"status": res["status"], "first": seen["first"], "end": end}))
+'''
+
+
+def test_no_kernel_is_compiled_or_loaded_after_the_first_pressure(tmp_path):
+    """A closed-loop run (the observer's forward with compliance, inverse with a metric and a tip force)
+    in a fresh process: every kernel signature the run uses exists before the rig is first commanded."""
+    r = subprocess.run([sys.executable, "-c", WARM_CHECK, str(tmp_path / "out")], capture_output=True, text=True,
+                       cwd=tmp_path, env=ENV, timeout=120)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["status"] == "complete"
+    grown = {k: (got["first"].get(k, 0), n) for k, n in got["end"].items() if n > got["first"].get(k, 0)}
+    assert not grown, f"kernels compiled or loaded while pressurised: {grown}"
+    assert got["first"]["forward"] >= 1 and got["first"]["inverse"] >= 1
