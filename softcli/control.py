@@ -1,6 +1,6 @@
 """Compliance control by a virtual spring at the tip (MODEL.md, "Compliance control").
 
-Two laws share one interface, `step(p_meas, pressures_meas) -> pressures_cmd`:
+Three laws share one interface, `step(p_meas, pressures_meas, t) -> pressures_cmd`:
 
 seed      the thesis's law: F_d = K_d (p_m - p_r); dp = C_ff(P) F_d; p* = p_r - dp; P* = IK(p*).
           Its steady state has stiffness K_nat + K_d, but as an iteration it converges only while
@@ -13,6 +13,19 @@ observer  reaches K_nat + K_d for any admissible K_d: estimate the external tip 
           gain to exceed; what is left is the filter and the rig's lags. Where the spring's
           target is outside the pressures' authority (idle groups at 0 bar), IK ends at the
           nearest admissible tip in the metric |K_d| + lambda_min(K_nat) I.
+adaptive  holds when the model is wrong (docs/control.md): it learns, online and inside stated
+          bounds, the robot's true natural compliance C (a projected recursive least-squares
+          estimate from the natural deflection under each change of the known load, measured with
+          the pressures held: the excitation check) and the tip offset b that the model's
+          pressure-to-tip map misses (a rate-limited integrator on the measured tip, updated while
+          every load is known). It commands the pose the spring asks for with the *estimated*
+          stiffness: p* = p_ref + (C^-1 + K_d)^-1 F, P* = IK_model(p* - b - C F), so its steady
+          state has the stiffness K_nat,true + K_d. Under an unknown load (interaction, contact)
+          the offset is frozen and the load is estimated from the deflection instead.
+
+Every law can carry a Supervisor (the run's `supervisor:` settings): it stops the run with
+ControllerDiverged when the tip error grows over a window, a pressure stays pinned at a bound or an
+estimate stays at its bound.
 
 A gain schedule gives K_d per waypoint (region gating, e.g. softening near an obstacle). Gains
 for which K_nat + K_d is not positive definite are refused, naming the smallest admissible gain.
@@ -24,12 +37,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InfeasibleError, InputError
+from .errors import ControllerDiverged, InfeasibleError, InputError
 
 __all__ = ["LAWS", "natural_stiffness", "smallest_admissible_gain", "check_gains", "GainSchedule",
-           "ComplianceController"]
+           "ComplianceController", "AdaptiveSettings", "SupervisorSettings", "Supervisor",
+           "project_compliance"]
 
-LAWS = ("seed", "observer")
+LAWS = ("seed", "observer", "adaptive")
 
 
 def natural_stiffness(C: np.ndarray) -> np.ndarray:
@@ -82,6 +96,149 @@ def check_gains(K_nat: np.ndarray, K_d: np.ndarray, where: str = "") -> None:
         f"the smallest admissible k_{names[i]} there is above {k_min:.3g} N/m")
 
 
+def project_compliance(C: np.ndarray, C_model: np.ndarray, lo: float, hi: float):
+    """C symmetrised, with every eigenvalue of C_model^-1/2 C C_model^-1/2 clipped into [lo, hi]:
+    in every direction the compliance stays between lo and hi times the model's (so it stays
+    positive definite). Returns (projected C, whether a bound was active)."""
+    L = np.linalg.cholesky(0.5 * (C_model + C_model.T))
+    Li = np.linalg.inv(L)
+    M = Li @ (0.5 * (C + C.T)) @ Li.T
+    w, V = np.linalg.eigh(0.5 * (M + M.T))
+    clipped = bool(np.any(w < lo * (1 - 1e-9)) or np.any(w > hi * (1 + 1e-9)))
+    w = np.clip(w, lo, hi)
+    P = L @ (V * w) @ V.T @ L.T
+    return 0.5 * (P + P.T), clipped
+
+
+_SYM_BASIS = []
+for _i, _j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
+    _S = np.zeros((3, 3))
+    _S[_i, _j] = _S[_j, _i] = 1.0
+    _SYM_BASIS.append(_S)
+
+
+def _sym3(e) -> np.ndarray:
+    """The symmetric 3x3 matrix of the six entries (xx, yy, zz, xy, xz, yz)."""
+    return sum(x * S for x, S in zip(e, _SYM_BASIS))
+
+
+@dataclass
+class AdaptiveSettings:
+    """The adaptive law's bounds and rates (docs/control.md, "The adaptive law")."""
+
+    probe_s: float = 0.3            # pressures held after a known-load change: the natural deflection
+    probe_settle_s: float = 0.05    # first part of the probe not averaged (the tip's own settling)
+    pre_samples: int = 12           # samples before the change averaged as its baseline
+    min_load_change_n: float = 0.005  # excitation: a known-load change of at least this (~0.5 g)
+    dead_zone_sigma: float = 3.5    # ... and a deflection that differs from the prediction by more than this x noise
+    compliance_ratio_min: float = 0.1   # the estimate stays within [min, max] x the model's compliance,
+    compliance_ratio_max: float = 10.0  # in every direction (projection)
+    max_update_ratio: float = 4.0   # one update moves C by at most this fraction of |C| (Frobenius)
+    prior_rel_std: float = 1.0      # prior uncertainty of the compliance scale sigma (C = L (sigma I + E) L^T)
+    residual_rel_std: float = 0.1   # ... and of each entry of the residual E (C = L (sigma I + E) L^T)
+    forgetting: float = 0.8         # per accepted update (the compliance changes with the pose)
+    offset_tau_s: float = 0.15      # time constant of the tip-offset integrator
+    offset_rate_m_s: float = 0.1    # its rate limit
+    offset_max_m: float = 0.03      # its bound
+    force_max_n: float = 1.0        # bound of an unknown-load estimate
+    max_excursion_m: float = 0.05   # bound of the spring's excursion from the reference
+
+
+@dataclass
+class SupervisorSettings:
+    """Divergence thresholds of the run's supervisor (the experiment's `supervisor:` mapping)."""
+
+    enabled: bool = True
+    window_s: float = 1.0           # tip error growing over this window ...
+    growth_mm: float = 10.0         # ... by at least this, in each quarter of it
+    max_error_mm: float = 80.0      # tip error beyond this ...
+    max_error_s: float = 0.25       # ... for this long
+    pinned_s: float = 1.0           # a pressure pinned at a bound this long ...
+    pinned_error_mm: float = 5.0    # ... with the tip at least this far from its goal
+    estimate_bound_s: float = 1.0   # an adaptive estimate at its bound this long
+
+
+class Supervisor:
+    """Watches a closed loop tick by tick and raises ControllerDiverged ("<what, numbers>").
+
+    Tip error e = |p_meas - goal|, the goal being the tip the law aims at (the reference, or the
+    virtual spring's equilibrium under the estimated load). It fires when
+      - e grew over the last window_s: its means over the window's four quarters rise by at least
+        growth_mm / 10 from each quarter to the next and by growth_mm in all (and at least doubled):
+        a load step or a new waypoint makes a jump that then decays, and never fires it;
+      - e > max_error_mm for max_error_s;
+      - a pressure command sits at its upper bound (or at 0 bar where the reference has it above
+        0.05 bar) for pinned_s while e > pinned_error_mm;
+      - an estimate of the law sits at its bound for estimate_bound_s.
+    """
+
+    def __init__(self, settings: SupervisorSettings | None = None, pressure_max_bar: float = 2.0):
+        self.s = settings or SupervisorSettings()
+        self.pressure_max_bar = float(pressure_max_bar)
+        self._buf = []  # (t, e_mm)
+        self._large_since = None
+        self._pinned_since = {}
+        self._bound_since = {}
+
+    def check(self, t: float, p_meas, ctl, where: str = "") -> None:
+        s = self.s
+        if not s.enabled or t is None:
+            return
+        p_meas = np.asarray(p_meas, float)
+        goal = ctl.goal_m if getattr(ctl, "goal_m", None) is not None else ctl.p_ref
+        if goal is None or not np.all(np.isfinite(p_meas)):
+            return
+        e = float(np.linalg.norm(p_meas - goal)) * 1e3
+        at = f" (t = {t:.2f} s{where})"
+        buf = self._buf
+        buf.append((t, e))
+        while buf and buf[0][0] < t - s.window_s:
+            buf.pop(0)
+        if len(buf) >= 8 and t - buf[0][0] >= 0.9 * s.window_s:
+            t0 = t - s.window_s
+            q = [[], [], [], []]
+            for ti, ei in buf:
+                q[min(3, max(0, int((ti - t0) / s.window_s * 4)))].append(ei)
+            if all(q):
+                m = [sum(x) / len(x) for x in q]
+                step = 0.1 * s.growth_mm
+                if (m[3] - m[0] >= s.growth_mm and m[3] >= 2 * m[0]
+                        and all(m[i + 1] - m[i] >= step for i in range(3))):
+                    raise ControllerDiverged(
+                        f"the tip error grew from {m[0]:.1f} to {m[3]:.1f} mm over {s.window_s:g} s{at}")
+        if e > s.max_error_mm:
+            if self._large_since is None:
+                self._large_since = t
+            if t - self._large_since >= s.max_error_s:
+                raise ControllerDiverged(f"the tip is {e:.1f} mm from its goal, beyond {s.max_error_mm:g} mm "
+                                         f"for {t - self._large_since:.2f} s{at}")
+        else:
+            self._large_since = None
+        P = np.asarray(ctl.P_cmd, float)
+        P_ref = getattr(ctl, "P_ref", None)
+        for i, x in enumerate(P.tolist()):
+            bound = None
+            if x >= self.pressure_max_bar - 1e-6:
+                bound = self.pressure_max_bar
+            elif x <= 1e-6 and P_ref is not None and P_ref[i] > 0.05:
+                bound = 0.0
+            if bound is None:
+                self._pinned_since.pop(i, None)
+                continue
+            since = self._pinned_since.setdefault(i, t)
+            if t - since >= s.pinned_s and e > s.pinned_error_mm:
+                raise ControllerDiverged(f"pressure p{i + 1} pinned at {bound:g} bar for {t - since:.2f} s "
+                                         f"with the tip {e:.1f} mm from its goal{at}")
+        flags = ctl.estimates_at_bound() if hasattr(ctl, "estimates_at_bound") else {}
+        for k in list(self._bound_since):
+            if k not in flags:
+                del self._bound_since[k]
+        for k, msg in flags.items():
+            since = self._bound_since.setdefault(k, t)
+            if t - since >= s.estimate_bound_s:
+                raise ControllerDiverged(f"{msg} for {t - since:.2f} s{at}")
+
+
 @dataclass
 class GainSchedule:
     """K_d = diag(kx, ky, kz) [N/m] per waypoint: a default and index ranges that override it.
@@ -106,7 +263,7 @@ class ComplianceController:
     def __init__(self, model, law: str = "observer", filter_tau_s: float = 0.15,
                  known_force=None, max_excursion_m: float = 0.03,
                  force_damping_m_per_n: float = 0.05, max_force_step_n: float = 0.05,
-                 allow_unreachable: bool = False):
+                 allow_unreachable: bool = False, adaptive: AdaptiveSettings | dict | None = None):
         if law not in LAWS:
             raise InputError(f"law = {law!r}: allowed {', '.join(LAWS)}")
         self.model = model
@@ -122,6 +279,40 @@ class ComplianceController:
         self.p_ref = None
         # a reference out of the model's reach: hold the nearest admissible tip instead of refusing
         self.allow_unreachable = bool(allow_unreachable)
+        self.goal_m = None  # the tip the law aims at now (the supervisor's reference)
+        self.supervisor = None
+        # adaptive law: its settings and estimates (docs/control.md)
+        if isinstance(adaptive, dict):
+            adaptive = AdaptiveSettings(**adaptive)
+        self.adapt = adaptive or AdaptiveSettings()
+        self.C_hat = None           # estimated natural compliance (symmetric 3x3) [m/N]
+        self.b_hat = np.zeros(3)    # estimated tip offset the model's pressure-to-tip map misses [m]
+        self.load_known = True      # every tip load is the known one (else: estimate it)
+        self.n_updates = 0          # accepted compliance updates
+        self.n_known_ticks = 0
+        self._C_model = None
+        self._theta = None          # (sigma, E): C_hat = L (sigma I + E) L^T, C_model = L L^T, projected
+        self._L = None
+        self._Sigma = None
+        self._F_k = np.zeros(3)
+        self._F_seen = None
+        self._hist, self._tips = [], []
+        self._probe = None
+        self._C_clipped = False
+        self._gain_floored = False
+
+    # ---- the known load, per tick ----------------------------------------------------------------
+    def observe_load(self, force, known: bool = True) -> None:
+        """The plan's tip load [N] for this tick: `known` loads (weights, pulleys) the adaptive law
+        learns from; None or known=False: the load is unknown (contact, a finger) and is estimated."""
+        if force is None or not known:  # the controller does not get to know it
+            self.load_known = False
+            self._F_k = np.zeros(3)
+            return
+        F = np.asarray(force, float)
+        if F.shape == (3,) and np.all(np.isfinite(F)):
+            self.load_known = True
+            self._F_k = F
 
     def set_reference(self, p_ref, K_d, where: str = "") -> np.ndarray:
         """Aim at p_ref [m] with stiffness gains K_d (3x3 or 3 diag) [N/m]; returns the pressures."""
@@ -137,14 +328,23 @@ class ComplianceController:
         fr = self.model.forward(ik.pressures_bar, tip_force=self.known_force, compliance=True)
         self.C_ref = fr.compliance
         self.K_nat = natural_stiffness(fr.compliance)
-        check_gains(self.K_nat, K_d, where)
+        if self.law == "adaptive":  # admissible on some robot the bounds allow; measured at run time
+            check_gains(self.K_nat / self.adapt.compliance_ratio_min, K_d, where)
+        else:
+            check_gains(self.K_nat, K_d, where)
         self.p_ref = np.asarray(p_ref, float)
+        self.goal_m = self.p_ref.copy()
         self.K_d = K_d
         self.P_ref = ik.pressures_bar.copy()
         self.P_cmd = ik.pressures_bar.copy()
         K_sym = 0.5 * (self.K_nat + self.K_nat.T)
-        self._K_total_inv = np.linalg.inv(K_sym + K_d)
         self._miss_metric = np.abs(K_d) + np.linalg.eigvalsh(K_sym)[0] * np.eye(3)
+        if self.law == "adaptive":
+            self._adaptive_reference(fr.compliance[:3, :3], where)
+            if self.n_known_ticks or np.any(self.F_hat):
+                self._adaptive_command()  # what has been learnt carries over to the new reference
+            return self.P_cmd
+        self._K_total_inv = np.linalg.inv(K_sym + K_d)
         if self.law == "observer" and np.any(self.F_hat):
             self._observer_command()  # a moving reference keeps the spring's present excursion
         return self.P_cmd
@@ -159,7 +359,207 @@ class ComplianceController:
             return self.P_cmd  # a flagged sample: hold the last command
         if self.law == "seed":
             return self._step_seed(p_meas)
-        return self._step_observer(p_meas, self.P_cmd if pressures_meas is None else pressures_meas, t)
+        P_meas = self.P_cmd if pressures_meas is None else pressures_meas
+        if self.law == "adaptive":
+            return self._step_adaptive(p_meas, P_meas, t)
+        return self._step_observer(p_meas, P_meas, t)
+
+    def estimates_at_bound(self) -> dict:
+        """The law's estimates that sit at their bounds now: {name: "<what, numbers>"}."""
+        out = {}
+        f_max = self.adapt.force_max_n
+        n = float(np.linalg.norm(self.F_hat))
+        if self.law != "seed" and n >= 0.999 * f_max:
+            out["load"] = f"the tip-load estimate |F| = {n:.3g} N at its bound {f_max:g} N"
+        if self.law == "adaptive":
+            nb = float(np.linalg.norm(self.b_hat))
+            if nb >= 0.999 * self.adapt.offset_max_m:
+                out["offset"] = (f"the tip-offset estimate |b| = {nb * 1e3:.1f} mm at its bound "
+                                 f"{self.adapt.offset_max_m * 1e3:g} mm")
+            if self._C_clipped:
+                out["compliance"] = (f"the compliance estimate at its bound ({self.adapt.compliance_ratio_min:g}-"
+                                     f"{self.adapt.compliance_ratio_max:g} x the model's)")
+        return out
+
+    def estimated_stiffness(self) -> np.ndarray:
+        """K_nat as the law believes it now plus K_d (the model's, for laws that do not learn)."""
+        if self.law == "adaptive" and self.C_hat is not None:
+            return np.linalg.inv(self.C_hat) + self.K_d
+        return self.expected_stiffness()
+
+    # ---- adaptive law ----------------------------------------------------------------------------
+    def _adaptive_reference(self, C_model, where):
+        a = self.adapt
+        self._C_model = 0.5 * (C_model + C_model.T)
+        self._L = np.linalg.cholesky(self._C_model)
+        if self._theta is None:  # C = L (sigma I + E) L^T, C_model = L L^T: a scale and a residual
+            self._theta = np.zeros(7)
+            self._theta[0] = 1.0
+            self._Sigma = np.diag([a.prior_rel_std ** 2] + [a.residual_rel_std ** 2] * 6)
+        self._where = where
+        self._compose_compliance()
+        self._adaptive_gain()
+
+    def _compose_compliance(self):
+        """C_hat from (sigma, E) at the present pose's model compliance, projected into the bounds."""
+        a = self.adapt
+        sig = float(np.clip(self._theta[0], a.compliance_ratio_min, a.compliance_ratio_max))
+        self._theta[0] = sig
+        self.C_hat, clipped = project_compliance(self._L @ (sig * np.eye(3) + _sym3(self._theta[1:])) @ self._L.T,
+                                                 self._C_model,
+                                                 a.compliance_ratio_min, a.compliance_ratio_max)
+        self._C_clipped = clipped or sig in (a.compliance_ratio_min, a.compliance_ratio_max)
+
+    def _adaptive_gain(self):
+        """(K_hat + K_d)^-1 for the spring's target; refuses a gain the measured robot does not admit."""
+        K_hat = np.linalg.inv(self.C_hat)
+        K_hat = 0.5 * (K_hat + K_hat.T)
+        K_t = K_hat + self.K_d
+        w, V = np.linalg.eigh(K_t)
+        floor = 0.05 * np.linalg.eigvalsh(K_hat)[0]
+        self._gain_floored = bool(w[0] < floor)
+        if self._gain_floored and self.n_updates:
+            check_gains(K_hat, self.K_d, f"{getattr(self, '_where', '')} on the robot's measured compliance")
+        self._K_total_inv = (V / np.maximum(w, floor)) @ V.T
+
+    def _step_adaptive(self, p_meas, P_meas, t):
+        a = self.adapt
+        if not self.load_known and not self.n_known_ticks:
+            # nothing known, nothing learnt: the load estimate is the observer's (exact on an exact model)
+            return self._step_observer(p_meas, P_meas, t)
+        dt = 1.0 / 40 if (t is None or self._t_last is None) else max(t - self._t_last, 0.0)
+        if t is None:
+            t = (self._t_last or 0.0) + dt
+        self._t_last = t
+        P = np.clip(np.asarray(P_meas, float), 0.0, self.model.pressure_max_bar)
+        fr = self.model.forward(P)
+        if not fr.converged:
+            return self.P_cmd
+        r = p_meas - fr.tip  # what the unloaded model does not explain at the measured pressures
+        Fk = self._F_k
+        if self.load_known:
+            self.n_known_ticks += 1
+            self.F_hat = np.zeros(3)
+            if self._F_seen is not None and np.linalg.norm(Fk - self._F_seen) >= a.min_load_change_n:
+                # the excitation: a known-load change. Hold the pressures; measure the natural deflection
+                if len(self._hist) >= 2:
+                    self._probe = (t, self._F_seen.copy(), np.array(self._hist), [], np.mean(self._tips, axis=0))
+                self._hist, self._tips = [], []
+            self._F_seen = Fk.copy()
+            if self._probe is not None:
+                t0, F0, pre, post, p_pre = self._probe
+                if t - t0 >= a.probe_settle_s - 1e-9:
+                    post.append(r)
+                if t - t0 < a.probe_s - 1e-9:
+                    return self.P_cmd
+                self._probe = None
+                self._learn(F0, pre, Fk, np.array(post), p_pre)
+            self._hist.append(r)
+            self._tips.append(p_meas)
+            if len(self._hist) > a.pre_samples:
+                del self._hist[0], self._tips[0]
+            # the offset: an integrator on what the model (with the learnt compliance) misses
+            db = (1.0 - math.exp(-dt / a.offset_tau_s)) * (r - self.C_hat @ Fk - self.b_hat)
+            nd, lim = float(np.linalg.norm(db)), a.offset_rate_m_s * max(dt, 1e-3)
+            if nd > lim:
+                db *= lim / nd
+            self.b_hat = self.b_hat + db
+            nb = float(np.linalg.norm(self.b_hat))
+            if nb > a.offset_max_m:
+                self.b_hat *= a.offset_max_m / nb
+        else:  # unknown load: the offset is frozen, the load is what the deflection says
+            F_new = np.linalg.solve(self.C_hat, r - self.b_hat - self.C_hat @ Fk)
+            n = float(np.linalg.norm(F_new))
+            if n > a.force_max_n:
+                F_new *= a.force_max_n / n
+            k = 1.0 if self.filter_tau_s <= 0 else 1.0 - math.exp(-dt / self.filter_tau_s)
+            self.F_hat = self.F_hat + k * (F_new - self.F_hat)
+        return self._adaptive_command()
+
+    def _learn(self, F0, pre, F1, post, p_pre):
+        """One projected, rate-limited recursive least-squares (Kalman) update of (sigma, E) from a
+        probe: y = C phi + noise (C = L (sigma I + E) L^T), phi the known-load change, y the natural deflection."""
+        a = self.adapt
+        phi = F1 - F0
+        if len(post) < 2 or len(pre) < 2 or np.linalg.norm(phi) < a.min_load_change_n:
+            return  # not rich enough
+        y = post.mean(axis=0) - pre.mean(axis=0)
+        R = float(np.mean(pre.var(axis=0, ddof=1) / len(pre) + post.var(axis=0, ddof=1) / len(post)))
+        R = max(R, 1e-5 ** 2)  # a 10 um floor (a noiseless rig)
+        innov = y - self.C_hat @ phi
+        if not np.all(np.isfinite(innov)) or float(innov @ innov) / R < a.dead_zone_sigma ** 2:
+            return  # the deflection is what the estimate predicts, within the noise: nothing to learn
+        # the robot's response to a load F is taken as the model's to sigma F (+ D F): a rod whose
+        # stiffnesses are all off by one factor answers a load with the model's nonlinear shape
+        # (the thesis robot's 25/50 g hanging deflections to 1 %), so sigma is the *tangent*
+        # compliance ratio even from a large load step. Iterated Kalman (Gauss-Newton) steps on it.
+        # The model's shape that matches: its pressures that hold the measured tip under sigma F0
+        ik = self.model.inverse(p_pre, tip_force=self._theta[0] * F0)
+        if not ik.converged:
+            ik = self.model.inverse(p_pre, tip_force=self._theta[0] * F0, warm=False)
+        P_h = ik.pressures_bar if ik.error_m < 2e-3 else self.P_ref
+
+        def secant(sig):
+            a0 = self.model.forward(P_h, tip_force=sig * F0)
+            a1 = self.model.forward(P_h, tip_force=sig * F1)
+            if not (a0.converged and a1.converged):
+                return None
+            return a1.tip - a0.tip
+
+        th0, th = self._theta.copy(), self._theta.copy()
+        H = np.zeros((3, 7))
+        L = self._L
+        for k, Sk in enumerate(_SYM_BASIS):
+            H[:, 1 + k] = L @ Sk @ (L.T @ phi)
+        Kg = SH = None
+        for _it in range(4):
+            sig = th[0]
+            s0 = secant(sig)
+            s1 = secant(sig * 1.01)
+            if s0 is None or s1 is None:
+                if Kg is None:
+                    return
+                break
+            H[:, 0] = (s1 - s0) / (0.01 * sig)
+            h = s0 + H[:, 1:] @ th[1:]
+            SH = self._Sigma @ H.T
+            Kg = SH @ np.linalg.inv(H @ SH + R * np.eye(3))
+            th_new = th0 + Kg @ (y - h - H @ (th0 - th))
+            th_new[0] = float(np.clip(th_new[0], a.compliance_ratio_min, a.compliance_ratio_max))
+            done = abs(th_new[0] - th[0]) < 1e-3 * th[0]
+            th = th_new
+            if done:
+                break
+        d_theta = th - th0
+        # the rate limit: one update moves C by at most max_update_ratio |C| (Frobenius)
+        dC = self._L @ (d_theta[0] * np.eye(3) + _sym3(d_theta[1:])) @ self._L.T
+        nd, lim = np.linalg.norm(dC), a.max_update_ratio * np.linalg.norm(self.C_hat)
+        if nd > lim:
+            d_theta *= lim / nd
+        self._theta = th0 + d_theta
+        self._Sigma = (self._Sigma - Kg @ SH.T) / a.forgetting
+        self._Sigma = 0.5 * (self._Sigma + self._Sigma.T)
+        self._compose_compliance()
+        self.n_updates += 1
+        # the same unloaded tip explained with the new compliance
+        self.b_hat = post.mean(axis=0) - self.C_hat @ F1
+        nb = float(np.linalg.norm(self.b_hat))
+        if nb > a.offset_max_m:
+            self.b_hat *= a.offset_max_m / nb
+        self._adaptive_gain()
+
+    def _adaptive_command(self):
+        F = self._F_k + self.F_hat
+        dx = self._K_total_inv @ F
+        n, lim = np.linalg.norm(dx), self.adapt.max_excursion_m
+        if n > lim:
+            dx *= lim / n
+        self.goal_m = self.p_ref + dx
+        # where the model's unloaded tip has to be for the true one to sit at the goal
+        ik = self.model.inverse(self.goal_m - self.b_hat - self.C_hat @ F, metric=self._miss_metric)
+        if ik.converged or ik.error_m < 0.05:
+            self.P_cmd = ik.pressures_bar
+        return self.P_cmd
 
     def _step_seed(self, p_meas):
         fr = self.model.forward(self.P_cmd, tip_force=self.known_force, compliance=True)
@@ -240,6 +640,7 @@ class ComplianceController:
         if n > self.max_excursion_m:
             dx *= self.max_excursion_m / n
         target = self.p_ref + dx
+        self.goal_m = target
         # a target outside the pressures' authority (a 0 bar group would have to go negative)
         # ends where the miss costs least in the metric |K_d| + lambda_min(K_nat) I: the axes
         # given a spring are held first, in proportion to it; no axis counts less than the

@@ -12,7 +12,7 @@ from pydantic import Field, StrictBool, field_validator
 from ..config import ConfigModel, integer, list_of, model_from_dict, number
 
 __all__ = ["Pos", "NonNeg", "Real", "Grams", "Gain", "list_of", "Vec2", "Vec3", "Gains3", "PathSpec",
-           "Common", "Field", "StrictBool", "integer", "number"]
+           "Common", "SupervisorSpec", "Field", "StrictBool", "integer", "number"]
 
 Pos = number(gt=0)
 NonNeg = number(ge=0)
@@ -57,6 +57,19 @@ class PathSpec(ConfigModel):
         return d
 
 
+class SupervisorSpec(ConfigModel):
+    """The run's supervisor (docs/control.md): stops a diverging loop, vented, data kept (exit 5)."""
+
+    enabled: StrictBool = True
+    window_s: number(gt=0, le=60, unit="s") = 1.0  # the tip error growing over this window ...
+    growth_mm: number(gt=0, unit="mm") = 10.0  # ... by at least this (and a tenth of it every quarter)
+    max_error_mm: number(gt=0, unit="mm") = 80.0  # the tip this far from its goal ...
+    max_error_s: number(ge=0, le=60, unit="s") = 0.25  # ... for this long
+    pinned_s: number(gt=0, le=60, unit="s") = 1.0  # a pressure pinned at a bound this long ...
+    pinned_error_mm: number(ge=0, unit="mm") = 5.0  # ... with the tip at least this far from its goal
+    estimate_bound_s: number(gt=0, le=60, unit="s") = 1.0  # an estimate at its bound this long
+
+
 class Common(ConfigModel):
     """The fields of every experiment file (settling, averaging, control rate, law, rig overrides)."""
 
@@ -68,7 +81,7 @@ class Common(ConfigModel):
     dwell_s: NonNeg = 0.3  # settle time at each waypoint / condition
     average_samples: integer(1, 1000) = 5  # tracker samples averaged for a steady-state point
     control_rate_hz: number(gt=0, le=20000, unit="Hz") = 1000.0
-    law: Literal["observer", "seed"] = "observer"
+    law: Literal["observer", "seed", "adaptive"] = "observer"
     # observer law: time constant of the tip-force estimate's low-pass filter
     filter_tau_s: number(ge=0, le=10, unit="s") = 0.15
     # an evidence file (e.g. data/thesis/measurements.yaml) whose numbers the summary and the report
@@ -77,6 +90,8 @@ class Common(ConfigModel):
     # run even if no waypoint is reachable for the controller's model (the protocols as published,
     # run against a model that cannot reach them): each point gets the nearest admissible pressures
     allow_unreachable: bool = False
+    # divergence detection on every closed loop (docs/control.md, "The supervisor")
+    supervisor: SupervisorSpec = Field(default_factory=SupervisorSpec)
 
     @field_validator("rig", mode="before")
     @classmethod

@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control import ComplianceController, check_gains, natural_stiffness
+from ..control import AdaptiveSettings, ComplianceController, Supervisor, SupervisorSettings, check_gains, natural_stiffness
 from ..errors import InputError
 from ..units import G_ACC
 
 __all__ = ["AXES", "check_pressures", "check_gains_at", "dwell", "mean_quaternion", "xyz_columns",
-           "pressure_columns", "reached_pressures", "start_controller", "track_with_controller", "rmse_mm_between"]
+           "pressure_columns", "reached_pressures", "make_controller", "start_controller", "track_with_controller", "rmse_mm_between"]
 
 AXES = "xyz"
 
@@ -24,14 +24,25 @@ def check_pressures(model, p, where):
         raise InputError(f"{where}: {e}") from None
 
 
-def check_gains_at(model, pressures, K, where):
+def check_gains_at(model, pressures, K, where, law=None):
+    """Refuse gains for which K_nat + K_d is not positive definite on the controller's model; under
+    the adaptive law, on the stiffest robot its bounds allow (it checks the measured one at run time)."""
     fr = model.forward(pressures, compliance=True, warm=False)
-    check_gains(natural_stiffness(fr.compliance), np.diag(K), where)
+    K_nat = natural_stiffness(fr.compliance)
+    if law == "adaptive":
+        K_nat = K_nat / AdaptiveSettings().compliance_ratio_min
+    check_gains(K_nat, np.diag(K), where)
 
 
-def dwell(ctx, seconds, cond_id, point, p_cmd, n_avg, ref=None, K=None, force=None, ctl=None, extra=None):
+def dwell(ctx, seconds, cond_id, point, p_cmd, n_avg, ref=None, K=None, force=None, ctl=None, extra=None,
+          known_load=True):
     """Hold for `seconds` (open loop, or closing the loop with `ctl` at the control rate),
-    logging every tracker sample; returns (mean position of the last n_avg valid samples, samples)."""
+    logging every tracker sample; returns (mean position of the last n_avg valid samples, samples).
+
+    `force` [N] (or force(t, position)) is the tip load the plan applies: logged, and handed to the
+    controller each tick as a known load unless known_load is False (a scripted finger, contact);
+    None: no known load. The controller's supervisor, if it has one, checks every tick and raises
+    ControllerDiverged (the run engine vents and keeps the data: every sample up to it is logged)."""
     rig = ctx.rig
     got = []
     t_end = rig.time() + seconds
@@ -54,8 +65,13 @@ def dwell(ctx, seconds, cond_id, point, p_cmd, n_avg, ref=None, K=None, force=No
                 got.append(s)
             if new:
                 s = new[-1]
+                if hasattr(ctl, "observe_load"):
+                    ctl.observe_load(f, known_load)
                 p_cmd = ctl.step(s.position, s.pressures_bar, s.t)
             rig.set_pressures(p_cmd)
+            sup = getattr(ctl, "supervisor", None)
+            if new and sup is not None and s.valid:
+                sup.check(s.t, s.position, ctl, f", condition {cond_id}, point {point}")
             rig.wait(dt)
     valid = [x for x in got if x.valid][-n_avg:]
     mean = np.mean([x.position for x in valid], axis=0) if valid else np.full(3, np.nan)
@@ -87,9 +103,20 @@ def pressure_columns(p, suffix="_cmd"):
     return {f"p{i + 1}{suffix}": x for i, x in enumerate(p)}
 
 
+def make_controller(ctx):
+    """The experiment's compliance controller (its law, filter, reach rule) with its supervisor."""
+    exp = ctx.exp
+    ctl = ComplianceController(ctx.model, law=exp.law, filter_tau_s=exp.filter_tau_s,
+                               allow_unreachable=getattr(exp, "allow_unreachable", False))
+    spec = getattr(exp, "supervisor", None)
+    settings = SupervisorSettings(**spec.model_dump()) if spec is not None else SupervisorSettings()
+    if settings.enabled:
+        ctl.supervisor = Supervisor(settings, ctx.model.pressure_max_bar)
+    return ctl
+
+
 def start_controller(ctx, p_ref, K, where=""):
-    ctl = ComplianceController(ctx.model, law=ctx.exp.law, filter_tau_s=ctx.exp.filter_tau_s,
-                               allow_unreachable=getattr(ctx.exp, "allow_unreachable", False))
+    ctl = make_controller(ctx)
     P = ctl.set_reference(p_ref, K, where)
     return ctl, P
 
@@ -98,8 +125,7 @@ def track_with_controller(ctx, cond, pts, schedule, load, region=None, extra_fn=
     """Follow waypoints with the compliance controller; one points.csv row per waypoint."""
     exp, rig, model = ctx.exp, ctx.rig, ctx.model
     model.reset()
-    ctl = ComplianceController(model, law=exp.law, filter_tau_s=exp.filter_tau_s,
-                               allow_unreachable=getattr(exp, "allow_unreachable", False))
+    ctl = make_controller(ctx)
     rig.set_load(load)
     for i, q in enumerate(pts):
         K = schedule.at(i)

@@ -85,7 +85,7 @@ class InteractionKind(ExperimentKind):
         prof = push_profile(ax, st.amplitude_n, st.duration_s, rig.time())
         rig.set_load(Load("profile", profile=prof))
         mean, valid = dwell(ctx, st.duration_s, cond.id, 0, P, 1, ref=p_ref, K=np.diag(st.gains_n_m),
-                            force=lambda t, p: prof(t), ctl=ctl)
+                            force=lambda t, p: prof(t), ctl=ctl, known_load=False)
         rig.set_load(None)
         ctx.points.write({"condition": cond.id, "point": 0, "axis": st.axis,
                           "kx": st.gains_n_m[0], "ky": st.gains_n_m[1], "kz": st.gains_n_m[2], "amplitude_n": st.amplitude_n,
