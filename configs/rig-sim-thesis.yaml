@@ -11,7 +11,7 @@ tracker:                    # NDI Aurora-like
 regulator:
   tau_s: 0.03               # first-order lag of each regulator
   resolution_bar: 0.01
-obstacle:                   # a cylinder on a surface, axis along z (PROTOCOLS.md, avoidance)
+obstacle:                   # a cylinder on a surface, axis along z (docs/protocols.md, avoidance)
   enabled: false
   centre_m: [0.04, 0.005]
   radius_m: 0.02

@@ -1,6 +1,6 @@
 # The simulated rig (--rig sim, the default). It solves its own "true" robot with the solver core
 # and adds what a real bench adds: tracker noise and rate, regulator lag and resolution, loads,
-# an obstacle, and effects hidden from the model under test (names of INTERFACES.md).
+# an obstacle, and effects hidden from the model under test (names in docs/interfaces.md).
 robot: null                 # the true robot's config file; null = configs/robot.yaml
 effects: {}                 # e.g. {modulus_offset: {delta_kpa: -20}, sensor_offset: {offset_mm: [1, 0, 0]}}
 tracker:                    # NDI Aurora-like
@@ -11,7 +11,7 @@ tracker:                    # NDI Aurora-like
 regulator:
   tau_s: 0.03               # first-order lag of each regulator
   resolution_bar: 0.01
-obstacle:                   # a cylinder on a surface, axis along z (PROTOCOLS.md, avoidance)
+obstacle:                   # a cylinder on a surface, axis along z (docs/protocols.md, avoidance)
   enabled: false
   centre_m: [0.04, 0.005]
   radius_m: 0.02

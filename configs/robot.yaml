@@ -1,4 +1,4 @@
-# The robot model of design/MODEL.md: geometry, material, E(p) law, solver settings, effects.
+# The robot model of docs/model.md: geometry, material, E(p) law, solver settings, effects.
 # Units are in the key names. Angles are measured from +x towards +y in the base frame.
 
 robot:                           # single segment, clamped at its base, hanging down
@@ -31,4 +31,4 @@ solver:                          # Cosserat shooting solver
   max_iter: 50
   shearable: true                # false = effectively unshearable (GA scaled by 1e6)
   extensible: true               # false = effectively inextensible (EA scaled by 1e6)
-effects: {}                      # filled by calibrate/diagnose; names of INTERFACES.md
+effects: {}                      # filled by calibrate/diagnose; names in docs/interfaces.md

@@ -1,7 +1,7 @@
 # Directional loading [thesis 4.3] -> softcli stiffness-test
 # 3 repeats; compliance = slope of deflection vs load [mm/g]; variation ratio vs k = 0 (tables 5-6).
 #
-# Our robot (MODEL.md) is far softer than the seed's: K_nat is about 4-6 N/m laterally and about
+# Our robot (docs/model.md) is far softer than the seed's: K_nat is about 4-6 N/m laterally and about
 # 7 N/m along z at these poses, so the seed's numbers do not fit it:
 # - gains: the seed's k_z = -20 N/m makes K_nat + K_d indefinite (the smallest admissible k_z is
 #   -7.3 N/m at p = (0.8,0,0), -5.1 N/m at (1.0,0,0)); laterally the seed's -5 N/m is admissible at

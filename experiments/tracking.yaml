@@ -1,5 +1,5 @@
 # Trajectory tracking [thesis 4.2.2-4.2.3] -> softcli track
-# The seed tracks at z = 0.11 m. Under MODEL.md's robot that height is out of reach 30 mm from
+# The seed tracks at z = 0.11 m. Under docs/model.md's robot that height is out of reach 30 mm from
 # the axis (the tip cannot come lower than z = 113.6 mm there with one group, 117.3 mm with two):
 # the paths below run at z = 0.12 m, the nearest height where every point is reachable.
 # (experiments/ik-demo.yaml keeps the seed's unreachable cases and reports them.)
