@@ -831,7 +831,8 @@ def _loaded_residuals(tips, X, groups) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def identify_stiffness_scale(points: pd.DataFrame, robot_cfg, axial: str | bool = "auto") -> dict:
+def identify_stiffness_scale(points: pd.DataFrame, robot_cfg, axial: str | bool = "auto",
+                             reference_scales: dict | None = None) -> dict:
     """stiffness_scale s (and axial_stiffness_scale a where the data see it) from the loaded stage.
 
     points: a calibration run's points (the loaded stage's rows are used: load_g, fx_n..fz_n,
@@ -839,7 +840,8 @@ def identify_stiffness_scale(points: pd.DataFrame, robot_cfg, axial: str | bool 
     robot_cfg: the robot with the identified E(p) (dict, RobotConfig or path); the fit is of the
     scales given that E(p), because the loaded deflections depend on E(p) times the scale.
     axial: "auto" (fit a, keep it only if identified), True (always report it), False (fix a at
-    the config's value).
+    the config's value). reference_scales: the scales per_condition's "model_before" uses
+    (default: the config's).
 
     Least squares over x = (ln s, ln a) of the residuals of _loaded_residuals (scipy trf); the
     covariance s_r^2 (J^T J)^-1 from a central-difference Jacobian at the optimum, s_r^2 =
@@ -936,7 +938,7 @@ def identify_stiffness_scale(points: pd.DataFrame, robot_cfg, axial: str | bool 
         warnings.append(f"the stiffness-scale fit did not converge ({fit['result'].message})")
     per_cond = _loaded_per_condition(rows.reset_index(drop=True), base, P, F, X, groups,
                                      {n: v["factor"] if v["identified"] or n == "stiffness_scale" else prior[n]
-                                      for n, v in scales.items()}, prior)
+                                      for n, v in scales.items()}, {**prior, **(reference_scales or {})})
     fun = fit["fun"]
     rms = float(np.sqrt(np.mean(fun**2))) * 1e3 if len(fun) else float("nan")
     return {"scales": scales, "prior": prior,

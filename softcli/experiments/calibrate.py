@@ -283,7 +283,7 @@ def _identify(run_dir: Path, nominal, points=None, base: dict | None = None):
 
 SCALES = ("stiffness_scale", "axial_stiffness_scale")
 ABSOLUTE_ITERATIONS = 6  # E(p) given the scales, the scales given E(p): at most this many rounds
-ABSOLUTE_TOL = 1e-3  # ... until no scale moves by more than this (relative)
+ABSOLUTE_TOL = 2e-3  # ... until no scale moves by more than this (relative)
 NOT_CALIBRATED = "absolute stiffness was not calibrated"
 
 
@@ -308,7 +308,8 @@ def _identify_with_absolute_stiffness(exp, run_dir: Path, nominal):
     stiff = None
     for it in range(ABSOLUTE_ITERATIONS):
         try:
-            stiff = identify_stiffness_scale(points, ident_dict)
+            stiff = identify_stiffness_scale(points, ident_dict,
+                                             reference_scales={n: _config_scale(base, n) for n in SCALES})
         except InfeasibleError as e:
             return ident, ident_mod, ident_dict, {"calibrated": False, "reason": str(e),
                                                   "warnings": [f"{NOT_CALIBRATED}: {e}"], "notes": []}
@@ -322,9 +323,14 @@ def _identify_with_absolute_stiffness(exp, run_dir: Path, nominal):
             break
         ident, ident_mod, ident_dict = _identify(run_dir, nominal, points, robot_with_scales(base, fitted))
     scales = stiff["scales"]
-    # the config carries exactly the scales reported (the last fit's), the others as the nominal had them
-    ident_dict = robot_with_modulus(robot_with_scales(base, fitted), ident_mod)
     ok = scales["stiffness_scale"]["identified"]
+    if not ok:  # nothing absolute is written without stiffness_scale (E(p) back to the nominal scales)
+        fitted = {}
+        if len(history) > 1:
+            ident, ident_mod, ident_dict = _identify(run_dir, nominal, points, base)
+    # the config carries exactly the scales reported (the last fit's), the others as the nominal had them
+    ident_dict = robot_with_modulus(robot_with_scales(base, {n: float(f"{v:.6g}") for n, v in fitted.items()}),
+                                    ident_mod)
     ax = scales["axial_stiffness_scale"]
     notes = list(stiff["notes"])
     if ok:
@@ -357,13 +363,16 @@ def _no_load_source(exp, points) -> str | None:
     return None
 
 
+def _config_scale(d: dict, name: str) -> float:
+    return float(((d.get("effects") or {}).get(name) or {}).get("factor", 1.0))
+
+
 def _pm(v: dict) -> str:
     return f"{v['factor']:.4g} +/- {v['sigma']:.2g}" if v.get("sigma") is not None else f"{v['factor']:.4g}"
 
 
 def _scales_text(d: dict) -> str:
-    eff = d.get("effects") or {}
-    return ", ".join(f"{n} {float((eff.get(n) or {}).get('factor', 1.0)):g}" for n in SCALES)
+    return ", ".join(f"{n} {_config_scale(d, n):g}" for n in SCALES)
 
 
 def _track_refine_validate(exp, tracker, nominal_dict, ident_mod, ident_dict, refine_evaluations) -> Tracked:

@@ -1,4 +1,5 @@
-"""Calibration runs (thesis fig 18): bending angle measured vs model, single and dual; E(p)."""
+"""Calibration runs (thesis fig 18): bending angle measured vs model, single and dual; E(p); the loaded
+stage (tip deflection under known weights, measured and model) and the absolute stiffness it gave."""
 from __future__ import annotations
 
 import math
@@ -12,7 +13,7 @@ from .style import (DOUBLE, OKABE_ITO, P_COLOURS, SINGLE, Z_LABEL, new_figure, r
                     z_down)
 
 __all__ = ["test_colour", "unfold", "angles_figure", "tips_figure", "modulus_figure", "refinement_figure", "plots",
-           "tables", "better_worse", "calibration_figure", "compare_plots"]
+           "tables", "better_worse", "calibration_figure", "compare_plots", "loaded_figure", "loaded_table"]
 
 # dual tests get the mix of their two groups' colours (12: red+blue = purple, ...)
 _DUAL = {"12": OKABE_ITO["reddish purple"], "23": OKABE_ITO["sky blue"], "31": OKABE_ITO["orange"],
@@ -27,11 +28,22 @@ def test_colour(groups: str) -> str:
     return _DUAL.get(g, "0.3")
 
 
+def _loaded(run):
+    """The loaded stage's rows (known tip weights), or an empty frame."""
+    df = run.points
+    if not len(df) or "test" not in df.columns:
+        return df.iloc[:0] if len(df.columns) else df
+    return df[df["test"].astype(str) == "loaded"]
+
+
 def _tests(run):
+    """The bending tests: (condition, single|dual, groups, rows); the loaded stage is not one."""
     df = run.points
     out = []
     for cond in run.conditions():
         d = df[df["condition"] == cond]
+        if "test" in d.columns and str(d["test"].iloc[0]) == "loaded":
+            continue
         test = str(d["test"].iloc[0]) if "test" in d.columns else ("single" if cond.startswith("single") else "dual")
         groups = str(d["groups"].iloc[0]) if "groups" in d.columns else cond.split("-")[-1]
         groups = groups[:-2] if groups.endswith(".0") else groups
@@ -218,6 +230,10 @@ def plots(run):
     if _calib(run).get("rmse_before_mm") or _calib(run).get("rmse_after_mm"):
         extra.append(Plot("calibration-tracking", "Tracking RMSE per path with the nominal and the calibrated "
                                                   "modulus law.", lambda: refinement_figure(run)))
+    if len(_loaded(run)) and _loaded_measured(run):
+        extra.append(Plot("calibration-loaded", "Loaded stage: tip deflection along each known load against the "
+                                                "weight, measured and the run's (nominal) model, per pose.",
+                          lambda: loaded_figure(run)))
     return extra + [
         Plot("calibration-angles", "Bending angle against chamber pressure, measured (dots) and model (lines), for "
                                    "single- and dual-chamber tests, with the error below.", lambda: angles_figure(run)),
@@ -265,6 +281,7 @@ def tables(run):
                  for k in dict.fromkeys(list(before) + list(after))], name="calibration-tracking")
         if c.get("noise_floor_mm") is not None:
             out += f"\nTracker noise floor on the refinement path: {fmt(c['noise_floor_mm'])} mm."
+    out += loaded_table(run)
     rows_i, fit = _identification(run)
     if rows_i:
         by_p: dict = {}
@@ -285,6 +302,67 @@ def tables(run):
         out += "\nFit: " + ", ".join(f"{k} = {fmt(v, 5)}" for k, v in fit.items()
                                      if not isinstance(v, (list, dict))) + "\n"
     return out + "\n"
+
+
+# ----------------------------------------------------------------------------- the loaded stage
+def _loaded_measured(run) -> bool:
+    d = _loaded(run)
+    return bool(len(d)) and "load_source" in d.columns and bool((d["load_source"].astype(float) == 1).any())
+
+
+def _deflections(d, suffix):
+    """Deflection [mm] along the load's direction from each condition's unloaded tip."""
+    from ..experiments.kinds.calibration import load_direction
+
+    d = d.sort_values("point")
+    u = load_direction(str(d["direction"].iloc[0])).force(np.zeros(3), 0.0, 1.0)
+    u = u / np.linalg.norm(u)
+    xyz = d[[f"x{suffix}", f"y{suffix}", f"z{suffix}"]].to_numpy(float)
+    return d["load_g"].to_numpy(float), (xyz - xyz[0]) @ u * 1e3
+
+
+def loaded_figure(run):
+    d = _loaded(run)
+    d = d[d["load_source"].astype(float) == 1]
+    dirs = list(dict.fromkeys(d["direction"].astype(str)))
+    fig = new_figure(DOUBLE, 3.2)
+    for j, dr in enumerate(dirs):
+        ax = fig.add_subplot(1, len(dirs), j + 1)
+        for k, (cond, dc) in enumerate(d[d["direction"].astype(str) == dr].groupby("condition", sort=False)):
+            col = list(OKABE_ITO.values())[k % len(OKABE_ITO)]
+            g, m = _deflections(dc, "")
+            _, mm = _deflections(dc, "_model")
+            pose = [round(float(dc[f"p{i + 1}_cmd"].iloc[0]), 2) for i in range(3) if f"p{i + 1}_cmd" in dc.columns]
+            ax.plot(g, m, "o", color=col, ms=4, mfc="none", label=f"p = {pose} bar")
+            ax.plot(g, mm, "--", color=col, lw=1.0)
+        ax.set_xlabel("load [g]")
+        ax.set_ylabel("deflection along the load [mm]")
+        set_title(ax, {"z": "hanging (+z)"}.get(dr, f"pulley along {dr}"))
+        ax.legend(loc="upper left")
+    suptitle(fig, heading(run, "Loaded stage: measured (markers) and nominal model (dashed)"))
+    return fig
+
+
+def loaded_table(run) -> str:
+    """The loaded stage's compliances (summary.json `loaded`) and the absolute stiffness identified."""
+    out = ""
+    loaded = run.summary.get("loaded") or {}
+    if loaded:
+        out += ("\n\nLoaded stage: compliance along each load (slope of the deflection against the weight):\n\n"
+                + md_table(["condition", "measured [mm/g]", "nominal model [mm/g]", "measured / model"],
+                           [[c, fmt(v.get("compliance_mm_per_g")), fmt(v.get("model_mm_per_g")), fmt(v.get("ratio"))]
+                            for c, v in loaded.items()], name="calibration-loaded"))
+    a = _calib(run).get("absolute_stiffness")
+    if isinstance(a, dict):
+        if a.get("calibrated"):
+            rows = [[n, fmt(v.get("factor"), 5), fmt(v.get("sigma")) if v.get("sigma") is not None else "–",
+                     "yes" if v.get("written") else f"no ({v.get('why_not')})"]
+                    for n, v in a.items() if isinstance(v, dict)]
+            out += ("\n\nAbsolute stiffness from the loaded stage, given E(p) (summary.json `calibration`):\n\n"
+                    + md_table(["effect", "factor", "1σ", "written"], rows, name="calibration-absolute"))
+        else:
+            out += f"\n\n{a.get('reason') or 'absolute stiffness was not calibrated'}."
+    return out
 
 
 # ----------------------------------------------------------------------------- comparison of runs
