@@ -1,0 +1,259 @@
+"""The serial closed loop over `softcli emulate both` (issue 21): measured pressures on every row,
+a watchdog fed through prompts, computation and a loaded machine, retries within a budget, device
+identity, the load channel. Each test here reproduces a defect of the issue and failed before."""
+import builtins
+import copy
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from softcli.experiments.runner import run_experiment
+from softcli.experiments.spec import experiment_from_dict
+from softcli.rig.base import Load
+
+SEED = 7
+TRACK = {"kind": "tracking", "name": "t-serial", "dwell_s": 0.3, "average_samples": 3,
+         "paths": [{"name": "circle", "shape": "circle", "radius_m": 0.03, "z_m": 0.12, "n": 6}]}
+STIFF = {"kind": "stiffness", "name": "s-serial", "repeats": 1, "hold_s": 1.0,
+         "configurations": [{"name": "c1", "pressures_bar": [0.5, 0.0, 0.0], "axis": "x",
+                             "gains_n_m": [0.0], "loads_g": [5.0, 10.0]}]}
+
+
+def serve_both(tmp_path, watchdog_ms=500, load_link=True, **teensy_kw):
+    from softcli.rig.emulate import make_backend, serve
+
+    link = tmp_path / "load.link" if load_link else None
+    backend = make_backend(seed=SEED, load_link_path=link)
+    servers = serve("both", backend, out=open(tmp_path / "ports.txt", "w"), **teensy_kw)
+    cfg = yaml.safe_load(open("configs/rig-serial.yaml"))
+    cfg["aurora"]["port"], cfg["teensy"]["port"] = servers[0].path, servers[1].path
+    cfg["teensy"]["watchdog_ms"] = watchdog_ms
+    cfg["load_link"] = None if link is None else str(link)
+    path = tmp_path / "rig-serial.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path, backend, servers
+
+
+@pytest.fixture
+def emulators(tmp_path):
+    made = []
+
+    def make(**kw):
+        made.append(serve_both(tmp_path, **kw))
+        return made[-1]
+
+    yield make
+    for _, backend, servers in made:
+        for s in servers:
+            s.close()
+        if backend.load_link is not None:
+            backend.load_link.close()
+
+
+@pytest.fixture
+def opened_rigs(monkeypatch):
+    """Every SerialRig a run opens, to read its io_stats() after the run."""
+    from softcli.rig.serial_rig import SerialRig
+
+    rigs, real_open = [], SerialRig.open
+
+    def spy(self):
+        rigs.append(self)
+        return real_open(self)
+
+    monkeypatch.setattr(SerialRig, "open", spy)
+    return rigs
+
+
+def run(d, out, **kw):
+    return run_experiment(experiment_from_dict(copy.deepcopy(d)), None, out=str(out), progress=False,
+                          report=False, **kw)
+
+
+def teensy_of(servers):
+    return servers[1].handler
+
+
+# ---- 1. closed-loop runs read the regulators every tick ---------------------------------------
+def test_closed_loop_rows_carry_measured_pressures_even_with_a_slow_watchdog(tmp_path, emulators):
+    """Was: with watchdog_ms 1000 the loop sent SET every tick and GET? never, so 95-100 % of
+    rows read 0 bar. Now every row's p1..p3 is a reading of the regulators: it follows the
+    command through the rig's 50 ms regulator lag, and is never stale by more than a few frames."""
+    path, backend, servers = emulators(watchdog_ms=1000)
+    res = run(TRACK, tmp_path, rig_kind="serial", rig_config=str(path))
+    assert res["status"] == "complete"
+    log = pd.read_csv(f"{res['run_dir']}/log.csv")
+    late = log[log["t"] > log["t"].min() + 0.5]  # past the first rise from 0 bar
+    assert (late["p1_cmd"] > 0.1).all()
+    assert (late["p1"] > 0.05).mean() > 0.99
+    # the reading is the regulator's (a lagged copy of the command on the 0.01 bar grid), not the command
+    err = np.abs(late[["p1", "p2", "p3"]].to_numpy() - late[["p1_cmd", "p2_cmd", "p3_cmd"]].to_numpy())
+    assert np.median(err) < 0.03
+    assert np.allclose(late["p1"] * 100, np.round(late["p1"] * 100), atol=1e-6)
+    # 0.3 s after each waypoint's step the regulators (tau 50 ms) have settled: the last row of
+    # every waypoint reads its own command, not one from before the step (a stale reading)
+    for point, rows in log.groupby("point"):
+        last = rows.iloc[-1]
+        for g in "123":
+            assert abs(last[f"p{g}"] - last[f"p{g}_cmd"]) <= 0.015, (point, g)
+
+
+def test_a_device_that_never_reports_pressure_stops_the_closed_loop(tmp_path, emulators):
+    """Monitor outputs unwired: GET? always reads 0 bar. The run stops (vented, exit 4) saying so,
+    instead of estimating forces as if the robot were limp."""
+    path, backend, servers = emulators(monitor=False)
+    d = {"kind": "interaction", "name": "i-nopressure", "pressures_bar": [0.6, 0, 0],
+         "stages": [{"gains_n_m": [5, 0, 0], "axis": "x", "amplitude_n": 0.0, "duration_s": 6.0}]}
+    res = run(d, tmp_path, rig_kind="serial", rig_config=str(path))
+    assert res["status"] == "interrupted" and res["exit_code"] == 4
+    assert "does not report pressure" in res["summary"]["reason"]
+    assert f"teensy on {servers[1].path}" in res["summary"]["reason"]
+    assert teensy_of(servers).setpoint_bar == [0.0, 0.0, 0.0]  # vented
+
+
+def test_old_firmware_reads_with_get_after_every_set(tmp_path, emulators, opened_rigs):
+    path, backend, servers = emulators(firmware="1.0.0")
+    d = {"kind": "interaction", "name": "i-old", "pressures_bar": [0.6, 0, 0],
+         "stages": [{"gains_n_m": [5, 0, 0], "axis": "x", "amplitude_n": 0.0, "duration_s": 1.5}]}
+    res = run(d, tmp_path, rig_kind="serial", rig_config=str(path))
+    assert res["status"] == "complete"
+    stats = opened_rigs[0].io_stats()["teensy"]
+    assert stats["set_and_read"] == "SET+GET?" and stats["setr"] == 0
+    assert stats["gets"] >= stats["sets"] > 50  # a GET? after every SET of the control loop
+    log = pd.read_csv(f"{res['run_dir']}/log.csv")
+    assert (log[log["t"] > log["t"].min() + 0.5]["p1"] > 0.05).mean() > 0.99
+
+
+# ---- 2. the watchdog is fed whenever the robot is pressurised ----------------------------------
+def test_computation_while_pressurised_does_not_starve_the_watchdog(tmp_path, emulators):
+    """Was: the Teensy heard nothing while the main thread computed (a first forward, a numba
+    compilation) and vented at watchdog_ms 300. The keep-alive thread feeds it meanwhile."""
+    from softcli.rig.serial_rig import SerialRig
+
+    path, backend, servers = emulators(watchdog_ms=300)
+    with SerialRig.from_config(path) as rig:
+        rig.set_pressures([0.6, 0.0, 0.0])
+        t_end = time.monotonic() + 1.5
+        x = 0
+        while time.monotonic() < t_end:  # 1.5 s of pure-Python work on the main thread, no rig call
+            x += 1
+        rig.set_pressures([0.6, 0.0, 0.0])  # would be ERR 5 after a watchdog vent
+        time.sleep(0.1)
+        p = rig.measured_pressures()
+        assert p[0] > 0.5
+    assert teensy_of(servers).watchdog_vents == 0
+    assert rig.io_stats()["teensy"]["keepalive_feeds"] >= 5
+
+
+def test_watchdog_300_ms_holds_through_a_stiffness_test_with_slow_operator_and_busy_machine(
+        tmp_path, emulators, monkeypatch, capsys):
+    """The acceptance test of issue 21: two busy processes, operator prompts answered after 5 s,
+    watchdog_ms 300: no watchdog vent; the prompt says the pressures are held; the run completes."""
+    path, backend, servers = emulators(watchdog_ms=300, load_link=False)
+    cfg = yaml.safe_load(path.read_text())
+    cfg["operator_prompts"] = True
+    path.write_text(yaml.safe_dump(cfg))
+    prompts = []
+
+    def slow_operator(text=""):
+        prompts.append((time.monotonic(), teensy_of(servers).setpoint_bar[:]))
+        time.sleep(5.0)
+        return ""
+
+    class Terminal:  # operator_prompts asks only when stdin is a terminal
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(sys, "stdin", Terminal())
+    monkeypatch.setattr(builtins, "input", slow_operator)
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        res = run(STIFF, tmp_path, rig_kind="serial", rig_config=str(path))
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    assert res["status"] == "complete", res["summary"].get("reason")
+    assert len(prompts) == 2  # 5 g and 10 g (0 g needs no operator)
+    assert all(sp[0] > 0.3 for _, sp in prompts)  # pressurised while the operator loads
+    assert "watchdog" not in teensy_of(servers).vent_reasons
+    assert teensy_of(servers).watchdog_vents == 0
+    assert "pressures are held" in capsys.readouterr().err
+
+
+# ---- 3. retries within a budget ----------------------------------------------------------------
+def test_one_lost_teensy_reply_mid_run_is_retried_and_counted(tmp_path, emulators, opened_rigs):
+    """Was: one dropped Teensy reply stopped the run with exit 4. Now it is resent, counted."""
+    import threading
+
+    path, backend, servers = emulators()
+    threading.Timer(1.5, lambda: teensy_of(servers).inject("stall", n=1)).start()
+    threading.Timer(2.5, lambda: teensy_of(servers).inject("corrupt", n=1)).start()
+    res = run(TRACK, tmp_path, rig_kind="serial", rig_config=str(path))
+    assert res["status"] == "complete", res["summary"].get("reason")
+    stats = opened_rigs[0].io_stats()
+    assert stats["teensy"]["retries"] == 2
+    assert stats["teensy"]["timeouts"] == 1 and stats["teensy"]["garbled"] == 1
+    assert stats["watchdog_vents_seen"] == 0 and stats["frames_received"] > 50
+
+
+def test_beyond_the_budget_the_run_stops_naming_device_and_port(tmp_path, emulators):
+    import threading
+
+    path, backend, servers = emulators()
+    threading.Timer(1.5, lambda: teensy_of(servers).inject("corrupt", n=50)).start()
+    res = run(TRACK, tmp_path, rig_kind="serial", rig_config=str(path))
+    assert res["status"] == "interrupted" and res["exit_code"] == 4
+    reason = res["summary"]["reason"]
+    assert f"teensy on {servers[1].path}" in reason and "retry budget of 3/s" in reason
+
+
+# ---- 4. identity, 5. the load channel ---------------------------------------------------------
+def test_device_identity_is_what_the_devices_report(tmp_path, emulators):
+    from softcli.rig.serial_rig import SerialRig
+
+    path, backend, servers = emulators()
+    with SerialRig.from_config(path) as rig:
+        ident = rig.device_identity()
+    assert ident["teensy"] == {"firmware": "1.1.0", "serial": f"{teensy_of(servers).serial_number:08X}"}
+    assert ident["aurora"] == getattr(rig.aurora, "serial_number", None)
+
+
+def test_loads_reach_the_simulated_robot_through_the_link(tmp_path, emulators):
+    """A pulley load set on the serial rig is the one the emulator's SimRig applies (same kind,
+    grams, direction), and a profile arrives as the function of time the plan gave, on the
+    emulator's own clock; no operator is asked."""
+    from softcli.rig.serial_rig import LinkedSerialRig, SerialRig
+
+    path, backend, servers = emulators()
+    rig = SerialRig.from_config(path)
+    assert isinstance(rig, LinkedSerialRig)
+    with rig:
+        rig.set_pressures([0.5, 0.0, 0.0])
+        rig.set_load(Load("pulley", grams=12.0, direction=(0.0, 1.0, 0.0)))
+        rig.wait(0.2)
+        rig.read()
+        got = backend.sim.load
+        assert (got.kind, got.grams, got.direction) == ("pulley", 12.0, (0.0, 1.0, 0.0))
+        t0 = rig.time()
+
+        def prof(t):
+            return np.array([0.01 * (t - t0), 0.0, -0.02])
+
+        rig.set_load(Load("profile", profile=prof))
+        rig.wait(0.3)
+        rig.read()
+        sim = backend.sim
+        t_sim = sim.time()
+        t_host = sim._wall0 + t_sim - rig._t0  # the same instant on the host's rig clock
+        assert np.allclose(sim.load.force(np.zeros(3), t_sim), prof(t_host), atol=2e-4)
+        rig.place_obstacle((0.02, 0.01), 0.005, 0.03)
+        rig.wait(0.1)
+        rig.read()
+        assert np.allclose(sim.obstacle_xy, [0.02, 0.01])
+    assert backend.sim.load.kind == "none"  # the exit path removes the load with the pressure
