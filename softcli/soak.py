@@ -34,24 +34,13 @@ import numpy as np
 import yaml
 
 from .errors import HardwareError, InputError
+from .rig.emulate import rss_kb
 from .serialize import plain, write_atomic
 
 __all__ = ["run_soak", "rss_kb", "frame_gaps", "soak_experiment", "memory_drift_kb"]
 
 TRACKER_HZ = 40.0
 EMULATOR_START_S = 60.0  # a cold kernel cache compiles in the emulator's simulated rig first
-
-
-def rss_kb(pid: int | str = "self") -> float | None:
-    """Resident memory of a process [kB] from /proc (None where there is no /proc or no process)."""
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return float(line.split()[1])
-    except OSError:
-        return None
-    return None
 
 
 def frame_gaps(frames) -> dict:

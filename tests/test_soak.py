@@ -83,3 +83,6 @@ def test_short_soak_over_the_emulators(tmp_path):
     soak_json = next(tmp_path.glob("*-soak/soak.json"))
     assert json.loads(soak_json.read_text())["frames"] == fr
     assert fig["memory"]["emulator"]["start_kb"] > 0
+    # the emulator's own count on exit: it heard the loop, and its watchdog never vented
+    assert fig["emulator"]["teensy_commands"] >= fr["recorded"] / 2
+    assert fig["watchdog_vents"] == 0

@@ -13,6 +13,7 @@ operator, and the backend applies them before each measurement.
 """
 from __future__ import annotations
 
+import json
 import mmap
 import os
 import signal
@@ -167,6 +168,31 @@ def run_forever(servers) -> None:
     finally:
         for s in servers:
             s.close()
+        print(json.dumps(emulator_report(servers)), file=sys.stderr, flush=True)
+
+
+def emulator_report(servers) -> dict:
+    """What the devices saw, as the emulators' last line on stderr (softcli soak reads it): the
+    Teensy's valid commands and vents (all, and by its watchdog), and this process's memory."""
+    out = {}
+    for s in servers:
+        h = getattr(s, "handler", None)
+        if hasattr(h, "watchdog_vents"):
+            out.update(teensy_commands=h.commands, vents=h.vent_count, watchdog_vents=h.watchdog_vents)
+    out["rss_kb"] = rss_kb()
+    return out
+
+
+def rss_kb(pid: int | str = "self") -> float | None:
+    """Resident memory of a process [kB] from /proc (None where there is no /proc or no process)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return float(line.split()[1])
+    except OSError:
+        return None
+    return None
 
 
 def default_link_path() -> Path:
