@@ -780,10 +780,10 @@ def _config_scale(robot_dict: dict, name: str) -> float:
 
 
 def _loaded_arrays(rows: pd.DataFrame, G: int):
-    """Per loaded row: delivered pressures [bar] (the regulators' readings, else the command),
+    """Per loaded row: delivered pressures [bar] (the regulators' readings p*_meas, else the command),
     tip force [N], measured tip [m]; and the groups (condition) with each one's reference row."""
     d = rows.reset_index(drop=True)
-    pm = [f"p{i + 1}" for i in range(G)]
+    pm = [f"p{i + 1}_meas" for i in range(G)]
     pc = [f"p{i + 1}_cmd" for i in range(G)]
     P = d[pc].to_numpy(float)
     if all(c in d.columns for c in pm):
@@ -836,7 +836,7 @@ def identify_stiffness_scale(points: pd.DataFrame, robot_cfg, axial: str | bool 
     """stiffness_scale s (and axial_stiffness_scale a where the data see it) from the loaded stage.
 
     points: a calibration run's points (the loaded stage's rows are used: load_g, fx_n..fz_n,
-    the measured tip x, y, z, the delivered pressures p1..pG or the commanded p1_cmd..).
+    the measured tip x, y, z, the delivered pressures p1_meas..pG_meas or the commanded p1_cmd..).
     robot_cfg: the robot with the identified E(p) (dict, RobotConfig or path); the fit is of the
     scales given that E(p), because the loaded deflections depend on E(p) times the scale.
     axial: "auto" (fit a, keep it only if identified), True (always report it), False (fix a at

@@ -80,7 +80,7 @@ def load_source(rig) -> tuple[bool, str]:
 def _loaded_columns(G: int) -> dict:
     """The loaded stage's own columns of points.csv (blank in the bending rows: one header for both)."""
     return {"pose": "", "direction": "", "repeat": "", "load_g": float("nan"), "fx_n": float("nan"),
-            "fy_n": float("nan"), "fz_n": float("nan"), **{f"p{i + 1}": float("nan") for i in range(G)},
+            "fy_n": float("nan"), "fz_n": float("nan"), **{f"p{i + 1}_meas": float("nan") for i in range(G)},
             "n_samples": "", "load_source": "", "note": ""}
 
 
@@ -209,7 +209,7 @@ class CalibrationKind(ExperimentKind):
                                   "theta_deg": theta, "theta_model_deg": fr.bending_angle_deg,
                                   **_loaded_columns(G), **{k: base[k] for k in ("pose", "direction", "repeat")},
                                   "load_g": g, "fx_n": f[0], "fy_n": f[1], "fz_n": f[2],
-                                  **{f"p{i + 1}": Pm[i] for i in range(G)}, "n_samples": len(valid),
+                                  **pressure_columns(Pm, "_meas"), "n_samples": len(valid),
                                   "load_source": 1, "note": how})
                 ctx.progress.advance_point()
         finally:
