@@ -47,7 +47,7 @@ class Plan:
     summary: Callable = field(repr=False, default=None)   # (table, plan) -> dict
 
 
-KINDS = {"atlas": "atlas", "experiment": "experiment", "diagnose-study": "diagnose_study"}
+KINDS = {"atlas": "atlas", "experiment": "experiment", "diagnose-study": "diagnose_study", "model-error": "model_error"}
 
 
 def kind_module(name: str):

@@ -1,0 +1,665 @@
+"""`task: model-error`: the compliance laws on true robots that differ from the controller's model.
+
+    task: model-error
+    name: model-error
+    model: null                        # the controller's robot config (null: configs/robot.yaml)
+    cells:                             # the true robots: name -> a rig-sim config (effects, robot)
+      exact: ../../configs/model-error/exact.yaml
+      stiffness-x3.3: ../../configs/model-error/stiffness-x3.3.yaml
+    baseline: exact                    # the cell whose true robot is the model
+    protocols:                         # at most one file per role (stiffness, hold, track)
+      stiffness: model-error/stiffness.yaml
+      hold: model-error/hold.yaml
+      track: model-error/track.yaml
+    laws: [seed, observer]             # any law the experiment files accept (one value adds one)
+    softening_fractions: [0.5]         # softening gains: these fractions of the TRUE robot's smallest
+    runaway_mm: 20                     # a tip this far from where the commanded spring puts it ran away
+
+One task per cell x protocol x law, on the simulated rig whose `rig:` is the cell's config; its
+run directories are kept in runs/<task>/. Everything a row calls "commanded" is computed from the
+TRUE robot (the cell's rig robot with its static effects), never from the controller's model:
+
+- stiffness: each configuration's gains plus, per fraction f, k = f * k_min,true (k_min,true =
+  -1 / C_true[a, a], the infimum of the gains for which K_nat,true + K_d stays positive definite,
+  at the reference the controller holds). Loads are scaled up by C_model / C_true along the axis
+  where the true robot is stiffer (it then deflects as far as the model would). A listed gain at
+  or below k_min,true is recorded as
+  `inadmissible` and not run. Each gain is its own run, so a gain the controller's model refuses
+  is recorded as `refused` and the others go on. Row: the achieved compliance along the loaded
+  axis (softcli stiffness-test's pooled slope), the commanded one, [(K_nat,true + K_d)^-1]_aa at the
+  pose held (the mean unloaded tip) and `stiffness_ratio` = achieved / commanded stiffness.
+- hold: one row per load: `hold_rmse_mm` (softcli hold's RMSE, tip against the reference), the
+  RMSE against where the commanded spring puts the tip, ref + (K_nat,true + K_d)^-1 F, and the
+  RMSE a perfect spring would have (`ideal_rmse_mm`).
+- track: `track_rmse_mm` over the laps after the first (the path must be a helix of >= 2 turns
+  with `points_per_turn`), the first lap's, and the largest error.
+
+A run `runaway` when any steady-state tip is more than `runaway_mm` from where the commanded
+spring puts it, or when it did not complete; `supervisor_stop` when it ended with a reason that
+starts "controller diverged". The summary gives, per cell and law, the ratios to the baseline cell
+with the same law (the acceptance of issue 20: stiffness within 15 %, holding RMSE at most 1.2x,
+tracking at most 1.5x, no runaways). `publish(results_dir, json_path, png_path)` writes the
+committed results file and the figure of docs/model-error.md; `markdown_tables(summary)` its tables.
+"""
+from __future__ import annotations
+
+import copy
+import io
+import json
+import math
+import tarfile
+import tempfile
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from .. import adapters
+from ..spec import SweepModel, validate
+from . import Plan, Task, TaskOutput
+
+__all__ = ["ModelErrorSweep", "ROLES", "load", "run", "summary", "figures", "true_stiffness",
+           "smallest_gain", "markdown_tables", "publish", "draw"]
+
+UNIT = "runs"
+ROLES = {"stiffness": "stiffness", "hold": "holding", "track": "holding"}  # role -> experiment kind
+ORDER = ("stiffness", "hold", "track")
+G_ACC = 9.81          # m/s^2 (softcli.units): m grams weigh m * G_ACC * 1e-3 N, so C [m/N] * G_ACC = mm/g
+NAME = r"^[A-Za-z0-9_.+-]+$"
+STIFFNESS_TOL = 0.15  # issue 20's acceptance: achieved stiffness within 15 % of K_nat,true + K_d
+HOLD_MAX, TRACK_MAX = 1.2, 1.5
+
+
+class ModelErrorSweep(SweepModel):
+    task: Literal["model-error"]
+    name: str = Field(pattern=NAME)
+    description: str = ""
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+    model: str | None = None
+    cells: dict[str, str] = Field(min_length=1)
+    baseline: str = "exact"
+    protocols: dict[Literal["stiffness", "hold", "track"], str] = Field(min_length=1)
+    laws: list[str] = Field(min_length=1)
+    softening_fractions: list[float] = Field(default_factory=lambda: [0.5])
+    runaway_mm: float = Field(20.0, gt=0)
+    figures: bool = True
+
+
+# ------------------------------------------------------------------------------------ the file
+def _resolve(path: str, *bases: Path) -> Path:
+    """path as given if it exists (the working directory), else under the first base that has it."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return p
+    for b in bases:
+        if (b / p).exists():
+            return b / p
+    return p
+
+
+def _file(source, field, value, *bases) -> Path:
+    p = _resolve(value, *bases)
+    if not p.is_file():
+        raise adapters.InputError(f"{source}: {field} = {value!r}: file not found (looked in the working "
+                                  f"directory and in {', '.join(str(b) for b in bases)})")
+    return p
+
+
+def _cell(source, name, value, base_dir, robot) -> dict:
+    """A cell's rig overrides, its own robot (a dict or None) and its true robot (a dict)."""
+    where = f"{source}: cells.{name}"
+    if not __import__("re").match(NAME, name):
+        raise adapters.InputError(f"{where}: the name may use letters, digits and _ . + - only")
+    path = _file(source, f"cells.{name}", value, base_dir)
+    rig = adapters.read_yaml(path)
+    if rig is None:
+        rig = {}
+    if not isinstance(rig, dict):
+        raise adapters.InputError(f"{path}: expected a rig-sim config (a mapping: effects, robot, tracker, ...)")
+    rig = dict(rig)
+    own = None
+    if rig.get("robot"):
+        rpath = _file(str(path), "robot", rig["robot"], path.parent, *path.parent.parents)
+        own = adapters.default_robot_dict(str(rpath))
+        rig["robot"] = str(rpath.resolve())
+    true = copy.deepcopy(own if own is not None else robot)
+    true["effects"] = {**(true.get("effects") or {}), **(rig.get("effects") or {})}  # the model applies the static ones
+    adapters.robot_config(true, f"{path} (its true robot)")
+    return {"file": str(value), "rig": rig, "own_robot": own, "true_robot": true}
+
+
+def _protocol(source, role, value, base_dir) -> dict:
+    path = _file(source, f"protocols.{role}", value, base_dir)
+    d = adapters.experiment_dict(path)
+    if d.get("kind") != ROLES[role]:
+        raise adapters.InputError(f"{source}: protocols.{role} = {value!r}: is a {d.get('kind')!r} experiment; "
+                                  f"the {role} protocol must be kind: {ROLES[role]}")
+    if role in ("hold", "track") and (d.get("load") or {}).get("kind") not in ("pulley", "hanging"):
+        raise adapters.InputError(f"{source}: protocols.{role} = {value!r}: load.kind = "
+                                  f"{(d.get('load') or {}).get('kind')!r}: the benchmark knows the force of "
+                                  "pulley and hanging loads only")
+    if role == "track":
+        if any(g != 0 for g in d.get("loads_g") or []):
+            raise adapters.InputError(f"{source}: protocols.track = {value!r}: loads_g = {d.get('loads_g')}: "
+                                      "tracking is unloaded (give loads_g: [0])")
+        for i, p in enumerate(d.get("paths") or []):
+            if p.get("shape") not in ("cylindrical_helix", "square_helix") or int(p.get("turns") or 0) < 2 \
+                    or not p.get("points_per_turn"):
+                raise adapters.InputError(
+                    f"{source}: protocols.track = {value!r}: paths.{i}: laps are needed (tracking is scored from "
+                    "the second lap on): give a cylindrical_helix or square_helix with turns >= 2 and points_per_turn")
+    return {"file": str(value), "experiment": d}
+
+
+def load(data: dict, source: str, base_dir: Path) -> Plan:
+    spec = validate(ModelErrorSweep, data, source)
+    try:
+        robot = adapters.default_robot_dict(str(_file(source, "model", spec.model, base_dir)) if spec.model else None)
+    except adapters.InputError as e:
+        raise adapters.InputError(f"{source}: {e}" if source not in str(e) else str(e)) from None
+    if spec.baseline not in spec.cells:
+        raise adapters.InputError(f"{source}: baseline = {spec.baseline!r}: not a cell; cells: {', '.join(spec.cells)}")
+    for f in spec.softening_fractions:
+        if not 0 < f < 1:
+            raise adapters.InputError(f"{source}: softening_fractions = {spec.softening_fractions}: each must lie "
+                                      "in (0, 1) (a fraction of the true robot's smallest admissible gain)")
+    if len(set(spec.laws)) != len(spec.laws):
+        raise adapters.InputError(f"{source}: laws = {spec.laws}: a law is named twice")
+    cells = {name: _cell(source, name, value, base_dir, robot) for name, value in spec.cells.items()}
+    protocols = {role: _protocol(source, role, spec.protocols[role], base_dir)
+                 for role in ORDER if role in spec.protocols}
+    tasks, exps = [], []
+    for role in protocols:
+        for cname, cell in cells.items():
+            for law in spec.laws:
+                d = copy.deepcopy(protocols[role]["experiment"])
+                d["law"] = law
+                d["rig"] = {**(d.get("rig") or {}), **cell["rig"]}
+                adapters.check_experiment(d, f"{source}: laws = {law!r}, cells.{cname}, protocols.{role}")
+                exps.append(d)
+                tid = f"{len(tasks):03d}-{role}-{cname}-{law}"
+                tasks.append(Task(id=tid, kind="model-error",
+                                  params={"cell": cname, "protocol": role, "law": law},
+                                  payload={"experiment": d, "robot": robot, "own_robot": cell["own_robot"],
+                                           "true_robot": cell["true_robot"], "role": role,
+                                           "fractions": list(spec.softening_fractions),
+                                           "runaway_mm": float(spec.runaway_mm)}))
+    dumped = spec.model_dump()
+    return Plan(kind="model-error", name=spec.name, unit=UNIT, spec=dumped, tasks=tasks,
+                fingerprint_inputs={"experiments": exps, "robot": robot,
+                                    "true_robots": {c: v["true_robot"] for c, v in cells.items()}},
+                figures=figures if spec.figures else None, summary=summary)
+
+
+# ----------------------------------------------------------------------------- the true robot
+def _sym(C):
+    return 0.5 * (C + C.T)
+
+
+def true_stiffness(model, tip) -> tuple[np.ndarray, float]:
+    """K_nat of `model` [N/m] with its tip held at `tip` [m] (no load), and the IK miss [m] there."""
+    ik = model.inverse(np.asarray(tip, float), warm=False)
+    fr = model.forward(ik.pressures_bar, compliance=True, warm=False)
+    return np.linalg.inv(_sym(fr.compliance[:3, :3])), float(ik.error_m)
+
+
+def smallest_gain(K_nat: np.ndarray, axis: int) -> float:
+    """Infimum of k with K_nat + k e_a e_a^T positive definite: -1 / [K_nat^-1]_aa (a Schur complement)."""
+    return -1.0 / float(np.linalg.inv(_sym(K_nat))[axis, axis])
+
+
+def _spring(K_nat, K_d, F):
+    return np.linalg.solve(_sym(K_nat) + K_d, np.asarray(F, float))
+
+
+def _force(kind, grams, axis_dir):
+    w = grams * 1e-3 * G_ACC
+    if kind == "hanging":
+        return np.array([0.0, 0.0, w])
+    d = np.asarray(axis_dir, float)
+    return w * d / np.linalg.norm(d)
+
+
+# ---------------------------------------------------------------------------------- the worker
+def _run_one(d, tmp, robot_path, label):
+    """One experiment on the simulated rig: (result or None, refusal message or None)."""
+    out = Path(tmp) / "runs" / label
+    try:
+        res = adapters.run_experiment(d, out=str(out), seed=None, report=False, robot_path=robot_path)
+    except adapters.SoftcliError as e:  # refused before anything moved (a gain, an unreachable plan)
+        return None, " ".join(str(e).split())
+    return res, None
+
+
+def _outcome(res, refusal) -> dict:
+    if res is None:
+        return {"status": "refused", "reason": refusal, "supervisor_stop": False}
+    reason = res.get("reason") or res["summary"].get("reason")
+    return {"status": res["status"], "reason": reason,
+            "supervisor_stop": bool(reason and str(reason).startswith("controller diverged"))}
+
+
+def _points(res):
+    import pandas as pd
+
+    p = Path(res["run_dir"]) / "points.csv"
+    if not p.is_file() or p.stat().st_size == 0:
+        return pd.DataFrame()
+    return pd.read_csv(p)
+
+
+def _stiffness_rows(pl, ctl, true, tmp, robot_path):
+    exp = pl["experiment"]
+    rows = []
+    for c in exp["configurations"]:
+        ax = "xyz".index(c["axis"])
+        p_ref = ctl.forward(c["pressures_bar"], warm=False).tip
+        K_ref, _ = true_stiffness(true, p_ref)
+        k_min = smallest_gain(K_ref, ax)
+        # a true robot stiffer than the model gets loads scaled up by C_model / C_true along the axis, so
+        # that it deflects as far as the model would (not down into the regulators' 0.01 bar resolution)
+        fr = ctl.forward(c["pressures_bar"], compliance=True, warm=False)
+        scale = max(1.0, float(_sym(fr.compliance[:3, :3])[ax, ax]) / float(np.linalg.inv(_sym(K_ref))[ax, ax]))
+        gains = sorted({float(k) for k in c["gains_n_m"]} | {round(f * k_min, 2) for f in pl["fractions"]})
+        kind = c.get("load", "pulley")
+        direction = np.eye(3)[ax]
+        for k in gains:
+            row = {"condition": f"{c['name']} k={k:g}", "configuration": c["name"], "axis": c["axis"],
+                   "gain_n_m": k, "k_min_true_n_m": k_min, "load_scale": scale, "run_dir": ""}
+            if k <= k_min:
+                rows.append({**row, "status": "inadmissible", "supervisor_stop": False, "runaway": False,
+                             "reason": f"K_nat,true + K_d is not positive definite (k_min,true = {k_min:.3g} N/m)"})
+                continue
+            d = copy.deepcopy(exp)
+            cc = copy.deepcopy(c)
+            cc["gains_n_m"] = [k]
+            cc["loads_g"] = [round(g * scale, 3) for g in c["loads_g"]]
+            d["configurations"] = [cc]
+            label = f"{c['name']}-k{k:g}"
+            res, refusal = _run_one(d, tmp, robot_path, label)
+            row.update(_outcome(res, refusal))
+            if res is None:
+                rows.append({**row, "runaway": False})
+                continue
+            row["run_dir"] = label
+            pts = _points(res)
+            K_d = np.zeros((3, 3))
+            K_d[ax, ax] = k
+            if len(pts) and (pts["load_g"] == 0).any():
+                held = pts.loc[pts["load_g"] == 0, ["x", "y", "z"]].to_numpy().mean(axis=0)
+                K_true, miss = true_stiffness(true, held)
+                c_cmd = float(np.linalg.inv(_sym(K_true) + K_d)[ax, ax])
+                g = (((res["summary"].get("configurations") or {}).get(c["name"]) or {}).get("gains") or {}).get(f"{k:g}") or {}
+                ach = g.get("compliance_mm_per_g", float("nan"))
+                ach = float("nan") if ach is None else float(ach)
+                err = [np.linalg.norm(r[["x", "y", "z"]].to_numpy(float)
+                                      - (p_ref + _spring(K_true, K_d, _force(kind, r["load_g"], direction)))) * 1e3
+                       for _, r in pts.iterrows()]
+                row.update({"held_x_mm": held[0] * 1e3, "held_y_mm": held[1] * 1e3, "held_z_mm": held[2] * 1e3,
+                            "held_miss_mm": miss * 1e3, "held_offset_mm": float(np.linalg.norm(held - p_ref) * 1e3),
+                            "commanded_mm_per_g": c_cmd * G_ACC,
+                            "commanded_n_m": 1.0 / c_cmd, "natural_true_n_m": 1.0 / float(np.linalg.inv(_sym(K_true))[ax, ax]),
+                            "achieved_mm_per_g": ach, "r2": g.get("r2"),
+                            "model_expected_mm_per_g": g.get("expected_mm_per_g"),
+                            "stiffness_ratio": (c_cmd * G_ACC) / ach if ach and np.isfinite(ach) else float("nan"),
+                            "max_error_mm": float(max(err))})
+            row["runaway"] = bool(row["status"] != "complete" or row.get("max_error_mm", 0.0) > pl["runaway_mm"])
+            rows.append(row)
+    return rows
+
+
+def _waypoint_stiffness(true, pts):
+    """K_nat,true at every distinct reference of points.csv (one IK each)."""
+    cache = {}
+    for q in pts[["x_ref", "y_ref", "z_ref"]].to_numpy(float):
+        key = tuple(np.round(q, 9))
+        if key not in cache:
+            cache[key] = true_stiffness(true, q)[0]
+    return cache
+
+
+def _hold_rows(pl, ctl, true, tmp, robot_path):
+    exp = pl["experiment"]
+    res, refusal = _run_one(exp, tmp, robot_path, "hold")
+    out = _outcome(res, refusal)
+    pts = _points(res) if res is not None else None
+    K = _waypoint_stiffness(true, pts) if pts is not None and len(pts) else {}
+    kind = exp["load"]["kind"]
+    direction = exp["load"].get("direction") or [1, 0, 0]
+    rows = []
+    for g in exp["loads_g"]:
+        row = {"condition": f"{g:g}g", "load_g": float(g), "run_dir": "hold" if res is not None else "", **out}
+        d = pts[pts["load_g"] == g] if pts is not None and len(pts) else None
+        if d is not None and len(d):
+            q = d[["x_ref", "y_ref", "z_ref"]].to_numpy(float)
+            x = d[["x", "y", "z"]].to_numpy(float)
+            Kd = [np.diag(r) for r in d[["kx", "ky", "kz"]].to_numpy(float)]
+            F = _force(kind, g, direction)
+            tgt = np.array([qi + _spring(K[tuple(np.round(qi, 9))], kd, F) for qi, kd in zip(q, Kd)])
+            e_ref = np.linalg.norm(x - q, axis=1) * 1e3
+            e_tgt = np.linalg.norm(x - tgt, axis=1) * 1e3
+            row.update({"points": int(len(d)), "hold_rmse_mm": float(np.sqrt(np.mean(e_ref ** 2))),
+                        "spring_rmse_mm": float(np.sqrt(np.mean(e_tgt ** 2))),
+                        "ideal_rmse_mm": float(np.sqrt(np.mean(np.sum((tgt - q) ** 2, axis=1))) * 1e3),
+                        "max_error_mm": float(e_tgt.max())})
+        row["runaway"] = bool(out["status"] != "complete" or row.get("max_error_mm", math.inf) > pl["runaway_mm"])
+        rows.append(row)
+    return rows
+
+
+def _track_rows(pl, ctl, true, tmp, robot_path):
+    exp = pl["experiment"]
+    res, refusal = _run_one(exp, tmp, robot_path, "track")
+    out = _outcome(res, refusal)
+    pts = _points(res) if res is not None else None
+    rows = []
+    for path in exp["paths"]:
+        lap = int(path["points_per_turn"])
+        row = {"condition": path["name"], "laps": int(path["turns"]), "run_dir": "track" if res is not None else "", **out}
+        d = pts[pts["path"] == path["name"]] if pts is not None and len(pts) else None
+        if d is not None and len(d):
+            e = np.linalg.norm(d[["x", "y", "z"]].to_numpy(float) - d[["x_ref", "y_ref", "z_ref"]].to_numpy(float),
+                               axis=1) * 1e3
+            later = d["point"].to_numpy() >= lap
+            row.update({"points": int(len(d)), "first_lap_rmse_mm": float(np.sqrt(np.mean(e[~later] ** 2))),
+                        "track_rmse_mm": float(np.sqrt(np.mean(e[later] ** 2))) if later.any() else float("nan"),
+                        "max_error_mm": float(e.max())})
+        row["runaway"] = bool(out["status"] != "complete" or not row.get("max_error_mm", math.inf) <= pl["runaway_mm"])
+        rows.append(row)
+    return rows
+
+
+ROLE_ROWS = {"stiffness": _stiffness_rows, "hold": _hold_rows, "track": _track_rows}
+
+
+def run(task: Task) -> TaskOutput:
+    import pandas as pd
+    import yaml
+
+    pl = task.payload
+    ctl = adapters.robot_model(adapters.robot_config(pl["robot"], "the controller's model"))
+    true = adapters.robot_model(adapters.robot_config(pl["true_robot"], "the true robot"))
+    with tempfile.TemporaryDirectory(prefix="softcli-model-error-") as tmp:
+        robot_path = adapters.write_robot(pl["robot"], tmp)
+        exp = copy.deepcopy(pl["experiment"])
+        if pl["own_robot"] is not None:  # the cell's rig names its own robot: the task carries it
+            p = Path(tmp) / "true-robot.yaml"
+            p.write_text(yaml.safe_dump(pl["own_robot"], sort_keys=False))
+            exp["rig"]["robot"] = str(p)
+        pl = {**pl, "experiment": exp}
+        rows = ROLE_ROWS[pl["role"]](pl, ctl, true, tmp, robot_path)
+        buf = io.BytesIO()
+        runs = Path(tmp) / "runs"
+        with tarfile.open(fileobj=buf, mode="w:gz") as tar:
+            if runs.is_dir():
+                for sub in sorted(runs.iterdir()):
+                    for run_dir in sorted(sub.iterdir()):  # the runner's <stamp>-<name>/ inside each label
+                        tar.add(run_dir, arcname=sub.name)
+    for r in rows:
+        r.update(task.params)
+        if r.get("run_dir"):
+            r["run_dir"] = f"runs/{task.id}/{r['run_dir']}"
+    return TaskOutput(rows=pd.DataFrame(rows), files=buf.getvalue())
+
+
+# ---------------------------------------------------------------------------------- the summary
+def _f(v):
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _ratio(a, b):
+    a, b = _f(a), _f(b)
+    return a / b if a is not None and b and b > 0 else None
+
+
+def summary(df, plan: Plan) -> dict:
+    """Per cell and law: the stiffness ratios, RMSEs and their ratios to the baseline, runaways."""
+    spec = plan.spec
+    cells, laws, base = list(spec["cells"]), list(spec["laws"]), spec["baseline"]
+    out = {"baseline": base, "cells": cells, "laws": laws, "protocols": list(spec["protocols"]),
+           "runaway_mm": spec["runaway_mm"], "softening_fractions": spec["softening_fractions"],
+           "acceptance": {"stiffness_within": STIFFNESS_TOL, "hold_ratio_max": HOLD_MAX, "track_ratio_max": TRACK_MAX},
+           "results": {}}
+    def sel(cell, law, role):
+        m = (df["cell"] == cell) & (df["law"] == law) & (df["protocol"] == role)
+        return df[m]
+
+    for cell in cells:
+        per = out["results"][cell] = {}
+        for law in laws:
+            r = {"runs": 0, "runaways": 0, "supervisor_stops": 0, "refused": 0}
+            st = sel(cell, law, "stiffness")
+            if len(st):
+                gains = {}
+                for _, x in st.iterrows():
+                    gains[x["condition"]] = {
+                        "gain_n_m": _f(x["gain_n_m"]), "status": x["status"],
+                        "commanded_n_m": _f(x.get("commanded_n_m")), "natural_true_n_m": _f(x.get("natural_true_n_m")),
+                        "commanded_mm_per_g": _f(x.get("commanded_mm_per_g")),
+                        "achieved_mm_per_g": _f(x.get("achieved_mm_per_g")),
+                        "ratio": _f(x.get("stiffness_ratio")), "runaway": bool(x["runaway"])}
+                ran = [g for g in gains.values() if g["status"] not in ("inadmissible", "refused")]
+                ratios = [g["ratio"] for g in ran if g["ratio"] is not None and g["ratio"] > 0]
+                worst = max(ratios, key=lambda v: abs(math.log(v))) if ratios else None
+                r["stiffness"] = {"gains": gains, "worst_ratio": worst,
+                                  "within": sum(1 for g in ran if g["ratio"] is not None
+                                                and abs(g["ratio"] - 1) <= STIFFNESS_TOL and not g["runaway"]),
+                                  "run": len(ran),
+                                  "refused": sum(1 for g in gains.values() if g["status"] == "refused"),
+                                  "inadmissible": sum(1 for g in gains.values() if g["status"] == "inadmissible")}
+            for role, key in (("hold", "hold_rmse_mm"), ("track", "track_rmse_mm")):
+                d = sel(cell, law, role)
+                if not len(d):
+                    continue
+                b = sel(base, law, role)
+                vals = {}
+                for _, x in d.iterrows():
+                    bx = b[b["condition"] == x["condition"]]
+                    bv = bx[key].iloc[0] if len(bx) and key in bx else None
+                    v = {"rmse_mm": _f(x.get(key)), "ratio": _ratio(x.get(key), bv), "status": x["status"],
+                         "runaway": bool(x["runaway"]), "max_error_mm": _f(x.get("max_error_mm"))}
+                    if role == "hold":
+                        v["ideal_rmse_mm"] = _f(x.get("ideal_rmse_mm"))
+                        v["spring_rmse_mm"] = _f(x.get("spring_rmse_mm"))
+                        bi = bx["ideal_rmse_mm"].iloc[0] if len(bx) and "ideal_rmse_mm" in bx else None
+                        v["ideal_ratio"] = _ratio(x.get("ideal_rmse_mm"), bi)
+                    else:
+                        v["first_lap_rmse_mm"] = _f(x.get("first_lap_rmse_mm"))
+                    vals[x["condition"]] = v
+                r[role] = vals
+            mine = df[(df["cell"] == cell) & (df["law"] == law)]
+            ran = mine[~mine["status"].isin(["inadmissible", "refused"])]
+            # one run per stiffness gain, one per hold or track file (its rows share the run)
+            runs = ran.groupby("run_dir")[["runaway", "supervisor_stop"]].agg(lambda v: bool(v.astype(bool).any()))
+            r["runs"] = int(len(runs))
+            r["runaways"] = int(runs["runaway"].sum())
+            r["supervisor_stops"] = int(runs["supervisor_stop"].sum())
+            r["refused"] = int((mine["status"] == "refused").sum())
+            hold_ok = all(v["ratio"] is not None and v["ratio"] <= HOLD_MAX for v in (r.get("hold") or {}).values())
+            track_ok = all(v["ratio"] is not None and v["ratio"] <= TRACK_MAX for v in (r.get("track") or {}).values())
+            stf = r.get("stiffness")
+            stiff_ok = bool(stf and stf["within"] == stf["run"] + stf["refused"])
+            r["meets"] = {"no_runaways": r["runaways"] == 0, "stiffness": stiff_ok if stf else None,
+                          "hold": hold_ok if "hold" in r else None, "track": track_ok if "track" in r else None}
+            per[law] = r
+    out["totals"] = {law: {k: int(sum(out["results"][c][law][k] for c in cells))
+                           for k in ("runs", "runaways", "supervisor_stops", "refused")} for law in laws}
+    return adapters.plain(out)
+
+
+# ---------------------------------------------------------------------------------- the figure
+METRICS = (("stiffness", "stiffness\nachieved / commanded"), ("hold-10g", "hold 10 g\nRMSE / exact model's"),
+           ("hold-20g", "hold 20 g\nRMSE / exact model's"), ("track", "track, laps 2+\nRMSE / exact model's"))
+
+
+def _metric(r, key):
+    """(value, runaway) of one heat-map entry of one cell and law."""
+    if key == "stiffness":
+        s = r.get("stiffness") or {}
+        bad = any(g["runaway"] for g in (s.get("gains") or {}).values())
+        return s.get("worst_ratio"), bad
+    role, cond = ("hold", key.split("-")[1]) if key.startswith("hold") else ("track", None)
+    vals = r.get(role) or {}
+    v = vals.get(cond) if cond else (next(iter(vals.values())) if vals else None)
+    if not v:
+        return None, False
+    return v.get("ratio"), v.get("runaway", False)
+
+
+def draw(summ: dict, path: Path) -> Path:
+    """The heat map of docs/model-error.md: cells x laws, per metric, log colour scale centred on 1."""
+    import matplotlib
+    from matplotlib.colors import LogNorm
+
+    from ...report import style
+
+    cells, laws = summ["cells"], summ["laws"]
+    with matplotlib.rc_context(style.STYLE):
+        fig = style.new_figure(style.DOUBLE, 0.9 + 0.27 * len(cells))
+        axs = fig.subplots(1, len(METRICS), sharey=True)
+        norm = LogNorm(vmin=0.25, vmax=4.0)
+        cmap = matplotlib.colormaps["PuOr_r"].copy()
+        cmap.set_bad("0.85")
+        im = None
+        for ax, (key, title) in zip(axs, METRICS):
+            M = np.full((len(cells), len(laws)), np.nan)
+            for i, c in enumerate(cells):
+                for j, law in enumerate(laws):
+                    v, bad = _metric(summ["results"][c][law], key)
+                    if v is not None and v > 0:
+                        M[i, j] = v
+                    txt = "–" if v is None else (f"{v:.2f}" if v < 9.95 else f"{v:.0f}")
+                    if bad:
+                        txt += " R"
+                    ax.text(j, i, txt, ha="center", va="center", fontsize=6.5,
+                            color="white" if v is not None and v > 0 and abs(math.log(max(min(v, 4), 0.25))) > 0.9
+                            else "black")
+            im = ax.imshow(np.ma.masked_invalid(M), cmap=cmap, norm=norm, aspect="auto")
+            ax.set_xticks(range(len(laws)), laws)
+            ax.set_yticks(range(len(cells)), cells)
+            ax.grid(False)
+            ax.set_title(title, fontsize=style.FONT_PT)
+        cb = fig.colorbar(im, ax=list(axs), shrink=0.9, pad=0.01)
+        cb.set_label("ratio (1 = ideal / as exact)")
+        cb.set_ticks([0.25, 0.5, 0.8, 1, 1.25, 2, 4], labels=["0.25", "0.5", "0.8", "1", "1.25", "2", "4"])
+        cb.minorticks_off()
+        style.suptitle(fig, f"Compliance laws on true robots that differ from the model. Stiffness: the gain "
+                            f"farthest from 1; R: a run-away (> {summ['runaway_mm']:g} mm off the commanded spring, "
+                            "or stopped); grey: no number")
+        style.save(fig, Path(path), ("png",))
+    return Path(path)
+
+
+def figures(df, out_dir: Path, plan: Plan) -> list[str]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [str(draw(summary(df, plan), out_dir / "model-error.png"))]
+
+
+# ---------------------------------------------------------------------------------- the tables
+def _n(v, nd=2):
+    return "–" if v is None else f"{v:.{nd}f}"
+
+
+def markdown_tables(summ: dict) -> str:
+    """The tables of docs/model-error.md, every number from `summ` (the committed summary)."""
+    cells, laws, base = summ["cells"], summ["laws"], summ["baseline"]
+    lines = ["**Per cell and law** (ratios to the exact-model run with the same law; stiffness: achieved / "
+             f"commanded at the gain farthest from 1, and how many of the gains run were within "
+             f"{STIFFNESS_TOL:.0%}; R = run-aways, S = supervisor stops, of the runs):", "",
+             "| cell | law | stiffness worst | gains within 15 % | hold 10 g | hold 20 g | track laps 2+ | R | S | runs |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for c in cells:
+        for law in laws:
+            r = summ["results"][c][law]
+            s = r.get("stiffness") or {}
+            h = r.get("hold") or {}
+            t = next(iter((r.get("track") or {}).values()), {})
+            within = f"{s.get('within', 0)}/{s.get('run', 0)}" if s else "–"
+            if s.get("refused"):
+                within += f" ({s['refused']} refused)"
+            lines.append(f"| {c} | {law} | {_n(s.get('worst_ratio'))} | {within} | {_n((h.get('10g') or {}).get('ratio'))} "
+                         f"| {_n((h.get('20g') or {}).get('ratio'))} | {_n(t.get('ratio'))} | {r['runaways']} "
+                         f"| {r['supervisor_stops']} | {r['runs']} |")
+    lines += ["", f"**Absolute RMSEs** [mm] (hold: tip against the reference, as `softcli hold` reports it; ideal: "
+                  "what a perfect K_nat,true + K_d spring would give; track: laps 2 and 3):", "",
+              "| cell | law | hold 10 g | ideal 10 g | hold 20 g | ideal 20 g | track laps 2+ | track lap 1 |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for c in cells:
+        for law in laws:
+            r = summ["results"][c][law]
+            h10, h20 = (r.get("hold") or {}).get("10g") or {}, (r.get("hold") or {}).get("20g") or {}
+            t = next(iter((r.get("track") or {}).values()), {})
+            lines.append(f"| {c} | {law} | {_n(h10.get('rmse_mm'))} | {_n(h10.get('ideal_rmse_mm'))} | "
+                         f"{_n(h20.get('rmse_mm'))} | {_n(h20.get('ideal_rmse_mm'))} | {_n(t.get('rmse_mm'))} | "
+                         f"{_n(t.get('first_lap_rmse_mm'))} |")
+    conds = []
+    for c in cells:
+        for law in laws:
+            for k in ((summ["results"][c][law].get("stiffness") or {}).get("gains") or {}):
+                if k not in conds:
+                    conds.append(k)
+    lines += ["", "**Stiffness per gain**: commanded K_nat,true + K_d along the loaded axis [N/m] at the pose held, "
+                  "and achieved / commanded per law (`refused`: the controller's model does not admit the gain; "
+                  "`inadmissible`: the true robot does not):", "",
+              "| cell | gain | commanded [N/m] | " + " | ".join(laws) + " |",
+              "| --- | --- | --- | " + " | ".join("---" for _ in laws) + " |"]
+    for c in cells:
+        gains = {}
+        for law in laws:
+            for k, g in ((summ["results"][c][law].get("stiffness") or {}).get("gains") or {}).items():
+                gains.setdefault(k, {})[law] = g
+        for k, per in gains.items():
+            cmd = next((g["commanded_n_m"] for g in per.values() if g.get("commanded_n_m")), None)
+            cells_txt = []
+            for law in laws:
+                g = per.get(law)
+                if g is None:
+                    cells_txt.append("–")
+                elif g["status"] in ("refused", "inadmissible"):
+                    cells_txt.append(g["status"])
+                else:
+                    cells_txt.append(_n(g["ratio"]) + (" R" if g["runaway"] else ""))
+            lines.append(f"| {c} | {k} | {_n(cmd, 1)} | " + " | ".join(cells_txt) + " |")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------- publishing
+START, END = "<!-- model-error tables: start (written by softcli.sweep.kinds.model_error.publish) -->", \
+    "<!-- model-error tables: end -->"
+
+
+def publish(results_dir, json_path, png_path, md_path=None) -> dict:
+    """A finished sweep's summary and rows to the committed results file, its figure, and (md_path)
+    the tables between the START/END markers of the doc."""
+    import yaml
+
+    from ..store import read_results
+
+    results_dir = Path(results_dir)
+    meta = yaml.safe_load((results_dir / "sweep.yaml").read_text())
+    df = read_results(results_dir)
+    summ = meta.get("summary") or {}
+    keep = ("softcli_version", "git_commit", "versions", "scheduler", "start_time", "end_time", "status", "tasks",
+            "fingerprint", "runs")
+    record = {"sweep": {k: meta.get(k) for k in keep if k in meta}, "summary": summ,
+              "rows": json.loads(df.to_json(orient="records"))}
+    Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+    Path(json_path).write_text(json.dumps(adapters.plain(record), indent=1, sort_keys=False) + "\n")
+    draw(summ, Path(png_path))
+    if md_path:
+        text = Path(md_path).read_text()
+        a, b = text.index(START) + len(START), text.index(END)
+        Path(md_path).write_text(text[:a] + "\n\n" + markdown_tables(summ) + "\n" + text[b:])
+    return record
+
+
+if __name__ == "__main__":  # python -m softcli.sweep.kinds.model_error RESULTS_DIR JSON PNG [MD]
+    import sys
+
+    publish(*sys.argv[1:5])
