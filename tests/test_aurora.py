@@ -195,8 +195,7 @@ def test_bring_up_sequence_and_close(aurora):
     assert list(emu.commands) == ["INIT:", "COMM:50000", "VER:4", "PHSR:01", "PHSR:02", "PINIT:0A",
                                   "PHSR:02", "PHSR:03", "PENA:0AD", "PHSR:04", "TSTART:"]
     assert emu.baud == 115200 and emu.tracking and client.handles == [0x0A]
-    # a fresh tracker is at 9600: the INIT at the configured 115200 was noise to it
-    assert client.found_at == "9600 baud" and emu.garbled_bytes == len(ndi.frame_command("INIT:"))
+    assert client.found_at == "9600 baud" and emu.garbled_bytes == 0  # a fresh tracker: first try
     assert client.serial_number == emu.serial_number
     assert client.command("BEEP:1") == "1"
     client.close()

@@ -77,6 +77,7 @@ def test_tracker_left_at_115200_by_a_killed_host_is_found_there(aurora):
     assert emu.baud == 115200 and emu.tracking  # as the dead session left it
     with open_client(server) as client:
         assert client.found_at == "115200 baud" and emu.breaks == 0
+        assert emu.garbled_bytes == len(ndi.frame_command("INIT:"))  # the INIT at 9600 went unheard
         assert emu.tracking and client.tracking and emu.baud == 115200
         assert client.serial_number == emu.serial_number
         assert_tracks(client, emu)
@@ -130,7 +131,7 @@ def test_no_tracker_at_any_rate_is_one_clear_timeout(aurora):
         client.open()
     msg = str(e.value)
     assert msg.startswith(f"aurora on {server.path}: no tracker answered")
-    assert "INIT at 115200 baud" in msg and "INIT at 9600 baud" in msg and "no RESET" in msg
+    assert "INIT at 9600 baud, INIT at 115200 baud, a serial break (no RESET)" in msg
     assert client._serial is None and emu.baud == 57600
 
 
@@ -227,7 +228,8 @@ def test_a_frame_number_stuck_once_is_waited_for_again():
             assert "frame number stuck" in client.retry_log[-1][1]
             frozen["at"] = clock()  # stuck for good: 1 + 2 waits, then the error
             with pytest.raises(DeviceTimeout, match=f"aurora on {server.path}: frame number stuck"):
-                client.next_frame()
+                for _ in range(2):  # the frame it stopped at may still be new to the client
+                    client.next_frame()
             frozen["at"] = None
     finally:
         server.close()

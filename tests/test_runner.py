@@ -203,7 +203,7 @@ def test_serial_run_stops_safely_when_the_tracker_vanishes(tmp_path, emulated_se
 
 @pytest.mark.parametrize("device, fault, kw, says", [
     (0, "missing", {}, "missing"),             # the tool goes missing mid-run
-    (0, "corrupt_crc", {"replies": 1}, "CRC"),  # a corrupted reply from the tracker
+    (0, "corrupt_crc", {"replies": 50}, "CRC"),  # corrupted replies from the tracker, beyond its retries
     (1, "stall", {"n": 1000}, "no reply"),      # the pressure controller stops answering
 ])
 def test_serial_faults_mid_run_stop_vented_with_the_data_so_far(tmp_path, emulated_serial_rig, device, fault, kw, says):

@@ -15,7 +15,7 @@ not move) are retried, since a TX/BX poll is safe to repeat: within a budget of 
 Each is counted in `retries` and noted in `retry_log`; beyond the budget the error is raised.
 
 open() finds the tracker at whatever rate it was left at (a host killed while tracking leaves it
-at the session's rate): INIT at the configured baud, then at 9600, then after a serial break
+at the session's rate): INIT at 9600, then at the configured baud, then after a serial break
 (which resets it to 9600 and makes it answer RESET), and the unit's serial number is read (VER).
 
 Positions leave this module in metres, in the robot base frame (`to_base`, `sample`); the
@@ -96,13 +96,13 @@ class AuroraClient:
 
     # ---- lifecycle ----------------------------------------------------------------------------
     def open(self) -> "AuroraClient":
-        """Find the tracker (INIT at `baud`, at 9600, after a break), COMM to `baud`, read its serial
+        """Find the tracker (INIT at 9600, at `baud`, after a break), COMM to `baud`, read its serial
         number (VER), PINIT/PENA every tool, TSTART."""
         self._last_frame, self.frames_dropped, self.warnings = None, 0, []
         self.serial_number = self.found_at = None
         try:
             with self._io("open"):
-                self._serial = serial.Serial(self.port, self.baud, bytesize=8, parity="N", stopbits=1,
+                self._serial = serial.Serial(self.port, 9600, bytesize=8, parity="N", stopbits=1,
                                              timeout=self.timeout_s, write_timeout=self.timeout_s,
                                              exclusive=True)
             self._initialise()
@@ -156,10 +156,12 @@ class AuroraClient:
             raise ProtocolError(f"{self._who}: {cmd}: expected OKAY, got {reply[:40]!r}")
 
     def _initialise(self) -> None:
-        """INIT wherever the tracker is: at `baud` (a session that died left it there), at 9600
-        (power-on, or a clean close), then after a serial break (resets it to 9600, answers RESET)."""
+        """INIT wherever the tracker is: at 9600 (power-on, or a clean close: ndicapi's first try
+        too), at `baud` (a session that died left it there), then after a serial break (resets it
+        to 9600, answers RESET). 9600 first costs a crash recovery one probe; `baud` first would
+        cost every clean start one."""
         tried = []
-        for baud in dict.fromkeys((self.baud, 9600)):
+        for baud in dict.fromkeys((9600, self.baud)):
             self._set_baud(baud)
             if self._init_at(f"{baud} baud", min(self.timeout_s, PROBE_TIMEOUT_S)):
                 return
