@@ -182,6 +182,14 @@ def test_parse_phsr():
         ndi.parse_phsr("020A001")
 
 
+def test_serial_number_from_a_ver_reply():
+    """NDI's VER reply carries the unit as "NDI S/N: P6-00041" (the line NDI wrappers read)."""
+    text = "Aurora Control Unit\nNDI S/N: P6-00041\nFreeze Tag: AURORA Rev 008\n"
+    assert ndi.parse_serial_number(text) == "P6-00041"
+    assert ndi.parse_serial_number("Aurora Control Unit\nFreeze Tag: x\n") is None
+    assert ndi.parse_serial_number("NDI S/N:   \n") is None
+
+
 def test_out_of_volume_bit_is_0x40():
     """ndicapi: NDI_OUT_OF_VOLUME 0x40; 0x80 is 'partially in volume', a warning only."""
     assert ndi.tool_reading(1, "OK", [0, 0, 0], [1, 0, 0, 0], 0, 0x71, 1).out_of_volume
@@ -319,7 +327,7 @@ def test_one_corrupted_crc_is_retried_a_burst_is_a_protocol_error(aurora, mode):
         assert f"aurora on {server.path}" in what and "CRC" in what and t <= time.monotonic()
         assert_truthful(emu, before + [after], tol_mm=tol)
         emu.inject("corrupt_crc", replies=50)  # a burst: beyond the retries allowed in a row
-        with pytest.raises(ProtocolError, match=f"aurora on {server.path}: .*CRC"):
+        with pytest.raises(ProtocolError, match=f"aurora on {server.path}: .*CRC.*asked 3 times in a row"):
             client.next_frame()
         assert client.retries == 3  # 1 + the 2 a poll may use
         emu._corrupt_replies = 0

@@ -177,7 +177,7 @@ def test_retry_budget_is_per_second(aurora):
         emu.inject("corrupt_crc")
         assert client.next_frame().tools[0].ok and client.retries == 1
         emu.inject("corrupt_crc")  # a second within the same second: beyond 1/s
-        with pytest.raises(ProtocolError, match=f"aurora on {server.path}: .*CRC mismatch"):
+        with pytest.raises(ProtocolError, match=f"aurora on {server.path}: .*CRC mismatch.*retry budget of 1/s spent"):
             client.next_frame()
         assert client.retries == 1 and "not retried" in client.retry_log[-1][1]
         time.sleep(1.1)  # the budget refills

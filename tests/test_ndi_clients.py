@@ -100,6 +100,8 @@ def test_ndicapi_drives_the_emulator_through_tx_and_bx(emulator_port):
         # TX (0.01 mm text) and BX (float32) report the same tip
         np.testing.assert_allclose(poses["TX"], poses["BX"], atol=0.5)
         assert _ok(dev, "TSTOP:") == "OKAY"
+        # the unit's identity as ndicapi reads it (AuroraClient.serial_number comes from this line)
+        assert "NDI S/N: " in ndicapy.ndiVER(dev, 4)
     finally:
         ndicapy.ndiClose(dev)
 

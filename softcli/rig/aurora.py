@@ -215,13 +215,9 @@ class AuroraClient:
         None if neither carries one."""
         for option in (4, 0):
             try:
-                text = self.command(f"VER:{option}")
+                return ndi.parse_serial_number(self.command(f"VER:{option}"))
             except ndi.NDIError:
                 continue
-            for line in text.splitlines():
-                if line.startswith("NDI S/N:"):
-                    return line.split(":", 1)[1].strip() or None
-            return None
         return None
 
     def _handles(self, which: str) -> list[int]:
@@ -257,7 +253,7 @@ class AuroraClient:
             except (ndi.NDIError, DeviceLost):
                 raise  # the tracker said no, or the port is gone: repeating cannot help
             except (ProtocolError, DeviceTimeout) as e:
-                if not self._transient(e) or not self._may_retry(str(e), attempt):
+                if not self._transient(e) or not self._may_retry(e, attempt):
                     raise
         raise AssertionError("unreachable")
 
@@ -277,15 +273,17 @@ class AuroraClient:
         """Retries that may come at once: max(1, retries_per_s); none when retries_per_s is 0."""
         return max(1.0, self.retries_per_s) if self.retries_per_s > 0 else 0.0
 
-    def _may_retry(self, what: str, attempt: int) -> bool:
-        """Spend one retry: False (raise) after MAX_RETRIES_PER_POLL in a row or once the budget of
-        retries_per_s is spent. Logged either way."""
-        now = time.monotonic()
+    def _may_retry(self, e: Exception, attempt: int) -> bool:
+        """Spend one retry on `e`: False (raise it) after MAX_RETRIES_PER_POLL in a row or once the
+        budget of retries_per_s is spent, its message then saying which. Logged either way."""
+        now, what = time.monotonic(), str(e)
         self._tokens = min(self._retry_capacity(), self._tokens + (now - self._tokens_t) * self.retries_per_s)
         self._tokens_t = now
         if attempt >= MAX_RETRIES_PER_POLL or self._tokens < 1.0:
-            self.retry_log.append((now, f"not retried (budget {self.retries_per_s:g}/s, "
-                                        f"{attempt} in a row): {what}"))
+            why = (f"asked {attempt + 1} times in a row" if attempt >= MAX_RETRIES_PER_POLL else
+                   f"retry budget of {self.retries_per_s:g}/s spent")
+            self.retry_log.append((now, f"not retried ({why}): {what}"))
+            e.args = (f"{what} ({why})",)
             return False
         self._tokens -= 1.0
         self.retries += 1
@@ -309,7 +307,7 @@ class AuroraClient:
                 break
             if time.monotonic() > deadline:
                 e = DeviceTimeout(f"{self._who}: frame number stuck at {frame.frame} for {wait_s:g} s")
-                if not self._may_retry(str(e), stuck):
+                if not self._may_retry(e, stuck):
                     raise e
                 stuck += 1
                 deadline = time.monotonic() + wait_s

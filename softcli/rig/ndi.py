@@ -266,6 +266,15 @@ def check_reply(raw: bytes) -> str:
     return text
 
 
+def parse_serial_number(ver_text: str) -> str | None:
+    """The unit's serial number from a VER reply (CRC stripped): the value of its "NDI S/N:" line,
+    as NDI's VER:0/VER:4 replies carry it; None when there is no such line or it is empty."""
+    for line in ver_text.splitlines():
+        if line.startswith("NDI S/N:"):
+            return line.split(":", 1)[1].strip() or None
+    return None
+
+
 def parse_phsr(text: str) -> list[tuple[int, int]]:
     """PHSR reply -> [(port handle, 3-hex handle status)]: 2 hex count, then 5 chars per handle."""
     count = _hex(text[:2], "PHSR handle count", 2)
