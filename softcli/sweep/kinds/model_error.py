@@ -645,10 +645,13 @@ def publish(results_dir, json_path, png_path, md_path=None) -> dict:
     meta = yaml.safe_load((results_dir / "sweep.yaml").read_text())
     df = read_results(results_dir)
     summ = meta.get("summary") or {}
-    keep = ("softcli_version", "git_commit", "versions", "scheduler", "start_time", "end_time", "status", "tasks",
-            "fingerprint", "runs")
-    record = {"sweep": {k: meta.get(k) for k in keep if k in meta}, "summary": summ,
-              "rows": json.loads(df.to_json(orient="records"))}
+    keep = ("sweep_file", "fingerprint", "git_commit", "versions", "start_time", "end_time", "status", "tasks", "runs")
+    info = {k: meta.get(k) for k in keep if k in meta}
+    sched = meta.get("scheduler") or {}
+    info["scheduler"] = {k: sched[k] for k in ("kind", "workers", "threads_per_worker") if k in sched}  # no address
+    record = {"sweep": info, "summary": summ,
+              "rows": [{k: v for k, v in r.items() if v is not None}  # a row's empty columns left out
+                       for r in json.loads(df.to_json(orient="records"))]}
     Path(json_path).parent.mkdir(parents=True, exist_ok=True)
     Path(json_path).write_text(json.dumps(adapters.plain(record), indent=1, sort_keys=False) + "\n")
     draw(summ, Path(png_path))

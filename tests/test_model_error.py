@@ -1,0 +1,237 @@
+"""The model-error benchmark (task: model-error, docs/model-error.md).
+
+- docs/model-error.md quotes the committed results file (data/model-error/summary.json): every
+  number of its tables is parsed from the markdown and compared with the file, and the file's
+  ratios are recomputed from its own rows;
+- one task on a true robot 3.3x stiffer than the model: its softening gain and its commanded
+  stiffness are the TRUE robot's, checked against a compliance found independently (central finite
+  differences of the true robot's tip under small tip forces, not the solver's compliance), and a
+  gain the model refuses is recorded as refused; on the exact robot the observer law achieves the
+  commanded stiffness;
+- a bad sweep file is one line naming the field.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from softcli.errors import InputError
+from softcli.sweep.engine import load_sweep
+from softcli.sweep.kinds import Plan, model_error
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "model-error.md"
+DATA = ROOT / "data" / "model-error" / "summary.json"
+SWEEP = ROOT / "experiments" / "sweeps" / "model-error.yaml"
+
+
+# ------------------------------------------------------------------------ the docs and the file
+def _tables(text: str) -> list[list[list[str]]]:
+    """The markdown tables between the publish markers: tables -> rows -> cells (header dropped)."""
+    a, b = text.index(model_error.START), text.index(model_error.END)
+    out, cur = [], None
+    for line in text[a:b].splitlines():
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if cur is None:
+                cur = []  # the header
+                continue
+            if set("".join(cells)) <= set("- "):
+                continue
+            cur.append(cells)
+        elif cur is not None:
+            out.append(cur)
+            cur = None
+    if cur is not None:
+        out.append(cur)
+    return out
+
+
+def _num(txt: str):
+    txt = txt.replace(" R", "").strip()
+    return None if txt in ("–", "") else float(txt)
+
+
+def _close(doc_value, value, nd=2):
+    if value is None:
+        return doc_value is None
+    return doc_value is not None and abs(doc_value - value) <= 0.51 * 10 ** -nd
+
+
+def test_the_docs_quote_the_committed_results_file():
+    summ = json.loads(DATA.read_text())["summary"]
+    tables = _tables(DOC.read_text())
+    assert len(tables) == 3
+    per, absolute, gains = tables
+    assert len(per) == len(summ["cells"]) * len(summ["laws"])
+    for row in per:
+        cell, law = row[0], row[1]
+        r = summ["results"][cell][law]
+        s = r.get("stiffness") or {}
+        assert _close(_num(row[2]), s.get("worst_ratio")), row
+        within = re.match(r"(\d+)/(\d+)", row[3])
+        assert (int(within[1]), int(within[2])) == (s["within"], s["run"]), row
+        assert _close(_num(row[4]), r["hold"]["10g"]["ratio"]) and _close(_num(row[5]), r["hold"]["20g"]["ratio"]), row
+        assert _close(_num(row[6]), next(iter(r["track"].values()))["ratio"]), row
+        assert [int(x) for x in row[7:10]] == [r["runaways"], r["supervisor_stops"], r["runs"]], row
+    for row in absolute:
+        r = summ["results"][row[0]][row[1]]
+        h10, h20, t = r["hold"]["10g"], r["hold"]["20g"], next(iter(r["track"].values()))
+        want = [h10["rmse_mm"], h10["ideal_rmse_mm"], h20["rmse_mm"], h20["ideal_rmse_mm"], t["rmse_mm"],
+                t["first_lap_rmse_mm"]]
+        assert all(_close(_num(d), w) for d, w in zip(row[2:], want)), row
+    seen = 0
+    for row in gains:
+        for law, txt in zip(summ["laws"], row[3:]):
+            g = summ["results"][row[0]][law]["stiffness"]["gains"][row[1]]
+            if txt in ("refused", "inadmissible"):
+                assert g["status"] == txt
+            else:
+                assert _close(_num(txt), g["ratio"]) and (txt.endswith(" R") == g["runaway"]), (row, law)
+                seen += 1
+    assert seen > 0
+
+
+def test_the_committed_ratios_follow_from_the_committed_rows():
+    """hold and track ratios: the cell's RMSE over the exact model's with the same law, from the rows."""
+    rec = json.loads(DATA.read_text())
+    summ, rows = rec["summary"], pd.DataFrame(rec["rows"])
+    base = summ["baseline"]
+    n = 0
+    for cell in summ["cells"]:
+        for law in summ["laws"]:
+            for role, key in (("hold", "hold_rmse_mm"), ("track", "track_rmse_mm")):
+                for cond, v in summ["results"][cell][law][role].items():
+                    pick = lambda c: rows[(rows.cell == c) & (rows.law == law) & (rows.protocol == role)  # noqa: E731
+                                          & (rows.condition == cond)][key].iloc[0]
+                    if v["ratio"] is not None:
+                        assert v["ratio"] == pytest.approx(pick(cell) / pick(base), rel=1e-9)
+                        n += 1
+            st = rows[(rows.cell == cell) & (rows.law == law) & (rows.protocol == "stiffness")]
+            done = st[st.status == "complete"]
+            ratio = (done.commanded_mm_per_g / done.achieved_mm_per_g).to_numpy()
+            assert np.allclose(ratio, done.stiffness_ratio.to_numpy(), equal_nan=True)
+    assert n > 0
+
+
+# ------------------------------------------------------------------------ one task, checked
+def _fd_compliance(model, P, h=2e-3):
+    """Tip compliance [m/N] by central differences of the tip under +-h N along each axis."""
+    C = np.zeros((3, 3))
+    for j in range(3):
+        f = np.zeros(3)
+        f[j] = h
+        C[:, j] = (model.forward(P, tip_force=f, warm=False).tip - model.forward(P, tip_force=-f, warm=False).tip) / (2 * h)
+    return 0.5 * (C + C.T)
+
+
+def _sweep(tmp_path, cells):
+    proto = tmp_path / "stiffness.yaml"
+    proto.write_text(
+        "kind: stiffness\nname: me-test\nrepeats: 1\nhold_s: 0.8\nsettle_fraction: 0.5\n"
+        "configurations:\n  - {name: x, pressures_bar: [0.6, 0.2, 0.2], axis: x, gains_n_m: [0], loads_g: [2]}\n")
+    lines = ["task: model-error", "name: me-test", "cells:"]
+    lines += [f"  {name}: {ROOT / 'configs' / 'model-error' / f'{name}.yaml'}" for name in cells]
+    lines += [f"baseline: {cells[0]}", f"protocols: {{stiffness: {proto}}}", "laws: [observer]",
+              "softening_fractions: [0.5]"]
+    f = tmp_path / "me.yaml"
+    f.write_text("\n".join(lines) + "\n")
+    return load_sweep(f)
+
+
+def test_one_task_commands_the_true_robots_stiffness_not_the_models(tmp_path):
+    from softcli.config import load_robot_config, robot_config_from_dict
+    from softcli.model import RobotModel
+
+    plan = _sweep(tmp_path, ["stiffness-x3.3", "exact"])
+    stiff, exact = plan.tasks
+    rows = model_error.run(stiff).rows.set_index("gain_n_m")
+
+    d = load_robot_config(None).to_dict()
+    model = RobotModel(robot_config_from_dict(copy.deepcopy(d)))
+    d["effects"] = {"stiffness_scale": {"factor": 3.3}}
+    true = RobotModel(robot_config_from_dict(d))
+    p_ref = model.forward([0.6, 0.2, 0.2], warm=False).tip
+    C_true = _fd_compliance(true, true.inverse(p_ref, warm=False).pressures_bar)
+    C_model = _fd_compliance(model, [0.6, 0.2, 0.2])
+    k_min_true, k_min_model = -1 / C_true[0, 0], -1 / C_model[0, 0]
+    assert k_min_true < 2.5 * k_min_model  # the x3.3 robot admits far softer gains than the model
+
+    soft = rows.drop(index=0.0).iloc[0]
+    assert soft.name == pytest.approx(0.5 * k_min_true, abs=0.02)
+    assert soft["status"] == "refused" and "not positive definite" in soft["reason"]  # the model refuses it
+
+    r0 = rows.loc[0.0]
+    assert r0["status"] == "complete"
+    held = np.array([r0["held_x_mm"], r0["held_y_mm"], r0["held_z_mm"]]) * 1e-3
+    C_held = _fd_compliance(true, true.inverse(held, warm=False).pressures_bar)
+    assert r0["commanded_n_m"] == pytest.approx(1 / C_held[0, 0], rel=0.02)  # K_d = 0: 1 / C_true,xx
+    assert r0["commanded_mm_per_g"] == pytest.approx(C_held[0, 0] * 9.81, rel=0.02)
+    assert r0["stiffness_ratio"] == pytest.approx(r0["commanded_mm_per_g"] / r0["achieved_mm_per_g"])
+
+    # the exact robot under the observer law: achieved within 15 % of K_nat + K_d at both gains
+    ex = model_error.run(exact).rows
+    assert set(ex["status"]) == {"complete"} and len(ex) == 2
+    assert np.all(np.abs(ex["stiffness_ratio"] - 1) < 0.15), ex["stiffness_ratio"].tolist()
+    assert not ex["runaway"].any()
+
+
+def test_the_summary_counts_runs_runaways_and_ratios_to_the_exact_model():
+    spec = {"cells": {"exact": "", "soft": ""}, "laws": ["seed"], "baseline": "exact", "protocols": {"hold": ""},
+            "runaway_mm": 20, "softening_fractions": [0.5]}
+    plan = Plan(kind="model-error", name="t", unit="runs", spec=spec, tasks=[], fingerprint_inputs={})
+    row = dict(protocol="hold", law="seed", status="complete", supervisor_stop=False, ideal_rmse_mm=5.0)
+    df = pd.DataFrame([
+        {**row, "cell": "exact", "condition": "10g", "run_dir": "a", "hold_rmse_mm": 4.0, "runaway": False},
+        {**row, "cell": "exact", "condition": "20g", "run_dir": "a", "hold_rmse_mm": 8.0, "runaway": False},
+        {**row, "cell": "soft", "condition": "10g", "run_dir": "b", "hold_rmse_mm": 6.0, "runaway": False},
+        {**row, "cell": "soft", "condition": "20g", "run_dir": "b", "hold_rmse_mm": 30.0, "runaway": True,
+         "supervisor_stop": True, "status": "interrupted"}])
+    s = model_error.summary(df, plan)["results"]
+    assert s["soft"]["seed"]["hold"]["10g"]["ratio"] == pytest.approx(1.5)
+    assert s["soft"]["seed"]["hold"]["20g"]["ratio"] == pytest.approx(3.75)
+    assert s["soft"]["seed"]["runs"] == 1 and s["soft"]["seed"]["runaways"] == 1  # one run, two rows
+    assert s["soft"]["seed"]["supervisor_stops"] == 1
+    assert s["soft"]["seed"]["meets"] == {"no_runaways": False, "stiffness": None, "hold": False, "track": None}
+    assert s["exact"]["seed"]["runaways"] == 0 and s["exact"]["seed"]["meets"]["hold"] is True
+
+
+BAD = [
+    ("laws: [seed, adaptiv]", "law"),
+    ("baseline: nope", "baseline = 'nope'"),
+    ("softening_fractions: [1.5]", "softening_fractions"),
+    ("protocols: {track: model-error/hold.yaml}", "tracking is unloaded"),
+    ("protocols: {hold: model-error/stiffness.yaml}", "protocols.hold"),
+    ("cells: {exact: ../../configs/model-error/nothing.yaml}", "cells.exact"),
+]
+
+
+@pytest.mark.parametrize("change,needle", BAD, ids=[b[1] for b in BAD])
+def test_a_bad_model_error_file_is_one_line_naming_the_field(tmp_path, change, needle):
+    text = SWEEP.read_text()
+    key = change.split(":")[0]
+    lines = [ln for ln in text.splitlines()]
+    out, skip = [], False
+    for ln in lines:  # replace the key's block (its line and any indented lines under it)
+        if ln.startswith(key + ":"):
+            out.append(change)
+            skip = True
+            continue
+        if skip and (ln.startswith(" ") or not ln.strip()):
+            continue
+        skip = False
+        out.append(ln)
+    text = "\n".join(out) + "\n"  # the relative paths made absolute, so the copy can live in tmp_path
+    text = text.replace("../../configs/", f"{ROOT}/configs/").replace(": model-error/", f": {SWEEP.parent}/model-error/")
+    f = tmp_path / "model-error.yaml"
+    f.write_text(text)
+    with pytest.raises(InputError) as ei:
+        load_sweep(f)
+    msg = str(ei.value)
+    assert "\n" not in msg and needle in msg, msg
