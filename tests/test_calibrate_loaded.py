@@ -213,6 +213,25 @@ def test_a_rig_that_cannot_apply_loads_and_has_no_operator_is_no_load_source():
     assert reason is not None and "no load source" in reason and "operator" in reason
 
 
+def test_a_loaded_stage_on_a_rig_without_a_load_source_moves_nothing_and_says_so(tmp_path, monkeypatch):
+    """The stage's rows say why (load_source 0, a note), and the calibration does not invent a scale."""
+    import softcli.experiments.kinds.calibration as kind
+
+    monkeypatch.setattr(kind, "load_source", lambda rig: (False, "the test rig cannot apply loads"))
+    exp = short_experiment({"poses_bar": [[0.8, 0, 0]], "loads_g": [10], "directions": ["x"]},
+                           pressure_step_bar=0.4, dwell_s=0.3, dual=False)
+    written = tmp_path / "robot.calibrated.yaml"
+    res = calibrate(exp, out=str(tmp_path), write_config=str(written), rig_config=str(RIG_SIM))
+    pts = pd.read_csv(Path(res["run_dir"]) / "points.csv")
+    stage = pts[pts["test"] == "loaded"]
+    assert len(stage) == 2 and (stage["load_source"] == 0).all() and stage["x"].isna().all()
+    assert stage["note"].str.contains("the test rig cannot apply loads").all()
+    a = res["absolute_stiffness"]
+    assert a["calibrated"] is False and "the test rig cannot apply loads" in a["reason"]
+    assert any(w.startswith("absolute stiffness was not calibrated: no load source") for w in res["warnings"])
+    assert "stiffness_scale" not in (load_robot_config(written).effects or {})
+
+
 # ---------------------------------------------------------------------------------------------
 # the schema: one clear line per bad field
 # ---------------------------------------------------------------------------------------------
