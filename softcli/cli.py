@@ -74,6 +74,23 @@ def main() -> None:
     click_classes = {c.__name__: c for c in typer.BadParameter.__mro__}
     usage_error, click_exception = click_classes["UsageError"], click_classes["ClickException"]
     try:
+        # `--show-completion SHELL` / `=SHELL` / `--install-completion SHELL`: that shell's script
+        # (softcli.completion); typer's own options, without a shell name, detect the running shell
+        from .completion import completion_script, explicit_shell_request, install_completion
+        from .errors import InputError
+
+        try:
+            request = explicit_shell_request(sys.argv[1:])
+        except InputError as e:
+            typer.echo(f"softcli: error: {e}", err=True)
+            sys.exit(2)
+        if request is not None:
+            action, shell = request
+            if action == "show":
+                typer.echo(completion_script(shell))
+            else:
+                typer.echo(f"{shell} completion installed in {install_completion(shell)}; it takes effect in a new shell")
+            sys.exit(0)
         _run(usage_error, click_exception)
     finally:
         _quick_exit_gc()
@@ -351,10 +368,19 @@ def summary_text(result: dict, kind_name: str | None) -> str:
 
 # ---- experiments -------------------------------------------------------------------------------
 def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, resume, realtime, as_json, report,
-              dry_run=False, allow_unreachable=False):
-    from .experiments.spec import load_experiment
+              dry_run=False, allow_unreachable=False, overrides=(), tags=()):
+    """Load the experiment (with its KEY=VALUE overrides, softcli.overrides), check its kind, then
+    dry-run it or run it. The run's subscribers record the overrides and tags in run.yaml and
+    index the finished run in the runs catalog of `out` (softcli.catalog)."""
+    from .overrides import load_with_overrides, record_subscriber, recorded_overrides
 
-    exp = load_experiment(path)
+    overrides = list(overrides or ())
+    if resume is not None and not overrides:  # the experiment as first run: its recorded overrides again
+        overrides = recorded_overrides(resume)
+        if overrides:
+            typer.echo(f"softcli: note: resuming with the overrides {resume}/run.yaml records: {' '.join(overrides)}",
+                       err=True)
+    exp = load_with_overrides(path, overrides, tags)
     if kind is not None and exp.kind != kind:
         from .errors import InputError
 
@@ -362,11 +388,13 @@ def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, 
                          f"(use `softcli run {path}`)")
     if dry_run:
         return _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable)
+    from .catalog import index_subscriber
     from .experiments.runner import run_experiment
 
     res = run_experiment(exp, str(path), config, rig, out, seed, resume,
                          progress=(not as_json) and sys.stdout.isatty(), realtime=realtime,
-                         rig_config=rig_config, report=report, allow_unreachable=allow_unreachable)
+                         rig_config=rig_config, report=report, allow_unreachable=allow_unreachable,
+                         subscribers=[record_subscriber(exp), index_subscriber(out)])
     code = res.pop("exit_code", 0)
     if as_json:
         _emit_json(res)
@@ -383,11 +411,17 @@ def _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable):
     res = dry_run(exp, path, config, rig, rig_config)
     refused = res["all_unreachable"] and not (allow_unreachable or getattr(exp, "allow_unreachable", False))
     if as_json:
-        _emit_json({**res, "refused": refused})
+        from .overrides import overrides_of
+
+        _emit_json({**res, "overrides": overrides_of(exp), "refused": refused})
     else:
         typer.echo(f"experiment     {res['experiment_file']}  (kind {res['kind']}, name {res['name']})")
         typer.echo(f"robot          {res['robot_file'] or 'built-in defaults'}  ({res['groups']} groups)")
         typer.echo(f"rig            {res['rig']}  {res['rig_file'] or ''}".rstrip())
+        from .overrides import overrides_of
+
+        if overrides_of(exp):
+            typer.echo(f"overrides      {' '.join(overrides_of(exp))}")
         typer.echo(f"conditions     {len(res['conditions'])}, {res['points']} points")
         typer.echo(f"duration       about {describe_duration(res['estimated_duration_s'])} of rig time "
                    "(the simulated rig is faster unless --realtime)")
@@ -446,31 +480,51 @@ def _figure_options(fmt, dpi) -> None:
 
 
 def _experiment_command(name: str, kind: str | None, default: str | None, doc: str):
+    from .completion import complete_experiment_file, complete_format, complete_rig
+
+    file_help = ("FILE: the experiment YAML" + (f" (optional: default ./experiments/{default}, else the packaged one)"
+                                                 if default else "")
+                 + "; then any KEY=VALUE overrides of its fields, validated as the file is: dotted keys into "
+                   "lists and mappings (paths.0.radius_m=0.02, paths.circle.n=40), YAML values (gains_n_m=[0,20]).")
+
     def command(
-        experiment: Optional[Path] = typer.Argument(None if default else ..., help="Experiment YAML" + (
-            f" (default ./experiments/{default}, else the packaged one)" if default else "")),
+        arguments: Optional[List[str]] = typer.Argument(None, metavar="FILE|KEY=VALUE", help=file_help,
+                                                        autocompletion=complete_experiment_file, show_default=False),
+        sets: Optional[List[str]] = typer.Option(None, "--set", metavar="KEY=VALUE",
+                                                 help="An override, whatever it looks like (repeat for several); "
+                                                      "the same as a bare KEY=VALUE."),
+        tag: Optional[List[str]] = typer.Option(None, "--tag", metavar="TAG", help="A free-form tag recorded in run.yaml and "
+                                                "searchable with `softcli runs --tag` (repeat for several)."),
         config: Optional[Path] = ConfigOpt,
-        rig: str = RigOpt,
+        rig: str = typer.Option("sim", "--rig", help=RigOpt.help, autocompletion=complete_rig),
         rig_config: Optional[Path] = RigConfigOpt,
         out: Path = typer.Option(Path("results"), "--out", help="Where run directories go."),
         seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: the experiment's)."),
-        resume: Optional[Path] = typer.Option(None, "--resume", help="Continue RUN_DIR from its first unfinished condition."),
+        resume: Optional[Path] = typer.Option(None, "--resume", help="Continue RUN_DIR from its first unfinished "
+                                              "condition (with the overrides it recorded, unless given again)."),
         realtime: bool = typer.Option(False, "--realtime", help="Simulated rig: keep pace with the wall clock."),
         no_report: bool = typer.Option(False, "--no-report", help="Skip the figures and report.md."),
         dry_run: bool = typer.Option(False, "--dry-run", help="Validate, solve IK for every waypoint, estimate the "
                                                               "duration; move nothing, make no run directory."),
         allow_unreachable: bool = typer.Option(False, "--allow-unreachable",
                                                help="Run even if none of the waypoints is reachable."),
-        fmt: Optional[List[str]] = FormatOpt,
+        fmt: Optional[List[str]] = typer.Option(None, "--format", help=FormatOpt.help, autocompletion=complete_format),
         dpi: Optional[int] = DpiOpt,
         as_json: bool = JsonOpt,
     ):
         from . import defaults
+        from .overrides import split_arguments
 
+        experiment, overrides = split_arguments(arguments, sets)
+        if experiment is None and default is None:
+            from .errors import InputError
+
+            raise InputError(f"give an experiment FILE: softcli {name} FILE [KEY=VALUE]..."
+                             + (f" (got only overrides: {' '.join(overrides)})" if overrides else ""))
         _figure_options(fmt, dpi)
-        path = experiment if experiment is not None else defaults.experiment_file(default)
+        path = Path(experiment) if experiment is not None else defaults.experiment_file(default)
         _run_file(path, kind, config, rig, rig_config, out, seed, resume, realtime, as_json, not no_report,
-                  dry_run=dry_run, allow_unreachable=allow_unreachable)
+                  dry_run=dry_run, allow_unreachable=allow_unreachable, overrides=overrides, tags=tag or ())
 
     command.__doc__ = doc
     app.command(name)(user_errors(command))
