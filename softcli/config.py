@@ -14,6 +14,7 @@ import yaml
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
                       ValidationError, create_model, field_validator, model_serializer, model_validator)
 
+from .shipped import PACKAGE_ROOT  # the repository, or the defaults an installed wheel ships
 from .effects import EFFECTS, Parameter
 
 __all__ = ["ConfigError", "Invalid", "ConfigModel", "number", "integer", "list_of", "Finite",
@@ -24,7 +25,7 @@ __all__ = ["ConfigError", "Invalid", "ConfigModel", "number", "integer", "list_o
            "load_rig_sim_config", "RIG_SERIAL_PATH", "AuroraPort", "TeensyPort", "RigSerialConfig",
            "load_rig_serial_config", "DEFAULT_PATH", "E_GRID_POINTS"]
 
-DEFAULT_PATH = Path(__file__).resolve().parents[1] / "configs" / "robot.yaml"
+DEFAULT_PATH = PACKAGE_ROOT / "configs" / "robot.yaml"
 E_GRID_POINTS = 401  # pressures (endpoints included) at which E(p) > 0 is checked
 _EPS_M = 1e-12       # geometric tolerance: chambers that just touch are allowed
 
@@ -438,7 +439,7 @@ def default_robot_dict() -> dict:
 
 
 # ----------------------------------------------------------------------------- the simulated rig
-RIG_SIM_PATH = Path(__file__).resolve().parents[1] / "configs" / "rig-sim.yaml"
+RIG_SIM_PATH = PACKAGE_ROOT / "configs" / "rig-sim.yaml"
 
 
 def _two(v: list) -> list:
@@ -501,7 +502,7 @@ def load_rig_sim_config(path: str | Path | None = None) -> RigSimConfig:
 
 
 # ----------------------------------------------------------------------------- the serial rig
-RIG_SERIAL_PATH = Path(__file__).resolve().parents[1] / "configs" / "rig-serial.yaml"
+RIG_SERIAL_PATH = PACKAGE_ROOT / "configs" / "rig-serial.yaml"
 
 
 def _four_by_four(v: list) -> list:

@@ -16,14 +16,11 @@ import sys
 from pathlib import Path
 
 from .errors import InputError
+from .shipped import PACKAGE_ROOT  # the repository, or the defaults an installed wheel ships
 
 __all__ = ["PACKAGE_ROOT", "ROBOT", "RIG_FILES", "resolve", "load_robot_config", "experiment_file", "robot_config", "rig_config",
            "file_record", "packaged_experiments", "local_experiments"]
 
-# the folder holding configs/, experiments/ and data/: the repository (an editable install, a
-# clone), or the copy an installed wheel ships inside the package (setup.py)
-_SHIPPED = Path(__file__).resolve().parent / "_data"
-PACKAGE_ROOT = _SHIPPED if (_SHIPPED / "configs").is_dir() else Path(__file__).resolve().parents[1]
 ROBOT = "configs/robot.yaml"
 RIG_FILES = {"sim": "configs/rig-sim.yaml", "serial": "configs/rig-serial.yaml"}
 _noted: set[str] = set()
