@@ -873,6 +873,38 @@ def soak(
         _fail(f"soak stopped: {fig.get('reason')}", 4)
 
 
+@app.command()
+@user_errors
+def thesis(
+    from_json: bool = typer.Option(False, "--from-json", help="Re-render from the committed JSON; no fit."),
+    check: bool = typer.Option(False, "--check", help="Write nothing; exit 2 if the documents or the config "
+                                                      "differ from what the JSON renders."),
+    json_path: Path = typer.Option(Path("data/thesis/identification.json"), "--json-out", help="The JSON written (or read)."),
+    write_config: Path = typer.Option(Path("configs/robot-thesis.yaml"), "--write-config", help="The identified robot config."),
+    as_json: bool = JsonOpt,
+):
+    """The thesis's robot from its measurements: identification, readings of its contradicted conditions,
+    checks of the documents' claims; writes the JSON, the identified config and docs/thesis.md's and the
+    README's generated blocks (run from the repository's root)."""
+    from .thesis import run as _run
+
+    def say(msg):
+        if not as_json:
+            typer.echo(f"  {msg}", err=True)
+
+    res = _run(json_path=str(json_path), config_path=str(write_config), from_json=from_json, check=check,
+               progress=say)
+    if as_json:
+        _emit_json(res)
+    elif check:
+        typer.echo("up to date" if not res["stale"] else "stale: " + ", ".join(res["stale"]))
+    else:
+        typer.echo("wrote " + (", ".join(res["written"]) or "nothing (all up to date)"))
+    if check and res["stale"]:
+        _fail("generated blocks or the config differ from " + str(json_path) + ": " + ", ".join(res["stale"])
+              + " (run `softcli thesis --from-json`)", 2)
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):
     if version:

@@ -93,6 +93,66 @@ def test_duplicate_ids_and_context_kinds():
         predict(e, default_robot_dict())
 
 
+# ----------------------------------------------------------------------------- unknown conditions
+def _pose_unknown(**kw):
+    u = {"issue": "pose", "field": "pressures_bar", "stated_source": "table",
+         "readings": [{"name": "text", "value": [0, 0.5, 0], "source": "text"}]}
+    u.update(kw)
+    return u
+
+
+def test_unknowns_give_every_reading_with_its_source_the_stated_first():
+    from softcli.analysis.evidence_schema import readings
+
+    z = {"issue": "height", "field": "path.z_m", "stated_source": "assumed", "range": [0.10, 0.12], "source": "range"}
+    row = _track("t", {"shape": "circle", "radius_m": 0.02, "z_m": 0.11, "n": 8})
+    row["unknowns"] = [z]
+    s = _slope("s", [0.5, 0, 0], "y", unknowns=[_pose_unknown()])
+    es, et = parse_evidence({"evidence": [s, row]})
+    rs = readings(es, with_choice=True)
+    assert [r[0] for r in rs] == ["stated", "text"] and rs[0][2] is es
+    assert rs[1][2].pressures_bar == [0, 0.5, 0] and rs[1][2].id == "s[text]" and rs[1][1] == ("text",)
+    assert rs[1][3] == {"pose": "text"}
+    rt = readings(et)  # a range: its ends and middle, the stated value (the middle here) not repeated
+    assert [r[2].path.z_m for r in rt] == [0.11, 0.10, 0.12]
+    assert all(r[2].path.radius_m == 0.02 for r in rt)
+
+
+@pytest.mark.parametrize("unknown, words", [
+    (_pose_unknown(field="pressure"), ["unknowns", "'pressure'", "not a condition"]),
+    (_pose_unknown(readings=[]), ["needs readings or a range"]),
+    (_pose_unknown(readings=[{"value": [2.5, 0, 0], "source": "x"}]), ["reading", "pressures_bar[0]", "0 to 2"]),
+    (_pose_unknown(readings=[{"value": [0.5, 0, 0]}]), ["source"]),
+])
+def test_bad_unknowns_are_one_line_naming_the_row(unknown, words):
+    with pytest.raises(InputError) as exc:
+        parse_evidence({"evidence": [_slope("u1", [0.5, 0, 0], "x", unknowns=[unknown])]}, "ev.yaml")
+    msg = str(exc.value)
+    assert "\n" not in msg and "u1" in msg
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+def test_thesis_file_records_every_contradicted_condition_as_an_unknown():
+    entries = {e.id: e for e in load_evidence(THESIS)}
+    issues = {}
+    for e in entries.values():
+        for u in getattr(e, "unknowns", None) or []:
+            issues.setdefault(u.issue, set()).add(e.id)
+            assert u.stated_source.startswith(("thesis", "assumed"))
+            assert all(r.source for r in u.readings)
+    assert issues["table5-configuration-pressure"] == {i for i in entries if i.startswith("t5-") and not i.endswith("ratio")}
+    assert issues["table5-gains-text-vs-table"] == {"t5-c1-z-km20", "t5-c1-z-k40", "t5-c2-z-km20", "t5-c2-z-k40"}
+    assert issues["table6-config1-y-pose"] == {"t6-c1-y-km5", "t6-c1-y-k0", "t6-c1-y-k5", "t6-c1-y-k10"}
+    assert issues["holding-height"] == {i for i, e in entries.items() if e.kind == "holding_rmse"}
+    assert issues["holding-pulley-point"] == {i for i, e in entries.items() if e.kind == "holding_rmse"
+                                              and e.load.kind == "pulley_point"}
+    # the text's gains: -5 for the table's -20, 10 for its 40 (Section 4.3.2)
+    g = {i: [r.value for u in entries[i].unknowns if u.field == "gain_n_m" for r in u.readings][0]
+         for i in issues["table5-gains-text-vs-table"]}
+    assert g == {"t5-c1-z-km20": -5, "t5-c2-z-km20": -5, "t5-c1-z-k40": 10, "t5-c2-z-k40": 10}
+
+
 # ----------------------------------------------------------------------------- physics of the predictions
 @pytest.fixture(scope="module")
 def sim():

@@ -5,10 +5,12 @@
 # below); the controller knows only the thesis model (configs/robot.yaml, the default --config).
 #
 # !!! THE THESIS'S SOFTENING GAINS ARE NOT IN THIS FILE: k_z = -20 N/m and k = -5 N/m (x, y) are
-# !!! refused by the controller on configs/robot.yaml (K_nat + K_d not positive definite: the
-# !!! smallest admissible k_z is -7.3 N/m at (0.8, 0, 0) and -5.1 N/m at (1.0, 0, 0); laterally -5 N/m
-# !!! passes at only two of the four axis/pose pairs). They are kept, unchanged, in
-# !!! stiffness-softening.yaml, which the run refuses before anything moves (exit 2). See docs/thesis.md.
+# !!! refused by the controller on configs/robot.yaml (K_nat + K_d not positive definite at some or all
+# !!! of their configurations: docs/thesis.md lists where, with the smallest admissible gains). They are
+# !!! kept, unchanged, in stiffness-softening.yaml, which the run refuses before anything moves (exit 2).
+#
+# Hold: 10 s under each load, the deflection the mean of the last 5 s: the thesis's deflection settles
+# within about 5 s (Section 4.3.2, Fig. 22(e)).
 #
 # Law: the thesis's own (`law: seed`, its virtual-spring iteration), as published. With configs/robot.yaml's
 # compliance (C_ff about 0.2 m/N laterally) its loop gain C_ff K_d reaches 1 at k = 5 N/m, so at the
@@ -22,7 +24,7 @@ reference_data: data/thesis/measurements.yaml
 rig: {robot: configs/robot-thesis.yaml}
 law: seed
 repeats: 3
-hold_s: 3.0
+hold_s: 10.0
 settle_fraction: 0.5
 configurations:
   - {name: z-p08, pressures_bar: [0.8, 0, 0], axis: z, gains_n_m: [0, 20, 40], loads_g: [25, 50], load: hanging}

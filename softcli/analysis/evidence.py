@@ -111,12 +111,15 @@ class FitResult:
     message: str
     nfev: int
     notes: list = field(default_factory=list)
+    gap_parts: dict = field(default_factory=dict)  # {"fit_before", ...: gap_parts()} (finite gap, counts apart)
+    cost: float = math.nan                          # sum of squared fit residuals at the solution
+    x: list = field(default_factory=list)           # the fitted vector
 
     def to_json(self) -> dict:
         return plain({"effects": self.effects, "rows": self.rows, "gap_before": self.gap_before,
                       "gap_after": self.gap_after, "unexplained": [r["id"] for r in self.unexplained],
                       "success": self.success, "message": self.message, "nfev": self.nfev,
-                      "notes": self.notes, "config": self.config})
+                      "notes": self.notes, "config": self.config, "gap_parts": self.gap_parts})
 
     def table(self) -> str:
         """Markdown: effects, then predicted against measured for every number, before and after."""
@@ -178,6 +181,64 @@ def _log_ratios(pred, meas) -> np.ndarray:
 def _factor(lr) -> float:
     lr = np.asarray(lr, float)
     return float(math.exp(math.sqrt(np.mean(lr ** 2)))) if lr.size else math.nan
+
+
+def gap_parts(pred, meas) -> dict:
+    """The gap of predictions against measurements, its parts kept apart (no penalty mixes them):
+    `gap` the geometric-mean factor exp(rms log(pred / meas)) over the rows with a positive finite
+    prediction (`n_finite` of them), `n_no_steady_state` rows whose experiment has no steady state
+    on the candidate (NaN) and `n_zero` rows it predicts as 0 (an error of a model against itself)."""
+    pred, meas = np.asarray(pred, float), np.asarray(meas, float)
+    nan = ~np.isfinite(pred)
+    zero = np.isfinite(pred) & (pred <= 1e-9 * np.abs(meas))
+    ok = ~nan & ~zero
+    lr = np.log(pred[ok] / meas[ok])
+    return {"gap": _factor(lr), "n_finite": int(ok.sum()), "n_no_steady_state": int(nan.sum()),
+            "n_zero": int(zero.sum())}
+
+
+TIE_BOOTSTRAP = 2000  # paired bootstrap resamples of the held-out rows for the gaps' uncertainty
+
+
+def choose_candidate(names_rows: list, n_parameters=None, seed: int = 0) -> dict:
+    """Model selection with a stated rule. names_rows: [(effect names, held-out rows)] with the rows
+    in the same order for every candidate (dicts with "measured" and "after").
+
+    The gaps are compared on the rows every candidate predicts (finite and positive for all: a
+    paired comparison on the same numbers); each candidate's own gap on its finite rows and its
+    count of rows without a steady state are reported beside it and never mixed in. The uncertainty
+    of a gap difference is the standard deviation of that difference over TIE_BOOTSTRAP paired
+    bootstrap resamples of the common rows (numpy default_rng(seed): deterministic). A candidate
+    whose gap exceeds the smallest by less than that uncertainty is tied with it; among the tied
+    the fewest parameters win (n_parameters[i]; None: the number of effects), then the smaller gap.
+    Returns the candidates' figures and `chosen_index`."""
+    meas = np.array([r["measured"] for r in names_rows[0][1]], float)
+    P = np.array([[r["after"] for r in rows] for _, rows in names_rows], float)
+    common = np.all(np.isfinite(P) & (P > 1e-9 * np.abs(meas)), axis=0)
+    L = np.log(P[:, common] / meas[common]) if common.any() else np.zeros((len(P), 0))
+    n = L.shape[1]
+    gaps = np.array([_factor(l) for l in L])
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, n, size=(TIE_BOOTSTRAP, n)) if n else np.zeros((TIE_BOOTSTRAP, 0), int)
+    boot = np.exp(np.sqrt(np.mean(L[:, idx] ** 2, axis=2))) if n else np.full((len(P), TIE_BOOTSTRAP), np.nan)
+    best = int(np.nanargmin(gaps))
+    out = []
+    for i, (names, rows) in enumerate(names_rows):
+        diff_sd = float(np.std(boot[i] - boot[best])) if n else math.nan
+        own = gap_parts([r["after"] for r in rows], meas)
+        out.append({"effects": list(names),
+                    "n_parameters": int(n_parameters[i]) if n_parameters is not None else len(names),
+                    "gap_common": float(gaps[i]),
+                    "gap_common_sd": float(np.std(boot[i])) if n else math.nan,
+                    "excess_over_best": float(gaps[i] - gaps[best]), "excess_sd": diff_sd,
+                    "tied_with_best": bool(i == best or gaps[i] - gaps[best] < diff_sd),
+                    "gap_finite": own["gap"], "n_finite": own["n_finite"],
+                    "n_no_steady_state": own["n_no_steady_state"], "n_zero": own["n_zero"]})
+    tied = [i for i, c in enumerate(out) if c["tied_with_best"]]
+    chosen = min(tied, key=lambda i: (out[i]["n_parameters"], out[i]["gap_common"]))
+    return {"n_common": int(n), "common_ids": [r["id"] for r, c in zip(names_rows[0][1], common) if c],
+            "best_gap_index": best, "chosen_index": chosen, "candidates": out, "bootstrap": TIE_BOOTSTRAP,
+            "seed": seed}
 
 
 def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_offset",), *,
@@ -334,16 +395,18 @@ def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_off
 
     def gap(role, key):
         rr = [r_ for r_ in rows if r_["role"] == role]
-        return _factor(_log_ratios(np.array([r_[key] for r_ in rr]), np.array([r_["measured"] for r_ in rr])))
+        return gap_parts([r_[key] for r_ in rr], [r_["measured"] for r_ in rr])
 
     lim = math.log(UNEXPLAINED_FACTOR)
     unexplained = [r_ for r_ in rows if not (math.isfinite(r_["ratio_after"]) and r_["ratio_after"] > 0
                                              and abs(math.log(r_["ratio_after"])) <= lim)]
+    parts = {(role, key): gap(role, key) for role in ("fit", "heldout") for key in ("before", "after")}
     return FitResult(effects=eff_out, rows=rows,
-                     gap_before={"fit": gap("fit", "before"), "heldout": gap("heldout", "before")},
-                     gap_after={"fit": gap("fit", "after"), "heldout": gap("heldout", "after")},
+                     gap_before={"fit": parts["fit", "before"]["gap"], "heldout": parts["heldout", "before"]["gap"]},
+                     gap_after={"fit": parts["fit", "after"]["gap"], "heldout": parts["heldout", "after"]["gap"]},
                      unexplained=unexplained, config=config_of(x), success=success, message=message,
-                     nfev=nfev, notes=notes)
+                     nfev=nfev, notes=notes, gap_parts={f"{role}_{key}": v for (role, key), v in parts.items()},
+                     cost=float(np.sum(r ** 2)), x=[float(v) for v in x])
 
 
 # ----------------------------------------------------------------------------- the workflow
@@ -415,24 +478,34 @@ def _groups(arg, default, what) -> list:
 
 
 def diagnose_evidence(path, config=None, write_config=None, effects=None, fit_groups=None, heldout_groups=None,
-                      fit_gains: bool = False, max_nfev: int = 40) -> dict:
+                      fit_gains: bool = False, max_nfev: int = 40, readings_of_unknowns: bool = True,
+                      progress=None) -> dict:
     """What the evidence file at `path` says the robot config `config` (None: configs/robot.yaml, the
     thesis model) misses: identify effects on the fit groups, predict the held-out ones, and write the
     identified robot config (`config` + the chosen effects) to `write_config` if given.
 
     effects: candidate effect sets (None: DEFAULT_CANDIDATES; a list of names is one set, strings
-    "a,b;c" several). Each set is fitted on the fit rows; the one with the smallest held-out gap
-    (geometric-mean factor of predicted / measured) is chosen. So the held-out rows choose between
-    a handful of physically motivated sets; they never move a parameter.
+    "a,b;c" several). Each set is fitted on the fit rows (the stated readings); one is chosen by the
+    rule of choose_candidate: held-out gaps on the rows every set predicts, sets within the
+    uncertainty of the smallest gap tied, the tie to the fewest parameters. So the held-out rows
+    choose between a handful of physically motivated sets; they never move a parameter.
     fit_gains: fit rows with a controller gain (k != 0) too. By default they are predicted and
     reported, not fitted: with k != 0 a number measures the thesis's controller (its model's
     compliance) as much as the robot, and that controller is given, not identified.
     Rows with a gain get one more prediction: with the identified robot also as the controller's
     model (what the numbers would be had the thesis's controller used the identified compliance).
+    readings_of_unknowns: entries with `unknowns` (contradicted or unstated conditions) are also
+    predicted under every reading: a fit row's readings by refitting the chosen set under each,
+    a held-out row's on the identified robot; `unknowns` in the result says which reading each
+    inconsistency's rows support and by how much.
 
     Returns a JSON-able dict (text_report renders it). InputError (one line) on bad evidence, unknown
     groups or effects.
     """
+    from .. import effects as fx
+    from .evidence_schema import readings
+
+    say = progress or (lambda msg: None)
     nominal = load_robot_config(config)
     entries = load_evidence(path, nominal)
     fittable = [e for e in entries if e.kind in FITTABLE]
@@ -456,21 +529,21 @@ def diagnose_evidence(path, config=None, write_config=None, effects=None, fit_gr
     sim = Simulator(nominal)
     results = []
     for names in candidates:
+        say(f"fitting {' + '.join(names)}")
         res = fit(fit_rows, held_rows, nominal, names, nominal_config=nominal, simulator=sim, max_nfev=max_nfev)
         results.append((names, res))
-    best_names, best = min(results, key=lambda nr: (nr[1].gap_after["heldout"], len(nr[0])))
-    cfg_out = copy.deepcopy(best.config)
-    for e in best.effects:  # the config gets the effects' parameters as the registry rounds them for output
-        from .. import effects as fx
-
-        s = fx.EFFECTS[e["name"]]
-        cfg_out["effects"][e["name"]] = s.parameters_of(s.vector(e["parameters"]))
+    sel = choose_candidate([(n, [r for r in res.rows if r["role"] == "heldout"]) for n, res in results],
+                           [sum(len(fx.EFFECTS[x].labels) for x in n) for n, _ in results])
+    chosen_i = sel["chosen_index"]
+    best_names, best = results[chosen_i]
+    cfg_out = _rounded_config(best)
     identified = robot_config_from_dict(cfg_out, "identified robot")
+    by_id = {e.id: e for e in fit_rows + held_rows}
     # rows with a controller gain, also with the identified robot as the controller's model
-    gain_rows = [r for r in best.rows if _has_gain(next(e for e in fit_rows + held_rows if e.id == r["id"]))]
+    gain_rows = [r for r in best.rows if _has_gain(by_id[r["id"]])]
+    sim_id = Simulator(identified)
     if gain_rows:
-        sim_id = Simulator(identified)
-        by_id = {e.id: e for e in fit_rows + held_rows}
+        say("rows with a gain, controller = identified")
         for r in gain_rows:
             v = float(sim_id.predict(by_id[r["id"]], identified))
             r["after_identified_controller"] = v
@@ -480,45 +553,196 @@ def diagnose_evidence(path, config=None, write_config=None, effects=None, fit_gr
     def off(ratio):
         return not (ratio is not None and math.isfinite(ratio) and ratio > 0 and abs(math.log(ratio)) <= lim)
 
+    unknowns = None
+    if readings_of_unknowns:
+        say("readings of the unknown conditions")
+        unknowns = _readings_report(fit_rows, held_rows, best, best_names, nominal, sim, max_nfev, say,
+                                    identified=identified, sim_id=sim_id)
+    held_best = [r for r in best.rows if r["role"] == "heldout"]
+    hp = gap_parts([r["after"] for r in held_best], [r["measured"] for r in held_best])
     out = {
         "evidence": str(path),
         "config": str(config) if config is not None else "configs/robot.yaml",
         "fit_groups": fg, "heldout_groups": hg, "fit_gains": bool(fit_gains),
         "fit_ids": [e.id for e in fit_rows], "heldout_ids": [e.id for e in held_rows],
         "unexplained_factor": UNEXPLAINED_FACTOR,
-        "candidates": [{"effects": n, "gap_fit": r.gap_after["fit"], "gap_heldout": r.gap_after["heldout"],
+        "candidates": [{**c, "gap_fit": r.gap_after["fit"], "gap_heldout": r.gap_after["heldout"],
                         "within": sum(1 for x in r.rows if x["role"] == "heldout" and not off(x["ratio_after"])),
-                        "parameters": {e["name"]: e["parameters"] for e in r.effects}, "success": r.success}
-                       for n, r in results],
+                        "parameters": {e["name"]: e["parameters"] for e in r.effects},
+                        "uncertainty": {e["name"]: e["uncertainty"] for e in r.effects},
+                        "fit_parts": r.gap_parts.get("fit_after"), "success": r.success,
+                        "ratios": {x["id"]: x["ratio_after"] for x in r.rows}}
+                       for c, (n, r) in zip(sel["candidates"], results)],
+        "selection": {k: v for k, v in sel.items() if k != "candidates"},
         "chosen": best_names,
         "effects": best.effects,
-        "gap_before": best.gap_before, "gap_after": best.gap_after,
+        "gap_before": best.gap_before, "gap_after": best.gap_after, "gap_parts": best.gap_parts,
         "rows": best.rows,
+        "within_heldout": sum(1 for r in held_best if not off(r["ratio_after"])),
+        "within_heldout_identified_controller": sum(
+            1 for r in held_best if not off(r.get("ratio_after_identified_controller", r["ratio_after"]))),
+        "n_heldout": len(held_best), "heldout_parts_after": hp,
         "unexplained": [{"id": r["id"], "role": r["role"], "measured": r["measured"], "unit": r["unit"],
                          "after": r["after"], "ratio_after": r["ratio_after"]}
                         for r in best.rows if off(r["ratio_after"])],
+        "unknowns": unknowns,
         "notes": list(best.notes) + [
             "rows with a controller gain are " + ("fitted" if fit_gains else "predicted, not fitted") +
             "; the controller's model is " + (str(config) if config is not None else "configs/robot.yaml"),
-            "the candidate effect set was chosen by the held-out gap; its parameters were fitted on the fit rows only"],
+            "the candidate effect set was chosen by the held-out gap on the rows every set predicts (tied "
+            "within the paired-bootstrap uncertainty of the difference: the fewest parameters); its "
+            "parameters were fitted on the fit rows only",
+            "gaps are over the rows with a steady state; rows without one are counted apart"],
         "by_class": _by_class(best.rows, fit_rows + held_rows, off),
         "identified_config": plain(cfg_out),
         "written": None,
     }
     if write_config is not None:
-        from ..serialize import write_atomic
-        import yaml
-
-        head = (f"# The robot identified by `softcli diagnose {path}` from summary evidence: the thesis model\n"
-                f"# ({out['config']}) plus the effects below, fitted on the groups {', '.join(fg)}.\n"
-                f"# Held-out gap (geometric-mean factor of predicted / measured): "
-                f"{_fmt(best.gap_before['heldout'])} before, {_fmt(best.gap_after['heldout'])} after.\n")
-        for e in best.effects:
-            head += f"#   {e['name']}: " + ", ".join(
-                f"{k} = {_fmt(v)} ± {_fmt(u)}" for (k, v), (_, u) in zip(_flat(e["parameters"]), _flat(e["uncertainty"]))) + "\n"
-        write_atomic(write_config, head + yaml.safe_dump(plain(cfg_out), sort_keys=False))
-        out["written"] = str(write_config)
+        write_identified_config(write_config, out, path)
     return plain(out)
+
+
+def _rounded_config(res) -> dict:
+    """The fitted config with the effects' parameters as the registry rounds them for output."""
+    from .. import effects as fx
+
+    cfg_out = copy.deepcopy(res.config)
+    for e in res.effects:
+        s = fx.EFFECTS[e["name"]]
+        cfg_out["effects"][e["name"]] = s.parameters_of(s.vector(e["parameters"]))
+    return cfg_out
+
+
+def identified_config_text(d: dict, path=None) -> str:
+    """The text `--write-config` writes: a comment head (how it was made, the effects with their 1-sigma)
+    and the identified robot config as YAML. A function of the diagnose dict only, so that the
+    committed config can be checked against a committed result."""
+    import yaml
+
+    path = d["evidence"] if path is None else path
+    head = (f"# The robot identified by `softcli diagnose {path}` from summary evidence: the thesis model\n"
+            f"# ({d['config']}) plus the effects below, fitted on the groups {', '.join(d['fit_groups'])}.\n"
+            f"# Held-out gap (geometric-mean factor of predicted / measured, over the rows with a steady state): "
+            f"{_fmt(d['gap_before']['heldout'])} before, {_fmt(d['gap_after']['heldout'])} after.\n")
+    for e in d["effects"]:
+        head += f"#   {e['name']}: " + ", ".join(
+            f"{k} = {_fmt(v)} ± {_fmt(u)}" for (k, v), (_, u) in zip(_flat(e["parameters"]), _flat(e["uncertainty"]))) + "\n"
+    return head + yaml.safe_dump(plain(d["identified_config"]), sort_keys=False)
+
+
+def write_identified_config(dest, d: dict, path=None) -> None:
+    from ..serialize import write_atomic
+
+    write_atomic(dest, identified_config_text(d, path))
+    d["written"] = str(dest)
+
+
+READINGS_MAX_FIT_COMBOS = 8
+
+
+def _readings_report(fit_rows, held_rows, best, best_names, nominal, sim, max_nfev, say, identified=None,
+                     sim_id=None) -> dict:
+    """Every reading of every entry with unknowns, and which reading the rows of each inconsistency
+    support.
+
+    A fit row's readings: the chosen set refitted with that row under each reading (the others
+    stated); the fit gap and the parameters under each. A held-out row's readings: predicted on the
+    identified robot (controller: the nominal model). Per inconsistency (`issue`) and reading: the
+    geometric-mean factor over its rows (the other unknowns stated). The reading supported is the
+    one with the smaller gap; it is `decided` only when its squared-log advantage over the next
+    exceeds the noise sigma^2 * n_rows, sigma the rms log-ratio of the chosen set on its finite
+    held-out rows without unknowns (how far the model is off where nothing is in doubt). The readings
+    are compared on the rows each predicts with a steady state (`common_ids`); a reading's rows
+    without one are counted apart."""
+    from .evidence_schema import readings
+
+    by_id = {r["id"]: r for r in best.rows}
+    clean = [r for r in best.rows if r["role"] == "heldout" and not _entry_unknowns(r["id"], fit_rows + held_rows)]
+    lr = [math.log(r["ratio_after"]) for r in clean if math.isfinite(r["ratio_after"]) and r["ratio_after"] > 1e-9]
+    sigma = float(math.sqrt(np.mean(np.square(lr)))) if lr else math.nan
+    rows_out, fit_readings = [], []
+    for e in fit_rows:
+        rs = _single(readings(e, with_choice=True))
+        if len(rs) == 1:
+            continue
+        for label, sources, variant, choice in rs[1:READINGS_MAX_FIT_COMBOS]:
+            say(f"refitting {' + '.join(best_names)} with {e.id} read as {label}")
+            alt_fit = [variant if x.id == e.id else x for x in fit_rows]
+            res = fit(alt_fit, (), nominal, best_names, nominal_config=nominal, simulator=sim, max_nfev=max_nfev)
+            row = next(r for r in res.rows if r["id"] == variant.id)
+            fit_readings.append({"id": e.id, "reading": label, "sources": list(sources), "choice": choice,
+                                 "gap_fit": res.gap_after["fit"], "cost": res.cost, "stated_cost": best.cost,
+                                 "parameters": {x["name"]: x["parameters"] for x in res.effects},
+                                 "value": row["after"], "ratio": row["ratio_after"]})
+        rows_out.append({"id": e.id, "role": "fit", "readings": [
+            {"reading": "stated", "sources": list(rs[0][1]), "choice": rs[0][3], "value": by_id[e.id]["after"],
+             "ratio": by_id[e.id]["ratio_after"]}] + [
+            {k: v for k, v in fr.items() if k in ("reading", "sources", "choice", "value", "ratio", "gap_fit", "cost")}
+            for fr in fit_readings if fr["id"] == e.id]})
+    cand = best.config
+    for e in held_rows:
+        rs = _single(readings(e, with_choice=True))
+        if len(rs) == 1:
+            continue
+        say(f"readings of {e.id}")
+        rd = [{"reading": "stated", "sources": list(rs[0][1]), "choice": rs[0][3], "value": by_id[e.id]["after"],
+               "ratio": by_id[e.id]["ratio_after"]}]
+        gain = _has_gain(e) and sim_id is not None
+        if gain:
+            rd[0]["ratio_identified_controller"] = by_id[e.id].get("ratio_after_identified_controller")
+        for label, sources, variant, choice in rs[1:]:
+            v = float(sim.predict(variant, cand))
+            rd.append({"reading": label, "sources": list(sources), "choice": choice, "value": v,
+                       "ratio": v / e.value})
+            if gain:  # the same reading with the identified robot as the controller's model too
+                rd[-1]["ratio_identified_controller"] = float(sim_id.predict(variant, identified)) / e.value
+        rows_out.append({"id": e.id, "role": "heldout", "readings": rd})
+    # per inconsistency: every reading over the rows that carry it (the other unknowns stated); the
+    # comparison on the rows every reading of that issue predicts with a steady state
+    issues = {}
+    for row in rows_out:
+        for rd in row["readings"]:
+            for issue, lab in rd["choice"].items():
+                if all(l2 == "stated" for i2, l2 in rd["choice"].items() if i2 != issue):
+                    issues.setdefault(issue, {}).setdefault(lab, {})[row["id"]] = rd["ratio"]
+    summary = []
+    lim = math.log(UNEXPLAINED_FACTOR)
+
+    def fin(r):
+        return r is not None and math.isfinite(r) and r > 1e-9
+
+    for issue, by_reading in issues.items():
+        ids = sorted({i for v in by_reading.values() for i in v})
+        common = [i for i in ids if all(fin(v.get(i)) for v in by_reading.values())]
+        entry = {"issue": issue, "ids": ids, "common_ids": common, "readings": []}
+        for lab, ratios in by_reading.items():
+            lrs = [math.log(r) for r in ratios.values() if fin(r)]
+            lc = [math.log(ratios[i]) for i in common]
+            entry["readings"].append({"reading": lab, "n": len(ratios), "n_no_steady_state": len(ratios) - len(lrs),
+                                      "gap": _factor(lrs), "gap_common": _factor(lc),
+                                      "ssq_common": float(np.sum(np.square(lc))) if lc else math.nan,
+                                      "within": sum(1 for x in lrs if abs(x) <= lim), "ratios": ratios})
+        ranked = sorted(entry["readings"], key=lambda r: r["ssq_common"]) if common else []
+        entry["supported"] = ranked[0]["reading"] if ranked else None
+        if len(ranked) > 1:
+            entry["advantage_ssq"] = ranked[1]["ssq_common"] - ranked[0]["ssq_common"]
+            entry["noise_ssq"] = sigma ** 2 * len(common)
+            entry["decided"] = bool(entry["advantage_ssq"] > entry["noise_ssq"])
+        else:
+            entry["decided"] = False
+        summary.append(entry)
+    return {"sigma_log": sigma, "rows": rows_out, "fit_readings": fit_readings, "issues": summary}
+
+
+def _single(rs) -> list:
+    """The readings that differ from the stated one in at most one unknown (each inconsistency is
+    judged with the others as stated)."""
+    return [r for r in rs if sum(lab != "stated" for lab in r[3].values()) <= 1]
+
+
+def _entry_unknowns(rid, entries) -> bool:
+    e = next((x for x in entries if x.id == rid), None)
+    return bool(e is not None and getattr(e, "unknowns", None))
 
 
 def _row_class(e) -> str:
@@ -549,9 +773,16 @@ def text_report(d: dict) -> str:
          f"fit on {', '.join(d['fit_groups'])} ({len(d['fit_ids'])} numbers"
          + ("" if d["fit_gains"] else ", rows with a controller gain held out") + f"); held out "
          f"{', '.join(d['heldout_groups'])} ({len(d['heldout_ids'])} numbers)", "", "candidate effect sets (gap = geometric-mean factor):"]
+    sel = d.get("selection", {})
+    L.append(f"  (held out: the gap on the {sel.get('n_common', '?')} rows every set predicts, ± the paired-bootstrap "
+             f"sd of its excess over the smallest; sets within it are tied and the fewest parameters win; "
+             f"rows without a steady state are counted apart)")
     for c in d["candidates"]:
         mark = "*" if c["effects"] == d["chosen"] else " "
-        L.append(f" {mark} {' + '.join(c['effects'])}: fit {_fmt(c['gap_fit'])}, held out {_fmt(c['gap_heldout'])}, "
+        tie = ", tied with the smallest" if c.get("tied_with_best") else ""
+        L.append(f" {mark} {' + '.join(c['effects'])} ({c.get('n_parameters')} p.): fit {_fmt(c['gap_fit'])}, held out "
+                 f"{_fmt(c.get('gap_common'))} (+{_fmt(c.get('excess_over_best'))} ± {_fmt(c.get('excess_sd'))}{tie}); "
+                 f"own finite rows {_fmt(c.get('gap_finite'))}, {c.get('n_no_steady_state')} without a steady state; "
                  f"{c['within']}/{len(d['heldout_ids'])} held-out numbers within x/÷{d['unexplained_factor']:g}")
     L += ["", "identified:"]
     for e in d["effects"]:
@@ -572,6 +803,15 @@ def text_report(d: dict) -> str:
                  f"{c['within_after_identified_controller']:3d} of {c['n']}")
     L += ["", f"unexplained (outside x/÷{d['unexplained_factor']:g} after): "
           + (", ".join(f"{u['id']} ({_fmt(u['ratio_after'])})" for u in d["unexplained"]) or "none")]
+    u = d.get("unknowns")
+    if u:
+        L += ["", f"unknown conditions (sigma = {_fmt(u['sigma_log'])} in log on the held-out rows without unknowns):"]
+        for it in u["issues"]:
+            L.append(f"  {it['issue']}: supported {it['supported']}" + (" (decided)" if it.get("decided") else " (not decided)"))
+            for rd in it["readings"]:
+                L.append(f"    {rd['reading']:32s} gap {_fmt(rd['gap_common'])} on the {len(it['common_ids'])} common rows; "
+                         f"{_fmt(rd['gap'])} over its {rd['n'] - rd['n_no_steady_state']} finite rows, "
+                         f"{rd['n_no_steady_state']} without a steady state, {rd['within']} within")
     L += [f"note: {n}" for n in d["notes"]]
     if d.get("written"):
         L.append(f"wrote {d['written']}")

@@ -8,6 +8,7 @@ naming the row: an unknown kind, a value without its unit or with another unit, 
 """
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -17,7 +18,7 @@ from ..config import ConfigError, ConfigModel, Invalid, list_of, load_robot_conf
 from ..errors import InputError
 
 __all__ = ["FITTABLE", "CONTEXT", "KINDS", "UNITS", "Entry", "EvidenceFile", "load_evidence",
-           "parse_evidence", "select"]
+           "parse_evidence", "readings", "select"]
 
 Real = number()
 NonNeg = number(ge=0)
@@ -54,11 +55,35 @@ class _Base(ConfigModel):
     note: str = ""
 
 
+class Reading(ConfigModel):
+    """One reading of an uncertain condition: its value and where it comes from."""
+
+    value: Any
+    source: Annotated[str, Field(min_length=1)]
+    name: str = ""  # a short name of the reading (default <field>=<value>), the same on every row of an issue
+
+
+class Unknown(ConfigModel):
+    """A condition the source contradicts or does not state: `field` (dotted for a nested key, e.g.
+    path.z_m) has one of `readings` (each with its source), or lies in `range` [low, high]
+    (predicted at low, middle and high; `source` says why that range). The entry's own value is
+    the stated reading; `stated_source` names where it comes from."""
+
+    issue: Annotated[str, Field(min_length=1)]  # a short name of the inconsistency (shared by its rows)
+    field: Annotated[str, Field(min_length=1)]
+    stated_source: Annotated[str, Field(min_length=1)]
+    readings: list[Reading] = Field(default_factory=list)
+    range: Annotated[list[Real], list_of(2)] | None = None
+    source: str = ""
+    why: str = ""
+
+
 class _Modelled(_Base):
     """An entry whose experiment the thesis's own model drove (IK, controller)."""
 
     delta_e_kpa: Real = 0.0  # offset added to the file's e_law_fit in the model that commanded
     e_law: ELaw | None = None  # filled from the file's e_law_fit unless given per entry
+    unknowns: list[Unknown] = Field(default_factory=list)  # contradicted or unstated conditions
 
 
 class ComplianceSlope(_Modelled):
@@ -211,6 +236,15 @@ def parse_evidence(data: dict, source: str = "<evidence>", robot_config=None) ->
             raise InputError(f"{where}: id = {entry.id!r}: already used by evidence[{seen[entry.id]}]; ids must be unique")
         seen[entry.id] = i
         _check_pose(entry, where, p_max, n_groups)
+        for u in getattr(entry, "unknowns", None) or []:
+            try:
+                _get(entry.model_dump(), u.field)
+            except (KeyError, TypeError):
+                raise InputError(f"{where}: unknowns: field = {u.field!r} is not a condition of this entry") from None
+            if not u.readings and u.range is None:
+                raise InputError(f"{where}: unknowns: field {u.field!r} needs readings or a range")
+        for label, _, variant in readings(entry)[1:]:
+            _check_pose(variant, f"{where} reading {label}", p_max, n_groups)
         out.append(entry)
     return out
 
@@ -265,4 +299,68 @@ def select(entries, groups=None, ids=None, kinds=None) -> list:
         if kinds is not None and e.kind not in kinds:
             continue
         out.append(e)
+    return out
+
+
+def _get(d: dict, dotted: str):
+    for k in dotted.split(".")[:-1]:
+        d = d[k]
+    return d[dotted.split(".")[-1]]
+
+
+def _set(d: dict, dotted: str, value) -> None:
+    for k in dotted.split(".")[:-1]:
+        d = d[k]
+    d[dotted.split(".")[-1]] = value
+
+
+def _unknown_values(u: Unknown, stated) -> list:
+    """(label, value, source) of every reading of one unknown, the stated one first."""
+    out = [("stated", stated, u.stated_source)]
+    for r in u.readings:
+        out.append((r.name or f"{u.field}={_label(r.value)}", r.value, r.source))
+    if u.range is not None:
+        lo, hi = float(u.range[0]), float(u.range[1])
+        for v in (lo, 0.5 * (lo + hi), hi):
+            if not (isinstance(stated, (int, float)) and abs(float(stated) - v) < 1e-12):
+                out.append((f"{u.field}={_label(v)}", v, u.source or u.stated_source))
+    return out
+
+
+def _label(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_label(x) for x in v) + "]"
+    return f"{v:g}" if isinstance(v, (int, float)) else str(v)
+
+
+def readings(entry, with_choice: bool = False) -> list:
+    """Every reading of an entry with unknowns: [(label, sources, entry)], the stated reading first
+    (label "stated", the entry itself), then each combination of the unknowns' readings, each a
+    re-validated entry whose id is `<id>[<label>]` (so that caches keyed by id keep them apart).
+    An entry without unknowns has one reading, itself. with_choice: a fourth item, {issue: label of
+    that unknown's reading ("stated" or "<field>=<value>")}."""
+    import itertools
+
+    us = list(getattr(entry, "unknowns", None) or [])
+    if not us:
+        return [("stated", (entry.source,), entry, {})] if with_choice else [("stated", (entry.source,), entry)]
+    base = entry.model_dump()
+    base.pop("unknowns", None)
+    options = [_unknown_values(u, _get(base, u.field)) for u in us]
+    out = []
+    for combo in itertools.product(*options):
+        choice = {u.issue: lab for u, (lab, _, _) in zip(us, combo)}
+        if all(lab == "stated" for lab, _, _ in combo):
+            out.append(("stated", tuple(src for _, _, src in combo), entry) + ((choice,) if with_choice else ()))
+            continue
+        d = copy.deepcopy(base)
+        for u, (lab, v, _) in zip(us, combo):
+            _set(d, u.field, v)
+        label = "; ".join(lab for lab, _, _ in combo if lab != "stated")
+        d["id"] = f"{entry.id}[{label}]"
+        try:
+            variant = model_from_dict(type(entry), d, f"evidence {entry.id!r} reading {label}")
+        except ConfigError as e:
+            raise InputError(str(e)) from None
+        out.append((label, tuple(src for _, _, src in combo), variant) + ((choice,) if with_choice else ()))
     return out
