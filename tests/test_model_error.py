@@ -67,8 +67,15 @@ def _close(doc_value, value, nd=2):
 def test_the_docs_quote_the_committed_results_file():
     summ = json.loads(DATA.read_text())["summary"]
     tables = _tables(DOC.read_text())
-    assert len(tables) == 3
-    per, absolute, gains = tables
+    assert len(tables) == 4
+    accept, per, absolute, gains = tables
+    assert [row[0] for row in accept] == summ["laws"]
+    for row in accept:
+        t = summ["totals"][row[0]]
+        assert [int(x) for x in row[1:4]] == [t["runaways"], t["supervisor_stops"], t["runs"]], row
+        assert row[4:] == [f"{t['gains_within']}/{t['gains_admissible']}", f"{t['hold_cells_met']}/{t['hold_cells']}",
+                           f"{t['track_cells_met']}/{t['track_cells']}"], row
+        assert t["runaways"] == sum(summ["results"][c][row[0]]["runaways"] for c in summ["cells"])
     assert len(per) == len(summ["cells"]) * len(summ["laws"])
     for row in per:
         cell, law = row[0], row[1]

@@ -483,12 +483,21 @@ def summary(df, plan: Plan) -> dict:
             hold_ok = all(v["ratio"] is not None and v["ratio"] <= HOLD_MAX for v in (r.get("hold") or {}).values())
             track_ok = all(v["ratio"] is not None and v["ratio"] <= TRACK_MAX for v in (r.get("track") or {}).values())
             stf = r.get("stiffness")
-            stiff_ok = bool(stf and stf["within"] == stf["run"] + stf["refused"])
+            stiff_ok = bool(stf and stf["within"] == stf["run"] and stf["refused"] == 0)  # a refused gain: not met
             r["meets"] = {"no_runaways": r["runaways"] == 0, "stiffness": stiff_ok if stf else None,
                           "hold": hold_ok if "hold" in r else None, "track": track_ok if "track" in r else None}
             per[law] = r
-    out["totals"] = {law: {k: int(sum(out["results"][c][law][k] for c in cells))
-                           for k in ("runs", "runaways", "supervisor_stops", "refused")} for law in laws}
+    out["totals"] = {}
+    for law in laws:
+        rs = [out["results"][c][law] for c in cells]
+        t = {k: int(sum(r[k] for r in rs)) for k in ("runs", "runaways", "supervisor_stops", "refused")}
+        st = [r["stiffness"] for r in rs if r.get("stiffness")]
+        t["gains_within"] = int(sum(x["within"] for x in st))
+        t["gains_admissible"] = int(sum(x["run"] + x["refused"] for x in st))  # admitted by the true robot
+        for key in ("hold", "track"):
+            judged = [r["meets"][key] for c, r in zip(cells, rs) if c != base and r["meets"][key] is not None]
+            t[f"{key}_cells_met"], t[f"{key}_cells"] = int(sum(judged)), len(judged)
+        out["totals"][law] = t
     return adapters.plain(out)
 
 
@@ -569,7 +578,17 @@ def _n(v, nd=2):
 def markdown_tables(summ: dict) -> str:
     """The tables of docs/model-error.md, every number from `summ` (the committed summary)."""
     cells, laws, base = summ["cells"], summ["laws"], summ["baseline"]
-    lines = ["**Per cell and law** (ratios to the exact-model run with the same law; stiffness: achieved / "
+    lines = ["**Acceptance of issue 20, per law, over the whole grid** (hold and track: the cells other than "
+             f"`{base}` whose every ratio is at most {HOLD_MAX:g}× and {TRACK_MAX:g}×; gains: the gains the true "
+             "robots admit, refused ones counted as not met):", "",
+             "| law | run-aways | supervisor stops | runs | gains within 15 % | hold ≤ 1.2× | track ≤ 1.5× |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for law in laws:
+        t = summ["totals"][law]
+        lines.append(f"| {law} | {t['runaways']} | {t['supervisor_stops']} | {t['runs']} | "
+                     f"{t['gains_within']}/{t['gains_admissible']} | {t['hold_cells_met']}/{t['hold_cells']} | "
+                     f"{t['track_cells_met']}/{t['track_cells']} |")
+    lines += ["", "**Per cell and law** (ratios to the exact-model run with the same law; stiffness: achieved / "
              f"commanded at the gain farthest from 1, and how many of the gains run were within "
              f"{STIFFNESS_TOL:.0%}; R = run-aways, S = supervisor stops, of the runs):", "",
              "| cell | law | stiffness worst | gains within 15 % | hold 10 g | hold 20 g | track laps 2+ | R | S | runs |",
@@ -644,7 +663,9 @@ def publish(results_dir, json_path, png_path, md_path=None) -> dict:
     results_dir = Path(results_dir)
     meta = yaml.safe_load((results_dir / "sweep.yaml").read_text())
     df = read_results(results_dir)
-    summ = meta.get("summary") or {}
+    # the summary recomputed from the rows with this code (sweep.yaml's is the one of the code that ran)
+    summ = summary(df, Plan(kind="model-error", name=meta.get("name", ""), unit=UNIT, spec=meta["sweep"], tasks=[],
+                            fingerprint_inputs={}))
     keep = ("sweep_file", "fingerprint", "git_commit", "versions", "start_time", "end_time", "status", "tasks", "runs")
     info = {k: meta.get(k) for k in keep if k in meta}
     sched = meta.get("scheduler") or {}
