@@ -72,8 +72,9 @@ def test_the_docs_quote_the_committed_results_file():
     assert [row[0] for row in accept] == summ["laws"]
     for row in accept:
         t = summ["totals"][row[0]]
-        assert [int(x) for x in row[1:4]] == [t["runaways"], t["supervisor_stops"], t["runs"]], row
-        assert row[4:] == [f"{t['gains_within']}/{t['gains_admissible']}", f"{t['hold_cells_met']}/{t['hold_cells']}",
+        assert [int(x) for x in row[1:5]] == [t["runaways"], t["supervisor_stops"], t["runaways_not_stopped"],
+                                              t["runs"]], row
+        assert row[5:] == [f"{t['gains_within']}/{t['gains_admissible']}", f"{t['hold_cells_met']}/{t['hold_cells']}",
                            f"{t['track_cells_met']}/{t['track_cells']}"], row
         assert t["runaways"] == sum(summ["results"][c][row[0]]["runaways"] for c in summ["cells"])
     assert len(per) == len(summ["cells"]) * len(summ["laws"])
@@ -204,7 +205,7 @@ def test_the_summary_counts_runs_runaways_and_ratios_to_the_exact_model():
     assert s["soft"]["seed"]["hold"]["10g"]["ratio"] == pytest.approx(1.5)
     assert s["soft"]["seed"]["hold"]["20g"]["ratio"] == pytest.approx(3.75)
     assert s["soft"]["seed"]["runs"] == 1 and s["soft"]["seed"]["runaways"] == 1  # one run, two rows
-    assert s["soft"]["seed"]["supervisor_stops"] == 1
+    assert s["soft"]["seed"]["supervisor_stops"] == 1 and s["soft"]["seed"]["runaways_not_stopped"] == 0
     assert s["soft"]["seed"]["meets"] == {"no_runaways": False, "stiffness": None, "hold": False, "track": None}
     assert s["exact"]["seed"]["runaways"] == 0 and s["exact"]["seed"]["meets"]["hold"] is True
 

@@ -47,6 +47,7 @@ import copy
 import io
 import json
 import math
+import re
 import tarfile
 import tempfile
 from pathlib import Path
@@ -109,7 +110,7 @@ def _file(source, field, value, *bases) -> Path:
 def _cell(source, name, value, base_dir, robot) -> dict:
     """A cell's rig overrides, its own robot (a dict or None) and its true robot (a dict)."""
     where = f"{source}: cells.{name}"
-    if not __import__("re").match(NAME, name):
+    if not re.match(NAME, name):
         raise adapters.InputError(f"{where}: the name may use letters, digits and _ . + - only")
     path = _file(source, f"cells.{name}", value, base_dir)
     rig = adapters.read_yaml(path)
@@ -479,6 +480,7 @@ def summary(df, plan: Plan) -> dict:
             r["runs"] = int(len(runs))
             r["runaways"] = int(runs["runaway"].sum())
             r["supervisor_stops"] = int(runs["supervisor_stop"].sum())
+            r["runaways_not_stopped"] = int((runs["runaway"] & ~runs["supervisor_stop"]).sum())
             r["refused"] = int((mine["status"] == "refused").sum())
             hold_ok = all(v["ratio"] is not None and v["ratio"] <= HOLD_MAX for v in (r.get("hold") or {}).values())
             track_ok = all(v["ratio"] is not None and v["ratio"] <= TRACK_MAX for v in (r.get("track") or {}).values())
@@ -490,7 +492,8 @@ def summary(df, plan: Plan) -> dict:
     out["totals"] = {}
     for law in laws:
         rs = [out["results"][c][law] for c in cells]
-        t = {k: int(sum(r[k] for r in rs)) for k in ("runs", "runaways", "supervisor_stops", "refused")}
+        t = {k: int(sum(r[k] for r in rs)) for k in ("runs", "runaways", "supervisor_stops", "runaways_not_stopped",
+                                                     "refused")}
         st = [r["stiffness"] for r in rs if r.get("stiffness")]
         t["gains_within"] = int(sum(x["within"] for x in st))
         t["gains_admissible"] = int(sum(x["run"] + x["refused"] for x in st))  # admitted by the true robot
@@ -581,11 +584,12 @@ def markdown_tables(summ: dict) -> str:
     lines = ["**Acceptance of issue 20, per law, over the whole grid** (hold and track: the cells other than "
              f"`{base}` whose every ratio is at most {HOLD_MAX:g}× and {TRACK_MAX:g}×; gains: the gains the true "
              "robots admit, refused ones counted as not met):", "",
-             "| law | run-aways | supervisor stops | runs | gains within 15 % | hold ≤ 1.2× | track ≤ 1.5× |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             "| law | run-aways | supervisor stops | run-aways not stopped | runs | gains within 15 % | hold ≤ 1.2× "
+             "| track ≤ 1.5× |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for law in laws:
         t = summ["totals"][law]
-        lines.append(f"| {law} | {t['runaways']} | {t['supervisor_stops']} | {t['runs']} | "
+        lines.append(f"| {law} | {t['runaways']} | {t['supervisor_stops']} | {t['runaways_not_stopped']} | {t['runs']} | "
                      f"{t['gains_within']}/{t['gains_admissible']} | {t['hold_cells_met']}/{t['hold_cells']} | "
                      f"{t['track_cells_met']}/{t['track_cells']} |")
     lines += ["", "**Per cell and law** (ratios to the exact-model run with the same law; stiffness: achieved / "
