@@ -302,3 +302,95 @@ def test_detection_threshold_of_a_noisy_logistic_comes_back():
                        "error_tip_mass": np.nan})
     thr = diagnose_study.thresholds(df, ["tip_mass"])["tip_mass"]["0.3"]["threshold"]
     assert 0.4 < thr < 0.62
+
+
+# ------------------------------------------------------------- issue 21: parts, schedulers, lost clusters
+def test_a_corrupt_or_empty_part_is_redone_with_a_note_naming_it(reference, tmp_path, capsys):
+    """Parts are verified when a rerun skips them (size, sha256 and row count recorded when written):
+    a 0-byte part and one with bytes overwritten are set aside, named, and their tasks run again."""
+    f, ref = reference
+    root = run_sweep(f, scheduler="none", out=str(tmp_path), progress=False)
+    parts = sorted((root / "rows").glob("*.parquet"))
+    assert len(parts) >= 3 and all(p.with_name(p.name + ".json").is_file() for p in parts)
+    empty, flipped = parts[0], parts[-1]
+    empty.write_bytes(b"")
+    data = bytearray(flipped.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # same size, one byte changed: only the checksum can tell
+    flipped.write_bytes(bytes(data))
+    capsys.readouterr()
+    assert main([str(f), "--scheduler", "none", "--out", str(tmp_path), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert str(empty) in err and "0 bytes" in err, err
+    assert str(flipped) in err and "checksum" in err, err
+    assert "Traceback" not in err
+    pd.testing.assert_frame_equal(read_results(root), ref)
+    meta = yaml.safe_load((root / "sweep.yaml").read_text())
+    assert meta["status"] == "complete" and meta["tasks"]["skipped_finished"] == len(parts) - 2
+    assert len(list((root / "bad-parts").glob("*.parquet.*"))) >= 2  # kept, never read
+
+
+@pytest.mark.parametrize("addr", ["tcp//127.0.0.1:8786", "127.0.0.1", "tcp://127.0.0.1:99999", "tcp://a b:1"])
+def test_a_malformed_scheduler_address_is_one_line_exit_2(tmp_path, capsys, addr):
+    f = write(tmp_path, SMALL_ATLAS.format(name="addr", n=3, chunk=5))
+    assert main([str(f), "--scheduler", addr, "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and repr(addr) in err[0] and "tcp://HOST:PORT" in err[0], err
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_unreachable_scheduler_is_a_fast_exit_4_and_no_running_sweep(tmp_path, capsys):
+    f = write(tmp_path, SMALL_ATLAS.format(name="gone", n=3, chunk=5))
+    addr = f"tcp://127.0.0.1:{free_port()}"  # nothing listens there
+    t0 = time.monotonic()
+    assert main([str(f), "--scheduler", addr, "--out", str(tmp_path / "o"), "--no-progress"]) == 4
+    assert time.monotonic() - t0 < 10  # the connect check's own limit is 5 s; refused is immediate
+    err = capsys.readouterr().err
+    assert addr in err and "--scheduler none" in err, err
+    meta = tmp_path / "o" / "gone" / "sweep.yaml"
+    assert not meta.exists() or yaml.safe_load(meta.read_text())["status"] != "running"
+
+
+def test_every_worker_lost_is_reported_within_30_s(tmp_path):
+    """A LocalCluster on 127.0.0.1 (its scheduler) with one worker process of its own, SIGKILLed while
+    the sweep runs: the sweep stops with exit-4 ClusterLost instead of waiting, sweep.yaml says why."""
+    import threading
+
+    from distributed import LocalCluster
+
+    from softcli.sweep import engine
+
+    f = write(tmp_path, SMALL_ATLAS.format(name="lost", n=400, chunk=20))
+    dask = Path(sys.executable).parent / "dask"
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    cluster = LocalCluster(n_workers=0, processes=True, host="127.0.0.1", scheduler_port=0, dashboard_address=None)
+    worker = None
+    killed = {}
+    try:
+        worker = subprocess.Popen([str(dask), "worker", cluster.scheduler_address, "--no-nanny", "--nthreads", "1",
+                                   "--host", "127.0.0.1", "--no-dashboard"], env=env, cwd=tmp_path,
+                                  start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        from distributed import Client
+
+        with Client(cluster.scheduler_address, timeout="30s") as c:  # a loaded machine starts a worker slowly
+            c.wait_for_workers(1, timeout=150)
+        rows = tmp_path / "o" / "lost" / "rows"
+
+        def kill_when_working():
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and not (rows.is_dir() and any(rows.glob("*.parquet"))):
+                time.sleep(0.05)
+            killed["t"] = time.monotonic()
+            stop_group(worker, signal.SIGKILL)
+
+        threading.Thread(target=kill_when_working, daemon=True).start()
+        with pytest.raises(engine.ClusterLost, match="every worker .* was lost") as e:
+            run_sweep(f, scheduler=cluster.scheduler_address, out=str(tmp_path / "o"), progress=False)
+        waited = time.monotonic() - killed["t"]
+        assert e.value.exit_code == 4
+        assert waited < 30, f"reported {waited:.0f} s after the last worker died"
+        meta = yaml.safe_load((tmp_path / "o" / "lost" / "sweep.yaml").read_text())
+        assert meta["status"] == "interrupted" and "was lost" in meta["reason"]
+    finally:
+        if worker is not None:
+            stop_group(worker, signal.SIGKILL)
+        cluster.close()

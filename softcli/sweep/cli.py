@@ -31,7 +31,9 @@ def main(argv: list[str] | None = None) -> int:
         root = run_sweep(args.sweep, scheduler=args.scheduler, workers=args.workers, out=args.out,
                          progress=not args.no_progress)
     except SoftcliError as e:
-        print(f"softcli: error: {e}", file=sys.stderr)
+        from ..experiments.integrity import plain_message
+
+        print(f"softcli: error: {plain_message(e)}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt as e:
         print(f"softcli: {e or 'interrupted'}", file=sys.stderr)

@@ -9,6 +9,11 @@
   file is written, InfeasibleError (exit 3) lists the failed tasks;
 - a progress bar on a terminal (tasks done, items per second, time to go), silence otherwise.
 
+- a --scheduler address is checked before anything is written: a malformed one is exit 2 naming it
+  and the allowed form, one where nothing answers is exit 4 within CONNECT_S; with every worker of
+  the cluster gone for LOST_WORKERS_S the sweep stops (exit 4) instead of waiting, its finished
+  tasks kept and sweep.yaml `interrupted` with the reason.
+
 Dask: the default is a LocalCluster with one single-threaded worker process per core; with an
 address, an existing cluster (`dask scheduler` + `dask worker`s, dask-jobqueue, dask-kubernetes).
 Each worker imports softcli and loads the compiled solver kernels from numba's cache (see
@@ -32,15 +37,46 @@ import uuid
 from pathlib import Path
 
 from . import adapters
-from .adapters import InfeasibleError, InputError
+from ..errors import HardwareError
+from .adapters import InfeasibleError, InputError, SoftcliError
 from .kinds import Plan, Task, TaskOutput, kind_module
 from .store import Store, read_results
 
-__all__ = ["run_sweep", "load_sweep", "execute", "fingerprint", "versions", "worker_info"]
+__all__ = ["run_sweep", "load_sweep", "execute", "fingerprint", "versions", "worker_info", "check_scheduler",
+           "ClusterLost"]
 
 WINDOW_PER_WORKER = 3     # tasks in flight per worker thread (keeps workers fed, interrupts quick)
 POLL_S = 0.25
 META_EVERY_S = 1.0        # sweep.yaml is rewritten at most this often while tasks finish
+CONNECT_S = 5.0           # a scheduler address where nothing answers within this is refused
+LOST_WORKERS_S = 10.0     # no worker at all for this long: the cluster is lost (a restarting nanny is back sooner)
+WORKER_CHECK_S = 1.0      # how often the scheduler is asked how many workers it has
+SCHEDULER_FORM = "tcp://HOST:PORT (or HOST:PORT, tls://HOST:PORT), or none to run in this process"
+
+
+class ClusterLost(HardwareError):
+    """The scheduler cannot be reached, or every worker is gone (exit 4)."""
+
+
+def check_scheduler(address: str | None) -> None:
+    """A --scheduler value: None, "none", or an address where a scheduler listens (InputError for a
+    malformed one, ClusterLost when nothing answers there within CONNECT_S)."""
+    import re
+    import socket
+
+    if address is None or address == "none":
+        return
+    m = re.fullmatch(r"(?:(tcp|tls)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.\-_]*[A-Za-z0-9])?):(\d{1,5})",
+                     str(address).strip())
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise InputError(f"--scheduler {address!r}: not a scheduler address; allowed {SCHEDULER_FORM}")
+    host, port = m.group(2).strip("[]"), int(m.group(3))
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_S).close()
+    except OSError as e:
+        why = "no answer" if isinstance(e, TimeoutError) else (e.strerror or str(e))
+        raise ClusterLost(f"--scheduler {address}: no scheduler reachable there ({why}, within {CONNECT_S:g} s); "
+                          f"start one (`dask scheduler --port {port}`) and its workers, or give --scheduler none") from None
 
 
 # ------------------------------------------------------------------------------------ the file
@@ -185,9 +221,9 @@ class DaskExecutor:
                                 "workers": n, "threads_per_worker": 1}
         else:
             try:
-                self.client = Client(address, timeout="15s")
+                self.client = Client(address, timeout="10s")
             except (OSError, TimeoutError) as e:
-                raise InputError(f"--scheduler {address}: cannot connect ({' '.join(str(e).split())[:160]})") from None
+                raise ClusterLost(f"--scheduler {address}: cannot connect ({' '.join(str(e).split())[:160]})") from None
             need = int(workers or 1)
             try:
                 self.client.wait_for_workers(need, timeout=60)
@@ -233,13 +269,11 @@ class DaskExecutor:
                 try:
                     done, _ = wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
                 except TimeoutError:
+                    self._check_workers(len(pending) + len(todo))
                     continue
                 for f in done:
                     t = pending.pop(f)
-                    try:
-                        res = f.result()
-                    except Exception as e:  # the worker died (KilledWorker) or could not unpickle
-                        res = ("error", " ".join(f"{type(e).__name__}: {e}".split()), "", 0.0)
+                    res = self._result(f, len(pending) + len(todo) + 1)
                     f.release()
                     yield t, res
                     if stop.requested:
@@ -247,6 +281,40 @@ class DaskExecutor:
         finally:
             for f in pending:
                 f.cancel()
+
+    def _result(self, f, waiting: int):
+        """The future's result; a result lost with its worker is recomputed, so this waits, asking the
+        scheduler for workers meanwhile (ClusterLost when none is left)."""
+        while True:
+            try:
+                return f.result(timeout=max(POLL_S, WORKER_CHECK_S))
+            except TimeoutError:
+                self._check_workers(waiting)
+            except Exception as e:  # the worker died (KilledWorker) or could not unpickle
+                return ("error", " ".join(f"{type(e).__name__}: {e}".split()), "", 0.0)
+
+    _no_workers_since: float | None = None
+    _last_check: float = 0.0
+
+    def _check_workers(self, waiting: int) -> None:
+        """ClusterLost when the scheduler has had no worker for LOST_WORKERS_S (or cannot be asked)."""
+        now = time.monotonic()
+        if now - self._last_check < WORKER_CHECK_S:
+            return
+        self._last_check = now
+        try:
+            n = len(self.client.nthreads())
+        except Exception:  # noqa: BLE001 - a scheduler that cannot answer has no workers for us
+            n = 0
+        if n:
+            self._no_workers_since = None
+            return
+        if self._no_workers_since is None:
+            self._no_workers_since = now
+        elif now - self._no_workers_since >= LOST_WORKERS_S:
+            where = self.description.get("address") or "the cluster"
+            raise ClusterLost(f"every worker of {where} was lost (none for {LOST_WORKERS_S:g} s, {waiting} task(s) "
+                              "not done); finished tasks are kept: start workers and rerun the same command to resume")
 
     def close(self):
         with contextlib.suppress(Exception):
@@ -302,6 +370,7 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
     if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
         raise InputError(f"--workers {workers}: must be an integer >= 1")
     plan = load_sweep(path)
+    check_scheduler(scheduler)  # before anything is written
     fp = fingerprint(plan)
     store = Store(Path(out) / plan.name)
     prev = store.open(fp)
@@ -359,11 +428,20 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
     except KeyboardInterrupt:
         stop.requested = True
         stop.signal = stop.signal or "SIGINT"
+    except SoftcliError as e:  # a cluster that cannot be used or was lost: recorded, never left `running`
+        lost = e
+    else:
+        lost = None
     finally:
         if bar is not None:
             bar.stop()
         if ex is not None:
             ex.close()
+    if lost is not None:
+        meta["reason"] = str(lost)
+        if failed:
+            (store.root / "failed.yaml").write_text(_yaml(failed))
+        return _finish(store, meta, this_run, "interrupted", raise_=lost)
     elapsed = time.perf_counter() - t_run
     this_run["elapsed_s"] = round(elapsed, 3)
     this_run["items_per_s"] = round(items_run / elapsed, 3) if elapsed > 0 and items_run else None
