@@ -68,7 +68,9 @@ def test_an_installed_wheel_finds_its_defaults_outside_the_repository(wheel, tmp
             "e = d.experiment_file('tracking.yaml')\n"
             "print(json.dumps({'softcli': softcli.__file__, 'root': str(d.PACKAGE_ROOT), 'experiment': str(e),"
             " 'robot': str(d.robot_config()), 'rig': str(d.rig_config('sim')), 'serial': str(d.rig_config('serial')),"
-            " 'kind': load_experiment(e).kind, 'packaged': [p.name for p in d.packaged_experiments()]}))\n")
+            " 'kind': load_experiment(e).kind, 'packaged': [p.name for p in d.packaged_experiments()],"
+            " 'thesis_effects': __import__('softcli.rig.sim', fromlist=['x']).true_robot_config("
+            "c.load_rig_sim_config(d.PACKAGE_ROOT / 'configs' / 'rig-sim-thesis.yaml')).to_dict()['effects']}))\n")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(site)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=work, env=env, timeout=120)
@@ -83,3 +85,7 @@ def test_an_installed_wheel_finds_its_defaults_outside_the_repository(wheel, tmp
     assert got["kind"] == "tracking"
     assert "tracking.yaml" in got["packaged"]
     assert "using the packaged" in r.stderr  # the note that names the packaged file
+    # a rig config's `robot:` (configs/robot-thesis.yaml, relative) is found among the packaged files
+    import yaml
+
+    assert got["thesis_effects"] == (yaml.safe_load((ROOT / "configs" / "robot-thesis.yaml").read_text()) or {})["effects"]

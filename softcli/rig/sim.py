@@ -36,12 +36,28 @@ __all__ = ["SimRig", "true_robot_config"]
 
 def true_robot_config(rig_cfg: RigSimConfig, robot_cfg=None):
     """The rig's own robot: its config file (or the given one) with the hidden static effects."""
-    base = robot_cfg if robot_cfg is not None else load_robot_config(rig_cfg.robot)
+    base = robot_cfg if robot_cfg is not None else load_robot_config(_robot_file(rig_cfg.robot))
     d = copy.deepcopy(base.to_dict())
     eff = dict(d.get("effects") or {})
     eff.update({k: v for k, v in rig_cfg.effects.items() if k in of_kind("static")})
     d["effects"] = eff
     return robot_config_from_dict(d, "rig-sim true robot")
+
+
+def _robot_file(name):
+    """The rig config's `robot:` file: as written if it is there (absolute, or relative to the
+    working directory), else the packaged file of that name (configs/robot-thesis.yaml from a
+    folder outside the clone)."""
+    if name is None:
+        return None
+    from pathlib import Path
+
+    from ..defaults import resolve
+
+    path = Path(name)
+    if path.is_absolute() or path.is_file():
+        return path
+    return resolve(str(name)) or path
 
 
 class SimRig(Rig):
