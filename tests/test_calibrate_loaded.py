@@ -30,9 +30,9 @@ RIG_SIM = ROOT / "configs" / "rig-sim.yaml"
 
 
 def short_experiment(loaded="default", **changes):
-    """Bending tests in 0.2 bar steps (0.5 s dwell), no tracking; the given loaded stage."""
+    """Single-group bending tests in 0.2 bar steps (0.5 s dwell), no tracking; the given loaded stage."""
     d = {"kind": "calibration", "name": "calibration-loaded", "pressure_step_bar": 0.2, "dwell_s": 0.5,
-         "average_samples": 10, "refine_path": None, "validate_paths": []}
+         "average_samples": 10, "dual": False, "refine_path": None, "validate_paths": []}
     if loaded == "default":
         loaded = {"poses_bar": [[0.8, 0, 0], [1.0, 1.0, 1.0]], "loads_g": [0, 5, 10], "directions": ["x", "z"],
                   "hold_s": 1.0}
@@ -139,7 +139,7 @@ def test_lateral_loads_at_the_straight_pose_do_not_see_axial_stiffness(tmp_path)
     truth = TRUTHS["stiffer"]
     rig = rig_yaml(tmp_path / "rig.yaml", truth)
     exp = short_experiment({"poses_bar": [[0, 0, 0]], "loads_g": [0, 10, 20], "directions": ["x", "y"],
-                            "hold_s": 1.0}, pressure_step_bar=0.4, dwell_s=0.3, dual=False)
+                            "hold_s": 1.0}, pressure_step_bar=0.4, dwell_s=0.3)
     written = tmp_path / "robot.calibrated.yaml"
     res = calibrate(exp, out=str(tmp_path), write_config=str(written), rig_config=str(rig))
     ax = res["absolute_stiffness"]["scales"]["axial_stiffness_scale"]
@@ -219,7 +219,7 @@ def test_a_loaded_stage_on_a_rig_without_a_load_source_moves_nothing_and_says_so
 
     monkeypatch.setattr(kind, "load_source", lambda rig: (False, "the test rig cannot apply loads"))
     exp = short_experiment({"poses_bar": [[0.8, 0, 0]], "loads_g": [10], "directions": ["x"]},
-                           pressure_step_bar=0.4, dwell_s=0.3, dual=False)
+                           pressure_step_bar=0.4, dwell_s=0.3)
     written = tmp_path / "robot.calibrated.yaml"
     res = calibrate(exp, out=str(tmp_path), write_config=str(written), rig_config=str(RIG_SIM))
     pts = pd.read_csv(Path(res["run_dir"]) / "points.csv")

@@ -317,7 +317,7 @@ def _identify_with_absolute_stiffness(exp, run_dir: Path, nominal):
         history.append({"iteration": it + 1, **{n: v["factor"] for n, v in stiff["scales"].items()},
                         "identified": [n for n in SCALES if n in new], "a_kpa": ident["a_kpa"],
                         "e0_kpa": ident["e0_kpa"]})
-        moved = max([abs(math.log(new[n] / fitted.get(n, new[n] * 2.0))) for n in new] or [0.0])
+        moved = max([abs(math.log(new[n] / fitted[n])) if n in fitted else math.inf for n in new] or [0.0])
         fitted = new
         if not new or moved < ABSOLUTE_TOL:
             break
@@ -336,7 +336,7 @@ def _identify_with_absolute_stiffness(exp, run_dir: Path, nominal):
     if ok:
         parts = [f"stiffness_scale = {_pm(scales['stiffness_scale'])}"]
         parts.append(f"axial_stiffness_scale = {_pm(ax)}" if ax["identified"] else
-                     f"axial_stiffness_scale not identified ({ax['why']}), kept at {stiff['prior']['axial_stiffness_scale']:g}")
+                     f"axial_stiffness_scale not identified ({ax['why']}), kept at {_config_scale(base, SCALES[1]):g}")
         notes.append("absolute stiffness from the loaded stage (1 sigma, given E(p)): " + "; ".join(parts)
                      + f"; {len(history)} round(s) of E(p) and scales")
     warnings = list(stiff["warnings"])
