@@ -3,12 +3,8 @@
 Each kind's default experiment is overridden with a value it does not hold, and the model the
 CLI would run carries exactly that value (and the rest of the file unchanged); a bad value on the
 kind's own command is refused in one line naming the dotted key, the value and what is allowed
-(exit 2). One real (tiny) run checks what run.yaml records and that the experiment as run (its
-fingerprint) changes with an override.
+(exit 2).
 """
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -107,30 +103,19 @@ def test_where_an_override_cannot_go_is_said():
         assert words in str(e.value)
 
 
-def test_a_run_records_its_overrides_and_tags_and_runs_the_overridden_experiment(tmp_path):
-    exp = tmp_path / "tiny.yaml"
-    exp.write_text("kind: tracking\nname: tiny\ndwell_s: 0.05\naverage_samples: 1\n"
-                   "paths:\n  - {name: circle, shape: circle, radius_m: 0.03, z_m: 0.12, n: 3}\n")
-    out = tmp_path / "results"
-    cmd = [sys.executable, "-m", "softcli", "run", str(exp), "paths.circle.n=2", "dwell_s=0.02", "--tag", "pilot",
-           "--tag", "cli-test", "--no-report", "--out", str(out), "--json"]
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert res.returncode == 0, res.stderr
-    run_dir = Path(json.loads(res.stdout)["run_dir"])
+# What a real run records (run.yaml's overrides and tags, the overridden experiment run, its
+# fingerprint not the file's) is checked on the two concurrent runs of
+# tests/test_catalog.py::test_two_concurrent_runs_both_end_up_in_the_index (one pair of runs for both).
+
+
+def test_recorded_overrides_are_what_a_resume_reapplies(tmp_path):
+    from softcli.overrides import record_subscriber, recorded_overrides
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "run.yaml").write_text("status: complete\ntags: [old]\n")
+    exp = load_with_overrides(EXP / "tracking.yaml", ["dwell_s=0.2"], tags=["new", "old"])
+    record_subscriber(exp)({"run_dir": str(run_dir)})
     meta = yaml.safe_load((run_dir / "run.yaml").read_text())
-    assert meta["overrides"] == ["paths.circle.n=2", "dwell_s=0.02"]
-    assert meta["tags"] == ["pilot", "cli-test"]
-    assert meta["experiment"]["paths"][0]["n"] == 2 and meta["experiment"]["dwell_s"] == 0.02
-    points = (run_dir / "points.csv").read_text().strip().splitlines()
-    assert len(points) == 1 + 2  # header + the overridden 2 points (the file says 3)
-    # the experiment as run differs from the file's: its fingerprint is not the file's
-    from softcli.experiments.integrity import comparable, fingerprint
-    from softcli.serialize import plain as _plain
-    plain = load_with_overrides(exp)
-    as_file = {**{k: meta[k] for k in ("robot", "rig")}, "experiment": _plain(plain.model_dump())}
-    assert fingerprint(*comparable(as_file).values()) != meta["fingerprint"]
-    # and the run is in the catalog of its results folder, with its tags
-    from softcli.catalog import query
-    rows = query(out, tags=["pilot"])
-    assert [r["run"] for r in rows] == [run_dir.name] and rows[0]["overrides"] == meta["overrides"]
-    assert read_yaml(exp)["paths"][0]["n"] == 3  # the file itself is untouched
+    assert meta == {"status": "complete", "tags": ["old", "new"], "overrides": ["dwell_s=0.2"]}
+    assert recorded_overrides(run_dir) == ["dwell_s=0.2"] and recorded_overrides(tmp_path) == []
