@@ -33,9 +33,7 @@ JsonOpt = typer.Option(False, "--json", help="Machine-readable result on stdout,
 
 
 def _fail(msg: str, code: int) -> None:
-    from .experiments.integrity import plain_message  # numpy reprs as numbers, no control bytes echoed
-
-    typer.echo(f"softcli: error: {plain_message(msg)}", err=True)
+    typer.echo(f"softcli: error: {msg}", err=True)
     raise typer.Exit(code)
 
 
@@ -449,11 +447,9 @@ def _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable):
 
 def _stopped_run(res: dict, code: int) -> None:
     """Why a run stopped: once, on stderr, with how to continue it."""
-    from .experiments.integrity import plain_message
-
     reason = res.get("reason") or res.get("summary", {}).get("reason") or res.get("status")
     again = "" if code == 3 else f" (continue with --resume {res['run_dir']})"
-    typer.echo(f"softcli: run stopped: {plain_message(reason)}; data kept in {res['run_dir']}{again}", err=True)
+    typer.echo(f"softcli: run stopped: {reason}; data kept in {res['run_dir']}{again}", err=True)
     raise typer.Exit(code)
 
 
@@ -907,6 +903,94 @@ def thesis(
     if check and res["stale"]:
         _fail("generated blocks or the config differ from " + str(json_path) + ": " + ", ".join(res["stale"])
               + " (run `softcli thesis --from-json`)", 2)
+
+
+@app.command(context_settings={"ignore_unknown_options": False})
+@user_errors
+def runs(
+    action: Optional[List[str]] = typer.Argument(None, metavar="[show RUN | compare RUN_A RUN_B]",
+                                                 help="Nothing: list the runs that pass the filters, newest first. "
+                                                      "`show RUN`: one run's record and metrics. `compare A B`: two "
+                                                      "runs' metrics and differing settings. RUN: a run directory, "
+                                                      "its name, or a unique prefix of its name."),
+    out: Path = typer.Option(Path("results"), "--out", "--results", help="The results folder (where the runs went)."),
+    kind: Optional[str] = typer.Option(None, "--kind", help="Only runs of this experiment kind.",
+                                       autocompletion=lambda incomplete: __import__(
+                                           "softcli.completion", fromlist=["x"]).complete_kind(incomplete)),
+    robot: Optional[str] = typer.Option(None, "--robot", help="Only runs of this robot config (its file name or "
+                                        "stem, e.g. robot-thesis; built-in for none)."),
+    tag: Optional[List[str]] = typer.Option(None, "--tag", metavar="TAG", help="Only runs with this tag (repeat: all)."),
+    since: Optional[str] = typer.Option(None, "--since", metavar="DATE", help="Only runs started on or after DATE "
+                                        "(YYYY-MM-DD, or an ISO 8601 time)."),
+    until: Optional[str] = typer.Option(None, "--until", metavar="DATE", help="Only runs started on or before DATE "
+                                        "(a date includes its whole day)."),
+    status: Optional[str] = typer.Option(None, "--status", help="complete, interrupted, failed or running.",
+                                         autocompletion=lambda incomplete: __import__(
+                                             "softcli.completion", fromlist=["x"]).complete_status(incomplete)),
+    where: Optional[List[str]] = typer.Option(None, "--where", metavar="METRIC<VALUE",
+                                              help="A metric threshold, METRIC<VALUE, <=, >, >=, = or != (quote it; "
+                                                   "repeat: all). METRIC: a summary.json key, dotted, or its last "
+                                                   "part(s), e.g. rmse_mm; every metric so named must pass."),
+    limit: Optional[int] = typer.Option(None, "--limit", min=1, help="At most this many runs (the newest)."),
+    as_json: bool = JsonOpt,
+):
+    """The runs catalog: list, filter, show and compare past runs (an SQLite index of the run
+    directories, <results>/.softcli-runs.sqlite, refreshed from them whenever it is read)."""
+    import time
+
+    from . import catalog
+    from .errors import InputError
+
+    words = list(action or [])
+    verb = words[0] if words else None
+    if verb == "show":
+        if len(words) != 2:
+            raise InputError("runs show: give one RUN (a run directory or its name)")
+        d = catalog.show(out, words[1])
+        if as_json:
+            _emit_json(d)
+            return
+        fields = ["run", "name", "kind", "robot", "robot_file", "rig", "status", "reason", "start_time", "end_time",
+                  "seed", "tags", "overrides", "experiment_file", "softcli_version", "fingerprint"]
+        rows = [[k, ", ".join(d[k]) if isinstance(d.get(k), list) else d.get(k)] for k in fields
+                if d.get(k) not in (None, [], "")]
+        typer.echo(text_table(f"run {d['run']}", ["field", "value"], rows))
+        typer.echo("")
+        typer.echo(text_table("metrics (summary.json)", ["metric", "value"], [[k, v] for k, v in d["metrics"].items()]))
+        typer.echo("\nrun directory:\n" + d["run_dir"])
+        return
+    if verb == "compare":
+        if len(words) != 3:
+            raise InputError("runs compare: give two runs, RUN_A RUN_B")
+        c = catalog.compare(out, words[1], words[2])
+        if as_json:
+            _emit_json(c)
+            return
+        fields = [k for k in c["a"] if k != "fingerprint"]
+        show_v = (lambda v: ", ".join(v) if isinstance(v, list) else v)
+        typer.echo(text_table("", ["", "A", "B"], [[k, show_v(c["a"][k]), show_v(c["b"][k])] for k in fields]))
+        typer.echo(f"same experiment as run (fingerprint): {'yes' if c['same_experiment'] else 'no'}\n")
+        typer.echo(text_table("metrics", ["metric", "A", "B", "B - A"],
+                              [[m["metric"], m["a"], m["b"], m["b_minus_a"]] for m in c["metrics"]]))
+        if c["settings"]:
+            typer.echo("")
+            typer.echo(text_table("settings that differ (run.yaml)", ["setting", "A", "B"],
+                                  [[x["setting"], str(x["a"]), str(x["b"])] for x in c["settings"]]))
+        return
+    if verb is not None:
+        raise InputError(f"runs {verb!r}: allowed nothing (list), show RUN, compare RUN_A RUN_B")
+    t0 = time.perf_counter()
+    rows = catalog.query(out, kind=kind, robot=robot, tags=tag or (), since=since, until=until, status=status,
+                         where=where or (), limit=limit)
+    elapsed = time.perf_counter() - t0
+    if as_json:
+        _emit_json({"results": str(out), "index": str(catalog.db_path(out)), "runs": rows, "query_s": elapsed})
+        return
+    table = [[r["run"], r["kind"], r["robot"], r["rig"], r["status"], (r["start_time"] or "").replace("T", " "),
+              ", ".join(r["tags"]) or None] for r in rows]
+    typer.echo(text_table(f"runs in {out}", ["run", "kind", "robot", "rig", "status", "started", "tags"], table))
+    typer.echo(f"\n{len(rows)} run{'' if len(rows) == 1 else 's'} ({elapsed:.2f} s); "
+               "`softcli runs show RUN`, `softcli runs compare A B`")
 
 
 @app.callback(invoke_without_command=True)
