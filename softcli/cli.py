@@ -33,7 +33,9 @@ JsonOpt = typer.Option(False, "--json", help="Machine-readable result on stdout,
 
 
 def _fail(msg: str, code: int) -> None:
-    typer.echo(f"softcli: error: {msg}", err=True)
+    from .experiments.integrity import plain_message  # numpy reprs as numbers, no control bytes echoed
+
+    typer.echo(f"softcli: error: {plain_message(msg)}", err=True)
     raise typer.Exit(code)
 
 
@@ -447,9 +449,11 @@ def _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable):
 
 def _stopped_run(res: dict, code: int) -> None:
     """Why a run stopped: once, on stderr, with how to continue it."""
+    from .experiments.integrity import plain_message
+
     reason = res.get("reason") or res.get("summary", {}).get("reason") or res.get("status")
     again = "" if code == 3 else f" (continue with --resume {res['run_dir']})"
-    typer.echo(f"softcli: run stopped: {reason}; data kept in {res['run_dir']}{again}", err=True)
+    typer.echo(f"softcli: run stopped: {plain_message(reason)}; data kept in {res['run_dir']}{again}", err=True)
     raise typer.Exit(code)
 
 

@@ -151,3 +151,127 @@ def test_no_kernel_is_compiled_or_loaded_after_the_first_pressure(tmp_path):
     grown = {k: (got["first"].get(k, 0), n) for k, n in got["end"].items() if n > got["first"].get(k, 0)}
     assert not grown, f"kernels compiled or loaded while pressurised: {grown}"
     assert got["first"]["forward"] >= 1 and got["first"]["inverse"] >= 1
+
+
+# ---- item 9: diagnose's unit check uses the robot's length --------------------------------------
+def _tips(n=14):
+    """Tips of the packaged robot at n pressure sets (forward statics): data in metres."""
+    import numpy as np
+
+    from softcli import defaults
+    from softcli.model import RobotModel
+
+    m = RobotModel.from_file(defaults.robot_config(None))
+    P = [[0.1 + 0.05 * i, 0.02 * (i % 3), 0.0] for i in range(n)]
+    return P, np.array([m.forward(p).tip for p in P]), m.cfg.robot.length_m
+
+
+def _csv(path: Path, P, tips, scale=1.0) -> Path:
+    lines = ["p1_cmd,p2_cmd,p3_cmd,x,y,z"] + [f"{p[0]},{p[1]},{p[2]},{t[0] * scale},{t[1] * scale},{t[2] * scale}"
+                                              for p, t in zip(P, tips)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_diagnose_refuses_positions_ten_times_off_naming_column_and_value(tmp_path):
+    from softcli.analysis.diagnose import diagnose, load_measurements
+
+    P, tips, L = _tips()
+    ok = load_measurements(_csv(tmp_path / "m.csv", P, tips), 3, 2.0, L)  # metres: accepted
+    assert ok is not None
+    with pytest.raises(InputError) as e:
+        diagnose(_csv(tmp_path / "dm.csv", P, tips, scale=10.0))  # 10x off: about 1.1 m from the base
+    msg = str(e.value)
+    worst = max(range(len(tips)), key=lambda i: (tips[i] ** 2).sum())
+    col = "xyz"[int(abs(tips[worst]).argmax())]
+    assert f"column {col!r}" in msg and f"{tips[worst][abs(tips[worst]).argmax()] * 10:g}" in msg, msg
+    assert "robot's length" in msg and f"{L:g} m" in msg, msg
+
+
+# ---- item 9: report respects run.lock -----------------------------------------------------------
+def test_report_refuses_a_run_in_progress_naming_its_pid(tmp_path):
+    from softcli.report import build_report
+
+    res = _run(tmp_path, {"teensy": "T-1"})
+    rd = Path(res["run_dir"])
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (rd / "run.lock").write_text(f"{live.pid}\n")
+        with pytest.raises(InputError, match=rf"run in progress \(pid {live.pid}\)"):
+            build_report(rd)
+        assert not (rd / "report.md").exists()
+    finally:
+        live.kill()
+        live.wait()
+    from softcli.report import _refuse_live_runs
+
+    (rd / "run.lock").write_text(f"{live.pid}\n")  # its process is gone: a stale lock does not stop a report
+    _refuse_live_runs([rd])
+
+
+# ---- item 9: plain numbers and no binary junk in messages ---------------------------------------
+def test_messages_show_plain_numbers_and_never_echo_nul_bytes(tmp_path):
+    from typer.testing import CliRunner
+
+    from softcli.cli import app
+
+    P, tips, _ = _tips()
+    rows = _csv(tmp_path / "inf.csv", P, tips).read_text().splitlines()
+    rows[5] = "0.1,0,0,inf,0,0.1"
+    (tmp_path / "inf.csv").write_text("\n".join(rows) + "\n")
+    res = CliRunner().invoke(app, ["diagnose", str(tmp_path / "inf.csv")])
+    assert res.exit_code == 2, res.output
+    assert "column 'x', line 6: inf is not finite" in res.stderr and "np." not in res.stderr, res.stderr
+    # a binary file, and a CSV whose header holds a NUL byte: refused without echoing what they hold
+    (tmp_path / "bin.csv").write_bytes(b"p1_cmd,p2\x00_cmd,p3_cmd,x,y,z\n" + b"0,0,0,0.01,0,0.1\n" * 12)
+    (tmp_path / "blob.csv").write_bytes(bytes(range(256)) * 8)
+    for name in ("bin.csv", "blob.csv"):
+        res = CliRunner().invoke(app, ["diagnose", str(tmp_path / name)])
+        assert res.exit_code == 2, res.output
+        assert "\x00" not in res.stderr and "\\x00" not in res.stderr and "binary data" in res.stderr, res.stderr
+        assert len([ln for ln in res.stderr.splitlines() if ln.startswith("softcli: error:")]) == 1
+
+
+def test_the_message_helper_turns_numpy_reprs_into_numbers_and_hides_control_bytes():
+    import numpy as np
+
+    from softcli.experiments.integrity import plain_message
+
+    raw = f"value {np.float64('inf')!r}, k {np.int64(3)!r}, v {np.array([1.5, 2.0])!r}, junk a\x00b\x1bc\nd"
+    assert plain_message(raw) == "value inf, k 3, v [1.5, 2. ], junk a?b?c?d"
+
+
+# ---- item 9: a device that cannot be opened leaves no empty run directory -----------------------
+def test_a_device_open_failure_leaves_no_run_directory_and_a_resumed_one_stays(tmp_path):
+    from softcli.errors import HardwareError
+
+    cfg = tmp_path / "rig-serial.yaml"
+    cfg.write_text(yaml.safe_dump({"aurora": {"port": str(tmp_path / "no-aurora")},
+                                   "teensy": {"port": str(tmp_path / "no-teensy"), "timeout_s": 0.05}}))
+    exp = tmp_path / "exp.yaml"
+    exp.write_text(yaml.safe_dump(TRACK, sort_keys=False))
+    out = tmp_path / "out"
+    from softcli.experiments import runner
+    from softcli.experiments.spec import load_experiment
+
+    with pytest.raises(HardwareError) as e:
+        runner.run_experiment(load_experiment(exp), str(exp), rig_kind="serial", rig_config=cfg, out=str(out),
+                              progress=False, report=False)
+    assert "no-teensy" in str(e.value) or "no-aurora" in str(e.value), e.value
+    assert not out.exists() or not any(out.iterdir()), list(out.iterdir())
+    # a resumed run's directory is never removed, and records why this attempt stopped
+    res = _run(tmp_path, {}, stop_in=True)
+    rd = Path(res["run_dir"])
+    meta = yaml.safe_load((rd / "run.yaml").read_text())  # made a serial run's record (its rig as run)
+    from softcli.config import load_robot_config
+    from softcli.rig.registry import make_rig
+
+    meta["rig"] = runner._as_run(load_experiment(exp), load_robot_config(None), "serial",
+                                 make_rig("serial", None, None, False, cfg))["rig"]
+    meta.pop("fingerprint")
+    (rd / "run.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    with pytest.raises(HardwareError):
+        runner.run_experiment(load_experiment(exp), str(exp), rig_kind="serial", rig_config=cfg, out=str(out),
+                              progress=False, report=False, resume=str(rd))
+    assert rd.is_dir() and (rd / "log.csv").stat().st_size > 0
+    assert yaml.safe_load((rd / "run.yaml").read_text())["status"] == "interrupted"

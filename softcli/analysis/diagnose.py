@@ -81,6 +81,18 @@ class Data:
     notes: list = field(default_factory=list)
 
 
+def _refuse_binary(path: Path) -> None:
+    """A file with NUL bytes is binary, not a CSV: refused naming where, its bytes never echoed."""
+    with path.open("rb") as f:
+        offset = 0
+        for block in iter(lambda: f.read(1 << 20), b""):
+            i = block.find(b"\0")
+            if i >= 0:
+                raise InputError(f"{path}: binary data, not a CSV text file (a NUL byte at byte {offset + i}); "
+                                 "give a CSV of softcli's columns (docs/interfaces.md)")
+            offset += len(block)
+
+
 def _read_table(data):
     import pandas as pd
 
@@ -91,6 +103,7 @@ def _read_table(data):
         raise InputError(f"{path}: no such file")
     if path.is_dir():
         raise InputError(f"{path}: is a directory; give a CSV file (a run's log.csv or points.csv)")
+    _refuse_binary(path)
     try:
         df = pd.read_csv(path, low_memory=False)
     except pd.errors.EmptyDataError:
@@ -141,8 +154,28 @@ def _numeric(df, col, src, where, required=True):
     return v
 
 
-def load_measurements(data, n_groups: int, pressure_max_bar: float) -> Data:
+POSITION_REACH = 2.0  # a tip farther from the base than this many robot lengths is in another unit
+
+
+def _check_position_unit(pos, valid, length_m, src, where) -> None:
+    """Positions are metres in the base frame: a tip farther from the base than POSITION_REACH times
+    the robot's length cannot be one (data in mm, cm or 10x off), so the table is refused, naming
+    the column and the value."""
+    L = float(length_m) if length_m else 0.115
+    dist = np.where(valid, np.sqrt(np.nansum(pos ** 2, axis=1)), 0.0)
+    i = int(np.argmax(dist))
+    if dist[i] <= POSITION_REACH * L:
+        return
+    k = int(np.nanargmax(np.abs(pos[i])))
+    col, v = "xyz"[k], float(pos[i, k])
+    raise InputError(f"{src}: column {col!r}, {where(i)}: {v:g} puts the tip {dist[i]:.3g} m from the base, "
+                     f"{dist[i] / L:.1f} times the robot's length ({L:g} m): positions must be in metres in the "
+                     f"base frame (is this column in mm or cm?); allowed up to {POSITION_REACH:g} x robot.length_m")
+
+
+def load_measurements(data, n_groups: int, pressure_max_bar: float, length_m: float | None = None) -> Data:
     """Read and check a measurement table; raise InputError (one line) on anything unusable.
+    length_m: the robot's length; positions farther than POSITION_REACH lengths from the base are refused.
 
     Long on purpose: it is one pass over the columns of INTERFACES.md in their order (required
     pressures and positions, measured pressures, time, conditions, dwells, known loads, orientation),
@@ -176,10 +209,7 @@ def load_measurements(data, n_groups: int, pressure_max_bar: float) -> Data:
     if valid.sum() < 10:
         raise InputError(f"{src}: only {int(valid.sum())} rows with a valid measured tip (x, y, z); "
                          "need at least 10 to diagnose")
-    big = np.nanmax(np.abs(pos[valid]))
-    if big > 5.0:
-        raise InputError(f"{src}: columns x, y, z reach {big:g}: they must be in metres (the robot is "
-                         f"{0.115:g} m long)")
+    _check_position_unit(pos, valid, length_m, src, where)
     # measured pressures: the model's input when complete (they carry the regulator's own dynamics
     # and resolution); commanded otherwise
     meas_cols = [f"p{k + 1}" for k in range(G)]
@@ -1249,7 +1279,8 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
     if heldout not in HELDOUT:
         raise InputError(f"heldout = {heldout!r}: allowed {', '.join(HELDOUT)}")
     cfg = robot_config_path if isinstance(robot_config_path, RobotConfig) else load_robot_config(robot_config_path)
-    data = load_measurements(data_csv, len(cfg.chamber_layout()), float(cfg.robot.pressure_max_bar))
+    data = load_measurements(data_csv, len(cfg.chamber_layout()), float(cfg.robot.pressure_max_bar),
+                             float(cfg.robot.length_m))
     run = Diagnosis(data, cfg.to_dict(), heldout)
     nominal = run.fit_nominal()
     final = run.select(nominal, max_effects)

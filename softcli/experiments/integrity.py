@@ -34,11 +34,33 @@ from ..errors import InputError
 __all__ = ["RunLock", "SignalInterrupt", "fingerprint", "first_difference", "check_same_experiment",
            "repair_torn_tail", "set_aside_unfinished", "log_clock_end", "signals_as_interrupts",
            "is_disk_full", "SpaceReserve", "LOCK_NAME", "PARTIAL_DIR", "RunSignals", "without_port_paths",
-           "lock_holder", "check_devices", "comparable"]
+           "lock_holder", "check_devices", "comparable",
+           "plain_message"]
 
 LOCK_NAME = "run.lock"
 PARTIAL_DIR = "partial"
 CSV_FILES = ("log.csv", "points.csv")
+
+
+# ---- messages a person reads ------------------------------------------------------------------
+_NUMPY_REPR = None
+
+
+def plain_message(msg) -> str:
+    """One line for a person: numpy's reprs as plain numbers ("np.float64(inf)" -> "inf",
+    "array([1., 2.])" -> "[1., 2.]"), and control characters (NUL and other bytes of a binary file,
+    line breaks) never echoed: each is shown as "?"."""
+    import re
+
+    global _NUMPY_REPR
+    if _NUMPY_REPR is None:
+        _NUMPY_REPR = (re.compile(r"\b(?:np|numpy)\.(?:float|int|uint|complex|bool|longdouble|str_|bytes_|datetime64)"
+                                  r"\w*\(([^()]*)\)"),
+                       re.compile(r"\barray\(([^()]*?)(?:,\s*dtype=\w+)?\)"))
+    text = str(msg)
+    for pattern in _NUMPY_REPR:
+        text = pattern.sub(r"\1", text)
+    return "".join("?" if (ord(c) < 32 and c != "\t") or ord(c) == 127 else c for c in text)
 
 
 def _note(msg: str) -> None:

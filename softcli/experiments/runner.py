@@ -36,7 +36,7 @@ from ..rig.registry import make_rig
 from ..serialize import plain, write_atomic
 from . import plans, preflight
 from .integrity import (RunLock, RunSignals, SignalInterrupt, check_devices, check_same_experiment, comparable,
-                        fingerprint, is_disk_full, log_clock_end, repair_torn_tail, set_aside_unfinished, SpaceReserve)
+                        fingerprint, is_disk_full, log_clock_end, plain_message, repair_torn_tail, set_aside_unfinished, SpaceReserve)
 from .runtypes import Condition, Context, CsvLog, Progress
 
 __all__ = ["run_experiment", "report_subscriber", "git_commit", "Condition", "Context", "CsvLog", "Progress"]
@@ -409,7 +409,7 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
 
 
 def _stopped(reason: str, code: int) -> dict:
-    return {"status": "interrupted", "reason": reason, "exit_code": code}
+    return {"status": "interrupted", "reason": plain_message(reason), "exit_code": code}
 
 
 def _close_quietly(*logs) -> None:

@@ -88,6 +88,18 @@ def figure_options(formats=None, dpi=None) -> tuple[tuple[str, ...], int]:
     return formats, dpi
 
 
+def _refuse_live_runs(run_dirs) -> None:
+    """A run that another process still drives (its run.lock names a live pid) has no report yet:
+    one built now would be stale at once and written into a directory being written."""
+    from ..experiments.integrity import lock_holder
+
+    for d in run_dirs:
+        pid = lock_holder(d)
+        if pid is not None:
+            raise InputError(f"{d}: run in progress (pid {pid}); its report is built when it ends "
+                             f"(or run `softcli report {d}` after it has)")
+
+
 def build_report(run_dir, others=(), out=None, labels=None, formats=None, dpi=None) -> Path:
     """Write the figures (figures/<name>.<format>), the tables (tables/<name>.csv and .tex) and report.md
     of the run in run_dir; with `others`, overlay those runs of the same kind (figures/compare-*, and a
@@ -104,6 +116,7 @@ def build_report(run_dir, others=(), out=None, labels=None, formats=None, dpi=No
     from .tables import write_tables
 
     formats, dpi = figure_options(formats, dpi)
+    _refuse_live_runs([run_dir, *(others or ())])
     run = load_run(run_dir)
     other_runs = [load_run(o) for o in (others or ())]
     runs = [run] + other_runs
