@@ -130,7 +130,7 @@ class AdaptiveSettings:
     probe_settle_s: float = 0.05    # first part of the probe not averaged (the tip's own settling)
     pre_samples: int = 12           # samples before the change averaged as its baseline
     min_load_change_n: float = 0.005  # excitation: a known-load change of at least this (~0.5 g)
-    dead_zone_sigma: float = 3.5    # ... and a deflection that differs from the prediction by more than this x noise
+    dead_zone_sigma: float = 5.0    # ... and a deflection off the prediction by more than this x its noise (chi^2, 3 axes)
     compliance_ratio_min: float = 0.1   # the estimate stays within [min, max] x the model's compliance,
     compliance_ratio_max: float = 10.0  # in every direction (projection)
     max_update_ratio: float = 4.0   # one update moves C by at most this fraction of |C| (Frobenius)
@@ -151,9 +151,11 @@ class SupervisorSettings:
     enabled: bool = True
     window_s: float = 1.0           # tip error growing over this window ...
     growth_mm: float = 10.0         # ... by at least this, in each quarter of it
+    oscillation_mm: float = 5.0     # mean frame-to-frame tip motion over window_s beyond this
     max_error_mm: float = 80.0      # tip error beyond this ...
     max_error_s: float = 0.25       # ... for this long
-    pinned_s: float = 1.0           # a pressure pinned at a bound this long ...
+    pinned_s: float = 1.0           # a pressure at a bound for pinned_fraction of this window ...
+    pinned_fraction: float = 0.5
     pinned_error_mm: float = 5.0    # ... with the tip at least this far from its goal
     estimate_bound_s: float = 1.0   # an adaptive estimate at its bound this long
 
@@ -166,9 +168,12 @@ class Supervisor:
       - e grew over the last window_s: its means over the window's four quarters rise by at least
         growth_mm / 10 from each quarter to the next and by growth_mm in all (and at least doubled):
         a load step or a new waypoint makes a jump that then decays, and never fires it;
+      - the tip moves more than oscillation_mm per frame on average over window_s (a loop in a limit
+        cycle: the seed law beyond its stability limit flips between two poses every frame);
       - e > max_error_mm for max_error_s;
       - a pressure command sits at its upper bound (or at 0 bar where the reference has it above
-        0.05 bar) for pinned_s while e > pinned_error_mm;
+        0.05 bar) for pinned_fraction of the last pinned_s while e averages above pinned_error_mm
+        (a fraction: an oscillating loop leaves the bound for a tick now and then);
       - an estimate of the law sits at its bound for estimate_bound_s.
     """
 
@@ -177,7 +182,8 @@ class Supervisor:
         self.pressure_max_bar = float(pressure_max_bar)
         self._buf = []  # (t, e_mm)
         self._large_since = None
-        self._pinned_since = {}
+        self._pinned = []  # (t, e_mm, per group: the bound it sits at or None)
+        self._tips = []    # (t, p_meas)
         self._bound_since = {}
 
     def check(self, t: float, p_meas, ctl, where: str = "") -> None:
@@ -188,8 +194,15 @@ class Supervisor:
         goal = ctl.goal_m if getattr(ctl, "goal_m", None) is not None else ctl.p_ref
         if goal is None or not np.all(np.isfinite(p_meas)):
             return
-        e = float(np.linalg.norm(p_meas - goal)) * 1e3
         at = f" (t = {t:.2f} s{where})"
+        if getattr(ctl, "probing", False):  # the law lets the tip deflect on purpose: not an error
+            self._buf.clear()
+            self._pinned.clear()
+            self._tips.clear()
+            self._large_since = None
+            self._check_estimates(t, ctl, at)
+            return
+        e = float(np.linalg.norm(p_meas - goal)) * 1e3
         buf = self._buf
         buf.append((t, e))
         while buf and buf[0][0] < t - s.window_s:
@@ -206,6 +219,15 @@ class Supervisor:
                         and all(m[i + 1] - m[i] >= step for i in range(3))):
                     raise ControllerDiverged(
                         f"the tip error grew from {m[0]:.1f} to {m[3]:.1f} mm over {s.window_s:g} s{at}")
+        tips = self._tips
+        tips.append((t, p_meas))
+        while tips and tips[0][0] < t - s.window_s:
+            tips.pop(0)
+        if len(tips) >= 8 and t - tips[0][0] >= 0.9 * s.window_s:
+            jump = sum(float(np.linalg.norm(b[1] - a[1])) for a, b in zip(tips, tips[1:])) / (len(tips) - 1) * 1e3
+            if jump > s.oscillation_mm:
+                raise ControllerDiverged(f"the loop oscillates: the tip moved {jump:.1f} mm per frame on average "
+                                         f"over {s.window_s:g} s (beyond {s.oscillation_mm:g} mm){at}")
         if e > s.max_error_mm:
             if self._large_since is None:
                 self._large_since = t
@@ -214,21 +236,33 @@ class Supervisor:
                                          f"for {t - self._large_since:.2f} s{at}")
         else:
             self._large_since = None
-        P = np.asarray(ctl.P_cmd, float)
+        P = np.asarray(ctl.P_cmd, float).tolist()
         P_ref = getattr(ctl, "P_ref", None)
-        for i, x in enumerate(P.tolist()):
-            bound = None
-            if x >= self.pressure_max_bar - 1e-6:
-                bound = self.pressure_max_bar
-            elif x <= 1e-6 and P_ref is not None and P_ref[i] > 0.05:
-                bound = 0.0
-            if bound is None:
-                self._pinned_since.pop(i, None)
-                continue
-            since = self._pinned_since.setdefault(i, t)
-            if t - since >= s.pinned_s and e > s.pinned_error_mm:
-                raise ControllerDiverged(f"pressure p{i + 1} pinned at {bound:g} bar for {t - since:.2f} s "
-                                         f"with the tip {e:.1f} mm from its goal{at}")
+        mask = []
+        for i, x in enumerate(P):
+            if x >= self.pressure_max_bar - 1e-4:
+                mask.append(self.pressure_max_bar)
+            elif x <= 1e-4 and P_ref is not None and P_ref[i] > 0.05:
+                mask.append(0.0)
+            else:
+                mask.append(None)
+        pb = self._pinned
+        pb.append((t, e, mask))
+        while pb and pb[0][0] < t - s.pinned_s:
+            pb.pop(0)
+        if len(pb) >= 4 and t - pb[0][0] >= 0.9 * s.pinned_s and any(m is not None for m in mask):
+            e_mean = sum(x[1] for x in pb) / len(pb)
+            for i in range(len(P)):
+                n = sum(1 for x in pb if x[2][i] is not None)
+                if n >= s.pinned_fraction * len(pb) and e_mean > s.pinned_error_mm:
+                    bound = next(x[2][i] for x in reversed(pb) if x[2][i] is not None)
+                    raise ControllerDiverged(
+                        f"pressure p{i + 1} pinned at {bound:g} bar for {100 * n / len(pb):.0f} % of the last "
+                        f"{s.pinned_s:g} s with the tip {e_mean:.1f} mm from its goal on average{at}")
+        self._check_estimates(t, ctl, at)
+
+    def _check_estimates(self, t, ctl, at):
+        s = self.s
         flags = ctl.estimates_at_bound() if hasattr(ctl, "estimates_at_bound") else {}
         for k in list(self._bound_since):
             if k not in flags:
@@ -289,6 +323,7 @@ class ComplianceController:
         self.b_hat = np.zeros(3)    # estimated tip offset the model's pressure-to-tip map misses [m]
         self.load_known = True      # every tip load is the known one (else: estimate it)
         self.n_updates = 0          # accepted compliance updates
+        self.updates = []           # ... each: sigma after it, the load change, deflection, innovation, noise
         self.n_known_ticks = 0
         self._C_model = None
         self._theta = None          # (sigma, E): C_hat = L (sigma I + E) L^T, C_model = L L^T, projected
@@ -296,7 +331,7 @@ class ComplianceController:
         self._Sigma = None
         self._F_k = np.zeros(3)
         self._F_seen = None
-        self._hist, self._tips = [], []
+        self._hist = []
         self._probe = None
         self._C_clipped = False
         self._gain_floored = False
@@ -418,9 +453,30 @@ class ComplianceController:
         w, V = np.linalg.eigh(K_t)
         floor = 0.05 * np.linalg.eigvalsh(K_hat)[0]
         self._gain_floored = bool(w[0] < floor)
-        if self._gain_floored and self.n_updates:
-            check_gains(K_hat, self.K_d, f"{getattr(self, '_where', '')} on the robot's measured compliance")
+        if self._gain_floored and self.n_updates:  # the robot, as measured, does not admit K_d here
+            try:
+                check_gains(K_hat, self.K_d, f"{getattr(self, '_where', '')} on the robot's measured compliance")
+            except InputError as e:
+                raise InfeasibleError(str(e)) from None
         self._K_total_inv = (V / np.maximum(w, floor)) @ V.T
+
+    def _residual_compliance(self) -> np.ndarray:
+        """L E L^T: the part of the estimated compliance beyond the scaled model's (linear)."""
+        return self._L @ _sym3(self._theta[1:]) @ self._L.T
+
+    def _predict(self, P, F):
+        """The tip the estimate predicts at pressures P under the tip load F: the model's under
+        sigma F, plus the linear residual (L E L^T) F; None where the model does not converge."""
+        fr = self.model.forward(P, tip_force=self._theta[0] * F) if np.any(F) else self.model.forward(P)
+        if not fr.converged:
+            return None
+        return fr.tip + self._residual_compliance() @ F
+
+    @property
+    def probing(self) -> bool:
+        """The adaptive law holds its pressures to measure a known-load change (the tip deflects
+        naturally meanwhile: not an error of the loop)."""
+        return self._probe is not None
 
     def _step_adaptive(self, p_meas, P_meas, t):
         a = self.adapt
@@ -432,10 +488,6 @@ class ComplianceController:
             t = (self._t_last or 0.0) + dt
         self._t_last = t
         P = np.clip(np.asarray(P_meas, float), 0.0, self.model.pressure_max_bar)
-        fr = self.model.forward(P)
-        if not fr.converged:
-            return self.P_cmd
-        r = p_meas - fr.tip  # what the unloaded model does not explain at the measured pressures
         Fk = self._F_k
         if self.load_known:
             self.n_known_ticks += 1
@@ -443,23 +495,25 @@ class ComplianceController:
             if self._F_seen is not None and np.linalg.norm(Fk - self._F_seen) >= a.min_load_change_n:
                 # the excitation: a known-load change. Hold the pressures; measure the natural deflection
                 if len(self._hist) >= 2:
-                    self._probe = (t, self._F_seen.copy(), np.array(self._hist), [], np.mean(self._tips, axis=0))
-                self._hist, self._tips = [], []
+                    self._probe = (t, self._F_seen.copy(), np.array(self._hist), [])
+                self._hist = []
             self._F_seen = Fk.copy()
             if self._probe is not None:
-                t0, F0, pre, post, p_pre = self._probe
+                t0, F0, pre, post = self._probe
                 if t - t0 >= a.probe_settle_s - 1e-9:
-                    post.append(r)
+                    post.append(np.concatenate([p_meas, P]))
                 if t - t0 < a.probe_s - 1e-9:
                     return self.P_cmd
                 self._probe = None
-                self._learn(F0, pre, Fk, np.array(post), p_pre)
-            self._hist.append(r)
-            self._tips.append(p_meas)
+                self._learn(F0, pre, Fk, np.array(post))
+            self._hist.append(np.concatenate([p_meas, P]))
             if len(self._hist) > a.pre_samples:
-                del self._hist[0], self._tips[0]
+                del self._hist[0]
+            pred = self._predict(P, Fk)
+            if pred is None:
+                return self.P_cmd
             # the offset: an integrator on what the model (with the learnt compliance) misses
-            db = (1.0 - math.exp(-dt / a.offset_tau_s)) * (r - self.C_hat @ Fk - self.b_hat)
+            db = (1.0 - math.exp(-dt / a.offset_tau_s)) * (p_meas - pred - self.b_hat)
             nd, lim = float(np.linalg.norm(db)), a.offset_rate_m_s * max(dt, 1e-3)
             if nd > lim:
                 db *= lim / nd
@@ -468,7 +522,10 @@ class ComplianceController:
             if nb > a.offset_max_m:
                 self.b_hat *= a.offset_max_m / nb
         else:  # unknown load: the offset is frozen, the load is what the deflection says
-            F_new = np.linalg.solve(self.C_hat, r - self.b_hat - self.C_hat @ Fk)
+            pred = self._predict(P, Fk + self.F_hat)
+            if pred is None:
+                return self.P_cmd
+            F_new = self.F_hat + np.linalg.solve(self.C_hat, p_meas - pred - self.b_hat)
             n = float(np.linalg.norm(F_new))
             if n > a.force_max_n:
                 F_new *= a.force_max_n / n
@@ -476,24 +533,30 @@ class ComplianceController:
             self.F_hat = self.F_hat + k * (F_new - self.F_hat)
         return self._adaptive_command()
 
-    def _learn(self, F0, pre, F1, post, p_pre):
+    def _learn(self, F0, pre, F1, post):
         """One projected, rate-limited recursive least-squares (Kalman) update of (sigma, E) from a
         probe: y = C phi + noise (C = L (sigma I + E) L^T), phi the known-load change, y the natural deflection."""
         a = self.adapt
         phi = F1 - F0
         if len(post) < 2 or len(pre) < 2 or np.linalg.norm(phi) < a.min_load_change_n:
             return  # not rich enough
-        y = post.mean(axis=0) - pre.mean(axis=0)
-        R = float(np.mean(pre.var(axis=0, ddof=1) / len(pre) + post.var(axis=0, ddof=1) / len(post)))
+        # pre/post rows: the measured tip and pressures. The deflection is the tip's change less what
+        # the model says the (small) change of the held pressures did
+        p_pre, P_pre = pre[:, :3].mean(axis=0), pre[:, 3:].mean(axis=0)
+        p_post, P_post = post[:, :3].mean(axis=0), post[:, 3:].mean(axis=0)
+        y = p_post - p_pre
+        if np.abs(P_post - P_pre).max() > 1e-6:
+            f0, f1 = self.model.forward(P_pre), self.model.forward(P_post)
+            if not (f0.converged and f1.converged):
+                return
+            y = y - (f1.tip - f0.tip)
+        R = float(np.mean(pre[:, :3].var(axis=0, ddof=1) / len(pre) + post[:, :3].var(axis=0, ddof=1) / len(post)))
         R = max(R, 1e-5 ** 2)  # a 10 um floor (a noiseless rig)
-        innov = y - self.C_hat @ phi
-        if not np.all(np.isfinite(innov)) or float(innov @ innov) / R < a.dead_zone_sigma ** 2:
-            return  # the deflection is what the estimate predicts, within the noise: nothing to learn
-        # the robot's response to a load F is taken as the model's to sigma F (+ D F): a rod whose
-        # stiffnesses are all off by one factor answers a load with the model's nonlinear shape
-        # (the thesis robot's 25/50 g hanging deflections to 1 %), so sigma is the *tangent*
-        # compliance ratio even from a large load step. Iterated Kalman (Gauss-Newton) steps on it.
-        # The model's shape that matches: its pressures that hold the measured tip under sigma F0
+        # the robot's response to a load F is taken as the model's to sigma F (+ L E L^T F): a rod
+        # whose stiffnesses are all off by one factor answers a load with the model's nonlinear
+        # shape (the thesis robot's 25/50 g hanging deflections to 1 %), so sigma is the *tangent*
+        # compliance ratio even from a large load step. Iterated Kalman (Gauss-Newton) steps on it,
+        # with the model in the shape that matches: its pressures that hold the measured tip under sigma F0
         ik = self.model.inverse(p_pre, tip_force=self._theta[0] * F0)
         if not ik.converged:
             ik = self.model.inverse(p_pre, tip_force=self._theta[0] * F0, warm=False)
@@ -506,11 +569,17 @@ class ComplianceController:
                 return None
             return a1.tip - a0.tip
 
-        th0, th = self._theta.copy(), self._theta.copy()
         H = np.zeros((3, 7))
         L = self._L
         for k, Sk in enumerate(_SYM_BASIS):
             H[:, 1 + k] = L @ Sk @ (L.T @ phi)
+        s_now = secant(self._theta[0])
+        if s_now is None:
+            return
+        innov = y - s_now - H[:, 1:] @ self._theta[1:]
+        if not np.all(np.isfinite(innov)) or float(innov @ innov) / R < a.dead_zone_sigma ** 2:
+            return  # the deflection is what the estimate predicts, within the noise: nothing to learn
+        th0, th = self._theta.copy(), self._theta.copy()
         Kg = SH = None
         for _it in range(4):
             sig = th[0]
@@ -541,8 +610,12 @@ class ComplianceController:
         self._Sigma = 0.5 * (self._Sigma + self._Sigma.T)
         self._compose_compliance()
         self.n_updates += 1
-        # the same unloaded tip explained with the new compliance
-        self.b_hat = post.mean(axis=0) - self.C_hat @ F1
+        self.updates.append({"sigma": float(self._theta[0]), "load_change_n": phi.tolist(),
+                             "deflection_m": y.tolist(), "innovation_m": innov.tolist(), "noise_m": math.sqrt(R)})
+        # the same tip explained with the new compliance
+        pred = self._predict(P_post, F1)
+        if pred is not None:
+            self.b_hat = p_post - pred
         nb = float(np.linalg.norm(self.b_hat))
         if nb > a.offset_max_m:
             self.b_hat *= a.offset_max_m / nb
@@ -555,8 +628,17 @@ class ComplianceController:
         if n > lim:
             dx *= lim / n
         self.goal_m = self.p_ref + dx
-        # where the model's unloaded tip has to be for the true one to sit at the goal
-        ik = self.model.inverse(self.goal_m - self.b_hat - self.C_hat @ F, metric=self._miss_metric)
+        # the pressures at which the estimate (the model under sigma F, the residual, the offset)
+        # puts the tip at the goal
+        target = self.goal_m - self.b_hat - self._residual_compliance() @ F
+        ik = self.model.inverse(target, tip_force=self._theta[0] * F, metric=self._miss_metric)
+        if not ik.converged and ik.error_m > 1e-3:
+            # out of reach: a warm start that a step of the load left in another basin (or the cold
+            # retry) can end far off; start again from the pressures in effect, keep the nearer
+            ik2 = self.model.inverse(target, tip_force=self._theta[0] * F, metric=self._miss_metric,
+                                     guess_bar=self.P_cmd)
+            if ik2.converged or ik2.error_m < ik.error_m:
+                ik = ik2
         if ik.converged or ik.error_m < 0.05:
             self.P_cmd = ik.pressures_bar
         return self.P_cmd

@@ -15,6 +15,7 @@ __all__ = ["AXES", "check_pressures", "check_gains_at", "dwell", "mean_quaternio
            "pressure_columns", "reached_pressures", "make_controller", "start_controller", "track_with_controller", "rmse_mm_between"]
 
 AXES = "xyz"
+PRELOAD_S = 0.5  # adaptive law, holding and avoidance paths under a load: unloaded settle before it
 
 
 def check_pressures(model, p, where):
@@ -126,13 +127,22 @@ def track_with_controller(ctx, cond, pts, schedule, load, region=None, extra_fn=
     exp, rig, model = ctx.exp, ctx.rig, ctx.model
     model.reset()
     ctl = make_controller(ctx)
-    rig.set_load(load)
+    force = None if load is None else (lambda t, p: load.force(p, t, G_ACC))
+    # the adaptive law learns the robot's compliance from a change of the known load: it starts
+    # at the first waypoint unloaded, then the load is applied there (logged as point 0, force 0
+    # then the load) and held while the law probes it; the points start after that
+    probe = (exp.law == "adaptive" and load is not None and np.any(load.force(np.asarray(pts[0], float), 0.0, G_ACC)))
+    rig.set_load(None if probe else load)
     for i, q in enumerate(pts):
         K = schedule.at(i)
         P = ctl.set_reference(q, np.diag(K), f" at waypoint {i}")
         if i == 0:
             rig.set_pressures(P)
-        force = None if load is None else (lambda t, p: load.force(p, t, G_ACC))
+        if i == 0 and probe:
+            dwell(ctx, PRELOAD_S, cond.id, i, P, 1, ref=q, K=K, force=np.zeros(3), ctl=ctl)
+            rig.set_load(load)
+            dwell(ctx, ctl.adapt.probe_s + PRELOAD_S, cond.id, i, P, 1, ref=q, K=K, force=force, ctl=ctl)
+            P = ctl.P_cmd
         mean, _ = dwell(ctx, exp.dwell_s, cond.id, i, P, exp.average_samples, ref=q, K=K, force=force, ctl=ctl)
         row = {"condition": cond.id, "point": i, **xyz_columns("_ref", q), **xyz_columns("", mean),
                "kx": K[0, 0], "ky": K[1, 1], "kz": K[2, 2], "error_mm": np.linalg.norm(mean - q) * 1e3, **pressure_columns(ctl.P_cmd),
