@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["machine_string", "circle", "control_step", "rig_figures", "run_bench", "format_table"]
+__all__ = ["machine_string", "circle", "control_step", "law_step_timer", "rig_figures", "run_bench", "format_table"]
 
 
 def machine_string() -> str:
@@ -86,6 +86,26 @@ def control_step(model, p_ref, K_d, p_meas):
     F_d = K_d @ (p_meas - p_ref)
     target = p_ref - fr.compliance[:3, :3] @ F_d
     return model.inverse(target).pressures_bar
+
+
+def law_step_timer(model, p_ref, K_d, meas, law):
+    """Median seconds of one ComplianceController.step of `law` holding p_ref with gains K_d while the
+    "measured" tip wanders (meas), the known tip load zero (the adaptive law's integrator and IK path)."""
+    from .control import ComplianceController
+
+    ctl = ComplianceController(model, law=law)
+    ctl.set_reference(p_ref, np.diag(K_d))
+    zero = np.zeros(3)
+    state = {"t": 0.0}
+
+    def one(pm):
+        state["t"] += 0.025
+        ctl.observe_load(zero)
+        ctl.step(pm, ctl.P_cmd, state["t"])
+
+    for pm in meas[:5]:  # warm starts and first-tick paths outside the timing
+        one(pm)
+    return _timed(one, meas)
 
 
 def _cli_seconds(args, repeats=5):
@@ -186,6 +206,7 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
     model.forward_batch(path[:8])
     figs: dict[str, list] = {k: [] for k in (
         "fk_us", "fk_kernel_us", "fk_python_us", "fk_same_us", "fk_cold_us", "compliance_us", "ik_us", "ik_reachable_us", "control_step_us",
+        "law_seed_step_us", "law_observer_step_us", "law_adaptive_step_us",
         "baseline_fk_us", "baseline_fk_cold_us", "baseline_ik_us", "batch_fk_per_s", "batch_fk_random_per_s")}
     for run in range(runs):
         say(f"bench: run {run + 1}/{runs}")
@@ -208,6 +229,9 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
         model.inverse(p_ref, warm=False)
         meas = p_ref + 1e-3 * rng.standard_normal((n, 3))
         figs["control_step_us"].append(_timed(lambda pm: control_step(model, p_ref, K_d, pm), meas) * 1e6)
+        # the same hold through ComplianceController.step, per law (the adaptive one within 1.3x the observer's)
+        for law in ("seed", "observer", "adaptive"):
+            figs[f"law_{law}_step_us"].append(law_step_timer(model, p_ref, K_d, meas, law) * 1e6)
         # batch: an ordered grid sweep (identification) and random sets, all cores
         B = 4000 if quick else 40000
         k = int(round(B ** (1 / 3))) + 1
@@ -243,6 +267,8 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
     out["ratio_ik_baseline"] = (out["baseline_ik_us"] / out["ik_reachable_us"]) if out["baseline_ik_us"] else None
     if out["control_step_us"]:
         out["control_loop_hz"] = 1e6 / out["control_step_us"]
+    if out.get("law_observer_step_us") and out.get("law_adaptive_step_us"):
+        out["ratio_adaptive_observer_step"] = out["law_adaptive_step_us"] / out["law_observer_step_us"]
     say("bench: simulated rig and serial path")
     out.update(rig_figures(quick))
     say("bench: command-line start-up")
@@ -262,6 +288,9 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
                  "3.6-7.2 mm out of reach, so this times the nearest-admissible solve",
         "ik_reachable_us": "the same circle at z=0.12 m, reachable: solved to 1e-8 m",
         "baseline": "softcli.baseline: solve_ivp (RK45, rtol 1e-8) + scipy.optimize.root; IK with least_squares",
+        "law_adaptive_step_us": "ComplianceController.step holding the reachable circle's first point, "
+                                "K_d = diag(5, 5, 0) N/m, the tip wandering 1 mm, known load zero; seed and "
+                                "observer the same (ratio_adaptive_observer_step: the adaptive law's target <= 1.3)",
         "fk_cli_imports": "one start of `softcli fk 0.5 0 0` under python -X importtime: seconds of its "
                           "top-level imports; numba_s: numba's import and its compiler context's registries",
     }
@@ -279,6 +308,10 @@ def format_table(res: dict) -> str:
         ("IK, spec circle z=0.11 (unreachable)", res["ik_us"], "us", "<= 60"),
         ("IK, circle z=0.12 (reachable)", res["ik_reachable_us"], "us", "<= 50"),
         ("compliance-control step", res["control_step_us"], "us", "<= 80"),
+        ("  ComplianceController.step, seed law", res.get("law_seed_step_us"), "us", ""),
+        ("  ComplianceController.step, observer law", res.get("law_observer_step_us"), "us", ""),
+        ("  ComplianceController.step, adaptive law", res.get("law_adaptive_step_us"), "us", ""),
+        ("  adaptive / observer step", res.get("ratio_adaptive_observer_step"), "x", "<= 1.3"),
         ("batch forward, grid sweep", res["batch_fk_per_s"], "/s", ">= 100000"),
         ("batch forward, random sets", res["batch_fk_random_per_s"], "/s", ">= 100000"),
         ("baseline forward (scipy), warm", res["baseline_fk_us"], "us", ""),
