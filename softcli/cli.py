@@ -768,7 +768,7 @@ def calibrate(
     no_report: bool = typer.Option(False, "--no-report", help="Skip the figures and report.md."),
     as_json: bool = JsonOpt,
 ):
-    """Bending tests, E(p) identification, Delta E refinement on the circle, cross-validation; writes the calibrated config."""
+    """Bending tests, E(p) identification, absolute stiffness from known tip loads, Delta E refinement on the circle, cross-validation; writes the calibrated config."""
     from . import defaults
     from .experiments.calibrate import calibrate as _calibrate
     from .experiments.kinds import get_kind
