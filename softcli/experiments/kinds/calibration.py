@@ -113,8 +113,8 @@ class CalibrationKind(ExperimentKind):
     spec = Calibration
     command = None
     default_file = "calibration.yaml"
-    help = ("Bending tests, E(p) identification, Delta E refinement on the circle, cross-validation; "
-            "writes the calibrated config.")
+    help = ("Bending tests, E(p) identification, absolute stiffness from known tip loads, Delta E refinement on "
+            "the circle, cross-validation; writes the calibrated config.")
     order = 2
     figures = "softcli.report.calibration"  # its plots, tables and overlays
 
