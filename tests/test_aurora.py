@@ -534,6 +534,7 @@ def test_fuzz_parse_bx(raw):
 def test_emulator_retains_nothing_per_poll():
     """Many thousand polls straight through the handler (no pty): the emulator keeps a bounded
     command log and a bounded line buffer, and its allocations do not grow with the polls."""
+    import gc
     import tracemalloc
 
     from softcli.rig.aurora_emulator import COMMAND_LOG, MAX_LINE
@@ -554,19 +555,24 @@ def test_emulator_retains_nothing_per_poll():
     polls(4 * COMMAND_LOG)  # warm: the log is full, every cache populated
     tracemalloc.start()
     try:
-        polls(COMMAND_LOG + 100)  # the log's entries now all allocated while traced
+        polls(COMMAND_LOG + 50)  # the log's entries now all allocated while traced
+        gc.collect()  # garbage not yet collected is not retained
         base = tracemalloc.take_snapshot()
-        polls(2000)
+        polls(1000)
         emu.feed(b"\x00" * (3 * MAX_LINE))  # a stream of noise without a CR
+        gc.collect()
+        # what the emulator's own lines allocated and still hold (ndi's pure formatters hold
+        # nothing; their lines show only CPython's free lists refilling, a few KiB that do not
+        # grow with the polls)
         grown = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(base, "filename")
-                    if "aurora_emulator" in s.traceback[0].filename or "ndi.py" in s.traceback[0].filename)
+                    if s.traceback[0].filename.endswith("aurora_emulator.py"))
     finally:
         tracemalloc.stop()
-    assert emu.commands_received == 4 + 5 * COMMAND_LOG + 100 + 2000
+    assert emu.commands_received == 4 + 5 * COMMAND_LOG + 50 + 1000
     assert len(emu.commands) == COMMAND_LOG and list(emu.commands)[-1] == "TX:0001"
     assert len(emu._buffer) <= MAX_LINE and emu.garbled_bytes >= 2 * MAX_LINE
     lists = {k: len(v) for k, v in vars(emu).items() if isinstance(v, (list, dict, bytearray))}
     assert all(n <= 16 for k, n in lists.items() if k != "_buffer"), lists
-    # keeping every command (as before issue 21) retains ~64 bytes a poll: 125 KiB here
-    print(f"\nAurora emulator: {grown / 1024:.1f} KiB retained by its code over 2000 polls")
-    assert grown < 16 * 1024
+    # keeping every command (as before issue 21) retains ~64 bytes a poll: 63 KiB here
+    print(f"\nAurora emulator: {grown / 1024:.1f} KiB retained by its code over 1000 polls")
+    assert grown < 4 * 1024

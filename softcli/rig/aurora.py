@@ -58,6 +58,8 @@ class AuroraClient:
     mode "tx" polls text replies (0.01 mm, 1e-4 resolution); "bx" binary float32 replies (shorter
     and exact). reply_option 0x0801 also reports poses that are out of volume (still flagged).
     registration: 4x4 homogeneous transform, tracker frame -> robot base frame, translation in m.
+    retries_per_s: budget of poll retries (CRC error, no reply, stuck frame number); 0: none.
+    reset_timeout_s: how long open() waits for RESET after a serial break.
     """
 
     def __init__(self, port: str, baud: int = 115200, timeout_s: float = 0.5, mode: str = "tx",
@@ -80,7 +82,7 @@ class AuroraClient:
         self.retry_log: deque[tuple[float, str]] = deque(maxlen=RETRY_LOG_LEN)  # (monotonic_t, what)
         self._tokens, self._tokens_t = self._retry_capacity(), time.monotonic()
         self.serial_number: str | None = None  # VER's "NDI S/N:", read at open()
-        self.found_at: str | None = None  # how open() found the tracker, e.g. "115200" or "break"
+        self.found_at: str | None = None  # how open() found it: "9600 baud", "115200 baud" or "break"
         self.max_missing_frames = int(max_missing_frames)
         self.poll_interval_s = float(poll_interval_s)
         self.reply_option = reply_option

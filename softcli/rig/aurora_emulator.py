@@ -59,7 +59,7 @@ _PHSR_FILTERS = {  # PHSR reply option -> which handles (by port status)
 FREEZE_TAG = " AURORA Rev 008"  # a firmware whose Combined API has TX and BX (as read after "Freeze Tag:")
 FAULT_KINDS = ("missing", "out_of_volume", "corrupt_crc", "stall", "error", "vanish")
 SERIAL_NUMBER = "EMU00001"  # VER's "NDI S/N:" field (8 characters, as on NDI's units)
-COMMAND_LOG = 512  # commands kept in AuroraEmulator.commands (the tests read the recent ones)
+COMMAND_LOG = 256  # commands kept in AuroraEmulator.commands (the tests read the recent ones)
 MAX_LINE = 4096  # bytes without a CR kept before they are dropped as noise (a command is < 100)
 
 
