@@ -861,6 +861,7 @@ def soak(
                                               "(default ./configs/rig-sim.yaml, else the packaged one)."),
     dwell_s: float = typer.Option(0.5, "--dwell-s", help="Time at each waypoint of the soak's circle [s]."),
     sample_s: float = typer.Option(5.0, "--sample-s", help="How often both processes' memory is sampled [s]."),
+    law: Optional[str] = typer.Option(None, "--law", help="Control law of the soak's loop (default: the experiments' default)."),
     as_json: bool = JsonOpt,
 ):
     """Closed loop over `softcli emulate both` in real time: frames expected and recorded, gaps,
@@ -868,7 +869,7 @@ def soak(
     from .soak import run_soak, soak_rows
 
     fig = run_soak(duration_s, out=out, seed=seed, config=config, rig_sim_config=rig_config, dwell_s=dwell_s,
-                   sample_s=sample_s, progress=(not as_json) and sys.stdout.isatty())
+                   sample_s=sample_s, law=law, progress=(not as_json) and sys.stdout.isatty())
     if as_json:
         _emit_json({k: v for k, v in fig.items() if k != "memory_samples"})
     else:

@@ -145,6 +145,9 @@ def serve(which: str, backend: SimBackend, out=sys.stdout, **teensy_kw) -> list:
     from .aurora_emulator import serve_aurora
     from .teensy_emulator import serve_teensy
 
+    from .serial_rig import freeze_heap
+
+    freeze_heap()  # the emulators answer in real time too: no collection over the warm kernels' objects
     servers = []
     if which in ("aurora", "both"):
         srv, _ = serve_aurora(backend.pose)

@@ -14,11 +14,12 @@ HardwareError in the main thread; the Rig context manager then vents.
 """
 from __future__ import annotations
 
+import collections
+import gc
 import inspect
 import sys
 import threading
 import time
-import collections
 
 import numpy as np
 
@@ -48,6 +49,16 @@ def _interactive() -> bool:
 
 def _ask(text: str) -> str:
     return input(text)
+
+
+def freeze_heap() -> None:
+    """Collect once, then move every object alive now (numba's ~10^5 compiler objects above all)
+    out of the collector's reach (gc.freeze). A full collection over them stops every thread of
+    the process for 0.1-1 s, so the tracker reader polled too late and lost 2-4 frames at a time
+    (a 12-minute soak on a loaded machine: 1592 gaps, 6 % of the frames). Called when a real-time
+    link opens, after the kernels are warm; objects made later are collected as usual."""
+    gc.collect()
+    gc.freeze()
 
 
 class SerialRig(Rig):
@@ -91,6 +102,7 @@ class SerialRig(Rig):
     # ---- lifecycle -------------------------------------------------------------------------------
     def open(self) -> "SerialRig":
         c = self.cfg
+        freeze_heap()
         self._t0 = time.monotonic()
         if c.load_link:
             from .loadlink import LoadLink
