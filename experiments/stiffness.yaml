@@ -17,7 +17,7 @@
 kind: stiffness
 name: stiffness
 description: Weights x gains x configurations -> compliance table
-law: observer
+law: adaptive   # docs/control.md; `law: observer` holds K_nat + K_d only when the model is right
 repeats: 3
 hold_s: 3.0
 settle_fraction: 0.5

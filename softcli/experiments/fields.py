@@ -83,7 +83,7 @@ class Common(ConfigModel):
     dwell_s: NonNeg = 0.3  # settle time at each waypoint / condition
     average_samples: integer(1, 1000) = 5  # tracker samples averaged for a steady-state point
     control_rate_hz: number(gt=0, le=20000, unit="Hz") = 1000.0
-    law: Literal["observer", "seed", "adaptive"] = "observer"
+    law: Literal["adaptive", "observer", "seed"] = "adaptive"  # docs/control.md
     # observer law: time constant of the tip-force estimate's low-pass filter
     filter_tau_s: number(ge=0, le=10, unit="s") = 0.15
     # an evidence file (e.g. data/thesis/measurements.yaml) whose numbers the summary and the report
