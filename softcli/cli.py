@@ -553,7 +553,8 @@ def list_experiments(
     config: Optional[Path] = ConfigOpt,
     as_json: bool = JsonOpt,
 ):
-    """The experiments found here (./experiments/*.yaml) and packaged: kind, conditions, points, duration."""
+    """The experiments found here (./*.yaml with a kind:, ./experiments/ and ./experiments/thesis/) and
+    packaged: kind, conditions, points, duration."""
     from . import defaults
     from .config import ConfigError, load_robot_config
     from .errors import SoftcliError
@@ -565,13 +566,15 @@ def list_experiments(
     robot_path = defaults.robot_config(config)
     model = RobotModel(load_robot_config(robot_path))
     local = defaults.local_experiments()
-    local_names = {p.name for p in local}
+    here = Path.cwd().resolve()
+    local_rel = {p.resolve().relative_to(here).as_posix() for p in local}  # experiments/thesis/x.yaml, x.yaml
+    local_files = {p.resolve() for p in local}
     found = [("local", p) for p in local]
-    found += [("packaged", p) for p in defaults.packaged_experiments()
-              if p.name not in local_names or p.resolve() not in {q.resolve() for q in local}]
+    found += [("packaged", p) for p in defaults.packaged_experiments() if p.resolve() not in local_files]
     rows = []
     for where, path in found:
-        shadowed = where == "packaged" and path.name in local_names
+        shadowed = where == "packaged" and path.resolve().relative_to(
+            defaults.PACKAGE_ROOT.resolve()).as_posix() in local_rel
         row = {"file": str(path), "where": where + (" (shadowed by the local file)" if shadowed else ""),
                "kind": None, "name": None, "conditions": None, "points": None, "estimated_duration_s": None,
                "problem": None}

@@ -84,16 +84,37 @@ def file_record(path) -> dict | None:
     return {"path": str(p), "sha256": digest}
 
 
+EXPERIMENT_FOLDERS = ("experiments", "experiments/thesis")  # where `softcli list` looks, here and packaged
+
+
+def _declares_kind(path: Path) -> bool:
+    """Whether a YAML file reads as an experiment (a top-level `kind:` line), without parsing it."""
+    import re
+
+    try:
+        return re.search(r"(?m)^kind\s*:", path.read_text(encoding="utf-8", errors="replace")) is not None
+    except OSError:
+        return False
+
+
 def local_experiments() -> list[Path]:
-    """experiments/*.yaml under the current working directory."""
-    d = Path.cwd() / "experiments"
-    return sorted(d.glob("*.yaml")) if d.is_dir() else []
+    """The experiment files under the current working directory: ./*.yaml that declare a `kind:`
+    (a lab's own files beside its configs), experiments/*.yaml and experiments/thesis/*.yaml."""
+    here = Path.cwd()
+    found = [p for p in sorted(here.glob("*.yaml")) if _declares_kind(p)]
+    for folder in EXPERIMENT_FOLDERS:
+        d = here / folder
+        found += sorted(d.glob("*.yaml")) if d.is_dir() else []
+    return found
 
 
 def packaged_experiments() -> list[Path]:
-    """The experiment files that ship with softcli."""
-    d = PACKAGE_ROOT / "experiments"
-    return sorted(d.glob("*.yaml")) if d.is_dir() else []
+    """The experiment files that ship with softcli (experiments/ and experiments/thesis/)."""
+    found = []
+    for folder in EXPERIMENT_FOLDERS:
+        d = PACKAGE_ROOT / folder
+        found += sorted(d.glob("*.yaml")) if d.is_dir() else []
+    return found
 
 
 def load_robot_config(path=None):

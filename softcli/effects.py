@@ -32,7 +32,7 @@ from .errors import InputError
 from .geometry import rot_z
 
 __all__ = ["Parameter", "RobotParams", "RowTiming", "EffectSpec", "OffsetMm", "EFFECTS", "NAMES", "KINDS", "of_kind",
-           "in_chain", "spec", "lag_filter", "creep_filter", "trade_off_note"]
+           "in_chain", "spec", "lag_filter", "creep_filter", "trade_off_note", "group_pressures"]
 
 KINDS = ("static", "time", "sensor")
 
@@ -446,9 +446,21 @@ def in_chain(effects: dict, kind: str, stage: str | None = None) -> list[tuple[E
     return sorted(chosen, key=lambda sp: sp[0].chain)
 
 
-def trade_off_note(a: str, b: str) -> str | None:
-    """What separates two effects whose signatures in tip positions are alike (None: not known alike)."""
-    return EFFECTS[a].alike.get(b) or EFFECTS[b].alike.get(a) if a in EFFECTS and b in EFFECTS else None
+def trade_off_note(a: str, b: str, n_groups: int = 3) -> str | None:
+    """What separates two effects whose signatures in tip positions are alike (None: not known alike),
+    its pressures for a robot of n_groups groups: the notes' "p = (0.8, 0, 0)" (group 1 alone) is
+    written with one number per group."""
+    note = EFFECTS[a].alike.get(b) or EFFECTS[b].alike.get(a) if a in EFFECTS and b in EFFECTS else None
+    return None if note is None else group_pressures(note, n_groups)
+
+
+def group_pressures(text: str, n_groups: int) -> str:
+    """`text` with each "p = (x, 0, 0)" (group 1 at x, the others at 0) written for n_groups groups."""
+    import re
+
+    n = max(1, int(n_groups))
+    return re.sub(r"p = \(([^,()]+)(?:, 0)+\)", lambda m: "p = (" + ", ".join([m.group(1)] + ["0"] * (n - 1)) + ")",
+                  text)
 
 
 # =============================================================================================

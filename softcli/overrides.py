@@ -176,11 +176,17 @@ def _error_loc(err: dict) -> tuple:
     return loc
 
 
-def _refusal(source: str, err: dict, applied: list) -> str:
-    """One line for a validation error of the overridden document, naming the override at fault."""
-    from .config import _dotted, _render
+def _dotted(loc) -> str:
+    """A location as softcli.config's messages write it: paths[0].radius_m."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else f".{part}" if out else str(part)
+    return out or "top level"
 
-    rendered = _render(err)
+
+def _refusal(source: str, err: dict, applied: list, rendered: str) -> str:
+    """One line for a validation error of the overridden document, naming the override at fault.
+    rendered: softcli.config's wording of the error ("paths[0].radius_m = -1: must be > 0")."""
     loc = _error_loc(err)
     for ov, where in reversed(applied):  # the last override touching the place is the one at fault
         if loc == where:
@@ -199,8 +205,8 @@ def experiment_with_overrides(doc: dict, overrides: list[str], source: str):
     (and its paths built), each refusal one line naming the override."""
     from pydantic import ValidationError
 
+    from .config import model_from_dict
     from .experiments.kinds import all_kinds
-    from .experiments.spec import _check_paths
 
     merged, applied = apply_overrides(doc, overrides, source)
     kinds = all_kinds()
@@ -212,12 +218,29 @@ def experiment_with_overrides(doc: dict, overrides: list[str], source: str):
     try:
         exp = kinds[kind].spec.model_validate(merged)
     except ValidationError as exc:
-        raise ConfigError(_refusal(source, exc.errors(include_url=False)[0], applied)) from None
-    try:
-        _check_paths(exp, source)
-    except ConfigError as e:
-        raise ConfigError(f"{e} (with overrides {' '.join(ov.text for ov, _ in applied)})") from None
+        err = exc.errors(include_url=False)[0]
+        try:  # the config loader's own wording of the same error
+            model_from_dict(kinds[kind].spec, merged, source)
+            rendered = str(exc).splitlines()[0]
+        except ConfigError as e:
+            rendered = str(e)[len(source) + 2:] if str(e).startswith(f"{source}: ") else str(e)
+        raise ConfigError(_refusal(source, err, applied, rendered)) from None
+    _check_paths(exp, source, applied)
     return exp
+
+
+def _check_paths(exp, source: str, applied: list) -> None:
+    """Every path of the overridden experiment built once now, as the loader does for a file."""
+    from .errors import InputError
+    from .experiments.paths import make_path
+    from .experiments.spec import path_specs
+
+    for spec in path_specs(exp):
+        try:
+            make_path(spec.args())
+        except (InputError, TypeError, ValueError) as e:
+            raise ConfigError(f"{source}: path {spec.name!r}: {e} (with overrides "
+                              f"{' '.join(ov.text for ov, _ in applied)})") from None
 
 
 def load_with_overrides(path, overrides: Iterable[str] = (), tags: Iterable[str] = ()):

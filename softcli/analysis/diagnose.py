@@ -1117,7 +1117,7 @@ class Diagnosis:
             entry = {"effects": [best_n, n], "heldout_rmse_mm": [_f(best_f.heldout_rmse_mm), _f(f.heldout_rmse_mm)],
                      "scores": [_f(best_m["score"]), _f(m["score"])],
                      "parameters": [self.parameters_of(best_n, best_f), self.parameters_of(n, f)],
-                     "note": fx.trade_off_note(best_n, n), "resolved_by": None, "chosen": best_n}
+                     "note": fx.trade_off_note(best_n, n, self.data.G), "resolved_by": None, "chosen": best_n}
             self._settle_by_orientation(entry, best_f, f)
             entries.append(entry)
         return entries
@@ -1206,7 +1206,7 @@ class Diagnosis:
                 entry = {"effects": [name, alt], "heldout_rmse_mm": [_f(current.heldout_rmse_mm), _f(fit.heldout_rmse_mm)],
                          "scores": [None, None], "in_final_model": True,
                          "parameters": [self.parameters_of(name, current), self.parameters_of(alt, fit)],
-                         "note": fx.trade_off_note(name, alt), "resolved_by": None, "chosen": name}
+                         "note": fx.trade_off_note(name, alt, self.data.G), "resolved_by": None, "chosen": name}
                 self._settle_by_orientation(entry, current, fit)
                 if entry["chosen"] == alt:
                     self.steps.append({"with": list(current.names), "reconsidered": name, "replaced_by": alt,

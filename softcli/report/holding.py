@@ -15,6 +15,7 @@ from .base import Plot, heading, md_table, run_labels, slug
 from .modelviews import centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt, fmt_p, stars
 from .style import figure_legend  # noqa: I001
+from .style import group_key
 from .style import (DESIRED, DOUBLE, MAX_HEIGHT, OKABE_ITO, grid_with_3d, label_top_and_side, new_figure,
                     pressure_style, run_style, series_colours, series_style, set_title, suptitle, views)
 
@@ -317,8 +318,8 @@ def plots(run):
                                        f"gain, and the per-waypoint error distributions.",
                  lambda p=path: rmse_figure(run, H, p)),
             Plot(f"holding-{sp}-pressures", f"{path}: chamber pressure profiles at the largest load, lowest and highest "
-                                            f"gain in two panels (p1 vermillion solid, p2 blue dashed, p3 green "
-                                            f"dotted, each with its own markers).",
+                                            f"gain in two panels ({group_key(run.groups, styles=True)}, each with "
+                                            f"its own markers).",
                  lambda p=path: pressures_figure(run, H, p)),
             Plot(f"holding-{sp}-centreline", f"{path}: the model's centreline at the commanded pressures under the "
                                              f"logged load, lowest vs highest gain.",

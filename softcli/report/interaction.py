@@ -6,6 +6,7 @@ import numpy as np
 from .base import Plot, heading, md_table, run_labels
 from .rundata import AXES, fmt
 from .style import figure_legend  # noqa: I001
+from .style import group_key
 from .style import (AXIS_COLOURS, AXIS_STYLES, DESIRED, DOUBLE, SINGLE, new_figure, note, pressure_style, run_style,
                     set_title, suptitle)
 
@@ -109,7 +110,7 @@ def plots(run):
         return []
     return [
         Plot("interaction-time", "Applied tip force, tip displacement and chamber pressures over time for each "
-                                 "stage (p1 red, p2 blue, p3 green).", lambda: time_figure(run)),
+                                 f"stage ({group_key(run.groups)}).", lambda: time_figure(run)),
         Plot("interaction-compliance", "Tip displacement against applied force along each stage's axis: the slope "
                                        "is the closed-loop compliance.", lambda: compliance_figure(run)),
     ]

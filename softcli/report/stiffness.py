@@ -10,6 +10,7 @@ import pandas as pd
 from .base import Plot, heading, md_table, run_labels
 from .rundata import fmt
 from .style import figure_legend  # noqa: I001
+from .style import group_key
 from .style import (DOUBLE, MAX_HEIGHT, RUN_MARKERS, SINGLE, new_figure, pressure_style, run_colour, run_style,
                     series_style, set_title, suptitle)
 
@@ -278,8 +279,8 @@ def plots(run):
                                      "slope is the compliance.", lambda: deflection_figure(run)),
         Plot("stiffness-compliance", "Measured compliance per gain beside the expected (K_nat + K_d)⁻¹, with the "
                                      "variation ratio against k = 0.", lambda: compliance_figure(run)),
-        Plot("stiffness-pressures", "Chamber pressures under the largest load for each gain (p1 red, p2 blue, "
-                                    "p3 green).", lambda: pressures_figure(run)),
+        Plot("stiffness-pressures", "Chamber pressures under the largest load for each gain "
+                                    f"({group_key(run.groups)}).", lambda: pressures_figure(run)),
         Plot("stiffness-settling", "Tip displacement over time while the loads are stepped: how fast each gain "
                                    "settles.", lambda: settling_figure(run)),
     ]

@@ -34,7 +34,7 @@ from mpl_toolkits.mplot3d import Axes3D  # noqa: E402,F401  (registers the 3d pr
 from ..serialize import atomic_path  # noqa: E402
 
 __all__ = ["SINGLE", "DOUBLE", "MAX_HEIGHT", "DPI", "MIN_DPI", "FORMATS", "OKABE_ITO", "P_COLOURS", "P_STYLES",
-           "P_MARKERS", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE", "Z_LABEL", "STYLE",
+           "P_MARKERS", "P_COLOUR_NAMES", "P_STYLE_NAMES", "PAIR_MARKERS", "group_key", "pair_style", "AXIS_COLOURS", "DESIRED", "MEASURED", "MODEL", "CONTOUR", "OBSTACLE", "Z_LABEL", "STYLE",
            "FONT_PT", "TITLE_PT", "pressure_colour", "pressure_lw", "pressure_style", "series_colours",
            "series_style", "RUN_COLOURS", "RUN_STYLES", "RUN_MARKERS", "run_colour", "run_style", "new_figure", "save",
            "check_formats", "figure_legend", "fit_text", "panel_width", "set_title", "suptitle", "tidy_3d", "grid_with_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
@@ -57,6 +57,13 @@ _O = OKABE_ITO
 P_COLOURS = [_O["vermillion"], _O["blue"], _O["bluish green"], _O["reddish purple"], _O["orange"], _O["sky blue"]]
 P_STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 2))]
 P_MARKERS = ["o", "s", "^", "D", "v", "P"]
+# what a caption calls them (the thesis's names; vermillion is the palette's red)
+P_COLOUR_NAMES = ["red", "blue", "green", "purple", "orange", "sky blue"]
+P_STYLE_NAMES = ["solid", "dashed", "dotted", "dash-dot", "dash-dot-dot", "dotted sparse"]
+# two-group (dual) series, e.g. calibration's dual tests: on three groups 12, 13, 23 as the thesis drew
+# them; on more, every pair its own colour and a marker no single group uses (pair_style)
+_PAIR_CLASSIC = {(1, 2): (_O["reddish purple"], "D"), (1, 3): (_O["orange"], "P"), (2, 3): (_O["sky blue"], "v")}
+PAIR_MARKERS = ["X", "*", "h", "p", "<", ">", "d", "H", "8"]
 AXIS_COLOURS = {"x": _O["reddish purple"], "y": _O["orange"], "z": _O["bluish green"]}  # x, y, z components
 AXIS_STYLES = {"x": "-", "y": "--", "z": ":"}
 DESIRED = dict(color=_O["vermillion"], ls="--", lw=1.2)  # thesis: desired path red
@@ -124,6 +131,28 @@ def pressure_style(i: int, n: int = 0, base: float = 1.0) -> dict:
         step = max(1, n // 12)
         kw["markevery"] = (i * max(1, step // 3) % step, step)  # staggered: coincident lines keep both markers
     return {k: v for k, v in kw.items() if v is not None}
+
+
+def group_key(n_groups: int, styles: bool = False) -> str:
+    """How a caption names the groups' lines, for any number of groups: "p1 red, p2 blue, p3 green"
+    (styles: "p1 red solid, p2 blue dashed, ..."); "" for none."""
+    parts = []
+    for i in range(max(0, int(n_groups))):
+        name = P_COLOUR_NAMES[i % len(P_COLOUR_NAMES)]
+        parts.append(f"p{i + 1} {name}" + (f" {P_STYLE_NAMES[i % len(P_STYLE_NAMES)]}" if styles else ""))
+    return ", ".join(parts)
+
+
+def pair_style(a: int, b: int, n_groups: int = 3) -> dict:
+    """Colour and marker of the series of groups a and b together (1-based, either order) on a robot
+    of n_groups groups: on three groups the thesis's (1-2, 1-3, 2-3); on more, every pair a (colour,
+    marker) of its own whose marker no single group uses (pressure_style's markers)."""
+    a, b = sorted((int(a), int(b)))
+    if n_groups <= 3 and (a, b) in _PAIR_CLASSIC:
+        colour, marker = _PAIR_CLASSIC[(a, b)]
+        return dict(color=colour, marker=marker)
+    k = (b - 1) * (b - 2) // 2 + (a - 1)  # rank of the pair among all pairs: 12, 13, 23, 14, 24, 34, 15, ...
+    return dict(color=RUN_COLOURS[k % len(RUN_COLOURS)], marker=PAIR_MARKERS[k % len(PAIR_MARKERS)])
 
 
 def series_colours(n: int, cmap: str = "viridis", lo: float = 0.0, hi: float = 0.85) -> list:

@@ -7,6 +7,7 @@ from .base import Plot, run_labels, slug
 from .modelviews import N_ELLIPSOIDS, N_SNAPSHOTS, centreline_figure, ellipsoid_figure, pick_indices
 from .rundata import fmt
 from .style import figure_legend  # noqa: I001
+from .style import group_key
 from .style import (DESIRED, DOUBLE, MAX_HEIGHT, MEASURED, MODEL, label_top_and_side, new_figure, pressure_lines,
                     run_style, set_title, suptitle, views)
 
@@ -122,7 +123,7 @@ def plots(run):
                         lambda c=c: path_figure(run, c)))
     if conds:
         out.append(Plot("tracking-pressures",
-                        "Commanded chamber pressures along each path (p1 red, p2 blue, p3 green).",
+                        f"Commanded chamber pressures along each path ({group_key(run.groups)}).",
                         lambda: pressures_figure(run)))
         out.append(Plot("tracking-errors", "Distribution of the tip position error per path, with the RMSE.",
                         lambda: errors_figure(run)))
