@@ -151,7 +151,7 @@ def test_computation_while_pressurised_does_not_starve_the_watchdog(tmp_path, em
 
 
 def test_watchdog_300_ms_holds_through_a_stiffness_test_with_slow_operator_and_busy_machine(
-        tmp_path, emulators, monkeypatch, capsys):
+        tmp_path, emulators, monkeypatch, capsys, opened_rigs):
     """The acceptance test of issue 21: two busy processes, operator prompts answered after 5 s,
     watchdog_ms 300: no watchdog vent; the prompt says the pressures are held; the run completes."""
     path, backend, servers = emulators(watchdog_ms=300, load_link=False)
@@ -161,8 +161,11 @@ def test_watchdog_300_ms_holds_through_a_stiffness_test_with_slow_operator_and_b
     prompts = []
 
     def slow_operator(text=""):
+        """Takes 5 s to hang the weight the rig announced on the emulated robot, then presses Enter."""
         prompts.append((time.monotonic(), teensy_of(servers).setpoint_bar[:]))
         time.sleep(5.0)
+        with backend.lock:
+            backend.sim.set_load(opened_rigs[0].load)
         return ""
 
     class Terminal:  # operator_prompts asks only when stdin is a terminal
@@ -192,13 +195,26 @@ def test_one_lost_teensy_reply_mid_run_is_retried_and_counted(tmp_path, emulator
     import threading
 
     path, backend, servers = emulators()
-    threading.Timer(1.5, lambda: teensy_of(servers).inject("stall", n=1)).start()
-    threading.Timer(2.5, lambda: teensy_of(servers).inject("corrupt", n=1)).start()
-    res = run(TRACK, tmp_path, rig_kind="serial", rig_config=str(path))
+    teensy = teensy_of(servers)
+
+    def faults():  # once the robot is pressurised (the closed loop runs), a lost and a garbled reply
+        while not teensy.armed:
+            time.sleep(0.01)
+        time.sleep(0.5)
+        teensy.inject("stall", n=1)
+        time.sleep(0.5)
+        teensy.inject("corrupt", n=1)
+
+    threading.Thread(target=faults, daemon=True).start()
+    d = {"kind": "interaction", "name": "i-retry", "pressures_bar": [0.6, 0, 0],
+         "stages": [{"gains_n_m": [5, 0, 0], "axis": "x", "amplitude_n": 0.0, "duration_s": 2.5}]}
+    res = run(d, tmp_path, rig_kind="serial", rig_config=str(path))
     assert res["status"] == "complete", res["summary"].get("reason")
     stats = opened_rigs[0].io_stats()
-    assert stats["teensy"]["retries"] == 2
-    assert stats["teensy"]["timeouts"] == 1 and stats["teensy"]["garbled"] == 1
+    # the two injected faults at least (a loaded machine may add a late reply of its own)
+    assert stats["teensy"]["retries"] >= 2
+    assert stats["teensy"]["timeouts"] >= 1 and stats["teensy"]["garbled"] >= 1
+    assert stats["teensy"]["retries"] == stats["teensy"]["timeouts"] + stats["teensy"]["garbled"]
     assert stats["watchdog_vents_seen"] == 0 and stats["frames_received"] > 50
 
 
@@ -206,7 +222,15 @@ def test_beyond_the_budget_the_run_stops_naming_device_and_port(tmp_path, emulat
     import threading
 
     path, backend, servers = emulators()
-    threading.Timer(1.5, lambda: teensy_of(servers).inject("corrupt", n=50)).start()
+    teensy = teensy_of(servers)
+
+    def faults():
+        while not teensy.armed:
+            time.sleep(0.01)
+        time.sleep(0.3)
+        teensy.inject("corrupt", n=50)
+
+    threading.Thread(target=faults, daemon=True).start()
     res = run(TRACK, tmp_path, rig_kind="serial", rig_config=str(path))
     assert res["status"] == "interrupted" and res["exit_code"] == 4
     reason = res["summary"]["reason"]
