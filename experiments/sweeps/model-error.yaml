@@ -22,6 +22,6 @@ protocols:                                    # relative to this file
   stiffness: model-error/stiffness.yaml       # z, x, y at interior poses; gains 0 and stiffening, + softening
   hold: model-error/hold.yaml                 # a line under 10 g and 20 g, 5 N/m
   track: model-error/track.yaml               # three laps of a circle, 5 N/m; scored from lap 2
-laws: [seed, observer]
+laws: [seed, observer, adaptive]
 softening_fractions: [0.5]                    # k = 0.5 x the TRUE robot's smallest admissible gain
 runaway_mm: 20                                # > 20 mm from where the commanded spring puts the tip

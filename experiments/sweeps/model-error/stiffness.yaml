@@ -10,8 +10,8 @@ name: model-error-stiffness
 description: Model-error benchmark, directional stiffness at interior poses
 law: observer
 repeats: 1
-hold_s: 2.0
-settle_fraction: 0.5
+hold_s: 2.5                  # each load; the slope uses the mean of the last 1 s (40 samples),
+settle_fraction: 0.4         # from 1.5 s after the load change on: docs/control.md's convergence window
 configurations:
   - {name: z, pressures_bar: [0.9, 0.3, 0.3], axis: z, gains_n_m: [0, 20], loads_g: [2, 4], load: hanging, scale_loads_with_gain: true}
   - {name: x, pressures_bar: [0.6, 0.2, 0.2], axis: x, gains_n_m: [0, 5], loads_g: [1, 2], scale_loads_with_gain: true}
