@@ -280,4 +280,41 @@ def test_loads_reach_the_simulated_robot_through_the_link(tmp_path, emulators):
         rig.wait(0.1)
         rig.read()
         assert np.allclose(sim.obstacle_xy, [0.02, 0.01])
+    backend._pull_loads()  # what the emulator does before its next measurement
     assert backend.sim.load.kind == "none"  # the exit path removes the load with the pressure
+
+
+def test_a_profile_load_crosses_the_link_window_after_window(tmp_path):
+    """A profile is sampled on a 10 ms grid for 40.96 s and resampled before its window ends; the
+    reader's interpolation equals the plan's function on any clock, in any window; a table whose
+    writer stopped refreshing ends in no force."""
+    from softcli.rig.loadlink import DT_S, N_SAMPLES, LoadLink
+
+    writer = LoadLink(tmp_path / "l", create=True)
+    reader = LoadLink(tmp_path / "l")
+    rig_t0 = time.monotonic() - 100.0  # the rig opened 100 s ago
+
+    def prof(t):
+        return np.array([np.sin(t), 0.5 * np.cos(2 * t), 0.01 * t])
+
+    writer.set_load(Load("profile", profile=prof), rig_t0=rig_t0)
+    seq, head, table = reader.read()
+    clock_t0 = rig_t0 + 7.0  # the reader's clock started 7 s after the rig's
+    f = LoadLink.load_of(head, table, clock_t0).profile
+    t_host = time.monotonic() - rig_t0 + 3.333
+    assert np.allclose(f(t_host - 7.0), prof(t_host), atol=1e-3)  # linear on 10 ms: error < 1.3e-5 * |f''|
+    window = N_SAMPLES * DT_S
+    assert not writer.refresh(head[9] + 0.5 * window)
+    assert writer.refresh(head[9] + 0.8 * window)
+    seq2, head2, table2 = reader.read()
+    assert seq2 > seq and head2[9] == pytest.approx(head[9] + 0.8 * window)
+    f2 = LoadLink.load_of(head2, table2, clock_t0).profile
+    t_late = head[9] - rig_t0 + 1.2 * window  # past the first window, inside the second
+    assert np.allclose(f2(t_late - 7.0), prof(t_late), atol=1e-3)
+    assert np.allclose(f2(t_late + window - 7.0), 0.0)  # beyond every table: no force
+    writer.set_load(Load("hanging", grams=20.0))
+    _, head3, table3 = reader.read()
+    got = LoadLink.load_of(head3, table3, clock_t0)
+    assert (got.kind, got.grams, table3) == ("hanging", 20.0, None)
+    writer.close()
+    reader.close()

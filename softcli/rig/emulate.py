@@ -92,7 +92,7 @@ class SimBackend:
 
     def _pull_loads(self) -> None:
         """Apply what the serial rig last wrote to the load link (once per record)."""
-        if self.load_link is None:
+        if self.load_link is None or self.load_link.seq() == self._load_seq:
             return
         seq, head, table = self.load_link.read()
         if seq == self._load_seq:

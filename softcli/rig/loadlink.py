@@ -115,6 +115,10 @@ class LoadLink:
         struct.pack_into("<d", self._m, 0, h[0])  # even: complete
 
     # ---- reader (the emulator's backend) -------------------------------------------------------
+    def seq(self) -> float:
+        """The record's sequence number (cheap: a reader polls it before copying a record)."""
+        return struct.unpack_from("<d", self._m, 0)[0]
+
     def read(self):
         """(seq, head fields, force table or None): a consistent copy of the last record."""
         for _ in range(1000):

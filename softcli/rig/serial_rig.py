@@ -157,11 +157,11 @@ class SerialRig(Rig):
         quiet_s = t.watchdog_ms / 3000.0
         while not self._stop.wait(min(quiet_s / 3, 0.05)):
             try:
-                if self.load_link is not None:
-                    self.load_link.refresh()
                 if t.pressurised and time.monotonic() - t.last_exchange > quiet_s:
                     self._store_pressures(t.measured())
                     self.keepalive_feeds += 1
+                if self.load_link is not None:
+                    self.load_link.refresh()  # a profile's next window, once 3/4 of this one passed
             except BaseException as e:
                 if self._stop.is_set() or not t.is_open:
                     return
