@@ -112,6 +112,17 @@ def test_devices_are_recorded_and_a_resume_on_another_device_is_refused_naming_i
     assert yaml.safe_load((rd / "run.yaml").read_text())["finished_conditions"] == ["circle", "line"]
 
 
+def test_device_identity_as_serialrig_gives_it_the_serial_number_decides():
+    from softcli.experiments.integrity import check_devices
+
+    was = {"teensy": {"firmware": "1.0.0", "serial": "T-7"}, "aurora": "P9-01234"}
+    check_devices(was, {"teensy": {"firmware": "1.1.0", "serial": "T-7"}, "aurora": "P9-01234"}, "r")  # updated
+    check_devices(was, {"teensy": None, "aurora": "P9-01234"}, "r")  # a device that does not say: not refused
+    with pytest.raises(InputError, match=r"the teensy is \{firmware: 1.0.0, serial: T-8\}, but the run was measured "
+                                         r"with \{firmware: 1.0.0, serial: T-7\}"):
+        check_devices(was, {"teensy": {"firmware": "1.0.0", "serial": "T-8"}, "aurora": "P9-01234"}, "r")
+
+
 def test_the_rigs_io_counters_are_in_summary_json_and_run_yaml(tmp_path):
     io = {"aurora": {"frames": 120, "crc_retries": 1}, "teensy": {"commands": 64, "timeouts": 0}}
     res = _run(tmp_path, {"teensy": "T-1"}, io=io)

@@ -148,19 +148,22 @@ def _is_port_key(key) -> bool:
     return k in PORT_KEYS or k.endswith("_port") or k.endswith("_link")
 
 
-def without_port_paths(rig: dict):
-    """The rig as run.yaml records it, minus the paths its devices are plugged in at
-    (aurora.port, teensy.port, a load link): a resume compares this, and the devices' identity."""
-    if isinstance(rig, dict):
-        return {k: without_port_paths(v) for k, v in rig.items() if not _is_port_key(k)}
-    if isinstance(rig, list):
-        return [without_port_paths(v) for v in rig]
+def without_port_paths(rig, depth: int = 0):
+    """The rig as run.yaml records it, minus the paths its devices are plugged in at (aurora.port,
+    teensy.port, load_link: keys named port or load_link, or ending in _port or _link, in the rig's
+    own settings and its devices' sections): a resume compares this, and the devices' identity."""
+    if isinstance(rig, dict) and depth < 2:
+        return {k: v if k == "effects" else without_port_paths(v, depth + 1)
+                for k, v in rig.items() if not _is_port_key(k)}
     return rig
 
 
 def comparable(as_run: dict) -> dict:
     """The run as a resume compares it (and the fingerprint hashes it): the rig without port paths."""
     return {k: (without_port_paths(v) if k == "rig" else v) for k, v in as_run.items()}
+
+
+SERIAL_KEYS = ("serial", "serial_number", "sn", "id")
 
 
 def check_devices(recorded: dict | None, now: dict | None, run_dir) -> None:
@@ -170,6 +173,10 @@ def check_devices(recorded: dict | None, now: dict | None, run_dir) -> None:
         return
     for name in sorted(set(recorded) & set(now)):
         a, b = recorded[name], now[name]
+        if isinstance(a, dict) and isinstance(b, dict):  # {"serial": ..., "firmware": ...}: the serial decides
+            key = next((k for k in SERIAL_KEYS if a.get(k) is not None and b.get(k) is not None), None)
+            if key is not None and a[key] == b[key]:
+                continue  # the same device (its firmware may have been updated)
         if a is None or b is None or a == b:
             continue
         raise InputError(f"--resume {run_dir}: the {name} is {_plain_text(b)}, but the run was measured with "

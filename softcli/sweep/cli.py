@@ -22,7 +22,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Exit codes: 0 done, 2 bad input, 3 some tasks failed (all else kept), 130 interrupted."""
+    """Exit codes: 0 done, 2 bad input (a malformed --scheduler too), 3 some tasks failed (all else kept),
+    4 the cluster cannot be reached or every worker was lost (finished tasks kept), 130 interrupted."""
     from .adapters import SoftcliError
     from .engine import run_sweep
 
