@@ -7,6 +7,9 @@ end to end without hardware. It follows the firmware pseudo-code of the protocol
 so a discrepancy found here is a discrepancy in the page.
 
 Faults are injected on purpose (`inject`): corrupted replies, a stalled device, error replies.
+It speaks firmware 1.1.0 (SETR, `sn=` in ID?) unless made with `firmware="1.0.0"`, and with
+`monitor=False` its regulators read 0.00 bar whatever they are set to (unwired monitor outputs).
+It keeps no per-command state: its memory stays flat however long it serves.
 """
 from __future__ import annotations
 
