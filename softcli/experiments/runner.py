@@ -8,7 +8,15 @@
 - integrity (experiments.integrity): one process per run (run.lock), a resume only of the same
   experiment on the same configs (fingerprint), torn CSV tails trimmed, an unfinished condition's
   rows set aside so each condition has exactly its points, SIGTERM/SIGHUP ended as Ctrl-C, a full
-  disk ended cleanly, and run.yaml never `complete` before summary.json is written.
+  disk ended cleanly, and run.yaml never `complete` before summary.json is written;
+- every way out records its end: the first signal stops the run, later ones (a double Ctrl-C) are
+  noted and ignored until it has vented and written run.yaml; a signal in the summary leaves the
+  run `interrupted` (a resume writes the summary), one in the report leaves it `complete`;
+- the devices by identity: after the rig opens run.yaml records `devices:` (rig.device_identity()),
+  a resume on other devices is refused, a changed port is not (the fingerprint holds no port);
+- nothing compiles while pressurised: the loop's solves are done once before the rig opens
+  (preflight.warm_up); a rig that cannot be opened leaves no new run directory;
+- the rig's io counters (rig.io_stats()) in run.yaml and summary.json as `io`.
 Plans (softcli.experiments.kinds, dispatched by softcli.experiments.plans) never touch a device or
 a file directly: they get a Context (experiments.runtypes). The engine returns a finished run
 directory and then calls its subscribers with the result (as bluesky's RunEngine.subscribe):

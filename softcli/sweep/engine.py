@@ -201,11 +201,27 @@ class InProcess:
         pass
 
 
+class _NoAllExit(logging.Filter):
+    """asyncio's "Task exception was never retrieved" for distributed's AllExit: a gather given up
+    on purpose (a result waited for with a timeout while the workers were gone), not an error."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[0] if record.exc_info else None
+        if exc is None and record.args and isinstance(record.args, dict):
+            exc = type(record.args.get("exception"))
+        return not (exc is not None and exc.__name__ == "AllExit")
+
+
+_NO_ALL_EXIT = _NoAllExit()
+
+
 class DaskExecutor:
     """Tasks on a Dask cluster: a LocalCluster (address None) or an existing scheduler."""
 
     def __init__(self, address: str | None, workers: int | None):
         from distributed import Client, LocalCluster
+
+        logging.getLogger("asyncio").addFilter(_NO_ALL_EXIT)
 
         self.cluster = None
         if address is None:
