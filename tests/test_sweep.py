@@ -53,6 +53,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def wait_for_port(port: int, timeout: float = 90.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return
+        except OSError:
+            time.sleep(0.1)
+    raise AssertionError(f"nothing listens on 127.0.0.1:{port} after {timeout:g} s")
+
+
 def stop_group(proc: subprocess.Popen, sig=signal.SIGTERM, timeout=20):
     """Stop a process started with start_new_session=True, and what it started."""
     if proc.poll() is None:
@@ -127,6 +138,7 @@ def test_dask_scheduler_and_two_dask_workers_give_the_same_rows(reference, tmp_p
         procs.append(subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", str(port),
                                        "--no-dashboard"], env=env, cwd=tmp_path, start_new_session=True,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        wait_for_port(port)  # a loaded machine starts a scheduler in more than the sweep's 5 s connect check
         for i in range(2):
             procs.append(subprocess.Popen(
                 [str(dask), "worker", addr, "--nworkers", "1", "--nthreads", "1", "--host", "127.0.0.1",

@@ -71,12 +71,19 @@ def check_scheduler(address: str | None) -> None:
     if not m or not 0 < int(m.group(3)) < 65536:
         raise InputError(f"--scheduler {address!r}: not a scheduler address; allowed {SCHEDULER_FORM}")
     host, port = m.group(2).strip("[]"), int(m.group(3))
-    try:
-        socket.create_connection((host, port), timeout=CONNECT_S).close()
-    except OSError as e:
-        why = "no answer" if isinstance(e, TimeoutError) else (e.strerror or str(e))
-        raise ClusterLost(f"--scheduler {address}: no scheduler reachable there ({why}, within {CONNECT_S:g} s); "
-                          f"start one (`dask scheduler --port {port}`) and its workers, or give --scheduler none") from None
+    deadline = time.monotonic() + CONNECT_S
+    while True:  # a refused connection is tried again until CONNECT_S (a scheduler that is just starting)
+        try:
+            socket.create_connection((host, port), timeout=max(deadline - time.monotonic(), 0.1)).close()
+            return
+        except OSError as e:
+            if isinstance(e, ConnectionRefusedError) and time.monotonic() + 0.25 < deadline:
+                time.sleep(0.25)
+                continue
+            why = "no answer" if isinstance(e, TimeoutError) else (e.strerror or str(e))
+            break
+    raise ClusterLost(f"--scheduler {address}: no scheduler reachable there ({why}, within {CONNECT_S:g} s); "
+                      f"start one (`dask scheduler --port {port}`) and its workers, or give --scheduler none") from None
 
 
 # ------------------------------------------------------------------------------------ the file
