@@ -41,7 +41,7 @@ def emulated(tmp_path):
 
 
 def both(kind, tmp_path, emulated):
-    """(serial summary, simulated summary) of one fixture experiment, same seed."""
+    """(serial result, simulated result) of one fixture experiment, same seed: run()'s dicts."""
     d = read_yaml(FIXTURES / f"{kind}.yaml")
     path, backend, servers = emulated
 
@@ -54,7 +54,7 @@ def both(kind, tmp_path, emulated):
     assert servers[1].handler.watchdog_vents == 0
     sim = go("sim", rig_kind="sim", rig_config=str(RIG_SIM_PATH))
     assert sim["status"] == "complete"
-    return serial["summary"], sim["summary"]
+    return serial, sim
 
 
 def close(a, b, rel):
@@ -62,14 +62,23 @@ def close(a, b, rel):
 
 
 def test_tracking_over_serial_equals_the_simulated_rig(tmp_path, emulated):
+    """Open-loop IK: both rigs get the same commands, so each waypoint's mean tip differs by the
+    tracker's noise only (0.3 mm per axis, averaged over average_samples, in each run): within
+    4.5 sigma on every axis. The RMSEs (mostly the 0.01 bar regulator grid, ~0.45 mm) within 10 %."""
+    import pandas as pd
+
     a, b = both("tracking", tmp_path, emulated)
-    close(a["conditions"]["circle"]["rmse_mm"], b["conditions"]["circle"]["rmse_mm"], 0.10)
+    pa, pb = (pd.read_csv(f"{r['run_dir']}/points.csv").sort_values("point") for r in (a, b))
+    sigma_mm = 0.3 * np.sqrt(2.0 / 20)  # configs/rig-sim.yaml noise_mm; average_samples of the fixture
+    diff_mm = (pa[["x", "y", "z"]].to_numpy() - pb[["x", "y", "z"]].to_numpy()) * 1e3
+    assert len(diff_mm) == 8 and np.all(np.abs(diff_mm) < 4.5 * sigma_mm), diff_mm
+    close(a["summary"]["conditions"]["circle"]["rmse_mm"], b["summary"]["conditions"]["circle"]["rmse_mm"], 0.10)
 
 
 def test_stiffness_over_serial_equals_the_simulated_rig(tmp_path, emulated):
     """Was -4.03 mm/g over serial (p = 0 fed to the observer) against 1.74 on the simulated rig,
     with no load reaching the emulated robot at all."""
-    a, b = both("stiffness", tmp_path, emulated)
+    a, b = (r["summary"] for r in both("stiffness", tmp_path, emulated))
     ga, gb = a["configurations"]["c1"]["gains"], b["configurations"]["c1"]["gains"]
     assert set(ga) == set(gb) == {"0", "5"}
     for k in ga:
@@ -80,7 +89,7 @@ def test_stiffness_over_serial_equals_the_simulated_rig(tmp_path, emulated):
 
 
 def test_holding_over_serial_equals_the_simulated_rig(tmp_path, emulated):
-    a, b = both("holding", tmp_path, emulated)
+    a, b = (r["summary"] for r in both("holding", tmp_path, emulated))
     ra, rb = a["paths"]["line"]["10g"]["rmse_mm"], b["paths"]["line"]["10g"]["rmse_mm"]
     assert set(ra) == set(rb) == {"k=0/0/0", "k=5/0/0"}
     for k in ra:
@@ -89,16 +98,31 @@ def test_holding_over_serial_equals_the_simulated_rig(tmp_path, emulated):
 
 
 def test_interaction_over_serial_equals_the_simulated_rig(tmp_path, emulated):
-    """The scripted push crosses the link as sampled (t, F) points on the shared monotonic clock."""
+    """The scripted push crosses the link as sampled (t, F) points on the shared monotonic clock.
+    Compared: the compliance along the push (slope of displacement on the logged force) over the
+    push itself. (The summary's own slope and maximum also take in the rows logged before the
+    push, and the serial rig logs every frame queued since it opened, the rise from 0 bar among
+    them, where the simulated rig has none: those two differ by design, see the report.)"""
+    import pandas as pd
+
     a, b = both("interaction", tmp_path, emulated)
-    sa, sb = a["stages"]["stage1-x"], b["stages"]["stage1-x"]
-    close(sa["compliance_mm_per_n"], sb["compliance_mm_per_n"], 0.05)
+
+    def push_compliance(run):
+        log = pd.read_csv(f"{run['run_dir']}/log.csv")
+        on = np.flatnonzero(log["fx"].abs().to_numpy() > 0)
+        push = log.iloc[on[0]:on[-1] + 1]
+        return float(np.polyfit(push["fx"], push["x"] - push["x_ref"], 1)[0] * 1e3)
+
+    ca, cb = push_compliance(a), push_compliance(b)
+    close(ca, cb, 0.05)
+    expected = b["summary"]["stages"]["stage1-x"]["expected_mm_per_n"]
+    assert 0.5 * expected < ca < 2.0 * expected  # the push reached the robot: a compliance, not noise
 
 
 def test_avoidance_over_serial_equals_the_simulated_rig(tmp_path, emulated):
     """The obstacle is placed through the link (LinkedSerialRig.place_obstacle); its displacement
     and contact force are the simulation's truth, which the serial rig does not have."""
-    a, b = both("avoidance", tmp_path, emulated)
+    a, b = (r["summary"] for r in both("avoidance", tmp_path, emulated))
     close(a["conditions"]["circle-region"]["rmse_mm"], b["conditions"]["circle-region"]["rmse_mm"], 0.10)
     backend = emulated[1]
     assert backend.sim.cfg.obstacle.enabled and backend.sim.cfg.obstacle.radius_m == 0.02
@@ -107,7 +131,7 @@ def test_avoidance_over_serial_equals_the_simulated_rig(tmp_path, emulated):
 def test_calibration_over_serial_equals_the_simulated_rig(tmp_path, emulated):
     """Bending angles agree within the tracker's orientation noise (0.1 deg per axis); the loaded
     stage's compliance (weights through the link) within 5 %."""
-    a, b = both("calibration", tmp_path, emulated)
+    a, b = (r["summary"] for r in both("calibration", tmp_path, emulated))
     assert set(a["conditions"]) == set(b["conditions"]) == {"single-1", "single-2", "single-3"}
     for c in a["conditions"]:
         assert abs(a["conditions"][c]["max_angle_deg"] - b["conditions"][c]["max_angle_deg"]) < 0.3
