@@ -13,15 +13,17 @@ observer  reaches K_nat + K_d for any admissible K_d: estimate the external tip 
           gain to exceed; what is left is the filter and the rig's lags. Where the spring's
           target is outside the pressures' authority (idle groups at 0 bar), IK ends at the
           nearest admissible tip in the metric |K_d| + lambda_min(K_nat) I.
-adaptive  holds when the model is wrong (docs/control.md): it learns, online and inside stated
-          bounds, the robot's true natural compliance C (a projected recursive least-squares
-          estimate from the natural deflection under each change of the known load, measured with
-          the pressures held: the excitation check) and the tip offset b that the model's
-          pressure-to-tip map misses (a rate-limited integrator on the measured tip, updated while
-          every load is known). It commands the pose the spring asks for with the *estimated*
-          stiffness: p* = p_ref + (C^-1 + K_d)^-1 F, P* = IK_model(p* - b - C F), so its steady
-          state has the stiffness K_nat,true + K_d. Under an unknown load (interaction, contact)
-          the offset is frozen and the load is estimated from the deflection instead.
+adaptive  holds when the model is wrong (docs/control.md). It learns, online and inside stated
+          bounds, the robot's natural compliance: the robot answers a tip load F as the model
+          answers sigma F (plus a small symmetric residual), and (sigma, residual) get a
+          projected, rate-limited Kalman / recursive-least-squares update from the natural
+          deflection under each change of the *known* load, measured with the pressures held for
+          a probe (the excitation check; a dead zone keeps noise out). A rate-limited integrator
+          learns the tip offset b that the model's pressure-to-tip map misses. It commands the pose
+          the spring asks for with the *estimated* stiffness, p* = p_ref + (K_hat + K_d)^-1 F,
+          P* = IK_model(p* - b, tip load sigma F), so its steady state has the stiffness
+          K_nat,true + K_d. Under an unknown load (interaction, contact) the offset is frozen and the
+          load is estimated from the deflection (the observer's estimate while nothing is learnt).
 
 Every law can carry a Supervisor (the run's `supervisor:` settings): it stops the run with
 ControllerDiverged when the tip error grows over a window, a pressure stays pinned at a bound or an

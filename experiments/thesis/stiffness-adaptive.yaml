@@ -3,7 +3,7 @@
 # The robot is the thesis robot as identified from its own measurements (configs/robot-thesis.yaml, through
 # `rig:` below, about 3.3x stiffer than the model); the controller knows only the thesis model
 # (configs/robot.yaml, the default --config). The thesis's loads (25/50 g hung from the tip; 10/20/30 g over
-# a pulley along +x or +y), its configurations, 3 repeats and its gains, unscaled.
+# a pulley along +x or +y), its configurations, 3 repeats, 10 s holds and its gains, unscaled.
 #
 # `law: adaptive` (docs/control.md) measures the robot's natural compliance from each load change (the
 # pressures held for probe_s while the tip deflects) and holds the virtual spring K_nat,true + K_d with the
@@ -22,7 +22,7 @@ reference_data: data/thesis/measurements.yaml
 rig: {robot: configs/robot-thesis.yaml}
 law: adaptive
 repeats: 3
-hold_s: 3.0
+hold_s: 10.0
 settle_fraction: 0.5
 configurations:
   - {name: z-p08, pressures_bar: [0.8, 0, 0], axis: z, gains_n_m: [0, 20, 40], loads_g: [25, 50], load: hanging}
