@@ -80,10 +80,11 @@ def teensy_of(servers):
 
 
 # ---- 1. closed-loop runs read the regulators every tick ---------------------------------------
-def test_closed_loop_rows_carry_measured_pressures_even_with_a_slow_watchdog(tmp_path, emulators):
-    """Was: with watchdog_ms 1000 the loop sent SET every tick and GET? never, so 95-100 % of
-    rows read 0 bar. Now every row's p1..p3 is a reading of the regulators: it follows the
-    command through the rig's 50 ms regulator lag, and is never stale by more than a few frames."""
+def test_every_row_carries_measured_pressures_even_with_a_slow_watchdog(tmp_path, emulators):
+    """Was: GET? went out only to feed the watchdog, after watchdog_ms/3 without a command; with
+    watchdog_ms 1000 every row of this run read 0 bar (measured on the code before: 100 %). Now
+    every row's p1..p3 is a reading of the regulators, at most one frame old: it follows the
+    command through the rig's regulator lag and ends each waypoint at that waypoint's command."""
     path, backend, servers = emulators(watchdog_ms=1000)
     res = run(TRACK, tmp_path, rig_kind="serial", rig_config=str(path))
     assert res["status"] == "complete"

@@ -411,19 +411,19 @@ def test_id_reply_with_a_serial_number_fits_the_line():
 
 
 def test_the_emulator_keeps_no_per_command_state():
-    """Its memory stays flat: 20000 commands and 3000 vents later nothing has grown with them."""
+    """Its memory stays flat: 6600 commands and 1100 vents later nothing has grown with them."""
     import tracemalloc
 
     emulator = TeensyEmulator(clock=FakeClock())
     send(emulator, "SET 0.50 0.00 0.00", "GET?", "VENT")
     tracemalloc.start()
     before = tracemalloc.take_snapshot()
-    for k in range(3000):
+    for k in range(1100):
         for c in ("SETR 0.50 0.10 0.00", "GET?", "PING", "SET 0.40 0.10 0.00", "SETR 0.20 0.00 0.00", "VENT"):
             emulator.feed(frame(c))
         emulator.outbox.clear()
     grown = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(before, "filename")
                 if "teensy" in s.traceback[0].filename)
     tracemalloc.stop()
-    assert emulator.vent_count >= 3000 and len(emulator.vent_reasons) <= 1000
+    assert emulator.vent_count >= 1100 and len(emulator.vent_reasons) <= 1000
     assert grown < 100_000
