@@ -40,7 +40,7 @@ DB_NAME = ".softcli-runs.sqlite"
 SCHEMA_VERSION = 1
 BUSY_TIMEOUT_MS = 30_000
 SCAN_DEPTH = 3  # results/<run>, results/<sweep>/<run>, results/<sweep>/runs/<run>
-STATUSES = ("complete", "interrupted", "failed", "running")
+STATUSES = ("complete", "interrupted", "running", "unreadable")  # run.yaml's, and a run.yaml that cannot be read
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (

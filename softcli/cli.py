@@ -916,7 +916,7 @@ def thesis(
 @app.command(context_settings={"ignore_unknown_options": False})
 @user_errors
 def runs(
-    action: Optional[List[str]] = typer.Argument(None, metavar="[show RUN | compare RUN_A RUN_B]",
+    action: Optional[List[str]] = typer.Argument(None, metavar="show RUN|compare RUN_A RUN_B",
                                                  help="Nothing: list the runs that pass the filters, newest first. "
                                                       "`show RUN`: one run's record and metrics. `compare A B`: two "
                                                       "runs' metrics and differing settings. RUN: a run directory, "
@@ -932,7 +932,8 @@ def runs(
                                         "(YYYY-MM-DD, or an ISO 8601 time)."),
     until: Optional[str] = typer.Option(None, "--until", metavar="DATE", help="Only runs started on or before DATE "
                                         "(a date includes its whole day)."),
-    status: Optional[str] = typer.Option(None, "--status", help="complete, interrupted, failed or running.",
+    status: Optional[str] = typer.Option(None, "--status", help="complete, interrupted, running (or killed while "
+                                         "running) or unreadable.",
                                          autocompletion=lambda incomplete: __import__(
                                              "softcli.completion", fromlist=["x"]).complete_status(incomplete)),
     where: Optional[List[str]] = typer.Option(None, "--where", metavar="METRIC<VALUE",
