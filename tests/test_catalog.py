@@ -194,7 +194,7 @@ def test_two_concurrent_runs_both_end_up_in_the_index(tmp_path):
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for seed in (1, 2)]
     outs = [p.communicate(timeout=300) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], [e for _, e in outs]
-    run_dirs = sorted(Path(json.loads(o)["run_dir"]) for o, _ in outs)
+    run_dirs = [Path(json.loads(o)["run_dir"]) for o, _ in outs]  # of seed 1, then seed 2
     rows = catalog.query(out, refresh_first=False)  # indexed by the runs themselves as they finished
     assert names(rows) == sorted(d.name for d in run_dirs) and len(set(run_dirs)) == 2
     assert sorted(r["tags"][0] for r in rows) == ["p1", "p2"] and sorted(r["seed"] for r in rows) == [1, 2]
