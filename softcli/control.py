@@ -185,7 +185,11 @@ class Supervisor:
         self._buf = []  # (t, e_mm)
         self._large_since = None
         self._pinned = []  # (t, e_mm, per group: the bound it sits at or None)
-        self._tips = []    # (t, p_meas)
+        self._pin_counts, self._pin_esum = [], 0.0
+        self._n = 0
+        self._tips = []    # (t, frame-to-frame tip motion [m])
+        self._jump_sum = 0.0
+        self._p_last = None
         self._bound_since = {}
 
     def check(self, t: float, p_meas, ctl, where: str = "") -> None:
@@ -200,7 +204,10 @@ class Supervisor:
         if getattr(ctl, "probing", False):  # the law lets the tip deflect on purpose: not an error
             self._buf.clear()
             self._pinned.clear()
+            self._pin_counts[:] = [0] * len(self._pin_counts)
+            self._pin_esum = 0.0
             self._tips.clear()
+            self._jump_sum, self._p_last = 0.0, None
             self._large_since = None
             self._check_estimates(t, ctl, at)
             return
@@ -209,7 +216,8 @@ class Supervisor:
         buf.append((t, e))
         while buf and buf[0][0] < t - s.window_s:
             buf.pop(0)
-        if len(buf) >= 8 and t - buf[0][0] >= 0.9 * s.window_s:
+        self._n += 1
+        if self._n % 4 == 0 and len(buf) >= 8 and t - buf[0][0] >= 0.9 * s.window_s:  # 10 Hz is enough
             t0 = t - s.window_s
             q = [[], [], [], []]
             for ti, ei in buf:
@@ -221,12 +229,15 @@ class Supervisor:
                         and all(m[i + 1] - m[i] >= step for i in range(3))):
                     raise ControllerDiverged(
                         f"the tip error grew from {m[0]:.1f} to {m[3]:.1f} mm over {s.window_s:g} s{at}")
-        tips = self._tips
-        tips.append((t, p_meas))
+        tips = self._tips  # (t, |p - p_previous frame|), with their running sum
+        if self._p_last is not None:
+            tips.append((t, float(np.linalg.norm(p_meas - self._p_last))))
+            self._jump_sum += tips[-1][1]
+        self._p_last = p_meas
         while tips and tips[0][0] < t - s.window_s:
-            tips.pop(0)
-        if len(tips) >= 8 and t - tips[0][0] >= 0.9 * s.window_s:
-            jump = sum(float(np.linalg.norm(b[1] - a[1])) for a, b in zip(tips, tips[1:])) / (len(tips) - 1) * 1e3
+            self._jump_sum -= tips.pop(0)[1]
+        if len(tips) >= 8 and t - tips[0][0] >= 0.85 * s.window_s:
+            jump = self._jump_sum / len(tips) * 1e3
             if jump > s.oscillation_mm:
                 raise ControllerDiverged(f"the loop oscillates: the tip moved {jump:.1f} mm per frame on average "
                                          f"over {s.window_s:g} s (beyond {s.oscillation_mm:g} mm){at}")
@@ -248,14 +259,22 @@ class Supervisor:
                 mask.append(0.0)
             else:
                 mask.append(None)
-        pb = self._pinned
+        pb, counts = self._pinned, self._pin_counts  # the window, and its per-group counts at a bound
+        if len(counts) != len(mask):
+            counts[:] = [0] * len(mask)
         pb.append((t, e, mask))
+        self._pin_esum += e
+        for i, m in enumerate(mask):
+            counts[i] += m is not None
         while pb and pb[0][0] < t - s.pinned_s:
-            pb.pop(0)
+            _, e0, m0 = pb.pop(0)
+            self._pin_esum -= e0
+            for i, m in enumerate(m0):
+                counts[i] -= m is not None
         if len(pb) >= 4 and t - pb[0][0] >= 0.9 * s.pinned_s and any(m is not None for m in mask):
-            e_mean = sum(x[1] for x in pb) / len(pb)
+            e_mean = self._pin_esum / len(pb)
             for i in range(len(P)):
-                n = sum(1 for x in pb if x[2][i] is not None)
+                n = counts[i]
                 if n >= s.pinned_fraction * len(pb) and e_mean > s.pinned_error_mm:
                     bound = next(x[2][i] for x in reversed(pb) if x[2][i] is not None)
                     raise ControllerDiverged(
