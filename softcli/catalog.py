@@ -40,7 +40,10 @@ DB_NAME = ".softcli-runs.sqlite"
 SCHEMA_VERSION = 1
 BUSY_TIMEOUT_MS = 30_000
 SCAN_DEPTH = 3  # results/<run>, results/<sweep>/<run>, results/<sweep>/runs/<run>
-STATUSES = ("complete", "interrupted", "running", "unreadable")  # run.yaml's, and a run.yaml that cannot be read
+# run.yaml's statuses; "stopped": run.yaml says running but no process holds its run.lock (killed,
+# e.g. SIGKILL or a power cut: continue it with --resume); "unreadable": a run.yaml that cannot be read
+STATUSES = ("complete", "interrupted", "running", "stopped", "unreadable")
+LOCK_NAME = "run.lock"  # softcli.experiments.integrity.RunLock's file: the pid driving the run
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -233,8 +236,6 @@ def read_run(run_dir: Path) -> tuple[dict, dict[str, float]]:
         "tags": json.dumps([str(t) for t in tags] if isinstance(tags, list) else [str(tags)]),
         "overrides": json.dumps([str(o) for o in (meta.get("overrides") or [])]),
     }
-    if isinstance(summary, dict) and summary.get("status") and row["status"] in (None, "running"):
-        row["status"] = summary.get("status")
     return row, flatten_metrics({k: v for k, v in summary.items() if k not in ("status", "reason")}
                                 if isinstance(summary, dict) else {})
 
@@ -356,6 +357,31 @@ def parse_date(text: str, what: str, end: bool = False) -> float:
                          f"(YYYY-MM-DDTHH:MM[:SS][+HH:MM])") from None
 
 
+def _driven(run_dir: Path) -> bool:
+    """Whether a live process holds the run's lock (the run is really going on)."""
+    try:
+        pid = int((run_dir / LOCK_NAME).read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def _live_status(root: Path, row: dict) -> dict:
+    """A row whose run.yaml says running, as it is now: running, or stopped (no process drives it)."""
+    if row.get("status") == "running" and not _driven(Path(root) / row["run"]):
+        row["status"] = "stopped"
+        row["reason"] = row.get("reason") or "run.yaml says running, but no process holds its run.lock (killed?)"
+    return row
+
+
 def _row_dict(cur, row) -> dict:
     d = dict(zip([c[0] for c in cur.description], row))
     for k in ("tags", "overrides"):
@@ -398,9 +424,9 @@ def query(root, kind: str | None = None, robot: str | None = None, tags: Iterabl
         if until_ts is not None:
             sql.append("AND r.start_ts <= ?")
             args.append(until_ts)
-        if status:
+        if status:  # running and stopped are both `running` in run.yaml: told apart by the lock below
             sql.append("AND r.status = ?")
-            args.append(status)
+            args.append("running" if status == "stopped" else status)
         for key, op, value in conditions:
             match = "(m.key = ? OR m.key LIKE ? ESCAPE '\\')"
             like = "%." + key.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
@@ -409,11 +435,14 @@ def query(root, kind: str | None = None, robot: str | None = None, tags: Iterabl
                        f"AND NOT (m.value {'<>' if op == '!=' else op} ?))")
             args += [key, like, key, like, value]
         sql.append("ORDER BY r.start_ts IS NULL, r.start_ts DESC, r.run DESC")
-        if limit:
+        if limit and status not in ("running", "stopped"):
             sql.append("LIMIT ?")
             args.append(int(limit))
         cur = con.execute(" ".join(sql), args)
-        return [_row_dict(cur, row) for row in cur.fetchall()]
+        rows = [_live_status(Path(root), _row_dict(cur, row)) for row in cur.fetchall()]
+        if status in ("running", "stopped"):
+            rows = [r for r in rows if r["status"] == status][:limit or None]
+        return rows
     finally:
         con.close()
 
@@ -455,7 +484,7 @@ def show(root, run: str) -> dict:
         refresh(root, con)
         key = find_run(root, run, con)
         cur = con.execute("SELECT * FROM runs WHERE run = ?", (key,))
-        d = _row_dict(cur, cur.fetchone())
+        d = _live_status(Path(root), _row_dict(cur, cur.fetchone()))
         d["metrics"] = dict(con.execute("SELECT key, value FROM metrics WHERE run = ? ORDER BY key", (key,)))
         d["run_dir"] = str(Path(root) / key)
         return d

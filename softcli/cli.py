@@ -932,8 +932,8 @@ def runs(
                                         "(YYYY-MM-DD, or an ISO 8601 time)."),
     until: Optional[str] = typer.Option(None, "--until", metavar="DATE", help="Only runs started on or before DATE "
                                         "(a date includes its whole day)."),
-    status: Optional[str] = typer.Option(None, "--status", help="complete, interrupted, running (or killed while "
-                                         "running) or unreadable.",
+    status: Optional[str] = typer.Option(None, "--status", help="complete, interrupted, running, stopped (killed "
+                                         "while running: --resume it) or unreadable.",
                                          autocompletion=lambda incomplete: __import__(
                                              "softcli.completion", fromlist=["x"]).complete_status(incomplete)),
     where: Optional[List[str]] = typer.Option(None, "--where", metavar="METRIC<VALUE",

@@ -142,6 +142,21 @@ def test_the_index_follows_the_directories_and_survives_damage(tmp_path):
     assert len(catalog.query(tmp_path)) == 5  # rebuilt
 
 
+def test_a_run_killed_while_running_is_stopped_and_one_still_driven_is_running(tmp_path):
+    truths = [synth(tmp_path, i) for i in range(3)]
+    for t in truths[:2]:  # both say running in run.yaml (the engine had no chance to say more)
+        f = tmp_path / t["run"] / "run.yaml"
+        f.write_text(f.read_text().replace(f'"status": "{t["status"]}"', '"status": "running"'))
+    (tmp_path / truths[0]["run"] / "run.lock").write_text(f"{os.getpid()}\n")  # driven by a live process
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (tmp_path / truths[1]["run"] / "run.lock").write_text(dead.stdout)  # its process is gone
+    status = {r["run"]: r["status"] for r in catalog.query(tmp_path)}
+    assert status == {truths[0]["run"]: "running", truths[1]["run"]: "stopped", truths[2]["run"]: truths[2]["status"]}
+    assert names(catalog.query(tmp_path, status="stopped")) == [truths[1]["run"]]
+    assert names(catalog.query(tmp_path, status="running")) == [truths[0]["run"]]
+    assert "run.lock" in catalog.show(tmp_path, truths[1]["run"])["reason"]
+
+
 def test_cli_runs_lists_filters_shows_compares_and_refuses_in_one_line(results):
     root, truths = results
     r = CliRunner().invoke(app, ["runs", "--out", str(root), "--kind", "holding", "--tag", "pilot", "--json"])
