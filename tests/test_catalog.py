@@ -230,3 +230,11 @@ def test_two_concurrent_runs_both_end_up_in_the_index(tmp_path):
         as_run = {**as_file, "experiment": meta["experiment"]}
         assert fingerprint(*comparable(as_run).values()) == meta["fingerprint"]  # the recipe is the engine's
         assert fingerprint(*comparable(as_file).values()) != meta["fingerprint"]  # and the override changed it
+
+    # a resume compares the experiment as run: given no overrides it re-applies the recorded ones; given
+    # others, it is refused naming the setting that differs (softcli.experiments.integrity)
+    base = ["run", str(exp), "--resume", str(run_dirs[0]), "--no-report", "--out", str(out), "--json"]
+    r = CliRunner().invoke(app, base, env={"MPLBACKEND": "Agg"})
+    assert r.exit_code == 0 and "resuming with the overrides" in r.output, r.output
+    r = CliRunner().invoke(app, base + ["seed=1", "name=tiny1", "paths.circle.n=2", "dwell_s=0.03"])
+    assert r.exit_code == 2 and "dwell_s" in r.output.splitlines()[-1], r.output
