@@ -62,7 +62,7 @@ def identify(evidence=DEFAULT_EVIDENCE, config=None, root=".", progress=None) ->
 
 # the reconstruction's unstated values: each other reading within its range (docs/thesis.md says why)
 RECONSTRUCTION_VARIANTS = (
-    ("chamber offsets ±30°", {"chambers.offsets_deg": [-30.0, 0.0, 30.0]}),
+    ("chamber offsets ±35°", {"chambers.offsets_deg": [-35.0, 0.0, 35.0]}),
     ("density 1150 kg/m³", {"robot.density_kg_m3": 1150.0}),
     ("Poisson ratio 0.45", {"robot.poisson_ratio": 0.45}),
     ("E(p) at the mean group pressure", {"modulus.pressure": "mean"}),
@@ -88,8 +88,9 @@ def reconstruction_variants(d: dict, evidence=DEFAULT_EVIDENCE, root=".", progre
     read otherwise (RECONSTRUCTION_VARIANTS): the variant is the thesis's model, so it is the
     controller's model and the base of the candidate robot alike. Its fit gap, parameters and
     held-out figures (the held-out rows' unknowns as stated)."""
-    from .analysis.evidence import FITTABLE, Simulator, fit, gap_parts, load_evidence, select
+    from .analysis.evidence import FITTABLE, Simulator, fit, gap_parts, load_evidence
     from .config import load_robot_config, robot_config_from_dict
+    from .errors import SoftcliError
 
     say = progress or (lambda m: None)
     root = Path(root)
@@ -104,8 +105,12 @@ def reconstruction_variants(d: dict, evidence=DEFAULT_EVIDENCE, root=".", progre
             "heldout": d["heldout_parts_after"], "within": d["within_heldout"]}]
     for name, changes in RECONSTRUCTION_VARIANTS:
         say(f"reconstruction variant: {name}")
-        v = robot_config_from_dict(_variant(base, changes), f"variant {name}")
-        res = fit(fit_rows, held, v, d["chosen"], nominal_config=v, simulator=Simulator(v))
+        try:
+            v = robot_config_from_dict(_variant(base, changes), f"variant {name}")
+            res = fit(fit_rows, held, v, d["chosen"], nominal_config=v, simulator=Simulator(v))
+        except SoftcliError as e:  # a variant the config refuses: recorded, not fatal
+            out.append({"variant": name, "changes": changes, "error": str(e)})
+            continue
         rows = [r for r in res.rows if r["role"] == "heldout"]
         out.append({"variant": name, "changes": changes, "gap_fit": res.gap_after["fit"],
                     "parameters": {e["name"]: e["parameters"] for e in res.effects},
@@ -159,7 +164,9 @@ def counts(d: dict) -> dict:
 
 
 def json_text(d: dict) -> str:
-    return json.dumps(plain(d), indent=1, sort_keys=True, allow_nan=True) + "\n"
+    """The JSON as written: keys in the order the code builds them (deterministic), so that the
+    identified config read back from it has the sections in a robot config's order."""
+    return json.dumps(plain(d), indent=1, allow_nan=False) + "\n"
 
 
 # ----------------------------------------------------------------------------- checks of claims
@@ -512,6 +519,9 @@ def _reconstruction_block(rows, d) -> str:
     L = ["| reconstruction | fit gap | held-out gap (rows with a steady state) | without a steady state | "
          "within ×/÷%g | fitted values |" % d["unexplained_factor"], "| --- | ---: | ---: | ---: | ---: | --- |"]
     for r in rows:
+        if "error" in r:
+            L.append(f"| {r['variant']} | refused: {r['error']} | | | | |")
+            continue
         L.append(f"| {r['variant']} | {_f(r['gap_fit'])} | {_f(r['heldout']['gap'])} | "
                  f"{r['heldout']['n_no_steady_state']} | {r['within']}/{nh} | {_params(r['parameters'])} |")
     return "\n".join(L) + "\n"

@@ -164,3 +164,45 @@ def test_claims_about_the_reconstruction():
     z0 = m.forward([0, 0, 0]).tip[2]
     z1 = m.forward([0.5, 0.5, 0.5]).tip[2]
     assert z1 > z0 + 1e-3
+
+
+def test_claims_about_the_unstated_values_ranges():
+    from softcli.config import ConfigError, default_robot_dict, robot_config_from_dict
+    from softcli.errors import InputError
+    from softcli.model import RobotModel
+
+    def with_offsets(o):
+        d = default_robot_dict()
+        for g in d["chambers"]["groups"]:
+            g["offsets_deg"] = [-o, 0.0, o]
+        return d
+
+    robot_config_from_dict(with_offsets(32.0))  # chambers just apart
+    with pytest.raises((ConfigError, InputError), match="overlap"):
+        robot_config_from_dict(with_offsets(31.0))
+    # density moves only the sag under gravity: without gravity it changes nothing
+    tips = []
+    for rho in (1070.0, 1150.0):
+        d = default_robot_dict()
+        d["robot"].update(density_kg_m3=rho, gravity_m_s2=[0.0, 0.0, 0.0])
+        tips.append(RobotModel(robot_config_from_dict(d)).forward([0.8, 0.2, 0.0]).tip)
+    assert np.allclose(tips[0], tips[1], atol=1e-12)
+
+
+def test_claims_about_the_rule_and_the_candidates(committed):
+    from softcli.analysis import evidence
+    from softcli.config import default_robot_dict, robot_config_from_dict
+    from softcli.model import RobotModel
+
+    sel = committed["identification"]["selection"]
+    assert sel["bootstrap"] == evidence.TIE_BOOTSTRAP == 2000 and sel["seed"] == 0
+    # inside the fit only, a row without a steady state counts as a log-ratio of 3
+    assert evidence._log_ratios(np.array([math.nan, 2.0]), np.array([1.0, 1.0])).tolist() == [3.0, math.log(2.0)]
+    # bending under pressure alone cannot see stiffness_scale (without gravity: the same tip)
+    tips = []
+    for eff in ({}, {"stiffness_scale": {"factor": 3.0}}):
+        d = default_robot_dict()
+        d["robot"]["gravity_m_s2"] = [0.0, 0.0, 0.0]
+        d["effects"] = eff
+        tips.append(RobotModel(robot_config_from_dict(d)).forward([0.8, 0.0, 0.0]).tip)
+    assert np.allclose(tips[0], tips[1], atol=1e-9)

@@ -15,8 +15,14 @@ robot config's vocabulary by least squares on log(predicted / measured).
 
 The result names the effects with their parameters and 1-sigma uncertainties (from the Jacobian at
 the solution, scaled by the residual variance), the gap before and after (per number, and as the
-geometric-mean factor), predicted against measured for every held-out number, and what stays
-unexplained: numbers whose ratio is outside x/÷ UNEXPLAINED_FACTOR after the fit.
+geometric-mean factor over the rows with a steady state; rows without one are counted apart,
+gap_parts), predicted against measured for every held-out number, and what stays unexplained:
+numbers whose ratio is outside x/÷ UNEXPLAINED_FACTOR after the fit.
+
+diagnose_evidence fits several candidate sets and chooses one by a stated rule (choose_candidate:
+paired-bootstrap ties on the common held-out rows go to the fewest parameters), and predicts every
+entry with `unknowns` (contradicted or unstated conditions, evidence_schema.readings) under every
+reading, saying which reading each inconsistency's rows support.
 """
 from __future__ import annotations
 
