@@ -599,6 +599,7 @@ def run(evidence=DEFAULT_EVIDENCE, json_path=DEFAULT_JSON, config_path=DEFAULT_C
             raise InputError(f"{json_path}: schema = {t.get('schema')!r}: allowed {SCHEMA!r}")
     else:
         t = identify(evidence, None, root=root, progress=progress)
+        jp.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(jp, json_text(t))
         t = json.loads(jp.read_text(encoding="utf-8"))  # render from exactly what was written
     if check:
@@ -616,6 +617,7 @@ def run(evidence=DEFAULT_EVIDENCE, json_path=DEFAULT_JSON, config_path=DEFAULT_C
         want = identified_config_text(t["identification"], DEFAULT_EVIDENCE)
         p = root / config_path
         if not p.is_file() or p.read_text(encoding="utf-8") != want:
+            p.parent.mkdir(parents=True, exist_ok=True)
             write_atomic(p, want)
             written.append(str(config_path))
     return {"written": written, "json": str(json_path), "stale": []}

@@ -62,6 +62,27 @@ def test_check_mode_finds_a_stale_block_and_the_up_to_date_tree(committed, tmp_p
     assert "a hand edit" not in p.read_text()
 
 
+def test_cli_check_exits_2_with_one_line_naming_what_is_stale(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from softcli.cli import app
+
+    for doc in thesis.DEFAULT_DOCS + ("data/thesis/identification.json",):
+        (tmp_path / doc).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / doc).write_text((ROOT / doc).read_text())
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(app, ["thesis", "--check"])  # no config written yet: stale
+    assert res.exit_code == 2 and isinstance(res.exception, SystemExit)
+    err = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith("softcli: error:") and "configs/robot-thesis.yaml" in err[0]
+    res = CliRunner().invoke(app, ["thesis", "--from-json"])
+    assert res.exit_code == 0 and "configs/robot-thesis.yaml" in res.stdout
+    assert CliRunner().invoke(app, ["thesis", "--check"]).exit_code == 0
+    (tmp_path / "data/thesis/identification.json").unlink()
+    res = CliRunner().invoke(app, ["thesis", "--check"])
+    assert res.exit_code == 2 and "not found" in res.stderr
+
+
 def test_committed_json_is_the_evidence_file_with_its_default_split(committed):
     d = committed["identification"]
     by_id = {e.id: e for e in load_evidence(EVIDENCE)}
