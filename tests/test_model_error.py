@@ -96,6 +96,10 @@ def test_the_docs_quote_the_committed_results_file():
         assert all(_close(_num(d), w) for d, w in zip(row[2:], want)), row
     seen = 0
     for row in gains:
+        per = {law: summ["results"][row[0]][law]["stiffness"]["gains"][row[1]] for law in summ["laws"]}
+        cmd = next((per[law]["commanded_n_m"] for law in reversed(summ["laws"]) if per[law]["commanded_n_m"] is not None),
+                   None)
+        assert _close(_num(row[2]), cmd, nd=1), row
         for law, txt in zip(summ["laws"], row[3:]):
             g = summ["results"][row[0]][law]["stiffness"]["gains"][row[1]]
             if txt in ("refused", "inadmissible"):
@@ -121,6 +125,11 @@ def test_the_committed_ratios_follow_from_the_committed_rows():
                     if v["ratio"] is not None:
                         assert v["ratio"] == pytest.approx(pick(cell) / pick(base), rel=1e-9)
                         n += 1
+                    else:  # no ratio: a number missing, or a condition cut short in this cell or the baseline's
+                        full = rows[(rows.protocol == role) & (rows.condition == cond)].points.max()
+                        both = rows[(rows.law == law) & (rows.protocol == role) & (rows.condition == cond)
+                                    & rows.cell.isin([cell, base])]
+                        assert len(both) < 2 or both[key].isna().any() or (both.points < full).any()
             st = rows[(rows.cell == cell) & (rows.law == law) & (rows.protocol == "stiffness")]
             done = st[st.status == "complete"]
             ratio = (done.commanded_mm_per_g / done.achieved_mm_per_g).to_numpy()

@@ -462,13 +462,20 @@ def summary(df, plan: Plan) -> dict:
                 for _, x in d.iterrows():
                     bx = b[b["condition"] == x["condition"]]
                     bv = bx[key].iloc[0] if len(bx) and key in bx else None
-                    v = {"rmse_mm": _f(x.get(key)), "ratio": _ratio(x.get(key), bv), "status": x["status"],
+                    # a ratio only of two whole conditions: a run stopped part-way has an RMSE over other waypoints
+                    if "points" in df:
+                        full = df.loc[(df["protocol"] == role) & (df["condition"] == x["condition"]), "points"].max()
+                        whole = bool(_f(x.get("points")) == _f(full) and len(bx) and _f(bx["points"].iloc[0]) == _f(full))
+                    else:
+                        whole = True
+                    v = {"rmse_mm": _f(x.get(key)), "ratio": _ratio(x.get(key), bv) if whole else None,
+                         "points": _f(x.get("points")), "status": x["status"],
                          "runaway": bool(x["runaway"]), "max_error_mm": _f(x.get("max_error_mm"))}
                     if role == "hold":
                         v["ideal_rmse_mm"] = _f(x.get("ideal_rmse_mm"))
                         v["spring_rmse_mm"] = _f(x.get("spring_rmse_mm"))
                         bi = bx["ideal_rmse_mm"].iloc[0] if len(bx) and "ideal_rmse_mm" in bx else None
-                        v["ideal_ratio"] = _ratio(x.get("ideal_rmse_mm"), bi)
+                        v["ideal_ratio"] = _ratio(x.get("ideal_rmse_mm"), bi) if whole else None
                     else:
                         v["first_lap_rmse_mm"] = _f(x.get("first_lap_rmse_mm"))
                     vals[x["condition"]] = v
@@ -552,7 +559,7 @@ def draw(summ: dict, path: Path) -> Path:
                             color="white" if v is not None and v > 0 and abs(math.log(max(min(v, 4), 0.25))) > 0.9
                             else "black")
             im = ax.imshow(np.ma.masked_invalid(M), cmap=cmap, norm=norm, aspect="auto")
-            ax.set_xticks(range(len(laws)), laws)
+            ax.set_xticks(range(len(laws)), laws, rotation=30, ha="right", rotation_mode="anchor")
             ax.set_yticks(range(len(cells)), cells)
             ax.grid(False)
             ax.set_title(title, fontsize=style.FONT_PT)
@@ -592,7 +599,8 @@ def markdown_tables(summ: dict) -> str:
         lines.append(f"| {law} | {t['runaways']} | {t['supervisor_stops']} | {t['runaways_not_stopped']} | {t['runs']} | "
                      f"{t['gains_within']}/{t['gains_admissible']} | {t['hold_cells_met']}/{t['hold_cells']} | "
                      f"{t['track_cells_met']}/{t['track_cells']} |")
-    lines += ["", "**Per cell and law** (ratios to the exact-model run with the same law; stiffness: achieved / "
+    lines += ["", "**Per cell and law** (ratios to the exact-model run with the same law, – where either run was "
+             "stopped before the condition's last waypoint; stiffness: achieved / "
              f"commanded at the gain farthest from 1, and how many of the gains run were within "
              f"{STIFFNESS_TOL:.0%}; R = run-aways, S = supervisor stops, of the runs):", "",
              "| cell | law | stiffness worst | gains within 15 % | hold 10 g | hold 20 g | track laps 2+ | R | S | runs |",
@@ -627,7 +635,8 @@ def markdown_tables(summ: dict) -> str:
             for k in ((summ["results"][c][law].get("stiffness") or {}).get("gains") or {}):
                 if k not in conds:
                     conds.append(k)
-    lines += ["", "**Stiffness per gain**: commanded K_nat,true + K_d along the loaded axis [N/m] at the pose held, "
+    lines += ["", "**Stiffness per gain**: commanded K_nat,true + K_d along the loaded axis [N/m] at the pose held "
+                  f"(each law's own; the column shows {laws[-1]}'s where it has one), "
                   "and achieved / commanded per law (`refused`: the controller's model does not admit the gain; "
                   "`inadmissible`: the true robot does not):", "",
               "| cell | gain | commanded [N/m] | " + " | ".join(laws) + " |",
@@ -638,7 +647,9 @@ def markdown_tables(summ: dict) -> str:
             for k, g in ((summ["results"][c][law].get("stiffness") or {}).get("gains") or {}).items():
                 gains.setdefault(k, {})[law] = g
         for k, per in gains.items():
-            cmd = next((g["commanded_n_m"] for g in per.values() if g.get("commanded_n_m")), None)
+            # at the pose the last law (in the file's order) with a number held: each law holds its own
+            cmd = next((per[law]["commanded_n_m"] for law in reversed(laws)
+                        if law in per and per[law].get("commanded_n_m") is not None), None)
             cells_txt = []
             for law in laws:
                 g = per.get(law)
