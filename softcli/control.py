@@ -318,7 +318,8 @@ class ComplianceController:
     def __init__(self, model, law: str = "observer", filter_tau_s: float = 0.15,
                  known_force=None, max_excursion_m: float = 0.03,
                  force_damping_m_per_n: float = 0.05, max_force_step_n: float = 0.05,
-                 allow_unreachable: bool = False, adaptive: AdaptiveSettings | dict | None = None):
+                 allow_unreachable: bool = False, adaptive: AdaptiveSettings | dict | None = None,
+                 gain_check: str = "model"):
         if law not in LAWS:
             raise InputError(f"law = {law!r}: allowed {', '.join(LAWS)}")
         self.model = model
@@ -334,6 +335,13 @@ class ComplianceController:
         self.p_ref = None
         # a reference out of the model's reach: hold the nearest admissible tip instead of refusing
         self.allow_unreachable = bool(allow_unreachable)
+        # gains are checked on the model's K_nat ("model"), or, under the adaptive law, admitted
+        # for the stiffest robot its bounds allow and checked on the measured K_nat ("measured")
+        if gain_check not in ("model", "measured"):
+            raise InputError(f"gain_check = {gain_check!r}: allowed model, measured")
+        if gain_check == "measured" and law != "adaptive":
+            raise InputError(f"gain_check = measured: only law adaptive measures the robot's stiffness (law = {law})")
+        self.gain_check = gain_check
         self.goal_m = None  # the tip the law aims at now (the supervisor's reference)
         self.supervisor = None
         # adaptive law: its settings and estimates (docs/control.md)
@@ -384,7 +392,7 @@ class ComplianceController:
         fr = self.model.forward(ik.pressures_bar, tip_force=self.known_force, compliance=True)
         self.C_ref = fr.compliance
         self.K_nat = natural_stiffness(fr.compliance)
-        if self.law == "adaptive":  # admissible on some robot the bounds allow; measured at run time
+        if self.gain_check == "measured":  # admissible on some robot the bounds allow; measured at run time
             check_gains(self.K_nat / self.adapt.compliance_ratio_min, K_d, where)
         else:
             check_gains(self.K_nat, K_d, where)

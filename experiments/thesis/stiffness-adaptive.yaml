@@ -12,7 +12,8 @@
 #
 # Softening gains, where the TRUE robot admits them: the thesis's k = -5 N/m laterally (K_nat,true is
 # 10-190 N/m there; the controller's model, 4-17 N/m, would refuse it at two of the four axis/pose pairs,
-# which the adaptive law checks on the measured stiffness instead). The thesis's k_z = -20 N/m is not here:
+# so `gain_check: measured` has the adaptive law check them on the stiffness it measures instead).
+# The thesis's k_z = -20 N/m is not here:
 # on the true robot K_nat + K_d is indefinite at (1.0, 0, 0) (smallest eigenvalue -3.3 N/m), and at
 # (0.8, 0, 0) it leaves 3.8 mm/g along z: 95-190 mm under 25-50 g, beyond the spring's 50 mm excursion bound.
 kind: stiffness
@@ -21,6 +22,7 @@ description: Thesis Tables 5-6 protocol under the adaptive law, on the identifie
 reference_data: data/thesis/measurements.yaml
 rig: {robot: configs/robot-thesis.yaml}
 law: adaptive
+gain_check: measured   # the softening gains are checked on the stiffness the law measures (below)
 repeats: 3
 hold_s: 10.0
 settle_fraction: 0.5

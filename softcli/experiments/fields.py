@@ -92,6 +92,11 @@ class Common(ConfigModel):
     # run even if no waypoint is reachable for the controller's model (the protocols as published,
     # run against a model that cannot reach them): each point gets the nearest admissible pressures
     allow_unreachable: bool = False
+    # which natural stiffness a gain must leave K_nat + K_d positive definite with: the controller's
+    # model (refused before anything moves), or, with law adaptive only, the robot's as the law
+    # measures it (admitted for the stiffest robot its bounds allow, stopped with exit 3 if the
+    # measured robot does not admit it; docs/control.md)
+    gain_check: Literal["model", "measured"] = "model"
     # divergence detection on every closed loop (docs/control.md, "The supervisor")
     supervisor: SupervisorSpec = Field(default_factory=SupervisorSpec)
 

@@ -25,12 +25,16 @@ def check_pressures(model, p, where):
         raise InputError(f"{where}: {e}") from None
 
 
-def check_gains_at(model, pressures, K, where, law=None):
-    """Refuse gains for which K_nat + K_d is not positive definite on the controller's model; under
-    the adaptive law, on the stiffest robot its bounds allow (it checks the measured one at run time)."""
+def check_gains_at(model, pressures, K, where, exp=None):
+    """Refuse gains for which K_nat + K_d is not positive definite on the controller's model; with
+    the experiment's `gain_check: measured` (adaptive law only), on the stiffest robot the adaptive
+    law's bounds allow: the law checks the robot's measured K_nat at run time (exit 3 if refused)."""
     fr = model.forward(pressures, compliance=True, warm=False)
     K_nat = natural_stiffness(fr.compliance)
-    if law == "adaptive":
+    if getattr(exp, "gain_check", "model") == "measured":
+        if exp.law != "adaptive":
+            raise InputError(f"gain_check = measured: only law adaptive measures the robot's stiffness "
+                             f"(law = {exp.law}); use gain_check: model")
         K_nat = K_nat / AdaptiveSettings().compliance_ratio_min
     check_gains(K_nat, np.diag(K), where)
 
@@ -108,7 +112,8 @@ def make_controller(ctx):
     """The experiment's compliance controller (its law, filter, reach rule) with its supervisor."""
     exp = ctx.exp
     ctl = ComplianceController(ctx.model, law=exp.law, filter_tau_s=exp.filter_tau_s,
-                               allow_unreachable=getattr(exp, "allow_unreachable", False))
+                               allow_unreachable=getattr(exp, "allow_unreachable", False),
+                               gain_check=getattr(exp, "gain_check", "model"))
     spec = getattr(exp, "supervisor", None)
     settings = SupervisorSettings(**spec.model_dump()) if spec is not None else SupervisorSettings()
     if settings.enabled:

@@ -57,7 +57,7 @@ class StiffnessKind(ExperimentKind):
             for k in c.gains_n_m:
                 K = np.zeros(3)
                 K[ax] = k
-                check_gains_at(model, c.pressures_bar, K, f" at configuration {c.name} (p = {c.pressures_bar} bar)", law=exp.law)
+                check_gains_at(model, c.pressures_bar, K, f" at configuration {c.name} (p = {c.pressures_bar} bar)", exp=exp)
                 for rep in range(exp.repeats):
                     out.append(Condition(id=f"{c.name}-k{k:g}-r{rep + 1}",
                                          label=f"{c.name} k_{c.axis}={k:g} #{rep + 1}",
