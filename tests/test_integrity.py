@@ -21,7 +21,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
-N = 12  # points per path
+N = 20  # points per path (a condition lasts over 2 s at --realtime: rows of a half-measured one reach the disk)
 
 
 def track_exp(name="integrity", n=N, dwell_s=0.1, radius_m=0.03):
@@ -81,8 +81,7 @@ def interrupted_run(tmp_path, sig=signal.SIGINT, after_conditions=1, exp=None, r
     try:
         assert wait_for(lambda: out.exists() and any(out.iterdir()), 120), "no run directory appeared"
         rd = only_run_dir(out)
-        assert wait_for(lambda: len(finished(rd)) >= after_conditions and
-                        (rd / "points.csv").stat().st_size > 0 and _rows(rd / "points.csv") > after_conditions * N, 120)
+        assert wait_for(lambda: _mid_condition(rd, after_conditions), 120)
         proc.send_signal(sig)
         proc.communicate(timeout=60)
     finally:
@@ -90,6 +89,15 @@ def interrupted_run(tmp_path, sig=signal.SIGINT, after_conditions=1, exp=None, r
             proc.kill()
             proc.communicate()
     return f, rd, proc
+
+
+def _mid_condition(rd: Path, after_conditions: int) -> bool:
+    """At least `after_conditions` finished and rows of the next one on disk, but not all of them: a
+    condition is being measured (rows are flushed about every second, so a condition's rows can all
+    appear at once, an instant before run.yaml marks it finished: that is not mid-condition)."""
+    done = len(finished(rd))
+    extra = _rows(rd / "points.csv") - done * N if (rd / "points.csv").is_file() else 0
+    return done >= after_conditions and 0 < extra <= N - 3  # a few points still to measure when the signal lands
 
 
 def _rows(path: Path) -> int:
