@@ -56,8 +56,40 @@ def identify(evidence=DEFAULT_EVIDENCE, config=None, root=".", progress=None) ->
     d["written"] = None
     out = {"schema": SCHEMA, "command": "softcli thesis", "identification": d, "counts": counts(d),
            "checks": checks(d, root=root, evidence=evidence),
-           "reconstruction": reconstruction_variants(d, evidence, root=root, progress=progress)}
+           "reconstruction": reconstruction_variants(d, evidence, root=root, progress=progress),
+           "avoidance_run": avoidance_run(d, root=root, progress=progress)}
     return plain(out)
+
+
+def avoidance_run(d: dict, root=".", progress=None) -> dict:
+    """experiments/thesis/avoidance.yaml's planar paths (circle, square; the helices are many times
+    longer) run on the simulated rig whose true robot is the identified one, the controller's model
+    configs/robot.yaml, the file's seed: the obstacle's displacement [mm] per path and strategy."""
+    import tempfile
+
+    import yaml
+
+    from .analysis.evidence import identified_config_text
+    from .experiments.runner import run_experiment
+    from .experiments.spec import experiment_from_dict
+
+    say = progress or (lambda m: None)
+    root = Path(root).resolve()
+    spec = yaml.safe_load((root / "experiments/thesis/avoidance.yaml").read_text())
+    spec["runs"] = [r for r in spec["runs"] if r["path"]["shape"] in ("circle", "square")]
+    spec["reference_data"] = str(root / "data/thesis/measurements.yaml")
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "robot-identified.yaml"
+        cfg.write_text(identified_config_text(d, DEFAULT_EVIDENCE))
+        spec["rig"] = {"robot": str(cfg)}
+        say("avoidance run (circle and square) on the identified robot")
+        exp = experiment_from_dict(spec, "experiments/thesis/avoidance.yaml (planar paths)")
+        res = run_experiment(exp, None, robot_cfg_path=root / "configs/robot.yaml", out=str(Path(tmp) / "runs"),
+                             progress=False, report=False)
+    conds = (res.get("summary") or {}).get("conditions") or {}
+    return {"status": res.get("status"), "paths": [r["path"]["name"] for r in spec["runs"]],
+            "displacement_mm": {c: v.get("obstacle_displacement_mm") for c, v in conds.items()},
+            "strategy": {c: v.get("strategy") for c, v in conds.items()}}
 
 
 # the reconstruction's unstated values: each other reading within its range (docs/thesis.md says why)
@@ -399,6 +431,7 @@ def render_blocks(t: dict) -> dict:
     B["unknowns"] = _unknowns_block(d, lim)
     # ---- checks
     B["checks"] = _checks_block(c)
+    B["avoidance-run"] = _avoidance_run_block(t.get("avoidance_run"), c)
     B["unstated"] = _unstated_block(c["unstated"])
     B["reconstruction"] = _reconstruction_block(t.get("reconstruction") or [], d)
     B["readme"] = _readme_block(d, c, hb, ha, lim)
@@ -500,6 +533,21 @@ def _checks_block(c) -> str:
     for name, f in s["files"].items():
         L.append(f"- `{name}`: hold_s = {_f(f['hold_s'])}, the deflection is the mean from {_f(f['averaged_from_s'])} s on "
                  f"({'after' if f['averages_after_settling'] else 'before'} the thesis's settling time).")
+    return "\n".join(L) + "\n"
+
+
+def _avoidance_run_block(a, c) -> str:
+    if not a:
+        return "Not run.\n"
+    L = [f"The planar paths of `avoidance.yaml` run on the identified robot (status {a['status']}): the obstacle's "
+         "displacement [mm], against the thesis's from its positions.", "",
+         "| path | strategy | softcli [mm] | thesis [mm] |", "| --- | --- | ---: | --- |"]
+    for cond, v in a["displacement_mm"].items():
+        path, strat = cond.rsplit("-", 1)
+        o = c["avoidance"].get(path, {})
+        th = (f"{_f(o['min_mm'])}–{_f(o['max_mm'])}" if strat == "none" else
+              (_f(o["softened_mm"]) if strat == "region" and o.get("softened_mm") is not None else "not reported"))
+        L.append(f"| {path} | {a['strategy'][cond]} | {_f(v)} | {th} |")
     return "\n".join(L) + "\n"
 
 

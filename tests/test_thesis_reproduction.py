@@ -170,6 +170,10 @@ def test_identification_is_identical_twice_on_a_cheap_subset(tmp_path):
 def test_checks_in_the_committed_json_are_what_the_code_computes_now(committed):
     now = thesis.checks(committed["identification"], root=ROOT)
     assert json.loads(json.dumps(now)) == committed["checks"]
+    # the avoidance run (not repeated here: minutes) covers the planar paths and all three strategies
+    a = committed["avoidance_run"]
+    assert a["status"] == "complete" and set(a["displacement_mm"]) == {
+        f"{p}-{s}" for p in ("circle", "square") for s in ("none", "region", "full")}
 
 
 def test_claims_about_the_reconstruction():
