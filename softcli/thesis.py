@@ -590,7 +590,16 @@ def _readme_block(d, c, hb, ha, lim) -> str:
             f"model's reach (IK error {_f(r['ik_error_min_mm'])}–{_f(r['ik_error_max_mm'])} mm), and "
             f"`stiffness-softening.yaml` is "
             + "; ".join(f"{'refused' if s['refused'] else 'admitted'} with {name} as the controller's model"
-                        for name, s in soft.items()) + ".\n")
+                        for name, s in soft.items()) + ". " + _issues_sentence(d) + "\n")
+
+
+def _issues_sentence(d) -> str:
+    its = (d.get("unknowns") or {}).get("issues") or []
+    dec = [f"{it['issue']}: {it['supported']}" for it in its if it.get("decided")]
+    und = [it["issue"] for it in its if not it.get("decided")]
+    return (f"Of the {len(its)} contradicted or unstated conditions, the rows decide {len(dec)} "
+            f"({'; '.join(dec) or 'none'}) and cannot tell the readings of the others apart "
+            f"({', '.join(und) or 'none'}).")
 
 
 # ----------------------------------------------------------------------------- documents
