@@ -31,6 +31,18 @@ class Interaction(Common):
     stages: list[Stage]
 
 
+def _push_window(df, force_column):
+    """The rows of a stage from its push on: a serial rig logs every frame it queued, including
+    those of the settling before the push (the pressures rising from the previous stage), which are
+    no part of the compliance; the simulated rig hands over only the frame at the push's start.
+    From one tracker frame (25 ms) before the first row with a force; every row if none has one."""
+    pushed = df.index[df[force_column].abs() > 0]
+    if len(pushed) == 0:
+        return df
+    t0 = float(df.loc[pushed[0], "t"]) - 0.025
+    return df[df["t"] >= t0 - 1e-9]
+
+
 def _times(v, k):
     return None if v is None else v * k
 
@@ -99,6 +111,7 @@ class InteractionKind(ExperimentKind):
         out = {}
         for cond, df in log.groupby("condition", sort=False):
             ax = cond.split("-")[-1]
+            df = _push_window(df, f"f{ax}")
             d = df[ax] - df[f"{ax}_ref"]
             f = df[f"f{ax}"]
             slope = float(np.polyfit(f, d, 1)[0] * 1e3) if f.abs().max() > 0 else float("nan")
