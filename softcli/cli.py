@@ -372,9 +372,9 @@ def summary_text(result: dict, kind_name: str | None) -> str:
 def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, resume, realtime, as_json, report,
               dry_run=False, allow_unreachable=False, overrides=(), tags=()):
     """Load the experiment (with its KEY=VALUE overrides, softcli.overrides), check its kind, then
-    dry-run it or run it. The run's subscribers record the overrides and tags in run.yaml and
-    index the finished run in the runs catalog of `out` (softcli.catalog)."""
-    from .overrides import load_with_overrides, record_subscriber, recorded_overrides
+    dry-run it or run it. run.yaml records the overrides and tags from the start; a subscriber
+    indexes the finished run in the runs catalog of `out` (softcli.catalog)."""
+    from .overrides import load_with_overrides, overrides_of, recorded_overrides, tags_of
 
     overrides = list(overrides or ())
     if resume is not None and not overrides:  # the experiment as first run: its recorded overrides again
@@ -396,7 +396,8 @@ def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, 
     res = run_experiment(exp, str(path), config, rig, out, seed, resume,
                          progress=(not as_json) and sys.stdout.isatty(), realtime=realtime,
                          rig_config=rig_config, report=report, allow_unreachable=allow_unreachable,
-                         subscribers=[record_subscriber(exp), index_subscriber(out)])
+                         subscribers=[index_subscriber(out)],
+                         record={"overrides": overrides_of(exp), "tags": tags_of(exp)})
     code = res.pop("exit_code", 0)
     if as_json:
         _emit_json(res)

@@ -290,30 +290,3 @@ def recorded_overrides(run_dir) -> list[str]:
     return [str(o) for o in found] if isinstance(found, list) else []
 
 
-def record_subscriber(exp):
-    """A run subscriber that writes the experiment's overrides and tags into the finished run's
-    run.yaml (`overrides:`, `tags:`) when the run engine has not recorded them itself; tags given
-    to a resume are added to those already there."""
-    overrides, tags = overrides_of(exp), tags_of(exp)
-
-    def subscriber(result: dict) -> None:
-        from .serialize import write_atomic
-
-        path = Path(result["run_dir"]) / "run.yaml"
-        try:
-            meta = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (OSError, yaml.YAMLError):
-            return
-        if not isinstance(meta, dict):
-            return
-        changed = False
-        if "overrides" not in meta:
-            meta["overrides"], changed = overrides, True
-        old = [str(t) for t in (meta.get("tags") or [])]
-        merged = old + [t for t in tags if t not in old]
-        if "tags" not in meta or merged != old:
-            meta["tags"], changed = merged, True
-        if changed:
-            write_atomic(path, yaml.safe_dump(meta, sort_keys=False))
-
-    return subscriber

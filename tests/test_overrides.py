@@ -109,13 +109,15 @@ def test_where_an_override_cannot_go_is_said():
 
 
 def test_recorded_overrides_are_what_a_resume_reapplies(tmp_path):
-    from softcli.overrides import record_subscriber, recorded_overrides
+    from softcli.experiments.runner import _record_provenance
+    from softcli.overrides import recorded_overrides
 
     run_dir = tmp_path / "run"
     run_dir.mkdir()
-    (run_dir / "run.yaml").write_text("status: complete\ntags: [old]\n")
     exp = load_with_overrides(EXP / "tracking.yaml", ["dwell_s=0.2"], tags=["new", "old"])
-    record_subscriber(exp)({"run_dir": str(run_dir)})
-    meta = yaml.safe_load((run_dir / "run.yaml").read_text())
-    assert meta == {"status": "complete", "tags": ["old", "new"], "overrides": ["dwell_s=0.2"]}
+    meta = {"tags": ["old"]}  # a resumed run's record: its tags so far
+    _record_provenance(meta, None, {"experiment": {}}, 0, set(), resumed=True,
+                       record={"overrides": overrides_of(exp), "tags": tags_of(exp)})
+    assert meta["tags"] == ["old", "new"] and meta["overrides"] == ["dwell_s=0.2"]
+    (run_dir / "run.yaml").write_text(yaml.safe_dump(meta))
     assert recorded_overrides(run_dir) == ["dwell_s=0.2"] and recorded_overrides(tmp_path) == []

@@ -74,10 +74,12 @@ def report_subscriber(result: dict) -> None:
 def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str = "sim", out: str = "results",
                    seed: int | None = None, resume: str | None = None, progress: bool = True,
                    realtime: bool = False, rig_config=None, report: bool = True,
-                   subscribers: Iterable[Subscriber] = (), allow_unreachable: bool = False) -> dict:
+                   subscribers: Iterable[Subscriber] = (), allow_unreachable: bool = False,
+                   record: dict | None = None) -> dict:
     """Execute an experiment; returns {"run_dir", "status", "summary"} (INTERFACES.md), plus
     "exit_code" when the run did not complete. Each subscriber is then called with that result;
-    report=True subscribes the report (figures and report.md).
+    report=True subscribes the report (figures and report.md). `record`: more of run.yaml, written
+    from the start (the CLI's `overrides` and `tags`; a resume's tags join those already there).
 
     robot_cfg_path / rig_config None: ./configs/robot.yaml and ./configs/rig-<rig>.yaml of the
     working directory, else the packaged ones (softcli.defaults). On the simulated rig the true
@@ -116,7 +118,7 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
             lock.acquire()
             reserve.hold()
             done, clock = _prepare_resume(run_dir, meta) if resume else (set(), None)
-            _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume), files=files)
+            _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume), files=files, record=record)
             write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
         except BaseException:
             signals.stop_now()
@@ -241,14 +243,15 @@ def _new_run_dir(out, name) -> Path:
         raise InputError(f"--out {out}: is a file, not a directory")
     run_dir = out / f"{stamp}-{name}"
     k = 1
-    while run_dir.exists():
-        k += 1
-        run_dir = out / f"{stamp}-{name}-{k}"
-    try:
-        run_dir.mkdir(parents=True)
-    except OSError as e:
-        raise InputError(f"--out {out}: cannot make the run directory there ({e.strerror or e})") from None
-    return run_dir
+    while True:
+        try:
+            run_dir.mkdir(parents=True)
+            return run_dir
+        except FileExistsError:  # another run of this name started in the same second: the next number
+            k += 1
+            run_dir = out / f"{stamp}-{name}-{k}"
+        except OSError as e:
+            raise InputError(f"--out {out}: cannot make the run directory there ({e.strerror or e})") from None
 
 
 def _prepare_resume(run_dir: Path, meta: dict) -> set:
@@ -281,7 +284,7 @@ def _files_used(exp_path, robot_path, rig_path, rig) -> dict:
     return files
 
 
-def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None) -> None:
+def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None, record=None) -> None:
     now = _dt.datetime.now().isoformat(timespec="seconds")
     meta.update({
         "softcli_version": __version__, "git_commit": git_commit(), "experiment_file": exp_path,
@@ -292,6 +295,10 @@ def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None) 
     })
     if resumed:
         meta.setdefault("resumed", []).append(now)
+    for key, value in (record or {}).items():
+        if key == "tags":  # a resume's tags join the run's own
+            value = list(dict.fromkeys([*(meta.get("tags") or []), *(value or [])]))
+        meta[key] = plain(value)
 
 
 class _RigSession:
