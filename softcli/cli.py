@@ -13,6 +13,8 @@ from typing import List, Optional, Tuple
 
 import typer
 
+from .completion import complete_device, complete_format  # light: the choices of two options below
+
 __all__ = ["app", "main", "user_errors", "split_vector_options", "text_table", "summary_text"]
 
 app = typer.Typer(
@@ -661,7 +663,8 @@ def workspace(
 @app.command()
 @user_errors
 def emulate(
-    device: str = typer.Argument(..., help="aurora, teensy, or both (one process, two ports)."),
+    device: str = typer.Argument(..., help="aurora, teensy, or both (one process, two ports).",
+                                 autocompletion=complete_device),
     rig_config: Optional[Path] = typer.Option(None, "--rig-config", help="Simulated rig behind the device (default "
                                               "./configs/rig-sim.yaml, else the packaged one)."),
     serial_config: Optional[Path] = typer.Option(None, "--serial-config", help="Registration to use (default "
@@ -701,7 +704,8 @@ def report(
     label: Optional[List[str]] = typer.Option(None, "--label", help="Legend label of each run, once per run, in order "
                                                                     "(default: the run directory names)."),
     fmt: Optional[List[str]] = typer.Option(None, "--format", help="Figure format, png, pdf or svg; repeat for "
-                                                                   "several (default png; pdf and svg are vectors)."),
+                                                                   "several (default png; pdf and svg are vectors).",
+                                     autocompletion=complete_format),
     dpi: Optional[int] = typer.Option(None, "--dpi", help="Resolution of the PNG figures [dots per inch], >= 300 "
                                                           "(default 300)."),
 ):

@@ -106,3 +106,9 @@ def test_format_and_experiment_files_complete(tmp_path, monkeypatch, capsys):
     code, out, _ = main(monkeypatch, capsys, env={"_SOFTCLI_COMPLETE": "complete_zsh",
                                                   "_TYPER_COMPLETE_ARGS": "softcli run experiments/thesis/tr"})
     assert code == 0 and '"experiments/thesis/tracking.yaml"' in out
+
+
+def test_emulate_and_report_complete_their_choices(monkeypatch, capsys):
+    assert bash_complete_here(monkeypatch, capsys, "softcli emulate ") == ["aurora", "teensy", "both"]
+    assert bash_complete_here(monkeypatch, capsys, "softcli emulate t") == ["teensy"]
+    assert bash_complete_here(monkeypatch, capsys, "softcli report RUN --format ") == ["png", "pdf", "svg"]
