@@ -673,6 +673,10 @@ class ComplianceController:
         return self.P_cmd
 
     def _step_seed(self, p_meas):
+        # its fixed point under a known load is the model's spring equilibrium: the supervisor's goal
+        dx = self._K_total_inv @ self._F_k
+        n = np.linalg.norm(dx)
+        self.goal_m = self.p_ref + (dx if n <= self.max_excursion_m else dx * (self.max_excursion_m / n))
         fr = self.model.forward(self.P_cmd, tip_force=self.known_force, compliance=True)
         F_d = self.K_d @ (p_meas - self.p_ref)
         target = self.p_ref - fr.compliance[:3, :3] @ F_d

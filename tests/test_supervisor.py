@@ -113,3 +113,21 @@ def test_a_forced_divergence_is_stopped_vented_within_2_s_with_every_row_kept(tm
     t_div = float(log["t"].to_numpy()[np.argmax(err > 5e-3)])
     assert err.max() > 5e-3
     assert float(log["t"].iloc[-1]) - t_div <= 2.0, (t_div, float(log["t"].iloc[-1]), meta["reason"])
+
+
+def test_the_seed_laws_goal_under_a_known_load_is_its_spring_equilibrium():
+    """A hold under a known 20 g pulley: the seed law aims at p_ref + (K_nat + K_d)^-1 F, not at
+    p_ref, so a loop that holds its spring is never taken for one that has left its goal."""
+    from softcli.control import ComplianceController
+    from softcli.model import RobotModel
+
+    m = RobotModel()
+    ctl = ComplianceController(m, law="seed")
+    p_ref = m.forward([0.5, 0.0, 0.0], warm=False).tip
+    ctl.set_reference(p_ref, [2.5, 0.0, 0.0])
+    F = np.array([0.02 * 9.81, 0.0, 0.0])
+    ctl.observe_load(F)
+    ctl.step(p_ref, None, 0.0)
+    want = p_ref + np.linalg.solve(ctl.expected_stiffness(), F)
+    np.testing.assert_allclose(ctl.goal_m, want, atol=1e-12)
+    assert np.linalg.norm(want - p_ref) > 0.02
