@@ -1,9 +1,7 @@
 # The robot identified by `softcli diagnose data/thesis/measurements.yaml` from summary evidence: the thesis model
 # (configs/robot.yaml) plus the effects below, fitted on the groups table6-config1, tracking-circle.
-# Held-out gap (geometric-mean factor of predicted / measured): 6.38 before, 3.67 after.
-#   stiffness_scale: factor = 3.26 ± 0.111
-#   axial_stiffness_scale: factor = 1.88 ± 0.21
-#   modulus_offset: delta_kpa = 13 ± 3.66
+# Held-out gap (geometric-mean factor of predicted / measured, over the rows with a steady state): 2.53 before, 1.68 after.
+#   stiffness_scale: factor = 3.28 ± 1.15
 robot:
   length_m: 0.115
   outer_radius_m: 0.0115
@@ -51,8 +49,4 @@ solver:
   extensible: true
 effects:
   stiffness_scale:
-    factor: 3.25556
-  axial_stiffness_scale:
-    factor: 1.8767
-  modulus_offset:
-    delta_kpa: 12.991
+    factor: 3.27505
