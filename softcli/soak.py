@@ -211,7 +211,49 @@ def _figures(res: dict, soak_dir: Path, samples: list, wall_s: float, duration_s
         "memory": mem, "memory_samples": samples,
     }
     write_atomic(soak_dir / "soak.json", json.dumps(plain(figures), indent=2))
+    if len(log):
+        soak_figure(figures, log, soak_dir / "soak.png")
     return figures
+
+
+def soak_figure(fig_data: dict, log, path: Path) -> Path:
+    """Two panels over the soak's time: both processes' resident memory [MB], and the tracker
+    frames missing so far (cumulative, with the watchdog vents and retries in the title)."""
+    import matplotlib
+
+    from .report import style
+
+    samples = fig_data.get("memory_samples") or []
+    frames = np.asarray(log["frame"].to_numpy(float))
+    t = np.asarray(log["t"].to_numpy(float))
+    order = np.argsort(t)
+    t, frames = t[order], frames[order]
+    missing = np.concatenate([[0], np.cumsum(np.maximum(np.diff(frames) - 1, 0))]) if len(frames) else np.array([])
+    with matplotlib.rc_context(style.STYLE):
+        fig = style.new_figure(style.DOUBLE, 2.8)
+        ax_m, ax_f = fig.subplots(1, 2)
+        mem = fig_data.get("memory") or {}
+        for key, label, colour in (("host", "host (softcli run)", style.OKABE_ITO["blue"]),
+                                   ("emulator", "emulators", style.OKABE_ITO["orange"])):
+            start = (mem.get(key) or {}).get("start_kb")
+            pts = [(x["t_s"] / 60, (x[f"{key}_kb"] - start) / 1024) for x in samples
+                   if x.get(f"{key}_kb") is not None and start is not None]
+            if pts:
+                ax_m.plot(*zip(*pts), color=colour, label=f"{label}, from {start / 1024:.0f} MB")
+        ax_m.axhspan(-5, 5, color=style.OKABE_ITO["bluish green"], alpha=0.12, lw=0, label="within 5 MB")
+        ax_m.set_ylim(-8, 8)
+        ax_m.set_xlabel("wall time [min]")
+        ax_m.set_ylabel("resident memory - start [MB]")
+        ax_m.legend(loc="lower right")
+        style.set_title(ax_m, "memory of both processes (start: after start-up)")
+        ax_f.plot(t / 60, missing, color=style.OKABE_ITO["vermillion"])
+        ax_f.set_xlabel("rig time [min]")
+        ax_f.set_ylabel("tracker frames missing, cumulative")
+        fr = fig_data["frames"]
+        style.set_title(ax_f, f"{fr['missing']} of {fr['expected']} frames missing; "
+                              f"{fig_data.get('watchdog_vents')} watchdog vents")
+        style.save(fig, path, ("png",))
+    return path
 
 
 def _emulator_report(path: Path) -> dict:

@@ -81,8 +81,47 @@ def test_short_soak_over_the_emulators(tmp_path):
     # the tracker's frame numbers advance at 40 Hz of the logged span
     assert abs(fr["expected"] - fig["frames_expected_at_40hz"]) <= 0.05 * fr["expected"] + 2
     soak_json = next(tmp_path.glob("*-soak/soak.json"))
+    assert (soak_json.parent / "soak.png").stat().st_size > 10_000  # the figure of memory and missing frames
     assert json.loads(soak_json.read_text())["frames"] == fr
     assert fig["memory"]["emulator"]["start_kb"] > 0
     # the emulator's own count on exit: it heard the loop, and its watchdog never vented
     assert fig["emulator"]["teensy_commands"] >= fr["recorded"] / 2
     assert fig["watchdog_vents"] == 0
+
+
+def _table(md: str) -> dict:
+    """The `| what | value |` rows after the soak-figures marker of docs/soak.md."""
+    block = md.split("<!-- soak-figures", 1)[1].split("\n\n", 1)[0]
+    rows = {}
+    for line in block.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 2 and cells[0] not in ("what", "---"):
+            rows[cells[0]] = cells[1]
+    return rows
+
+
+def test_docs_quote_the_committed_soak():
+    md = (ROOT / "docs" / "soak.md").read_text()
+    d = json.loads((ROOT / "data" / "soak" / "soak-1h.json").read_text())
+    rows, fr, mem, io = _table(md), d["frames"], d["memory"], d["io"]
+    assert rows["status"] == d["status"] == "complete"
+    assert rows["logged span"] == f"{d['logged_span_s']} s"
+    assert int(rows["tracker frames expected (first to last)"]) == fr["expected"]
+    assert int(rows["frames recorded"]) == fr["recorded"]
+    assert int(rows["frames missing"]) == fr["missing"] == d["tracker_frames_skipped"]
+    assert int(rows["gaps"]) == fr["gaps"]
+    assert rows["longest gap"] == f"{fr['longest_gap_frames']} frames"
+    assert int(rows["watchdog vents (the emulator's count)"]) == d["emulator"]["watchdog_vents"] == d["watchdog_vents"]
+    assert rows["retries (Teensy / Aurora)"] == f"{io['teensy']['retries']} / {io['aurora']['retries']}"
+    assert int(rows["SETR exchanges (set and read in one)"]) == io["teensy"]["setr"]
+    assert rows["host memory drift after start-up"] == f"{mem['host']['drift_kb']:.0f} kB"
+    assert rows["emulator memory drift after start-up"] == f"{mem['emulator']['drift_kb']:.0f} kB"
+    # the prose's figures, from the same record
+    assert f"{100 * fr['missing'] / fr['expected']:.2f} %" in md
+    assert f"{io['teensy']['setr']:,}".replace(",", " ") in md
+    short = json.loads((ROOT / "data" / "soak" / "soak-2min-loaded.json").read_text())["frames"]
+    assert (f"<!-- soak-2min --> {short['missing']} of {short['expected']} frames, in gaps of at most "
+            f"{short['longest_gap_frames']} frame") in md
+    # the record is what the soak's own counting makes of its memory samples
+    again = memory_drift_kb(d["memory_samples"], skip_s=60.0)
+    assert again["host"]["drift_kb"] == mem["host"]["drift_kb"]
