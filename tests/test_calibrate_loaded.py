@@ -252,3 +252,31 @@ def test_bad_types_in_the_loaded_stage_are_refused_by_the_schema():
         short_experiment({"poses_bar": [[0.5, 0, 0]], "directions": ["up"]})
     with pytest.raises(Exception, match="loads_g"):
         short_experiment({"poses_bar": [[0.5, 0, 0]], "loads_g": [-5]})
+
+
+def test_docs_quote_the_committed_thesis_rig_calibration():
+    """docs/calibration.md's thesis-rig table is data/calibration/thesis-rig.json (the command's
+    own output), and its errors are against the rig's true robot as configs/robot-thesis.yaml has it."""
+    import json
+    import re
+    from pathlib import Path
+
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    d = json.loads((root / "data" / "calibration" / "thesis-rig.json").read_text())
+    md = (root / "docs" / "calibration.md").read_text()
+    block = md.split("<!-- thesis-rig", 1)[1].split("\n\n", 1)[0]
+    truth = (yaml.safe_load((root / "configs" / "robot-thesis.yaml").read_text())["effects"])
+    true_s = truth["stiffness_scale"]["factor"]
+    true_a = (truth.get("axial_stiffness_scale") or {}).get("factor", 1.0)
+    for name, true in (("stiffness_scale", true_s), ("axial_stiffness_scale", true_a)):
+        sc = d["absolute_stiffness"]["scales"][name]
+        row = next(line for line in block.splitlines() if line.startswith(f"| {name} |"))
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert float(cells[1]) == pytest.approx(sc["factor"], abs=5e-5)
+        assert float(cells[2]) == pytest.approx(true)
+        err = 100 * (sc["factor"] - true) / true
+        assert cells[3].replace("−", "-") == f"{err:+.2f} %"
+        assert abs(err) < 5.0  # the acceptance: within 5 % of the rig's truth
+        assert re.match(rf"{sc['sigma']:.4f} \({sc['rel_sigma_pct']:.2f} %\)", cells[4])
