@@ -27,3 +27,15 @@ def test_markdown_table_rows():
     judged = {"rows": [{"configuration": "x-p1", "gain_n_m": -5.0, "slope_mm_per_g": 0.82441, "true_mm_per_g": 0.82071,
                         "slope_over_true": 0.82441 / 0.82071, "model_mm_per_g": None}]}
     assert markdown_table(judged).splitlines()[-1] == "| x-p1 | -5 | 0.8244 | 0.8207 | 1.005 | (indefinite) |"
+
+
+def test_docs_control_quotes_the_committed_judgement():
+    import json
+
+    d = json.loads((ROOT / "data" / "control" / "thesis-adaptive.json").read_text())
+    md = (ROOT / "docs" / "control.md").read_text()
+    block = md.split("<!-- thesis-adaptive", 1)[1].split("-->", 1)[1].strip().split("\n\n", 1)[0]
+    assert block == markdown_table(d)
+    assert f"Every slope is within {d['worst_deviation_pct']:.1f} % of K_nat,true + K_d (r^2 >= {d['min_r2']:.3f})" in md
+    assert d["worst_deviation_pct"] < 15.0  # issue 20's acceptance on the thesis robot
+    assert all(abs(r["slope_over_true"] - r["slope_mm_per_g"] / r["true_mm_per_g"]) < 1e-12 for r in d["rows"])

@@ -39,16 +39,19 @@ def true_expected(model, pressures_bar, axis: str, gain_n_m: float) -> float:
 
 def judge_run(run_dir, true_robot) -> dict:
     """Per configuration and gain: the run's pooled slope, the true robot's K_nat + K_d compliance
-    and the controller model's (the summary's `expected_mm_per_g`), all in mm/g, and their ratio."""
+    and the controller model's (the robot run.yaml records), both at the pressures the loop held
+    unloaded, in mm/g (None where K_nat + K_d is not positive definite), and slope / true."""
     import pandas as pd
+    import yaml
 
-    from ..config import load_robot_config
+    from ..config import load_robot_config, robot_config_from_dict
     from ..model import RobotModel
 
     run_dir = Path(run_dir)
     pts = pd.read_csv(run_dir / "points.csv")
     summary = json.loads((run_dir / "summary.json").read_text())["configurations"]
     model = RobotModel(load_robot_config(true_robot))
+    controller = RobotModel(robot_config_from_dict(yaml.safe_load((run_dir / "run.yaml").read_text())["robot"]))
     rows = []
     for (cfg, k), df in pts.groupby(["configuration", "gain_n_m"], sort=False):
         unloaded = df[df["load_g"] == 0]
@@ -56,10 +59,10 @@ def judge_run(run_dir, true_robot) -> dict:
         axis = str(df["axis"].iloc[0])
         s = summary[cfg]["gains"][f"{k:g}"]
         true = true_expected(model, P, axis, float(k))
-        expected_model = float(df["expected_mm_per_g"].iloc[0])
+        expected_model = true_expected(controller, P, axis, float(k))
         rows.append({"configuration": cfg, "axis": axis, "gain_n_m": float(k), "slope_mm_per_g": s["compliance_mm_per_g"],
                      "r2": s["r2"], "true_mm_per_g": true, "slope_over_true": s["compliance_mm_per_g"] / true,
-                     "model_mm_per_g": expected_model if expected_model > 0 else None,
+                     "model_mm_per_g": expected_model if np.isfinite(expected_model) else None,
                      "held_pressures_bar": [float(x) for x in P]})
     ratios = [r["slope_over_true"] for r in rows if np.isfinite(r["slope_over_true"])]
     return {"run": run_dir.name, "true_robot": str(true_robot), "rows": rows,
