@@ -176,6 +176,8 @@ def load(data: dict, source: str, base_dir: Path) -> Plan:
             for law in spec.laws:
                 d = copy.deepcopy(protocols[role]["experiment"])
                 d["law"] = law
+                if law == "adaptive":  # every gain the TRUE robot admits: checked on the stiffness it measures
+                    d.setdefault("gain_check", "measured")
                 d["rig"] = {**(d.get("rig") or {}), **cell["rig"]}
                 adapters.check_experiment(d, f"{source}: laws = {law!r}, cells.{cname}, protocols.{role}")
                 exps.append(d)
