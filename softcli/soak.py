@@ -23,7 +23,6 @@ import datetime as _dt
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -34,7 +33,7 @@ import numpy as np
 import yaml
 
 from .errors import HardwareError, InputError
-from .rig.emulate import rss_kb
+from .rig.emulate import rss_kb, stop_process
 from .serialize import plain, write_atomic
 
 __all__ = ["run_soak", "rss_kb", "frame_gaps", "soak_experiment", "memory_drift_kb"]
@@ -132,13 +131,7 @@ def _start_emulators(seed: int, rig_sim_config, log_path: Path):
 
 
 def _stop_emulators(proc, err) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_process(proc)
     err.close()
 
 

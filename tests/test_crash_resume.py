@@ -22,6 +22,7 @@ import serial
 import yaml
 
 from softcli.rig import ndi
+from softcli.rig.emulate import stop_process
 
 REPO = Path(__file__).resolve().parents[1]
 N_POINTS = 6
@@ -42,12 +43,7 @@ def emulators(tmp_path):
         assert all(p.startswith("/dev/") for p in ports), f"no ports printed: {proc.stderr.read()[-2000:]}"
         yield ports
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_process(proc)
 
 
 def deaf_at_9600(port: str) -> bool:

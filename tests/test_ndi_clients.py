@@ -23,6 +23,7 @@ nditracker = pytest.importorskip("sksurgerynditracker.nditracker")
 
 from softcli.rig import ndi  # noqa: E402
 from softcli.rig.aurora_emulator import serve_aurora  # noqa: E402
+from softcli.rig.emulate import stop_process
 
 REPO = Path(__file__).resolve().parents[1]
 FRAMES = 100
@@ -40,12 +41,7 @@ def emulator_port(tmp_path_factory):
         assert path.startswith("/dev/"), f"no port printed; stderr: {proc.stderr.read()[-2000:]}"
         yield path
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_process(proc)
 
 
 def _bring_up(path):

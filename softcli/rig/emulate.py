@@ -186,6 +186,20 @@ def emulator_report(servers) -> dict:
     return out
 
 
+def stop_process(proc, timeout_s: float = 10.0) -> None:
+    """End an emulator child process: SIGTERM (it closes its ports and reports), then SIGKILL if it
+    has not exited within timeout_s. Nothing happens to a process that has already exited."""
+    import subprocess
+
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def rss_kb(pid: int | str = "self") -> float | None:
     """Resident memory of a process [kB] from /proc (None where there is no /proc or no process)."""
     try:
