@@ -131,24 +131,38 @@ def test_old_firmware_reads_with_get_after_every_set(tmp_path, emulators, opened
 
 
 # ---- 2. the watchdog is fed whenever the robot is pressurised ----------------------------------
-def test_computation_while_pressurised_does_not_starve_the_watchdog(tmp_path, emulators):
+def test_computation_while_pressurised_does_not_starve_the_watchdog(tmp_path):
     """Was: the Teensy heard nothing while the main thread computed (a first forward, a numba
-    compilation) and vented at watchdog_ms 300. The keep-alive thread feeds it meanwhile."""
-    from softcli.rig.serial_rig import SerialRig
+    compilation) and vented at watchdog_ms 300. The keep-alive thread feeds it meanwhile.
 
-    path, backend, servers = emulators(watchdog_ms=300)
-    with SerialRig.from_config(path) as rig:
-        rig.set_pressures([0.6, 0.0, 0.0])
-        t_end = time.monotonic() + 1.5
-        x = 0
-        while time.monotonic() < t_end:  # 1.5 s of pure-Python work on the main thread, no rig call
-            x += 1
-        rig.set_pressures([0.6, 0.0, 0.0])  # would be ERR 5 after a watchdog vent
-        time.sleep(0.1)
-        p = rig.measured_pressures()
-        assert p[0] > 0.5
-    assert teensy_of(servers).watchdog_vents == 0
-    assert rig.io_stats()["teensy"]["keepalive_feeds"] >= 5
+    The emulators run in their own process, as a real Teensy has its own clock: in this process
+    the busy main thread would also starve the emulator's thread of the GIL, and the emulator
+    would then judge the silence by when it got round to reading bytes that arrived in time."""
+    from softcli.rig.serial_rig import SerialRig
+    from softcli.soak import _emulator_report, _serial_config, _start_emulators, _stop_emulators
+
+    proc, err, aurora, teensy = _start_emulators(SEED, None, tmp_path / "emulator.log")
+    try:
+        cfg = _serial_config(aurora, teensy)
+        cfg["teensy"]["watchdog_ms"] = 300
+        cfg["load_link"] = None
+        path = tmp_path / "rig-serial.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        with SerialRig.from_config(path) as rig:
+            rig.set_pressures([0.6, 0.0, 0.0])
+            t_end = time.monotonic() + 1.5
+            x = 0
+            while time.monotonic() < t_end:  # 1.5 s of pure-Python work on the main thread, no rig call
+                x += 1
+            rig.set_pressures([0.6, 0.0, 0.0])  # would be ERR 5 after a watchdog vent
+            time.sleep(0.1)
+            p = rig.measured_pressures()
+            assert p[0] > 0.5
+            feeds = rig.io_stats()["teensy"]["keepalive_feeds"]
+    finally:
+        _stop_emulators(proc, err)
+    assert _emulator_report(tmp_path / "emulator.log")["watchdog_vents"] == 0
+    assert feeds >= 5
 
 
 def test_watchdog_300_ms_holds_through_a_stiffness_test_with_slow_operator_and_busy_machine(
