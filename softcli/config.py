@@ -16,6 +16,7 @@ from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fi
 
 from .shipped import PACKAGE_ROOT  # the repository, or the defaults an installed wheel ships
 from .effects import EFFECTS, Parameter
+from .units import G_ACC
 
 __all__ = ["ConfigError", "Invalid", "ConfigModel", "number", "integer", "list_of", "Finite",
            "Angle", "Length", "NonNegLength", "Vec3", "Robot", "Group", "Chambers", "Modulus", "Solver",
@@ -130,7 +131,7 @@ class Robot(ConfigModel):
     lumen_radius_m: NonNegLength = 0.005
     density_kg_m3: number(gt=0, unit="kg/m^3") = 1070.0
     poisson_ratio: number(ge=0, le=0.5) = 0.5
-    gravity_m_s2: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 9.81])
+    gravity_m_s2: Vec3 = Field(default_factory=lambda: [0.0, 0.0, G_ACC])  # the robot's one gravity (softcli.units)
     pressure_max_bar: number(gt=0, le=10, unit="bar, gauge") = 2.0
 
     @model_validator(mode="after")

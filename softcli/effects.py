@@ -8,8 +8,10 @@ PyElastica's `NoForces`, the base class's hooks do nothing, and an effect overri
 its kind:
 
   static  `apply_robot(params, robot)`: changes the robot itself, the packed arrays that
-          `softcli.model.RobotModel` hands the solver core (`RobotParams`). Applied in `chain`
-          order (the chamber layout first, then what scales it).
+          `softcli.model.RobotModel` hands the solver core (`RobotParams`), slot by slot as
+          softcli.core.layout names them. Applied in `chain` order (the chamber layout first,
+          then what scales it). An effect that turns `robot.gravity` turns every weight: the
+          rod's, the tip masses' and hung loads' (they are computed after the whole chain).
   time    a filter along time, at one `stage`: "pressure" (between the pressure given and the
           pressure the chambers see, before the statics) or "deflection" (on the tip deflection
           from the rest pose, after the statics). `advance(params, state, x, dt)` steps it online
@@ -55,11 +57,17 @@ class Parameter:
 class RobotParams:
     """The packed robot of one model, in the solver core's units, that static effects change.
 
-    geo = [L, kse_hat(3), kbt_hat(3), w(3)] (K_se = E kse_hat, K_bt = E kbt_hat, w = rho A g);
-    gfz (G,), gl (G, 3): axial fluid force and fluid moment per Pa of each group; elaw: E(p)
-    (see softcli.core.kernels). gain: delivered / commanded pressure; tip_force: a constant tip
-    load [N]; tip_offset: the tracked point in the tip frame [m]. `section(rotation_deg)` rebuilds
-    geo[1:7], gfz and gl from the chamber layout turned by that angle.
+    geo and elaw: the packed rod and modulus law, slot by slot as softcli.core.layout names them
+    (K_se = E kse_hat, K_bt = E kbt_hat, w = rho A g); gfz (G,), gl (G, 3): axial fluid force and
+    fluid moment per Pa of each group. gain: delivered / commanded pressure; tip_force: a constant
+    tip load [N] that is not a weight; tip_mass_kg: masses carried at the tip; tip_offset: the
+    tracked point in the tip frame [m]. `section(rotation_deg)` rebuilds kse_hat, kbt_hat, gfz and
+    gl from the chamber layout turned by that angle.
+
+    gravity [m/s^2, base frame] is the robot's one gravity vector: an effect may turn it, and every
+    weight follows it. `weights()` (called once every static effect is applied) writes the rod's
+    weight per length into geo and returns the constant tip force with the tip masses' weight, so
+    self-weight, tip masses and hung loads (RobotModel.gravity_m_s2) all use the final vector.
     """
 
     geo: np.ndarray
@@ -70,13 +78,26 @@ class RobotParams:
     pressure_max_bar: float
     e_kpa: object                      # E [kPa] of the config's law at a scalar pressure [bar]
     section: object                    # rotation_deg -> (kse_hat, kbt_hat, gfz, gl)
+    mass_per_length_kg_m: float = 0.0  # rho A: the rod's weight per length is this times gravity
     gain: float = 1.0
     tip_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tip_mass_kg: float = 0.0
     tip_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def rotate_chambers(self, angle_deg: float) -> None:
+        from .core import layout as lay  # here, not at the top: softcli.core's import is not free (see there)
+
         kse, kbt, self.gfz, self.gl = self.section(angle_deg)
-        self.geo[1:4], self.geo[4:7] = kse, kbt
+        self.geo[lay.GEO_KSE_S], self.geo[lay.GEO_KBT_S] = kse, kbt
+
+    def weights(self) -> np.ndarray:
+        """Write the rod's weight per length (rho A g) into geo; the constant tip force [N] with the
+        weight of the tip masses, both along the robot's gravity as it stands now."""
+        from .core import layout as lay
+
+        g = np.asarray(self.gravity, dtype=float).reshape(3)
+        self.geo[lay.GEO_W_S] = self.mass_per_length_kg_m * g
+        return np.asarray(self.tip_force, dtype=float).reshape(3) + self.tip_mass_kg * g
 
 
 @dataclass
@@ -268,7 +289,9 @@ class ModulusOffset(EffectSpec):
         if e_lo <= 0:
             raise InputError(f"effects.modulus_offset.delta_kpa = {dE:g}: makes E(p) = {e_lo:.4g} kPa "
                              f"<= 0 within 0..{robot.pressure_max_bar:g} bar")
-        robot.elaw[5] += dE
+        from .core import layout as lay
+
+        robot.elaw[lay.ELAW_DELTA] += dE
 
 
 class ChamberRotation(EffectSpec):
@@ -304,7 +327,7 @@ class TipMass(EffectSpec):
     labels, lower, upper, scale, step, starts = ("grams",), (0.0,), (200.0,), (1.0,), (1e-3,), ((0.0,),)
 
     def apply_robot(self, params, robot):
-        robot.tip_force = robot.tip_force + float(params.get("grams", 0.0)) * 1e-3 * robot.gravity
+        robot.tip_mass_kg += float(params.get("grams", 0.0)) * 1e-3  # weighs along the robot's gravity
 
 
 class StiffnessScale(EffectSpec):
@@ -326,7 +349,9 @@ class StiffnessScale(EffectSpec):
 
     def apply_robot(self, params, robot):
         f = float(params.get("factor", 1.0))
-        robot.geo[1:7] *= f
+        from .core import layout as lay
+
+        robot.geo[lay.GEO_STIFF_S] *= f
         robot.gfz = robot.gfz * f
         robot.gl = robot.gl * f
 
@@ -342,7 +367,9 @@ class AxialStiffnessScale(EffectSpec):
         return {"factor": r(x[0], 5)}
 
     def apply_robot(self, params, robot):
-        robot.geo[3] *= float(params.get("factor", 1.0))
+        from .core import layout as lay
+
+        robot.geo[lay.GEO_KSE_AXIAL] *= float(params.get("factor", 1.0))
 
 
 class TipOffset(OffsetMm):

@@ -15,6 +15,7 @@ from time import perf_counter as _clock
 import numpy as np
 
 from .config import RobotConfig, load_robot_config
+from .core.layout import GEO_STIFF_S, GEO_W_S, pack_elaw, pack_geo
 from .effects import RobotParams, in_chain
 from .errors import InputError
 from .units import BAR
@@ -129,10 +130,14 @@ class RobotModel:
         robot = self._packed_robot()
         for effect, params in in_chain(self.cfg.effects or {}, "static"):
             effect.apply_robot(params, robot)
+        # the weights last, along the gravity the effects leave: the rod's into geo, the tip masses'
+        # into the constant tip force (the tip_mass effect); hung loads read gravity_m_s2
+        tip_force = robot.weights()
         self.robot = robot
+        self.gravity_m_s2 = np.array(robot.gravity, float).reshape(3)  # the robot's one gravity vector
         self.geo, self.gfz, self.gl, self.elaw = robot.geo, robot.gfz, robot.gl, robot.elaw
         self._gain = float(robot.gain)
-        self._F0 = np.array(robot.tip_force, float)  # e.g. the tip_mass effect: a weight at the tip
+        self._F0 = np.array(tip_force, float)  # e.g. the tip_mass effect: a weight at the tip
         self.tip_offset_m = np.array(robot.tip_offset, float)  # the tracked point in the tip frame
         self._offset = bool(np.any(self.tip_offset_m != 0.0))
         self.n_groups = len(self.gfz)
@@ -148,7 +153,7 @@ class RobotModel:
         self._m0_cold = np.zeros(3)
         self._m0_try = np.zeros(3)
         self._M0 = np.zeros(3)  # never written: the kernels only read F and M
-        self._wL = self.geo[7:10] * self.length_m  # n(0) from the rod's weight
+        self._wL = self.geo[GEO_W_S] * self.length_m  # n(0) from the rod's weight
         self._F0_base = self._F0 + self._wL
         self._kernel_s = 0.0  # time inside the forward kernel of the last forward call [s]
         self._ik_P = np.zeros(self.n_groups)
@@ -194,14 +199,12 @@ class RobotModel:
         kse, kbt, gfz, gl = section(0.0)
         m = self.cfg.modulus
         const = m.law == "constant"
-        elaw = np.array(
-            [1.0 if const else 0.0,
-             m.a_kpa or 0.0, m.b_kpa or 0.0, m.c or 0.0, m.d_per_bar or 0.0,
-             m.delta_kpa, (m.constant_kpa or 0.0) if const else 0.0,
-             0.0 if m.pressure == "max" else 1.0])
-        geo = np.array([rb.length_m, *kse, *kbt, *(rb.density_kg_m3 * self.area_m2 * g)])
+        elaw = pack_elaw(m.law, m.a_kpa or 0.0, m.b_kpa or 0.0, m.c or 0.0, m.d_per_bar or 0.0, m.delta_kpa,
+                         (m.constant_kpa or 0.0) if const else 0.0, m.pressure)
+        rho_a = rb.density_kg_m3 * self.area_m2
+        geo = pack_geo(rb.length_m, kse, kbt, rho_a * g)  # the weight again by RobotParams.weights()
         return RobotParams(geo=geo, gfz=gfz, gl=gl, elaw=elaw, gravity=g, pressure_max_bar=self.pressure_max_bar,
-                           e_kpa=m.e_kpa, section=section)
+                           e_kpa=m.e_kpa, section=section, mass_per_length_kg_m=rho_a)
 
     @classmethod
     def from_file(cls, path: str | Path | None = None, steps: int | None = None) -> "RobotModel":
@@ -370,7 +373,7 @@ class RobotModel:
         from .core.kernels import modulus
 
         E = modulus(result.pressures_bar * BAR * self._gain, self.elaw, np.empty(self.n_groups))
-        c0 = 1.0 / (E * self.geo[1:7])
+        c0 = 1.0 / (E * self.geo[GEO_STIFF_S])
         st = result.centreline
         pL = st[-1, 0:3]
         h = self.length_m / self.steps

@@ -76,13 +76,15 @@ def _as_config(robot_cfg):
 class _ConstantModulus:
     """The robot of `cfg` with a constant E that can be changed between solves.
 
-    The packed modulus law of RobotModel (`elaw`) is edited in place, which keeps the warm
-    starts along a search and costs one forward solve (~30 us) per candidate; if that layout
-    ever changes, a fresh constant-E model is built per candidate instead (slower, same answer).
+    The packed modulus law of RobotModel (`elaw`) is edited in place at its constant-E slot
+    (softcli.core.layout.ELAW_CONSTANT), which keeps the warm starts along a search and costs one
+    forward solve (~30 us) per candidate; should the probe below find that slot not to set E, a
+    fresh constant-E model is built per candidate instead (slower, same answer).
     """
 
     def __init__(self, cfg):
         from ..config import robot_config_from_dict
+        from ..core.layout import ELAW_CONSTANT
         from ..model import RobotModel
 
         d = copy.deepcopy(cfg.to_dict())
@@ -94,10 +96,11 @@ class _ConstantModulus:
         self.model = self._make(d)
         self.G = self.model.n_groups
         self._fast = False
+        self._slot = ELAW_CONSTANT
         try:
             probe = np.zeros(self.G)
             ok0 = abs(self.model.modulus_kpa(probe) - E0) < 1e-9
-            self.model.elaw[6] = 321.0
+            self.model.elaw[ELAW_CONSTANT] = 321.0
             self._fast = ok0 and abs(self.model.modulus_kpa(probe) - 321.0) < 1e-9
         except Exception:  # pragma: no cover - the packed layout moved
             self._fast = False
@@ -108,7 +111,7 @@ class _ConstantModulus:
         if self.E == e_kpa:
             return
         if self._fast:
-            self.model.elaw[6] = e_kpa
+            self.model.elaw[self._slot] = e_kpa
         else:  # pragma: no cover - see the class docstring
             self._cfg_dict["modulus"]["constant_kpa"] = float(e_kpa)
             self.model = self._make(self._cfg_dict)

@@ -2,17 +2,20 @@
 
 Everything compiled lives in this one file on purpose: numba's on-disk cache is keyed on the
 source file of each function, so a kernel that inlines a helper from another file would keep a
-stale copy of it after an update. No classes, no I/O, no imports from the rest of softcli.
+stale copy of it after an update. No classes, no I/O, no imports from the rest of softcli but the
+slot names of softcli.core.layout (plain integers, compiled in as constants; `_WRITTEN_FOR` below
+ties this file to the layout it was compiled against).
 
 State along the rod (15 floats): p (0:3), R row-major (3:12), m (12:15), all in the base frame.
 n(s) is not integrated: with gravity as the only distributed load n(s) = n0 - w s exactly
 (MODEL.md, "Statics"), w = rho A g, n0 = F_tip + w L.
 
 Packed parameters (built by softcli.model from a validated config):
-  geo   = [L, kse_hat(3), kbt_hat(3), w(3)]     K_se = E*kse_hat, K_bt = E*kbt_hat
+  geo   (GEO_SIZE,)  L, kse_hat(3), kbt_hat(3), w(3)  K_se = E*kse_hat, K_bt = E*kbt_hat, w = rho A g
   gfz   = (G,)   axial fluid force per Pa of each group   = A_c * n_chambers
   gl    = (G,3)  fluid moment per Pa of each group        = sum_k A_c (r_k x e3)
-  elaw  = [kind(0 tanh, 1 constant), a, b, c, d, delta, constant, pmode(0 max, 1 mean)]  (kPa, bar)
+  elaw  (ELAW_SIZE,) kind (tanh, constant), a, b, c, d, delta, constant, pmode (max, mean)  (kPa, bar)
+geo and elaw are read only through the names of softcli.core.layout, which documents every slot.
 Tangent directions ("seeds", nd of them) carry the forward-mode derivative of the discrete RK4
 map, so Jacobians and the compliance are exact for the discretised problem, not approximations.
 """
@@ -22,11 +25,19 @@ from numba import njit, prange
 __all__ = ["modulus", "integrate", "integrate0", "integrate_tan", "warm_size", "remember_ik", "solve_small", "fluid_loads", "base_force", "moment_scale", "forward",
            "compliance", "centreline", "forward_batch", "inverse"]
 
-# indices into geo
-_L = 0
-_KSE = 1
-_KBT = 4
-_W = 7
+from .layout import (ELAW_A, ELAW_B, ELAW_C, ELAW_CONSTANT, ELAW_D, ELAW_DELTA, ELAW_KIND, ELAW_PMODE,
+                     GEO_KBT, GEO_KSE, GEO_L, GEO_W, LAW_CONSTANT, PMODE_MAX, signature as _layout_signature)
+
+# numba compiles the names above into the kernels as constants, and keys its on-disk cache on this
+# file alone: the layout these kernels were written and cached for. A change of softcli/core/layout.py
+# stops the import here until this line is updated to match, an edit of this file that also
+# invalidates the stale cache.
+_WRITTEN_FOR = ("GEO_L=0 GEO_KSE=1 GEO_KSE_AXIAL=3 GEO_KBT=4 GEO_W=7 GEO_SIZE=10 ELAW_KIND=0 ELAW_A=1 ELAW_B=2 "
+                "ELAW_C=3 ELAW_D=4 ELAW_DELTA=5 ELAW_CONSTANT=6 ELAW_PMODE=7 ELAW_SIZE=8 LAW_TANH=0.0 "
+                "LAW_CONSTANT=1.0 PMODE_MAX=0.0 PMODE_MEAN=1.0")
+if _layout_signature() != _WRITTEN_FOR:  # pragma: no cover - a developer's edit of layout.py
+    raise ImportError("softcli/core/layout.py changed: check every kernel against the new layout, then set "
+                      f"_WRITTEN_FOR in softcli/core/kernels.py to {_layout_signature()!r}")
 
 
 @njit(cache=True)
@@ -37,7 +48,7 @@ def modulus(P, elaw, dEdP):
         dEdP[g] = 0.0
     if G == 0:
         pbar = 0.0
-    elif elaw[7] == 0.0:
+    elif elaw[ELAW_PMODE] == PMODE_MAX:
         imax = 0
         for g in range(1, G):
             if P[g] > P[imax]:
@@ -48,13 +59,13 @@ def modulus(P, elaw, dEdP):
         for g in range(G):
             s += P[g]
         pbar = s / G * 1e-5
-    if elaw[0] == 1.0:
-        return (elaw[6] + elaw[5]) * 1e3
-    t = np.tanh(elaw[3] - elaw[4] * pbar)
-    E = (elaw[1] + elaw[2] * t + elaw[5]) * 1e3
-    dE = -elaw[2] * (1.0 - t * t) * elaw[4] * 1e3 * 1e-5  # dE/dp in Pa per Pa
+    if elaw[ELAW_KIND] == LAW_CONSTANT:
+        return (elaw[ELAW_CONSTANT] + elaw[ELAW_DELTA]) * 1e3
+    t = np.tanh(elaw[ELAW_C] - elaw[ELAW_D] * pbar)
+    E = (elaw[ELAW_A] + elaw[ELAW_B] * t + elaw[ELAW_DELTA]) * 1e3
+    dE = -elaw[ELAW_B] * (1.0 - t * t) * elaw[ELAW_D] * 1e3 * 1e-5  # dE/dp in Pa per Pa
     if G > 0:
-        if elaw[7] == 0.0:
+        if elaw[ELAW_PMODE] == PMODE_MAX:
             dEdP[imax] = dE
         else:
             for g in range(G):
@@ -141,7 +152,7 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store, Fn):
     Cost: 4N evaluations of the ODE plus 4N of each tangent.
     """
     nd = T.shape[0]
-    L = geo[_L]
+    L = geo[GEO_L]
     h = L / N
     y = np.zeros(15)
     y[3] = 1.0
@@ -164,8 +175,8 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store, Fn):
     cum = np.zeros(3)
     inv = np.empty(6)
     for j in range(3):
-        inv[j] = 1.0 / (E * geo[_KSE + j])
-        inv[3 + j] = 1.0 / (E * geo[_KBT + j])
+        inv[j] = 1.0 / (E * geo[GEO_KSE + j])
+        inv[3 + j] = 1.0 / (E * geo[GEO_KBT + j])
     dEr = np.empty(nd)
     for d in range(nd):
         dEr[d] = dE[d] / E
@@ -187,7 +198,7 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store, Fn):
                 c = 0.5 * h
                 sc = s0 + 0.5 * h
             for j in range(3):
-                n[j] = n0[j] - geo[_W + j] * sc - cum[j]
+                n[j] = n0[j] - geo[GEO_W + j] * sc - cum[j]
             if st == 0:
                 for q in range(15):
                     ys[q] = y[q]
@@ -240,8 +251,8 @@ def _rhs0(y0, y1, y2, y3, y4, y5, y6, y7, y8, y9, y10, y11, y12, y13, y14, n0, n
 def _compliances(E, geo):
     """a_j = 1/(E kse_j) and b_j = 1/(E kbt_j): the shear/extension and bending-torsion
     compliances per unit length of MODEL.md's constitutive law, as the scalar integrators use them."""
-    return (1.0 / (E * geo[_KSE]), 1.0 / (E * geo[_KSE + 1]), 1.0 / (E * geo[_KSE + 2]),
-            1.0 / (E * geo[_KBT]), 1.0 / (E * geo[_KBT + 1]), 1.0 / (E * geo[_KBT + 2]))
+    return (1.0 / (E * geo[GEO_KSE]), 1.0 / (E * geo[GEO_KSE + 1]), 1.0 / (E * geo[GEO_KSE + 2]),
+            1.0 / (E * geo[GEO_KBT]), 1.0 / (E * geo[GEO_KBT + 1]), 1.0 / (E * geo[GEO_KBT + 2]))
 
 
 @njit(cache=True)
@@ -287,9 +298,9 @@ def _rk15(y, q, k1, k2, k3, k4):
 def integrate0(m0, n0, E, fz, lP, geo, N, yL, Fn):
     """`integrate` without tangents and without storing nodes: the same RK4 map (same result to
     rounding), on scalars and tuples, 3-4x cheaper than integrate with nd = 0. Fn as there."""
-    h = geo[_L] / N
+    h = geo[GEO_L] / N
     a0, a1, a2, b0, b1, b2 = _compliances(E, geo)
-    w0, w1, w2 = geo[_W], geo[_W + 1], geo[_W + 2]
+    w0, w1, w2 = geo[GEO_W], geo[GEO_W + 1], geo[GEO_W + 2]
     l0, l1, l2 = lP[0], lP[1], lP[2]
     y = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, m0[0], m0[1], m0[2])
     has_Fn = Fn.shape[0] == N + 1
@@ -397,9 +408,9 @@ def integrate_tan(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, Fn):
     The same discrete RK4 map and its exact forward-mode derivative (equal to rounding).
     """
     nd = T.shape[0]
-    h = geo[_L] / N
+    h = geo[GEO_L] / N
     a0, a1, a2, b0, b1, b2 = _compliances(E, geo)
-    w0, w1, w2 = geo[_W], geo[_W + 1], geo[_W + 2]
+    w0, w1, w2 = geo[GEO_W], geo[GEO_W + 1], geo[GEO_W + 2]
     l0, l1, l2 = lP[0], lP[1], lP[2]
     S = np.empty((4 * N, 27))
     y = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, m0[0], m0[1], m0[2])
@@ -507,7 +518,7 @@ def fluid_loads(P, gfz, gl, lP):
 def base_force(F, Fn, geo, n0):
     """n(0) = F_tip + w L + sum of nodal point forces (MODEL.md: exact, no shooting needed)."""
     for j in range(3):
-        n0[j] = F[j] + geo[_W + j] * geo[_L]
+        n0[j] = F[j] + geo[GEO_W + j] * geo[GEO_L]
         for k in range(Fn.shape[0]):
             n0[j] += Fn[k, j]
 
@@ -525,8 +536,8 @@ def _loads(P, F, Fn, geo, gfz, gl, elaw, dEdP, lP, n0):
 @njit(cache=True)
 def moment_scale(geo, E):
     """Moment [N m] that bends the rod by ~1 rad over its length: the residual's unit."""
-    kb = min(geo[_KBT], geo[_KBT + 1])
-    return E * kb / geo[_L]
+    kb = min(geo[GEO_KBT], geo[GEO_KBT + 1])
+    return E * kb / geo[GEO_L]
 
 
 @njit(cache=True)
@@ -1028,7 +1039,7 @@ def _ik_eval(m0, P, F, M, Fn, off, tp, Sp, tR, wR, geo, gfz, gl, elaw, N, tangen
                 a += Sp[i, j] * dq[d, j]
             J[3 + i, d] = a
     if wR > 0.0:
-        sc = wR * geo[_L]
+        sc = wR * geo[GEO_L]
         Em = np.empty((3, 3))
         for d in range(-1, nd):
             for i in range(3):
@@ -1084,7 +1095,7 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, off, lo, hi, geo, gfz, gl, elaw, N,
     nv = 3 + G
     nq = 6 if wR > 0.0 else 3
     nr = 3 + nq
-    L = geo[_L]
+    L = geo[GEO_L]
     T = np.empty((nv, 15))
     r = np.zeros(9)
     rt = np.zeros(9)

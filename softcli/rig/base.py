@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..errors import InputError
+from ..units import G_ACC, gravity_vector
 
 __all__ = ["Sample", "Load", "Rig", "TruthSource", "MovableObstacle", "ScriptedLoads"]
 
@@ -42,8 +43,12 @@ class Load:
 
     kind: "none"; "pulley" (constant direction `direction`, weight `grams`); "pulley_point" (a
     string over a pulley at the fixed point `point_m`: the force points from the tip to it);
-    "hanging" (a weight hanging from the tip, along +z = gravity); "profile" (a scripted force
-    [N] as a function of time: `profile(t) -> (3,)`).
+    "hanging" (a weight hanging from the tip: mass times the robot's gravity vector); "profile" (a
+    scripted force [N] as a function of time: `profile(t) -> (3,)`).
+
+    `force(tip, t, gravity)`: gravity is the robot's gravity vector [m/s^2, base frame]
+    (RobotModel.gravity_m_s2): a hung weight points along it and every weight is grams times its
+    length. A bare number g is read as (0, 0, g), the default robot's gravity.
     """
 
     kind: str = "none"
@@ -52,8 +57,9 @@ class Load:
     point_m: tuple = (0.0, 0.0, 0.0)
     profile: object = None
 
-    def force(self, tip: np.ndarray, t: float, g: float = 9.81) -> np.ndarray:
-        w = self.grams * 1e-3 * g
+    def force(self, tip: np.ndarray, t: float, gravity=G_ACC) -> np.ndarray:
+        g_vec = gravity_vector(gravity)
+        w = self.grams * 1e-3 * float(np.linalg.norm(g_vec))
         if self.kind == "none":
             return np.zeros(3)
         if self.kind == "pulley":
@@ -64,7 +70,7 @@ class Load:
             n = np.linalg.norm(d)
             return w * d / n if n > 1e-9 else np.zeros(3)
         if self.kind == "hanging":
-            return np.array([0.0, 0.0, w])
+            return self.grams * 1e-3 * g_vec
         if self.kind == "profile":
             return np.asarray(self.profile(t), float).reshape(3)
         raise InputError(f"load kind = {self.kind!r}: allowed none, pulley, pulley_point, hanging, profile")

@@ -194,11 +194,11 @@ class SimRig(Rig):
     def _solve(self):
         """Quasi-static true tip under the present pressures, load and obstacle contact."""
         P = self.delivered_pressures()
-        F = self._in_base(self.load.force(self._end, self._t, G_ACC))  # loads act at the rod's end p(L)
+        F = self._known_load(self._end)  # loads act at the rod's end p(L)
         if self.load.kind == "pulley_point":  # the direction follows the tip: a few fixed-point passes
             for _ in range(3):
                 r = self.model.forward(P, tip_force=F)
-                F = self._in_base(self.load.force(r.end, self._t, G_ACC))
+                F = self._known_load(r.end)
         if self.obstacle_xy is None:
             r = self.model.forward(P, tip_force=F)
         else:
@@ -214,6 +214,12 @@ class SimRig(Rig):
             return self._tip, self._R
         self._end = r.end
         return r.tip, r.rotation
+
+    def _known_load(self, end: np.ndarray) -> np.ndarray:
+        """The known load at the rod's end, in the true base frame: a hung weight along the true robot's
+        gravity (a base-frame vector already), any other load turned from the measurement frame."""
+        force = self.load.force(end, self._t, self.model.gravity_m_s2)
+        return force if self.load.kind == "hanging" else self._in_base(force)
 
     def _in_base(self, force: np.ndarray) -> np.ndarray:
         """A known load, given (as every vector of a run) in the measurement frame, in the true base
