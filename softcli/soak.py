@@ -277,6 +277,12 @@ def soak_rows(fig: dict) -> list:
             ["frames missing", fr["missing"]], ["gaps", fr["gaps"]], ["longest gap [frames]", fr["longest_gap_frames"]],
             ["frames seen twice", fr["duplicates"]], ["watchdog vents", fig["watchdog_vents"]],
             ["retries", (fig["io"] or {}).get("retries")],
+            ["longest interval between tracker frames, host [s]", (fig["io"] or {}).get("max_frame_interval_s")],
+            ["longest silence to the Teensy while pressurised, host [s]",
+             ((fig["io"] or {}).get("teensy") or {}).get("max_silence_s")],
+            ["longest turn of the emulators' loops (aurora / teensy) [s]",
+             None if not (fig["emulator"] or {}).get("loop_turn_max_s") else
+             " / ".join(str(v) for v in fig["emulator"]["loop_turn_max_s"].values())],
             ["host memory start / peak / end [MB]",
              None if not mem.get("host") else f"{mb(mem['host'], 'start_kb')} / {mb(mem['host'], 'peak_kb')} / {mb(mem['host'], 'end_kb')}"],
             ["emulator memory start / peak / end [MB]",

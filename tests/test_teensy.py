@@ -368,8 +368,9 @@ def test_errors_are_hardware_errors_with_exit_code_4():
 
 
 # ---- SETR (firmware 1.1.0) and the old firmware ---------------------------------------------------
-def test_setr_sets_and_reads_in_one_exchange(client, served):
+def test_setr_sets_and_reads_in_one_exchange(served):
     _, emulator = served
+    client = connect(served, watchdog_ms=5000)  # the 0.4 s pause below must not race the watchdog on a busy machine
     commands = emulator.commands
     sent, measured = client.set_and_read([0.8, 0.4, 0.0])
     assert emulator.commands == commands + 1 and emulator.setpoint_bar == [0.8, 0.4, 0.0]
@@ -378,6 +379,7 @@ def test_setr_sets_and_reads_in_one_exchange(client, served):
     _, measured = client.set_and_read([0.8, 0.4, 0.0])
     assert np.allclose(measured, [0.8, 0.4, 0.0], atol=0.011)
     assert client.stats["SETR"] == 2 and client.stats["GET?"] == 0
+    client.close()
 
 
 def test_setr_refuses_like_set():

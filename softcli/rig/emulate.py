@@ -177,7 +177,8 @@ def run_forever(servers) -> None:
 def emulator_report(servers) -> dict:
     """What the devices saw, as the emulators' last line on stderr (softcli soak reads it): the
     Teensy's valid commands and vents (all, and by its watchdog), and this process's memory."""
-    out = {}
+    out = {"loop_turn_max_s": {s.name: round(s.max_turn_s, 4) for s in servers if hasattr(s, "max_turn_s")},
+           "loop_stalls": {s.name: s.stalls for s in servers if hasattr(s, "stalls")}}
     for s in servers:
         h = getattr(s, "handler", None)
         if hasattr(h, "watchdog_vents"):

@@ -11,6 +11,7 @@ import os
 import select
 import termios
 import threading
+import time
 import tty
 
 # termios speed constants -> baud (what a client's tcsetattr, e.g. pyserial's baudrate, left on the line)
@@ -30,6 +31,10 @@ class PtyServer:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, name=f"pty-{name}", daemon=True)
+        # the device side's own stalls: the longest time between two turns of the serving loop
+        # (a turn is at most the 50 ms select timeout plus the handler's work), and how many
+        # exceeded STALL_S; a device that is late to read judges a silence it did not have
+        self.max_turn_s, self.stalls = 0.0, 0
 
     def start(self) -> "PtyServer":
         self._thread.start()
@@ -59,8 +64,16 @@ class PtyServer:
             except termios.error:
                 return None
 
+    STALL_S = 0.1
+
     def _run(self) -> None:
+        last = time.monotonic()
         while not self._stop.is_set():
+            now = time.monotonic()
+            if now - last > self.max_turn_s:
+                self.max_turn_s = now - last
+            self.stalls += now - last > self.STALL_S
+            last = now
             try:
                 r, _, _ = select.select([self.master], [], [], 0.05)
             except (OSError, ValueError, TypeError):

@@ -88,6 +88,9 @@ class SerialRig(Rig):
         self.load = Load()
         self.samples_received = 0
         self.keepalive_feeds = 0
+        # the host's own stalls: the longest interval between two tracker frames received, and the
+        # keep-alive thread's latest wake-up beyond its period (the process or its GIL was busy)
+        self.max_frame_interval_s, self.keepalive_late_max_s = 0.0, 0.0
         self.watchdog_vents_seen = 0
 
     @classmethod
@@ -136,10 +139,15 @@ class SerialRig(Rig):
             self.reports_pressure = False
 
     def _reader(self) -> None:
+        last = None
         while not self._stop.is_set():
             try:
                 frame = self.aurora.next_frame()
-                s = self.aurora.sample(frame, t=time.monotonic() - self._t0)
+                now = time.monotonic()
+                s = self.aurora.sample(frame, t=now - self._t0)
+                if last is not None and now - last > self.max_frame_interval_s:
+                    self.max_frame_interval_s = now - last
+                last = now
             except BaseException as e:  # handed to the main thread, which stops the run
                 if self._stop.is_set():
                     return
@@ -155,7 +163,12 @@ class SerialRig(Rig):
         """Feed the watchdog while pressurised, independently of the main thread."""
         t = self.teensy
         quiet_s = t.watchdog_ms / 3000.0
-        while not self._stop.wait(min(quiet_s / 3, 0.05)):
+        period = min(quiet_s / 3, 0.05)
+        woke = time.monotonic()
+        while not self._stop.wait(period):
+            now = time.monotonic()
+            self.keepalive_late_max_s = max(self.keepalive_late_max_s, now - woke - period)
+            woke = now
             try:
                 if t.pressurised and time.monotonic() - t.last_exchange > quiet_s:
                     self._store_pressures(t.measured())
@@ -207,12 +220,15 @@ class SerialRig(Rig):
                        "timeouts": ts.get("timeouts", 0), "garbled": ts.get("garbled", 0),
                        "sets": ts.get("SET", 0) + ts.get("SETR", 0), "setr": ts.get("SETR", 0),
                        "gets": ts.get("GET?", 0), "keepalive_feeds": self.keepalive_feeds,
+                       "max_silence_s": round(t.max_silence_s, 4) if t is not None else None,
+                       "keepalive_late_max_s": round(self.keepalive_late_max_s, 4),
                        "set_and_read": "SETR" if (t is not None and t.use_setr) else "SET+GET?"},
             "aurora": {"retries": getattr(self.aurora, "retries", None),
                        "retries_per_s_allowed": self.cfg.aurora.max_retries_per_s},
             "watchdog_vents_seen": self.watchdog_vents_seen,
             "frames_received": self.samples_received,
             "frames_skipped": self.frames_skipped,
+            "max_frame_interval_s": round(self.max_frame_interval_s, 4),
         }
 
     def device_identity(self) -> dict:

@@ -271,6 +271,10 @@ class TeensyClient:
         self.clamp_count = 0  # how many set_pressures calls clamped, for the run record
         self.last_device_ms: int | None = None
         self.last_exchange = 0.0  # time.monotonic() of the last complete exchange (fed the watchdog)
+        # the longest interval between two exchanges while pressurised, and when it ended (the
+        # host's side of a watchdog vent: the device saw at least this much silence)
+        self.max_silence_s, self.max_silence_at = 0.0, 0.0
+        self._armed_since_last = False
         self.pressurised = False  # a SET went out since the last confirmed VENT
         self.stats = collections.Counter()  # exchanges by command word, timeouts, garbled, err5
         self._lock = threading.RLock()
@@ -454,7 +458,7 @@ class TeensyClient:
             while True:
                 try:
                     reply = self._command(command, kind)
-                    self.last_exchange = time.monotonic()
+                    self._exchanged()
                     return reply
                 except (GarbledLine, DeviceTimeout) as exc:
                     self.stats["timeouts" if isinstance(exc, DeviceTimeout) else "garbled"] += 1
@@ -467,8 +471,16 @@ class TeensyClient:
                                 self.retry_budget.count)
                 except WatchdogVented:
                     self.stats["err5"] += 1
-                    self.last_exchange = time.monotonic()
+                    self._exchanged()
                     raise
+
+    def _exchanged(self) -> None:
+        """An exchange completed: the silence since the previous one counts if the device's
+        watchdog was running through it (pressurised then and now)."""
+        now = time.monotonic()
+        if self._armed_since_last and self.pressurised and now - self.last_exchange > self.max_silence_s:
+            self.max_silence_s, self.max_silence_at = now - self.last_exchange, now
+        self.last_exchange, self._armed_since_last = now, self.pressurised
 
     def _command(self, command: str, kind: str) -> Reply:
         """Send one line, read exactly one reply line, check it is the reply `command` calls for."""
