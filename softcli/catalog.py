@@ -37,7 +37,7 @@ __all__ = ["DB_NAME", "db_path", "connect", "refresh", "index_run", "index_subsc
            "compare", "parse_where", "parse_date", "flatten_metrics", "scan"]
 
 DB_NAME = ".softcli-runs.sqlite"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: operator and host (run.yaml since the times carry their UTC offset)
 BUSY_TIMEOUT_MS = 30_000
 SCAN_DEPTH = 3  # results/<run>, results/<sweep>/<run>, results/<sweep>/runs/<run>
 # run.yaml's statuses; "stopped": run.yaml says running but no process holds its run.lock (killed,
@@ -50,7 +50,7 @@ CREATE TABLE IF NOT EXISTS runs (
     run TEXT PRIMARY KEY,          -- the run directory, relative to the results folder (POSIX)
     name TEXT, kind TEXT, robot TEXT, robot_file TEXT, rig TEXT, status TEXT, reason TEXT,
     start_time TEXT, start_ts REAL, end_time TEXT, seed INTEGER, fingerprint TEXT,
-    experiment_file TEXT, softcli_version TEXT, tags TEXT, overrides TEXT,
+    experiment_file TEXT, softcli_version TEXT, tags TEXT, overrides TEXT, operator TEXT, host TEXT,
     run_stamp TEXT, summary_stamp TEXT
 );
 CREATE TABLE IF NOT EXISTS metrics (
@@ -192,14 +192,32 @@ def _load_yaml(path: Path):
 
 
 def _timestamp(text) -> float | None:
-    """Epoch seconds of an ISO 8601 time (naive: local time)."""
+    """Epoch seconds of an ISO 8601 time: with its UTC offset (run.yaml's times, 2026-12-17T16:05:00+01:00,
+    or a trailing Z) exactly; without one (runs recorded before the offset was), local time. A time
+    YAML read as a datetime (unquoted in a hand-written run.yaml) counts the same."""
     if not text:
         return None
+    if isinstance(text, _dt.datetime):
+        return text.timestamp()
+    if isinstance(text, _dt.date):
+        return _dt.datetime(text.year, text.month, text.day).timestamp()
+    raw = str(text).strip()
+    if raw.endswith(("Z", "z")):
+        raw = raw[:-1] + "+00:00"
     try:
-        t = _dt.datetime.fromisoformat(str(text))
+        t = _dt.datetime.fromisoformat(raw)
     except ValueError:
         return None
     return t.timestamp()
+
+
+def _time_text(value) -> str | None:
+    """run.yaml's time as the catalog shows it: the text as written (a datetime YAML made, in ISO 8601)."""
+    if value is None:
+        return None
+    if isinstance(value, (_dt.datetime, _dt.date)):
+        return value.isoformat()
+    return str(value)
 
 
 def _robot_name(meta: dict) -> str:
@@ -227,21 +245,23 @@ def read_run(run_dir: Path) -> tuple[dict, dict[str, float]]:
         "name": exp.get("name") or run_dir.name, "kind": exp.get("kind"), "robot": _robot_name({"files": files}),
         "robot_file": ((files.get("robot") or {}).get("path")), "rig": rig.get("kind"),
         "status": meta.get("status"), "reason": meta.get("reason"),
-        "start_time": None if meta.get("start_time") is None else str(meta.get("start_time")),
+        "start_time": _time_text(meta.get("start_time")),
         "start_ts": _timestamp(meta.get("start_time")),
-        "end_time": None if meta.get("end_time") is None else str(meta.get("end_time")),
+        "end_time": _time_text(meta.get("end_time")),
         "seed": meta.get("seed") if isinstance(meta.get("seed"), int) else None,
         "fingerprint": meta.get("fingerprint"), "experiment_file": meta.get("experiment_file"),
         "softcli_version": meta.get("softcli_version"),
         "tags": json.dumps([str(t) for t in tags] if isinstance(tags, list) else [str(tags)]),
         "overrides": json.dumps([str(o) for o in (meta.get("overrides") or [])]),
+        "operator": None if meta.get("operator") is None else str(meta.get("operator")),
+        "host": None if meta.get("host") is None else str(meta.get("host")),
     }
     return row, flatten_metrics({k: v for k, v in summary.items() if k not in ("status", "reason")}
                                 if isinstance(summary, dict) else {})
 
 
 _COLUMNS = ("name", "kind", "robot", "robot_file", "rig", "status", "reason", "start_time", "start_ts", "end_time",
-            "seed", "fingerprint", "experiment_file", "softcli_version", "tags", "overrides")
+            "seed", "fingerprint", "experiment_file", "softcli_version", "tags", "overrides", "operator", "host")
 
 
 def _upsert(con: sqlite3.Connection, key: str, row: dict, metrics: dict, stamps: tuple[str, str]) -> None:
@@ -351,8 +371,9 @@ def parse_date(text: str, what: str, end: bool = False) -> float:
         if re.fullmatch(r"\d{4}-\d{2}-\d{2}", text or ""):
             day = _dt.datetime.fromisoformat(text)
             return (day + _dt.timedelta(days=1)).timestamp() - 1e-6 if end else day.timestamp()
+        text = text[:-1] + "+00:00" if text.endswith(("Z", "z")) else text
         return _dt.datetime.fromisoformat(text).timestamp()
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, AttributeError):
         raise InputError(f"{what} {text!r}: allowed a date YYYY-MM-DD or an ISO 8601 time "
                          f"(YYYY-MM-DDTHH:MM[:SS][+HH:MM])") from None
 
@@ -524,7 +545,7 @@ def compare(root, a: str, b: str) -> dict:
     except Exception:  # noqa: BLE001 - an unreadable run.yaml: metrics and metadata still compare
         pass
     fields = ("run", "kind", "name", "robot", "rig", "status", "start_time", "seed", "tags", "overrides",
-              "fingerprint")
+              "operator", "host", "fingerprint")
     return {"a": {k: ra.get(k) for k in fields}, "b": {k: rb.get(k) for k in fields},
             "same_experiment": ra.get("fingerprint") == rb.get("fingerprint") and ra.get("fingerprint") is not None,
             "metrics": metrics, "settings": settings}

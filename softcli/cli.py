@@ -32,6 +32,59 @@ NUMERIC_ARGS = {"ignore_unknown_options": True}
 ConfigOpt = typer.Option(None, "--config", help="Robot config YAML (default ./configs/robot.yaml, else the packaged one).")
 VECTOR_OPTIONS = ("--force", "--moment")  # three numbers each, also accepted as one token X,Y,Z
 JsonOpt = typer.Option(False, "--json", help="Machine-readable result on stdout, nothing else.")
+LiveOpt = typer.Option(False, "--live", help="Serve a live view of the run on 127.0.0.1 (its URL on stderr).")
+OperatorOpt = typer.Option(None, "--operator", metavar="NAME", help="Who runs it, recorded in run.yaml (default "
+                           "$SOFTCLI_OPERATOR, else the login user).")
+VERBOSITY_FLAGS = {"-v": 1, "--verbose": 1, "-q": -1, "--quiet": -1}  # global; accepted anywhere before `--`
+_verbosity = 0  # -1 quiet (warnings and errors only), 0 info, 1 debug: set by the root callback
+
+
+def _configure_logging(verbosity: int) -> None:
+    """The `softcli` loggers on stderr: `softcli: message` (info), `softcli: warning: message`, ...;
+    -q: warnings and errors only, -v: debug too. Records marked file-only (a run's tracebacks) go
+    to run.log alone. Called once per invocation; a second call replaces the handler."""
+    import logging
+
+    global _verbosity
+    _verbosity = verbosity
+    level = logging.WARNING if verbosity < 0 else logging.DEBUG if verbosity > 0 else logging.INFO
+
+    class Handler(logging.Handler):
+        softcli_console = True
+
+        def emit(self, record):
+            if getattr(record, "softcli_file_only", False):
+                return
+            try:
+                msg = record.getMessage()
+                word = "" if record.levelno == logging.INFO else f"{record.levelname.lower()}: "
+                sys.stderr.write(f"softcli: {word}{msg}\n")  # sys.stderr now: rich's bar may have replaced it
+                sys.stderr.flush()
+            except Exception:  # noqa: BLE001 - a closed stderr must not end the run
+                pass
+
+    root = logging.getLogger("softcli")
+    for h in [h for h in root.handlers if getattr(h, "softcli_console", False)]:
+        root.removeHandler(h)
+    handler = Handler(level)
+    root.addHandler(handler)
+    root.setLevel(level)
+
+
+def _quiet() -> bool:
+    """-q: no progress, no spinner, no info lines (warnings and errors still)."""
+    return _verbosity < 0
+
+
+def _hoist_verbosity(argv: list[str]) -> list[str]:
+    """-v/-q anywhere before `--` moved in front of the command, where the root callback reads them."""
+    front, rest = [], []
+    for i, tok in enumerate(argv):
+        if tok == "--":
+            rest += argv[i:]
+            break
+        (front if tok in VERBOSITY_FLAGS else rest).append(tok)
+    return front + rest
 
 
 def _fail(msg: str, code: int) -> None:
@@ -117,7 +170,8 @@ def _quick_exit_gc() -> None:
 
 def _run(usage_error, click_exception) -> None:
     try:
-        code = app(args=split_vector_options(sys.argv[1:]), prog_name="softcli", standalone_mode=False)
+        code = app(args=_hoist_verbosity(split_vector_options(sys.argv[1:])), prog_name="softcli",
+                   standalone_mode=False)
     except usage_error as e:
         msg = " ".join(e.format_message().split())
         cmd = f" (see `{e.ctx.command_path} --help`)" if getattr(e, "ctx", None) is not None else ""
@@ -296,7 +350,7 @@ def bench(
 
     from . import defaults
 
-    res = run_bench(defaults.robot_config(config), runs=runs, quick=quick, progress=not as_json)
+    res = run_bench(defaults.robot_config(config), runs=runs, quick=quick, progress=not as_json and not _quiet())
     if as_json:
         _emit_json(res)
         return
@@ -372,7 +426,7 @@ def summary_text(result: dict, kind_name: str | None) -> str:
 
 # ---- experiments -------------------------------------------------------------------------------
 def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, resume, realtime, as_json, report,
-              dry_run=False, allow_unreachable=False, overrides=(), tags=()):
+              dry_run=False, allow_unreachable=False, overrides=(), tags=(), live=False, operator=None):
     """Load the experiment (with its KEY=VALUE overrides, softcli.overrides), check its kind, then
     dry-run it or run it. run.yaml records the overrides and tags from the start; a subscriber
     indexes the finished run in the runs catalog of `out` (softcli.catalog)."""
@@ -382,8 +436,10 @@ def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, 
     if resume is not None and not overrides:  # the experiment as first run: its recorded overrides again
         overrides = recorded_overrides(resume)
         if overrides:
-            typer.echo(f"softcli: note: resuming with the overrides {resume}/run.yaml records: {' '.join(overrides)}",
-                       err=True)
+            import logging
+
+            logging.getLogger("softcli.cli").info("note: resuming with the overrides %s/run.yaml records: %s",
+                                                  resume, " ".join(overrides))
     exp = load_with_overrides(path, overrides, tags)
     if kind is not None and exp.kind != kind:
         from .errors import InputError
@@ -396,10 +452,10 @@ def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, 
     from .experiments.runner import run_experiment
 
     res = run_experiment(exp, str(path), config, rig, out, seed, resume,
-                         progress=(not as_json) and sys.stdout.isatty(), realtime=realtime,
+                         progress=_progress(as_json), realtime=realtime,
                          rig_config=rig_config, report=report, allow_unreachable=allow_unreachable,
                          subscribers=[index_subscriber(out)],
-                         record={"overrides": overrides_of(exp), "tags": tags_of(exp)})
+                         record={"overrides": overrides_of(exp), "tags": tags_of(exp)}, live=live, operator=operator)
     code = res.pop("exit_code", 0)
     if as_json:
         _emit_json(res)
@@ -407,6 +463,17 @@ def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, 
         typer.echo(summary_text(res, exp.kind))
     if code:
         _stopped_run(res, code)
+
+
+def _progress(as_json: bool) -> bool:
+    """Progress bars and spinners: on a terminal, without --json or -q."""
+    return (not as_json) and (not _quiet()) and sys.stdout.isatty()
+
+
+def _spinner(as_json: bool) -> bool:
+    """A spinner on stderr (softcli.experiments.runtypes.status draws only on a terminal): not with
+    --json or -q."""
+    return (not as_json) and (not _quiet())
 
 
 def _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable):
@@ -517,6 +584,8 @@ def _experiment_command(name: str, kind: str | None, default: str | None, doc: s
                                                help="Run even if none of the waypoints is reachable."),
         fmt: Optional[List[str]] = typer.Option(None, "--format", help=FormatOpt.help, autocompletion=complete_format),
         dpi: Optional[int] = DpiOpt,
+        live: bool = LiveOpt,
+        operator: Optional[str] = OperatorOpt,
         as_json: bool = JsonOpt,
     ):
         from . import defaults
@@ -531,7 +600,8 @@ def _experiment_command(name: str, kind: str | None, default: str | None, doc: s
         _figure_options(fmt, dpi)
         path = Path(experiment) if experiment is not None else defaults.experiment_file(default)
         _run_file(path, kind, config, rig, rig_config, out, seed, resume, realtime, as_json, not no_report,
-                  dry_run=dry_run, allow_unreachable=allow_unreachable, overrides=overrides, tags=tag or ())
+                  dry_run=dry_run, allow_unreachable=allow_unreachable, overrides=overrides, tags=tag or (),
+                  live=live, operator=operator)
 
     command.__doc__ = doc
     app.command(name)(user_errors(command))
@@ -744,8 +814,11 @@ def diagnose(
     if is_evidence_file(data):  # numbers from a paper (slopes, RMSEs), not samples: fit by simulating each
         from .analysis.evidence import diagnose_evidence, text_report
 
-        res = diagnose_evidence(data, config, write_config=write_config, effects=effects,
-                                fit_groups=fit_groups, heldout_groups=heldout_groups)
+        from .experiments.runtypes import status
+
+        with status(_spinner(as_json), f"diagnose: fitting the effects to {data.name} (simulating each candidate)"):
+            res = diagnose_evidence(data, config, write_config=write_config, effects=effects,
+                                    fit_groups=fit_groups, heldout_groups=heldout_groups)
         if as_json:
             _emit_json(res)
         else:
@@ -753,7 +826,11 @@ def diagnose(
         return
     from .analysis.diagnose import diagnose as _diagnose
 
-    res = _diagnose(data, defaults.robot_config(config), write_config=write_config, figures_dir=figures)
+    from .experiments.runtypes import status
+
+    with status(_spinner(as_json), f"diagnose: model against {data.name}, residuals and candidate effects"
+                + (", figures" if figures is not None else "")):
+        res = _diagnose(data, defaults.robot_config(config), write_config=write_config, figures_dir=figures)
     if as_json:
         _emit_json(res)
         return
@@ -765,8 +842,16 @@ def diagnose(
 @app.command()
 @user_errors
 def calibrate(
-    experiment: Optional[Path] = typer.Argument(None, help="Calibration experiment (default "
-                                                "./experiments/calibration.yaml, else the packaged one)."),
+    arguments: Optional[List[str]] = typer.Argument(
+        None, metavar="FILE|KEY=VALUE", show_default=False,
+        autocompletion=lambda incomplete: __import__("softcli.completion", fromlist=["x"]).complete_experiment_file(
+            incomplete),
+        help="Calibration experiment (default ./experiments/calibration.yaml, else the packaged one); then any "
+             "KEY=VALUE overrides of its fields, validated as the file is (dotted keys: refine_path.radius_m=0.02)."),
+    sets: Optional[List[str]] = typer.Option(None, "--set", metavar="KEY=VALUE",
+                                             help="An override, whatever it looks like (repeat for several)."),
+    tag: Optional[List[str]] = typer.Option(None, "--tag", metavar="TAG", help="A free-form tag recorded in the "
+                                            "bending run's run.yaml, searchable with `softcli runs --tag` (repeat)."),
     config: Optional[Path] = ConfigOpt,
     rig: str = RigOpt,
     rig_config: Optional[Path] = RigConfigOpt,
@@ -774,19 +859,24 @@ def calibrate(
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: the experiment's)."),
     write_config: Path = typer.Option(Path("configs/robot.calibrated.yaml"), "--write-config", help="Calibrated robot config to write."),
     no_report: bool = typer.Option(False, "--no-report", help="Skip the figures and report.md."),
+    live: bool = LiveOpt,
+    operator: Optional[str] = OperatorOpt,
     as_json: bool = JsonOpt,
 ):
     """Bending tests, E(p) identification, absolute stiffness from known tip loads, Delta E refinement on the circle, cross-validation; writes the calibrated config."""
     from . import defaults
     from .experiments.calibrate import calibrate as _calibrate
     from .experiments.kinds import get_kind
-    from .experiments.spec import load_experiment
+    from .overrides import load_with_overrides, overrides_of, split_arguments, tags_of
 
-    path = experiment if experiment is not None else defaults.experiment_file(get_kind("calibration").default_file)
-    exp = load_experiment(path)
-    res = _calibrate(exp, config, rig, str(out), seed, progress=(not as_json) and sys.stdout.isatty(),
+    experiment, overrides = split_arguments(arguments, sets)
+    path = Path(experiment) if experiment is not None else defaults.experiment_file(
+        get_kind("calibration").default_file)
+    exp = load_with_overrides(path, overrides, tag or ())
+    res = _calibrate(exp, config, rig, str(out), seed, progress=_progress(as_json),
                      write_config=str(write_config), rig_config=rig_config, report=not no_report,
-                     exp_path=str(path))
+                     exp_path=str(path), record={"overrides": overrides_of(exp), "tags": tags_of(exp)},
+                     live=live, operator=operator)
     code = res.pop("exit_code", 0)
     absolute = res.get("absolute_stiffness")
     if isinstance(absolute, dict) and not absolute.get("calibrated"):  # said plainly, whatever the output format
@@ -837,7 +927,7 @@ def sweep(
     from .sweep import run_sweep
 
     path = run_sweep(sweep_file, scheduler=scheduler, workers=workers, out=str(out),
-                     progress=(not as_json) and sys.stderr.isatty())
+                     progress=(not as_json) and (not _quiet()) and sys.stderr.isatty())
     if as_json:
         _emit_json({"sweep_dir": str(path)})
     else:
@@ -877,7 +967,7 @@ def soak(
     from .soak import run_soak, soak_rows
 
     fig = run_soak(duration_s, out=out, seed=seed, config=config, rig_sim_config=rig_config, dwell_s=dwell_s,
-                   sample_s=sample_s, law=law, progress=(not as_json) and sys.stdout.isatty())
+                   sample_s=sample_s, law=law, progress=_progress(as_json))
     if as_json:
         _emit_json({k: v for k, v in fig.items() if k != "memory_samples"})
     else:
@@ -902,7 +992,7 @@ def thesis(
     from .thesis import run as _run
 
     def say(msg):
-        if not as_json:
+        if not as_json and not _quiet():
             typer.echo(f"  {msg}", err=True)
 
     res = _run(json_path=str(json_path), config_path=str(write_config), from_json=from_json, check=check,
@@ -965,7 +1055,7 @@ def runs(
             _emit_json(d)
             return
         fields = ["run", "name", "kind", "robot", "robot_file", "rig", "status", "reason", "start_time", "end_time",
-                  "seed", "tags", "overrides", "experiment_file", "softcli_version", "fingerprint"]
+                  "operator", "host", "seed", "tags", "overrides", "experiment_file", "softcli_version", "fingerprint"]
         rows = [[k, ", ".join(d[k]) if isinstance(d.get(k), list) else d.get(k)] for k in fields
                 if d.get(k) not in (None, [], "")]
         typer.echo(text_table(f"run {d['run']}", ["field", "value"], rows))
@@ -1008,7 +1098,15 @@ def runs(
 
 
 @app.callback(invoke_without_command=True)
-def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")):
+def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit."),
+          verbose: bool = typer.Option(False, "-v", "--verbose", help="Debug messages too (every command; "
+                                       "a run's run.log has them whatever the console shows)."),
+          quiet: bool = typer.Option(False, "-q", "--quiet", help="Warnings and errors only: no progress, "
+                                     "spinners or info lines.")):
+    if verbose and quiet:
+        typer.echo("softcli: error: -v and -q: give one of them, not both", err=True)
+        raise typer.Exit(2)
+    _configure_logging(1 if verbose else -1 if quiet else 0)
     if version:
         from .version import __version__
 

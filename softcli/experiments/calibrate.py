@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import datetime as _dt
 import json
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -31,9 +32,12 @@ from ..config import ConfigError, load_rig_sim_config, load_robot_config
 from ..errors import HardwareError, InfeasibleError, InputError
 from ..serialize import plain, write_atomic
 from .runner import report_subscriber, run_experiment
+from .runtypes import status
 from .spec import experiment_from_dict, load_experiment
 
 __all__ = ["calibrate", "TrackingRunner", "Tracked", "refine_offset", "verdict_warnings", "write_robot_yaml"]
+
+log = logging.getLogger(__name__)
 
 
 def write_robot_yaml(path: Path, data: dict, comment) -> None:
@@ -59,8 +63,10 @@ class TrackingRunner:
     the rig config names one), so that changing the model does not change the robot.
     """
 
-    def __init__(self, exp, base_dir: Path, true_robot_path, rig_kind, seed, rig_config=None, progress=False):
+    def __init__(self, exp, base_dir: Path, true_robot_path, rig_kind, seed, rig_config=None, progress=False,
+                 live: bool = False, operator: str | None = None):
         self.exp, self.dir = exp, Path(base_dir)
+        self.live, self.operator = live, operator
         self.dir.mkdir(parents=True, exist_ok=True)
         self.rig_kind, self.seed, self.rig_config, self.progress = rig_kind, seed, rig_config, progress
         rig = copy.deepcopy(dict(exp.rig or {}))
@@ -79,9 +85,11 @@ class TrackingRunner:
              "description": f"softcli calibrate: {tag}", "rig": copy.deepcopy(self.rig),
              "paths": [p.model_dump(exclude_none=True) for p in paths]}
         texp = experiment_from_dict(d, f"calibrate tracking '{tag}'")
+        log.info("calibrate: tracking run %s (%s)", tag, ", ".join(p.name for p in paths))
         res = run_experiment(texp, None, robot_cfg_path=str(cfg_path), rig_kind=self.rig_kind, out=str(self.dir),
                              seed=self.seed, progress=self.progress, report=False, rig_config=self.rig_config,
-                             allow_unreachable=True)  # its paths were checked by the bending run
+                             allow_unreachable=True,  # its paths were checked by the bending run
+                             live=self.live, operator=self.operator)
         if res["status"] != "complete":
             if res.get("exit_code") == 4:
                 raise HardwareError(f"tracking run {tag} ({res['run_dir']}): {res['summary'].get('reason')}")
@@ -175,7 +183,8 @@ def refine_offset(exp, model_dict: dict, tracker: TrackingRunner, grid=None, eva
 def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "results", seed: int | None = None,
               progress: bool = False, write_config: str | None = "configs/robot.calibrated.yaml",
               rig_config=None, report: bool = False, refine_evaluations: int = 6,
-              exp_path: str | None = None) -> dict:
+              exp_path: str | None = None, record: dict | None = None, live: bool = False,
+              operator: str | None = None) -> dict:
     """`softcli calibrate`: bending tests -> E(p) -> dE on the refinement path -> cross-validation.
 
     exp: a Calibration experiment (or the path of its YAML; exp_path names the file of an
@@ -184,7 +193,9 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
     written). rig_config: the rig YAML, as for run_experiment. refine_evaluations: tracking runs
     of the bounded 1-D dE search after the grid. Returns the calibration dict (also written as
     calibration.json in the calibration run directory, and, in short, under "calibration" in its
-    summary.json) together with the runner's keys run_dir, status and summary.
+    summary.json) together with the runner's keys run_dir, status and summary. record: more of the
+    bending run's run.yaml (the CLI's overrides and tags); live, operator: as run_experiment's, for
+    every run of the calibration (each run serves its own live view).
     """
     clock = {"start": time.perf_counter()}
     exp, exp_path = _calibration_experiment(exp, exp_path)
@@ -192,16 +203,20 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
     rig_config = defaults.rig_config(rig_kind, rig_config)
     nominal = load_robot_config(robot_cfg_path)
     bending = run_experiment(exp, exp_path, robot_cfg_path=robot_cfg_path, rig_kind=rig_kind, out=out, seed=seed,
-                             progress=progress, report=False, rig_config=rig_config)
+                             progress=progress, report=False, rig_config=rig_config, record=record, live=live,
+                             operator=operator)
     if bending["status"] != "complete":
         return bending  # interrupted: the runner's result (with its exit code) is all there is
     run_dir = Path(bending["run_dir"])
     clock["bending"] = time.perf_counter()
     nominal_path = run_dir / "robot.nominal.yaml"
     write_robot_yaml(nominal_path, nominal.to_dict(), "the nominal robot softcli calibrate started from")
-    ident, ident_mod, ident_dict, absolute = _identify_with_absolute_stiffness(exp, run_dir, nominal)
+    log.info("calibrate: identifying E(p) and the absolute stiffness from %s", run_dir)
+    with status(progress, "calibrate: identifying E(p)"):
+        ident, ident_mod, ident_dict, absolute = _identify_with_absolute_stiffness(exp, run_dir, nominal)
     clock["identification"] = time.perf_counter()
-    tracker = TrackingRunner(exp, run_dir / "tracking", nominal_path, rig_kind, seed, rig_config, progress)
+    tracker = TrackingRunner(exp, run_dir / "tracking", nominal_path, rig_kind, seed, rig_config, progress,
+                             live=live, operator=operator)
     tracked = _track_refine_validate(exp, tracker, nominal.to_dict(), ident_mod, ident_dict, refine_evaluations)
     warnings = (list(ident["warnings"]) + absolute["warnings"] + tracked.warnings
                 + verdict_warnings(exp, tracked))
@@ -211,7 +226,10 @@ def calibrate(exp, robot_cfg_path=None, rig_kind: str = "sim", out: str = "resul
     result["summary"] = _write_calibration_summary(run_dir, bending["summary"], ident, tracked, warnings, written,
                                                    absolute)
     if report:
-        report_subscriber(result)
+        t0 = time.perf_counter()
+        with status(progress, "report: figures and report.md"):
+            report_subscriber(result)
+        log.info("report: %s (%.1f s)", run_dir / "report.md", time.perf_counter() - t0)
     return result
 
 

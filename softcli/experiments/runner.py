@@ -16,7 +16,15 @@
   a resume on other devices is refused, a changed port is not (the fingerprint holds no port);
 - nothing compiles while pressurised: the loop's solves are done once before the rig opens
   (preflight.warm_up); a rig that cannot be opened leaves no new run directory;
-- the rig's io counters (rig.io_stats()) in run.yaml and summary.json as `io`.
+- the rig's io counters (rig.io_stats()) in run.yaml and summary.json as `io`;
+- run.log in the run directory: every record of the `softcli` loggers (debug included, whatever
+  -v/-q say on the console) from the run's start to its end, the report stage included, with the
+  traceback of an error; kept on every way out;
+- run.yaml's provenance: start/end times in ISO 8601 with the UTC offset, host, operator
+  (--operator, else $SOFTCLI_OPERATOR, else the login user), Python and the dependencies' versions;
+- a warning on stderr before a run for each path most of whose waypoints the robot cannot reach;
+- `live=True`: softcli.live.LiveView(run_dir) started before the rig opens (its URL on stderr), fed
+  every log.csv row as it is written, closed on every way out.
 Plans (softcli.experiments.kinds, dispatched by softcli.experiments.plans) never touch a device or
 a file directly: they get a Context (experiments.runtypes). The engine returns a finished run
 directory and then calls its subscribers with the result (as bluesky's RunEngine.subscribe):
@@ -27,6 +35,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import logging
 import shutil
 import subprocess
 import sys
@@ -45,9 +54,15 @@ from ..serialize import plain, write_atomic
 from . import plans, preflight
 from .integrity import (RunLock, RunSignals, SignalInterrupt, check_devices, check_same_experiment, comparable,
                         fingerprint, is_disk_full, log_clock_end, plain_message, repair_torn_tail, set_aside_unfinished, SpaceReserve)
-from .runtypes import Condition, Context, CsvLog, Progress
+from .runtypes import Condition, Context, CsvLog, Progress, status
 
-__all__ = ["run_experiment", "report_subscriber", "git_commit", "Condition", "Context", "CsvLog", "Progress"]
+__all__ = ["run_experiment", "report_subscriber", "git_commit", "Condition", "Context", "CsvLog", "Progress",
+           "now_iso", "run_metadata", "operator_name", "RUN_LOG", "DEPENDENCIES"]
+
+log = logging.getLogger(__name__)
+RUN_LOG = "run.log"
+# the distributions whose versions run.yaml records (`versions:`), as pip names them
+DEPENDENCIES = ("numpy", "scipy", "numba", "pandas", "pyserial", "matplotlib", "softcli")
 
 Subscriber = Callable[[dict], None]  # called with the result of a finished run
 FRAME_GAP_S = 0.025  # a resumed part's clock starts one tracker frame (40 Hz) after the last sample
@@ -60,6 +75,110 @@ def git_commit() -> str | None:
         return out.stdout.strip() or None if out.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def now_iso() -> str:
+    """Now, local time with its UTC offset, ISO 8601 to the second (2026-12-17T16:05:00+01:00)."""
+    return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def operator_name(operator: str | None = None) -> str | None:
+    """Who runs it: --operator, else $SOFTCLI_OPERATOR, else the login user (None if unknown)."""
+    import getpass
+    import os
+
+    for name in (operator, os.environ.get("SOFTCLI_OPERATOR")):
+        if name is not None and str(name).strip():
+            return str(name).strip()
+    try:
+        return getpass.getuser()
+    except Exception:  # noqa: BLE001 - no login name (a container without a passwd entry)
+        return None
+
+
+def _versions() -> dict:
+    from importlib import metadata
+
+    out = {}
+    for dist in DEPENDENCIES:
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    if out.get("softcli") is None:
+        out["softcli"] = __version__
+    return out
+
+
+def run_metadata(operator: str | None = None) -> dict:
+    """run.yaml's who, where and with what: host, operator, Python and the dependencies' versions."""
+    import platform
+    import socket
+
+    return {"host": socket.gethostname(), "operator": operator_name(operator),
+            "python": platform.python_version(), "versions": _versions()}
+
+
+class _RunLogFile:
+    """run.log of one run: a handler on the `softcli` logger from the run's start to its end, every
+    record at debug level (the console's -v/-q do not filter it), each line flushed as written."""
+
+    def __init__(self, run_dir: Path):
+        self.path = Path(run_dir) / RUN_LOG
+        self.handler = None
+        self._level = None
+
+    def __enter__(self):
+        try:
+            handler = _QuietFileHandler(self.path, mode="a", encoding="utf-8")
+        except OSError as e:  # a run log that cannot be opened must not cost the run
+            print(f"softcli: could not open {self.path}: {e.strerror or e}", file=sys.stderr, flush=True)
+            return self
+        handler.setLevel(logging.DEBUG)
+        handler.setFormatter(_RunLogFormatter())
+        root = logging.getLogger("softcli")
+        self._level = root.level
+        if root.getEffectiveLevel() > logging.DEBUG:
+            root.setLevel(logging.DEBUG)  # the console handler's own level keeps the console as asked
+        root.addHandler(handler)
+        self.handler = handler
+        return self
+
+    def __exit__(self, *exc):
+        if self.handler is not None:
+            root = logging.getLogger("softcli")
+            root.removeHandler(self.handler)
+            if self._level is not None:
+                root.setLevel(self._level)
+            try:
+                self.handler.close()
+            except OSError:
+                pass
+            self.handler = None
+        return False
+
+
+class _QuietFileHandler(logging.FileHandler):
+    """A FileHandler that loses a line, never the run, when the disk is full (no "Logging error"
+    traceback on stderr)."""
+
+    def handleError(self, record):  # noqa: N802 - logging's name
+        pass
+
+
+class _RunLogFormatter(logging.Formatter):
+    def formatTime(self, record, datefmt=None):  # noqa: N802 - logging's name
+        t = _dt.datetime.fromtimestamp(record.created).astimezone()
+        return t.isoformat(timespec="milliseconds")
+
+    def format(self, record):
+        text = f"{self.formatTime(record)} {record.levelname:<7} {record.name}: {record.getMessage()}"
+        if record.exc_info:
+            text += "\n" + self.formatException(record.exc_info)
+        return text
+
+
+FILE_ONLY = "softcli_file_only"  # a record attribute: run.log only, never the console (tracebacks)
 
 
 def report_subscriber(result: dict) -> None:
@@ -75,17 +194,20 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
                    seed: int | None = None, resume: str | None = None, progress: bool = True,
                    realtime: bool = False, rig_config=None, report: bool = True,
                    subscribers: Iterable[Subscriber] = (), allow_unreachable: bool = False,
-                   record: dict | None = None) -> dict:
+                   record: dict | None = None, live: bool = False, operator: str | None = None) -> dict:
     """Execute an experiment; returns {"run_dir", "status", "summary"} (INTERFACES.md), plus
     "exit_code" when the run did not complete. Each subscriber is then called with that result;
     report=True subscribes the report (figures and report.md). `record`: more of run.yaml, written
     from the start (the CLI's `overrides` and `tags`; a resume's tags join those already there).
+    live: serve softcli.live.LiveView of the run (imported only then). operator: run.yaml's
+    `operator` (None: $SOFTCLI_OPERATOR, else the login user).
 
     robot_cfg_path / rig_config None: ./configs/robot.yaml and ./configs/rig-<rig>.yaml of the
     working directory, else the packaged ones (softcli.defaults). On the simulated rig the true
     robot is this robot unless the rig config names its own. Refused before any run directory is
     made: a robot without pressure groups, a rig whose groups differ from the robot's, and (unless
-    allow_unreachable) an experiment whose waypoints are all out of the robot's reach (exit 3)."""
+    allow_unreachable) an experiment whose waypoints are all out of the robot's reach (exit 3); a
+    path most of whose waypoints are out of reach is a warning, and the run goes on."""
     from ..config import load_robot_config
     from ..model import RobotModel
 
@@ -103,7 +225,7 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     rig = make_rig(rig_kind, exp.rig, seed, realtime, rig_config, robot_cfg=robot_cfg)
     preflight.check_rig_groups(rig, model, robot_cfg_path)
     if not (allow_unreachable or getattr(exp, "allow_unreachable", False)):
-        preflight.refuse_all_unreachable(exp, model)
+        _check_reach(exp, model)
     as_run = _as_run(exp, robot_cfg, rig_kind, rig)
     files = _files_used(exp_path, robot_cfg_path, rig_config, rig)
     if resume:
@@ -111,17 +233,42 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     preflight.warm_up(model, exp)  # the kernels compiled and the loop's first solves done before the rig opens
     _preload_summary_modules()
     run_dir = Path(resume) if resume else _new_run_dir(out, exp.name)
+    with _RunLogFile(run_dir):
+        log.info("%s run %s: %s", "resuming" if resume else "starting", exp.name, run_dir)
+        log.debug("experiment %s (kind %s), robot %s, rig %s %s, seed %s, %d conditions (%d points) to do",
+                  exp_path or "(in memory)", exp.kind, robot_cfg_path or "built-in", rig_kind, rig_config or "",
+                  seed, len(plan) - len(set(meta.get("finished_conditions") or [])), sum(c.points for c in plan))
+        try:
+            result = _run_in(run_dir, exp, exp_path, plan, meta, as_run, seed, files, record, rig, model, progress,
+                             resume, live, operator, report, subscribers)
+        except BaseException as e:
+            log.debug("run %s left with %s: %s", run_dir, type(e).__name__, e, exc_info=True,
+                      extra={FILE_ONLY: True})
+            raise
+        log.info("run %s: %s%s", run_dir.name, result["status"],
+                 f" ({result['reason']})" if result.get("reason") else "")
+    return result
+
+
+def _run_in(run_dir: Path, exp, exp_path, plan, meta, as_run, seed, files, record, rig, model, progress, resume,
+            live, operator, report, subscribers) -> dict:
+    """The run in its directory (run.log open): lock, record, conditions, summary, subscribers."""
     lock, reserve = RunLock(run_dir), SpaceReserve(run_dir)
     signals = RunSignals()  # one signal stops the run; more are ignored until its end is recorded
+    view = None
     with signals:
         try:
             lock.acquire()
             reserve.hold()
             done, clock = _prepare_resume(run_dir, meta) if resume else (set(), None)
-            _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume), files=files, record=record)
+            _record_provenance(meta, exp_path, as_run, seed, done, resumed=bool(resume), files=files, record=record,
+                               operator=operator)
             write_atomic(run_dir / "run.yaml", yaml.safe_dump(plain(meta), sort_keys=False))
+            if live:
+                view = _start_live(run_dir)
         except BaseException:
             signals.stop_now()
+            _close_live(view)
             lock.release()
             reserve.release()
             if not resume:  # a run that failed at start-up leaves no directory behind
@@ -130,13 +277,16 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
         phase = "conditions"
         try:
             outcome = _execute_conditions(plan, done, meta, run_dir, rig, model, exp, progress, clock, reserve,
-                                          signals)
+                                          signals, on_row=_live_pusher(view))
             phase = "summary"
+            log.debug("writing the summary")
             summary = _finish(exp, run_dir, rig, meta, outcome)
         except _RigNotOpened as e:  # nothing was measured: a new run leaves no directory (a resumed one stays)
             if not resume:
                 lock.release()
                 reserve.release()
+                _close_live(view)
+                view = None
                 shutil.rmtree(run_dir, ignore_errors=True)
             raise e.error from None
         except BaseException as e:  # a signal or an error outside the conditions: the end is still recorded
@@ -147,19 +297,95 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
                 phase = "stopped in the summary"
         finally:
             with signals.shield():
+                _close_live(view)
                 reserve.release()
                 lock.release()
     result = _result(run_dir, outcome, summary)
     if phase == "stopped in the summary":  # the user wants out (a resume writes the summary and the report)
         report = False
-    for callback in [*subscribers, *([report_subscriber] if report else [])]:
+    for callback in [*subscribers, *([_report_with_status(progress)] if report else [])]:
         try:
             callback(result)
         except KeyboardInterrupt:
+            log.info("report interrupted", extra={FILE_ONLY: True})
             print(f"softcli: report interrupted; the run is recorded ({result['status']}) in {run_dir}; build its "
                   f"report with `softcli report {run_dir}`", file=sys.stderr, flush=True)
             raise
     return result
+
+
+def _report_with_status(progress: bool) -> Subscriber:
+    """The report subscriber under a spinner (its 10-20 s are otherwise silent), timed in run.log."""
+
+    def report(result: dict) -> None:
+        import time
+
+        t0 = time.perf_counter()
+        log.debug("report: building figures/ and report.md")
+        with status(progress, "report: figures and report.md"):
+            report_subscriber(result)
+        log.info("report: %s (%.1f s)", Path(result["run_dir"]) / "report.md", time.perf_counter() - t0)
+
+    return report
+
+
+def _check_reach(exp, model) -> None:
+    """Refuse a plan none of whose waypoints is reachable (exit 3); warn, on one line per path, of
+    each path most of whose waypoints are out of reach (the run goes on)."""
+    rows = preflight.reachability(exp, model)
+    if rows and all(len(r["unreachable"]) == r["points"] for r in rows):
+        preflight.refuse_all_unreachable(exp, model)  # its own words (exit 3)
+    for r in rows:
+        bad, n = len(r["unreachable"]), r["points"]
+        if n and 2 * bad > n:
+            miss = f", the nearest admissible tip up to {r['worst_mm']:.1f} mm away" if r.get("worst_mm") else ""
+            log.warning("path %s: %d of %d waypoints are out of the robot's reach (it reaches %d, %.0f %%%s); "
+                        "the run goes on (`--dry-run` lists them)", r["path"], bad, n, n - bad,
+                        100.0 * (n - bad) / n, miss)
+
+
+def _start_live(run_dir: Path):
+    """softcli.live.LiveView of the run, started; its URL on stderr. Imported only for --live."""
+    try:
+        from ..live import LiveView
+    except ImportError as e:
+        raise InputError(f"--live: the live view is not available ({type(e).__name__}: {e})") from None
+    view = LiveView(run_dir)
+    try:
+        url = view.start()
+    except Exception as e:
+        _close_live(view)
+        raise InputError(f"--live: the live view could not start ({type(e).__name__}: {e})") from None
+    print(f"live view: {url}", file=sys.stderr, flush=True)
+    log.info("live view: %s", url, extra={FILE_ONLY: True})
+    return view
+
+
+def _live_pusher(view):
+    """CsvLog's on_row for the live view (None without one: nothing per row). A view that fails
+    is said once and dropped; the run goes on."""
+    if view is None:
+        return None
+    state = {"on": True}
+
+    def push(row: dict) -> None:
+        if state["on"]:
+            try:
+                view.push(row)
+            except Exception as e:  # noqa: BLE001 - a live view must never cost the run
+                state["on"] = False
+                log.warning("live view: stopped updating (%s: %s); the run goes on", type(e).__name__, e)
+
+    return push
+
+
+def _close_live(view) -> None:
+    if view is None:
+        return
+    try:
+        view.close()
+    except Exception as e:  # noqa: BLE001 - closing the view must never cost the run's record
+        log.warning("live view: close failed (%s: %s)", type(e).__name__, e)
 
 
 def _preload_summary_modules() -> None:
@@ -197,7 +423,7 @@ def _record_end(run_dir: Path, rig, meta: dict, exc: BaseException, phase: str) 
     meta["reason"] = outcome["reason"] if outcome else f"error{when}: {type(exc).__name__}: {exc}"
     if meta.get("vented") is None:
         meta["vented"] = getattr(rig, "vented", None)
-    meta["end_time"] = _dt.datetime.now().isoformat(timespec="seconds")
+    meta["end_time"] = now_iso()
     _write_record(run_dir, meta)
     summary = {"status": "interrupted", "reason": meta["reason"]}
     if phase == "summary":  # a summary.json half made (or marked complete) must not outlive this
@@ -284,8 +510,11 @@ def _files_used(exp_path, robot_path, rig_path, rig) -> dict:
     return files
 
 
-def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None, record=None) -> None:
-    now = _dt.datetime.now().isoformat(timespec="seconds")
+def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None, record=None, operator=None) -> None:
+    """run.yaml's record of what runs, by whom, where and with what. A resume keeps the first
+    start's time, host, operator and versions, and appends its own to `resumed_by`."""
+    now = now_iso()
+    who = run_metadata(operator)
     meta.update({
         "softcli_version": __version__, "git_commit": git_commit(), "experiment_file": exp_path,
         **as_run, "fingerprint": fingerprint(*comparable(as_run).values()), "files": files or {},
@@ -293,8 +522,14 @@ def _record_provenance(meta, exp_path, as_run, seed, done, resumed, files=None, 
         "end_time": None, "status": "running", "reason": None, "finished_conditions": sorted(done),
         "command": " ".join(sys.argv),
     })
+    for key, value in who.items():
+        meta.setdefault(key, value)  # a run recorded before these fields gets them from its resume
     if resumed:
         meta.setdefault("resumed", []).append(now)
+        entry = {"time": now, **{k: who[k] for k in ("host", "operator")}}
+        if who["versions"] != meta.get("versions") or who["python"] != meta.get("python"):
+            entry.update(python=who["python"], versions=who["versions"])  # resumed with other software
+        meta.setdefault("resumed_by", []).append(entry)
     for key, value in (record or {}).items():
         if key == "tags":  # a resume's tags join the run's own
             value = list(dict.fromkeys([*(meta.get("tags") or []), *(value or [])]))
@@ -351,7 +586,7 @@ def _io_stats(rig) -> dict | None:
 
 def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: Path, rig, model, exp,
                         progress: bool, clock: tuple[float, int] | None = None, reserve=None,
-                        signals: RunSignals | None = None) -> dict:
+                        signals: RunSignals | None = None, on_row=None) -> dict:
     """Run the unfinished conditions inside the rig (vented on every way out); run.yaml records
     each finished one. Returns the outcome: status, reason, exit code, points.csv rows written now.
     Raises _RigNotOpened when the rig could not be opened (nothing measured)."""
@@ -359,8 +594,8 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
 
     todo = [c for c in plan if c.id not in done]
     bar = Progress(progress, len(todo), sum(c.points for c in todo))
-    log, pts = CsvLog(run_dir / "log.csv"), CsvLog(run_dir / "points.csv")
-    ctx = Context(rig, model, exp, log, pts, bar, truth=isinstance(rig, TruthSource))
+    samples, pts = CsvLog(run_dir / "log.csv", on_row=on_row), CsvLog(run_dir / "points.csv")
+    ctx = Context(rig, model, exp, samples, pts, bar, truth=isinstance(rig, TruthSource))
     if clock is not None:  # a resumed part continues the run's clock, one frame after its last sample
         ctx.t_offset, ctx.frame_offset = clock[0] + FRAME_GAP_S, clock[1] + 1
     outcome = {"status": "complete", "reason": None, "exit_code": 0}
@@ -369,10 +604,12 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
     try:
         with session:
             _record_devices(rig, meta, run_dir)
-            for cond in todo:
+            log.debug("rig open%s", f", devices {meta['devices']}" if meta.get("devices") else "")
+            for k, cond in enumerate(todo, 1):
+                log.debug("condition %d/%d: %s (%d points)", k, len(todo), cond.label, cond.points)
                 bar.condition(cond.label)
                 plans.execute(cond, ctx)
-                log.flush()
+                samples.flush()
                 pts.flush()
                 done.add(cond.id)
                 meta["finished_conditions"] = [c.id for c in plan if c.id in done]
@@ -409,9 +646,10 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
             signals.stop_now()
         with (signals.shield() if signals is not None else contextlib.nullcontext()):
             bar.stop()
-            _close_quietly(log, pts)
+            _close_quietly(samples, pts)
             meta["vented"] = getattr(rig, "vented", None)
-            meta["end_time"] = _dt.datetime.now().isoformat(timespec="seconds")
+            meta["end_time"] = now_iso()
+            log.debug("rig closed (vented: %s); %d conditions finished", meta["vented"], len(done))
             io = _io_stats(rig)
             if io is not None:
                 meta["io"] = io

@@ -16,15 +16,18 @@ import numpy as np
 
 from ..rig.base import TruthSource
 
-__all__ = ["FLUSH_S", "CsvLog", "Condition", "Progress", "Context"]
+__all__ = ["FLUSH_S", "CsvLog", "Condition", "Progress", "Context", "status", "spinner_allowed"]
 
 FLUSH_S = 1.0
 
 
 class CsvLog:
-    """Append-only CSV whose header is fixed by its first row; flushed at least every second."""
+    """Append-only CSV whose header is fixed by its first row; flushed at least every second.
 
-    def __init__(self, path: Path):
+    on_row: called with each row dict as it is written (the live view's push; None costs nothing)."""
+
+    def __init__(self, path: Path, on_row=None):
+        self.on_row = on_row
         self.path = Path(path)
         self.header: list[str] | None = None
         if self.path.exists() and self.path.stat().st_size > 0:
@@ -44,6 +47,8 @@ class CsvLog:
             raise RuntimeError(f"{self.path.name}: columns {sorted(extra)} not in the header")
         self._w.writerow([_cell(row.get(k, "")) for k in self.header])
         self.rows += 1
+        if self.on_row is not None:
+            self.on_row(row)
         if time.monotonic() - self._last_flush > FLUSH_S:
             self.flush()
 
@@ -106,6 +111,56 @@ class Progress:
     def stop(self) -> None:
         if self._p:
             self._p.stop()
+
+
+def spinner_allowed(enabled: bool = True) -> bool:
+    """Whether a spinner may draw: asked for (not -q, not --json) and stderr a terminal (never in
+    a log file or CI's captured output)."""
+    import sys
+
+    if not enabled:
+        return False
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+class status:
+    """`with status(enabled, "building the report"):` a rich spinner with the elapsed time on stderr
+    for a phase that otherwise says nothing; nothing at all unless spinner_allowed(enabled).
+    `update(text)` changes the text while it spins."""
+
+    def __init__(self, enabled: bool, text: str):
+        self.text, self._status, self._t0 = text, None, time.monotonic()
+        self.enabled = spinner_allowed(enabled)
+
+    def __enter__(self):
+        self._t0 = time.monotonic()
+        if self.enabled:
+            from rich.console import Console
+
+            # rich's Live refreshes the spinner ~12 times a second and renders this object again
+            # each time (__rich__), so the elapsed seconds go on without a thread of ours
+            self._status = Console(stderr=True).status(self, spinner="dots")
+            self._status.start()
+        return self
+
+    def __rich__(self) -> str:
+        return f"{self.text} ({time.monotonic() - self._t0:.0f} s)"
+
+    def update(self, text: str) -> None:
+        self.text = text
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def __exit__(self, *exc):
+        if self._status is not None:
+            status_, self._status = self._status, None
+            status_.stop()
+        return False
 
 
 class Context:

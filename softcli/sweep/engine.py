@@ -42,6 +42,8 @@ from .adapters import InfeasibleError, InputError, SoftcliError
 from .kinds import Plan, Task, TaskOutput, kind_module
 from .store import Store, read_results
 
+log = logging.getLogger(__name__)
+
 __all__ = ["run_sweep", "load_sweep", "execute", "fingerprint", "versions", "worker_info", "check_scheduler",
            "ClusterLost"]
 
@@ -349,31 +351,45 @@ class DaskExecutor:
 
 # -------------------------------------------------------------------------------- progress
 class Bar:
-    """rich progress on a terminal: tasks done, items per second, time to go. Silent otherwise."""
+    """rich progress on a terminal: tasks (chunks) done of those to run, the ones already done and
+    skipped, rows written, items per second, elapsed and time to go. Silent otherwise."""
 
-    def __init__(self, enabled: bool, n_tasks: int, n_items: int, unit: str, label: str):
-        self.items, self.unit, self.t0 = 0, unit, time.perf_counter()
+    def __init__(self, enabled: bool, n_tasks: int, n_items: int, unit: str, label: str, skipped: int = 0):
+        self.items, self.rows, self.unit, self.t0 = 0, 0, unit, time.perf_counter()
+        self.skipped = skipped
         self.p = None
         if enabled and sys.stderr.isatty():
             from rich.console import Console
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                        TimeRemainingColumn)
 
             self.p = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                              TextColumn("tasks  {task.fields[rate]}"), TimeRemainingColumn(),
+                              TextColumn("chunks{task.fields[skipped]}  {task.fields[rows]} rows  {task.fields[rate]}"),
+                              TimeElapsedColumn(), TextColumn("to go"), TimeRemainingColumn(),
                               console=Console(stderr=True), transient=False)
             self.p.start()
-            self.tid = self.p.add_task(label, total=n_tasks, rate=f"0 {unit}/s")
+            self.tid = self.p.add_task(label, total=n_tasks, rate=f"0 {unit}/s", rows="0",
+                                       skipped=f" ({skipped} done before, skipped)" if skipped else "")
 
-    def advance(self, items: int):
+    def advance(self, items: int, rows: int = 0):
         self.items += items
+        self.rows += rows
         if self.p is not None:
             rate = self.items / max(time.perf_counter() - self.t0, 1e-9)
-            self.p.update(self.tid, advance=1, rate=f"{rate:,.0f} {self.unit}/s" if rate >= 10 else f"{rate:.2f} {self.unit}/s")
+            self.p.update(self.tid, advance=1, rows=f"{self.rows:,}",
+                          rate=f"{rate:,.0f} {self.unit}/s" if rate >= 10 else f"{rate:.2f} {self.unit}/s")
 
     def stop(self):
         if self.p is not None:
             self.p.stop()
+
+
+def _rows_of(rows) -> int:
+    """How many rows a task wrote (a table, a list of records, or nothing)."""
+    try:
+        return int(len(rows)) if rows is not None else 0
+    except TypeError:
+        return 0
 
 
 # ------------------------------------------------------------------------------------ the run
@@ -414,7 +430,7 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
     stop = Stop()
     failed: list[dict] = []
     ex = None
-    t_run = time.perf_counter()
+    t_run = t_start = time.perf_counter()
     items_run = 0
     cpu_s = 0.0
     last_meta = time.monotonic()
@@ -429,7 +445,10 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
             meta["workers"] = ex.workers
             meta["numba_cache_dir"] = adapters.numba_cache_dir()
             store.write_meta(meta)
-            bar = Bar(progress, len(todo), sum(t.items for t in todo), plan.unit, plan.name)
+            skipped = len(plan.tasks) - len(todo)
+            log.info("sweep %s: %d chunks, %d already done (skipped), %d to run (%s)", plan.name, len(plan.tasks),
+                     skipped, len(todo), ex.description)
+            bar = Bar(progress, len(todo), sum(t.items for t in todo), plan.unit, plan.name, skipped=skipped)
             t_run = time.perf_counter()
             for task, res in ex.run(todo, stop):
                 if res[0] == "ok":
@@ -444,7 +463,7 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
                     meta["failed"] = [{k: f[k] for k in ("task", "params", "error")} for f in failed]
                 this_run["tasks_run"] += 1
                 cpu_s += res[-1]
-                bar.advance(task.items)
+                bar.advance(task.items, _rows_of(res[1].rows) if res[0] == "ok" else 0)
                 if res[0] != "ok" or time.monotonic() - last_meta >= META_EVERY_S:
                     store.write_meta(meta)  # parts are the record of progress; this is a summary
                     last_meta = time.monotonic()
@@ -474,17 +493,24 @@ def run_sweep(path, scheduler: str | None = None, workers: int | None = None, ou
     if stop.requested:
         return _finish(store, meta, this_run, "interrupted", raise_=KeyboardInterrupt(
             f"sweep {plan.name} interrupted by {stop.signal}: finished tasks kept in {store.root}"))
-    table = read_results(store.root)
-    meta["rows"] = int(len(table))
-    try:
-        meta["summary"] = plan.summary(table, plan) if (plan.summary and len(table)) else {}
-    except Exception as e:  # a summary must not lose the sweep
-        meta["summary"] = {"error": f"{type(e).__name__}: {e}"}
-    if plan.figures and len(table):
+    log.info("sweep %s: %d chunks run in %.1f s (%d failed), %d done before and skipped", plan.name,
+             this_run["tasks_run"], elapsed, len(failed), meta["tasks"]["skipped_finished"])
+    from ..experiments.runtypes import status
+
+    with status(progress, f"sweep {plan.name}: reading the results, summary and figures"):
+        table = read_results(store.root)
+        meta["rows"] = int(len(table))
         try:
-            meta["figures"] = [os.path.relpath(p, store.root) for p in plan.figures(table, store.root / "figures", plan)]
-        except Exception as e:
-            meta["figures_error"] = f"{type(e).__name__}: {e}"
+            meta["summary"] = plan.summary(table, plan) if (plan.summary and len(table)) else {}
+        except Exception as e:  # a summary must not lose the sweep
+            meta["summary"] = {"error": f"{type(e).__name__}: {e}"}
+        if plan.figures and len(table):
+            try:
+                meta["figures"] = [os.path.relpath(p, store.root)
+                                   for p in plan.figures(table, store.root / "figures", plan)]
+            except Exception as e:
+                meta["figures_error"] = f"{type(e).__name__}: {e}"
+    log.info("sweep %s: %d rows, %.1f s in all", plan.name, meta["rows"], time.perf_counter() - t_start)
     if failed:
         first = failed[0]
         return _finish(store, meta, this_run, "failed", raise_=InfeasibleError(
