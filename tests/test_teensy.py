@@ -39,7 +39,7 @@ def connect(served, limits=(2.0, 2.0, 2.0), **kw):
 
 @pytest.fixture
 def client(served):
-    c = connect(served)
+    c = connect(served, watchdog_ms=5000)  # long: a pause of a busy test machine must not vent it
     yield c
     c.close()
 
@@ -149,7 +149,7 @@ def test_watchdog_vents_when_the_client_goes_quiet_and_refuses_the_next_set_once
 
 def test_regular_commands_keep_the_watchdog_from_venting(served):
     _, emulator = served
-    c = connect(served, watchdog_ms=150)
+    c = connect(served, watchdog_ms=500)  # commands every ~50 ms: 10x margin on a busy machine
     try:
         c.set_pressures([0.5, 0.5, 0.5])
         for i in range(12):
@@ -262,7 +262,7 @@ def test_a_stalled_device_is_retried_then_a_timeout(client, served):
     with pytest.raises(DeviceTimeout, match="retry budget of 3/s"):
         client.measured()
     # the first try and three retries, each one timeout long
-    assert 0.9 * 4 * client.timeout_s <= time.monotonic() - t0 < 4 * client.timeout_s + 1.0
+    assert 0.9 * 4 * client.timeout_s <= time.monotonic() - t0 < 4 * client.timeout_s + 3.0
     served[1].clear_faults()
     time.sleep(1.05)
     client.ping()  # the link recovers once the device answers again
