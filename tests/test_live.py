@@ -104,6 +104,12 @@ class Chromium:
         assert "error" not in reply, reply
         return reply["result"]
 
+    def open(self, url: str) -> dict:
+        """Go to `url` and return the page's state once its Bokeh document has arrived."""
+        self.call("Page.navigate", url=url)
+        return until(lambda: self.evaluate(f"location.href === {json.dumps(url)}") and self.evaluate(PAGE_STATE),
+                     f"the Bokeh document of {url}")
+
     def evaluate(self, expression: str):
         res = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
         assert "exceptionDetails" not in res, res["exceptionDetails"]
@@ -153,6 +159,14 @@ PAGE_STATE = """(() => {
 })()"""
 
 
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    """One headless Chromium for the module's page tests (each opens its own page)."""
+    b = Chromium("about:blank", tmp_path_factory.mktemp("chromium-profile"))
+    yield b
+    b.close()
+
+
 @pytest.fixture
 def view(tmp_path):
     v = LiveView(tmp_path / "20261217-160000-tracking")
@@ -161,42 +175,37 @@ def view(tmp_path):
 
 
 @needs_chromium
-def test_the_page_shows_each_pushed_row_as_it_arrives_in_mm_and_bar(view, tmp_path):
+def test_the_page_shows_each_pushed_row_as_it_arrives_in_mm_and_bar(view, browser):
     url = view.start()
     assert url.startswith("http://127.0.0.1:") and view.port > 0
-    browser = Chromium(url, tmp_path / "profile")
-    try:
-        state = lambda: browser.evaluate(PAGE_STATE)  # noqa: E731
-        first = until(state, "the page's Bokeh document")
-        assert first["n"] == 0 and "waiting for the first row" in first["status"]
+    first = browser.open(url)
+    assert first["n"] == 0 and "waiting for the first row" in first["status"]
+    state = lambda: browser.evaluate(PAGE_STATE)  # noqa: E731
 
-        rows = [circle_row(i, "circle") for i in range(30)]
-        for r in rows:
-            view.push(r)
-        s = until(lambda: (s := state()) and s["n"] >= 30 and s["p_n"] >= 30 and s, "30 points on the page")
-        assert s["n"] == 30 and s["p_n"] == 30  # each row once
-        assert s["x_mm"] == pytest.approx([1e3 * r["x"] for r in rows], abs=1e-9)
-        assert s["y_mm"] == pytest.approx([1e3 * r["y"] for r in rows], abs=1e-9)
-        assert s["error_mm"] == pytest.approx([0.5] * 30, abs=1e-9)  # the 0.5 mm offset along y
-        # any group count: four groups, measured and commanded, in bar as logged
-        expected = ["t"] + [f"p{g}{c}_bar" for g in range(1, 5) for c in ("", "_cmd")]
-        assert s["p_columns"] == sorted(expected)
-        assert s["p4_bar"] == pytest.approx([r["p4"] for r in rows], abs=1e-12)
-        assert s["p4_cmd_bar"] == pytest.approx([r["p4_cmd"] for r in rows], abs=1e-12)
-        assert "circle" in s["status"] and "30 rows" in s["status"]
+    rows = [circle_row(i, "circle") for i in range(30)]
+    for r in rows:
+        view.push(r)
+    s = until(lambda: (s := state()) and s["n"] >= 30 and s["p_n"] >= 30 and s, "30 points on the page")
+    assert s["n"] == 30 and s["p_n"] == 30  # each row once
+    assert s["x_mm"] == pytest.approx([1e3 * r["x"] for r in rows], abs=1e-9)
+    assert s["y_mm"] == pytest.approx([1e3 * r["y"] for r in rows], abs=1e-9)
+    assert s["error_mm"] == pytest.approx([0.5] * 30, abs=1e-9)  # the 0.5 mm offset along y
+    # any group count: four groups, measured and commanded, in bar as logged
+    expected = ["t"] + [f"p{g}{c}_bar" for g in range(1, 5) for c in ("", "_cmd")]
+    assert s["p_columns"] == sorted(expected)
+    assert s["p4_bar"] == pytest.approx([r["p4"] for r in rows], abs=1e-12)
+    assert s["p4_cmd_bar"] == pytest.approx([r["p4_cmd"] for r in rows], abs=1e-12)
+    assert "circle" in s["status"] and "30 rows" in s["status"]
 
-        more = [circle_row(i, "hold-2") for i in range(30, 50)]
-        for r in more:
-            view.push(r)
-        s = until(lambda: (s := state()) and s["n"] >= 50 and s, "the 20 further points")
-        assert s["n"] == 50
-        assert s["x_mm"][30:] == pytest.approx([1e3 * r["x"] for r in more], abs=1e-9)
-        assert "hold-2" in s["status"] and "50 rows" in s["status"]
-        last = more[-1]
-        assert f"t = {last['t']:.2f} s" in s["status"] and "error 0.50 mm" in s["status"]
-
-    finally:
-        browser.close()
+    more = [circle_row(i, "hold-2") for i in range(30, 50)]
+    for r in more:
+        view.push(r)
+    s = until(lambda: (s := state()) and s["n"] >= 50 and s, "the 20 further points")
+    assert s["n"] == 50
+    assert s["x_mm"][30:] == pytest.approx([1e3 * r["x"] for r in more], abs=1e-9)
+    assert "hold-2" in s["status"] and "50 rows" in s["status"]
+    last = more[-1]
+    assert f"t = {last['t']:.2f} s" in s["status"] and "error 0.50 mm" in s["status"]
     view.close()
     with pytest.raises(OSError):  # the server is gone
         urllib.request.urlopen(url, timeout=5)
@@ -222,6 +231,84 @@ def test_a_page_opened_mid_run_starts_with_the_rows_so_far_for_any_group_count(t
     shown = ", ".join(f"{rows[-1][f'p{g}']:.3f}" for g in range(1, groups + 1))
     assert "25 rows" in status and f"p = ({shown}) bar" in status
     v.close()
+
+
+def runner_has_live() -> bool:
+    import inspect
+
+    from softcli.experiments.runner import run_experiment
+    return "live" in inspect.signature(run_experiment).parameters
+
+
+MID = 20  # the row at which the run waits for the page
+
+
+@needs_chromium
+@pytest.mark.skipif(not runner_has_live(), reason="softcli.experiments.runner.run_experiment has no live= yet")
+def test_a_short_run_with_live_shows_its_log_rows_on_the_page_as_they_are_written(tmp_path, monkeypatch, browser):
+    """The runner's own plumbing (run_experiment(live=True)) with a LiveView that, in the middle of
+    the run and at its close, reads the page in Chromium. The simulated rig keeps simulated time, so
+    the run waiting inside push() for the page changes nothing in the data."""
+    import copy
+
+    import pandas as pd
+
+    import softcli.live
+    from softcli.experiments.runner import run_experiment
+    from softcli.experiments.spec import experiment_from_dict
+
+    seen, errors = {}, []
+
+    class Watched(LiveView):
+        def start(self):
+            url = super().start()
+            self.pushed, self.page_open = 0, True
+            seen["first"] = browser.open(url)
+            return url
+
+        def push(self, row):
+            super().push(row)
+            self.pushed += 1
+            if self.pushed == MID:
+                try:
+                    seen["mid"] = self._page_at_least(MID)
+                except BaseException as e:  # the runner would swallow it: kept for the test
+                    errors.append(e)
+
+        def close(self):
+            try:
+                if getattr(self, "page_open", False):
+                    self.page_open = False
+                    seen["end"] = self._page_at_least(self.pushed)
+            except BaseException as e:
+                errors.append(e)
+            finally:
+                super().close()
+
+        def _page_at_least(self, n):
+            return until(lambda: (s := browser.evaluate(PAGE_STATE)) and s["n"] >= n and s, f"{n} rows on the page")
+
+    monkeypatch.setattr(softcli.live, "LiveView", Watched)
+    track = {"kind": "tracking", "name": "live-small", "dwell_s": 0.2, "average_samples": 3,
+             "paths": [{"name": "circle", "shape": "circle", "radius_m": 0.03, "z_m": 0.12, "n": 6},
+                       {"name": "square", "shape": "square", "half_side_m": 0.03, "z_m": 0.12, "n": 4}]}
+    res = run_experiment(experiment_from_dict(copy.deepcopy(track)), None, out=str(tmp_path / "out"),
+                         progress=False, report=False, live=True)
+    assert not errors, errors
+    assert res["status"] == "complete"
+    log = pd.read_csv(tmp_path / "out" / res["run_dir"].split("/")[-1] / "log.csv")
+    assert len(log) > MID
+    assert seen["first"]["n"] == 0
+    mid, end = seen["mid"], seen["end"]
+    assert mid["n"] == MID  # the page had exactly the rows written so far
+    assert mid["x_mm"] == pytest.approx(1e3 * log["x"].to_numpy()[:MID], abs=1e-5)
+    assert f"condition <b>{log['condition'][MID - 1]}</b>" in mid["status"]
+    assert end["n"] == len(log)  # every log.csv row, once
+    assert end["x_mm"] == pytest.approx(1e3 * log["x"].to_numpy(), abs=1e-5)
+    assert end["y_mm"] == pytest.approx(1e3 * log["y"].to_numpy(), abs=1e-5)
+    assert end["p4_bar"] == []  # the default robot has three groups
+    assert end["p_columns"] == sorted(["t"] + [f"p{g}{c}_bar" for g in range(1, 4) for c in ("", "_cmd")])
+    assert f"condition <b>{log['condition'].iloc[-1]}</b>" in end["status"] and f"{len(log)} rows" in end["status"]
 
 
 def test_push_never_raises_and_close_is_idempotent(view):
