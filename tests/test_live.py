@@ -159,6 +159,14 @@ PAGE_STATE = """(() => {
 })()"""
 
 
+def shows(state, n: int):
+    """The page's state once it has taken in n rows or more, else None. Bokeh applies each model's
+    change as it comes (the sources' streams, the status line), so all three are waited for."""
+    if state and state["n"] >= n and state["p_n"] >= n and f"{state['n']} rows" in state["status"]:
+        return state
+    return None
+
+
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory):
     """One headless Chromium for the module's page tests (each opens its own page)."""
@@ -185,7 +193,7 @@ def test_the_page_shows_each_pushed_row_as_it_arrives_in_mm_and_bar(view, browse
     rows = [circle_row(i, "circle") for i in range(30)]
     for r in rows:
         view.push(r)
-    s = until(lambda: (s := state()) and s["n"] >= 30 and s["p_n"] >= 30 and s, "30 points on the page")
+    s = until(lambda: shows(state(), 30), "30 points on the page")
     assert s["n"] == 30 and s["p_n"] == 30  # each row once
     assert s["x_mm"] == pytest.approx([1e3 * r["x"] for r in rows], abs=1e-9)
     assert s["y_mm"] == pytest.approx([1e3 * r["y"] for r in rows], abs=1e-9)
@@ -200,7 +208,7 @@ def test_the_page_shows_each_pushed_row_as_it_arrives_in_mm_and_bar(view, browse
     more = [circle_row(i, "hold-2") for i in range(30, 50)]
     for r in more:
         view.push(r)
-    s = until(lambda: (s := state()) and s["n"] >= 50 and s, "the 20 further points")
+    s = until(lambda: shows(state(), 50), "the 20 further points")
     assert s["n"] == 50
     assert s["x_mm"][30:] == pytest.approx([1e3 * r["x"] for r in more], abs=1e-9)
     assert "hold-2" in s["status"] and "50 rows" in s["status"]
@@ -286,7 +294,7 @@ def test_a_short_run_with_live_shows_its_log_rows_on_the_page_as_they_are_writte
                 super().close()
 
         def _page_at_least(self, n):
-            return until(lambda: (s := browser.evaluate(PAGE_STATE)) and s["n"] >= n and s, f"{n} rows on the page")
+            return until(lambda: shows(browser.evaluate(PAGE_STATE), n), f"{n} rows on the page")
 
     monkeypatch.setattr(softcli.live, "LiveView", Watched)
     track = {"kind": "tracking", "name": "live-small", "dwell_s": 0.2, "average_samples": 3,
