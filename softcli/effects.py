@@ -90,11 +90,22 @@ class RobotParams:
         kse, kbt, self.gfz, self.gl = self.section(angle_deg)
         self.geo[lay.GEO_KSE_S], self.geo[lay.GEO_KBT_S] = kse, kbt
 
-    def weights(self) -> np.ndarray:
-        """Write the rod's weight per length (rho A g) into geo; the constant tip force [N] with the
-        weight of the tip masses, both along the robot's gravity as it stands now."""
+    def __post_init__(self):
         from .core import layout as lay
 
+        self._weight_packed = self.geo[lay.GEO_W_S].copy()
+
+    def weights(self) -> np.ndarray:
+        """Write the rod's weight per length (rho A g) into geo; the constant tip force [N] with the
+        weight of the tip masses, both along the robot's gravity as it stands now.
+
+        The weight slots of geo are derived: an effect changes `mass_per_length_kg_m`, `tip_mass_kg`
+        or `gravity`, and one that wrote those slots itself would be overwritten here, so it is refused."""
+        from .core import layout as lay
+
+        if not np.array_equal(self.geo[lay.GEO_W_S], self._weight_packed):
+            raise TypeError("a static effect wrote geo's weight slots (softcli.core.layout.GEO_W_S): change "
+                            "robot.mass_per_length_kg_m, robot.tip_mass_kg or robot.gravity instead")
         g = np.asarray(self.gravity, dtype=float).reshape(3)
         self.geo[lay.GEO_W_S] = self.mass_per_length_kg_m * g
         return np.asarray(self.tip_force, dtype=float).reshape(3) + self.tip_mass_kg * g

@@ -149,6 +149,16 @@ def test_an_effect_that_turns_gravity_turns_every_weight(monkeypatch):
     assert a.tip[0] == pytest.approx(SAG + 1e-3 * G * TIP_PER_N, rel=0.01)
 
 
+def test_an_effect_that_writes_the_weight_slots_is_refused(monkeypatch):
+    # weights are derived from masses and gravity after the chain; a write into geo's would be lost
+    def heavier(params, robot):
+        robot.geo[layout.GEO_W_S] *= 2.0
+
+    monkeypatch.setattr(spec("stiffness_scale"), "apply_robot", heavier)
+    with pytest.raises(TypeError, match="GEO_W_S"):
+        make(DOWN, {"stiffness_scale": {"factor": 1.0}})
+
+
 # ---- the named layout ------------------------------------------------------------------------
 def test_the_named_slots_are_what_the_kernels_read():
     m = make(DOWN, {"modulus_offset": {"delta_kpa": 7.0}})
