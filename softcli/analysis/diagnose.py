@@ -53,6 +53,9 @@ MAX_FOLDS = 6
 P_QUANTUM = 1e-4   # bar: measured pressures are solved on this grid (<= 0.005 mm at 100 mm/bar)
 MAX_FIT_ROWS = 20000
 HELDOUT = ("condition", "contiguous")
+TRIPLET_BEND = 0.3  # noise floor without repeats: |P_c - 2 P_m + P_a| <= 0.3 x the step (equally spaced, on a line)
+PARTIAL_EXCESS = math.sqrt(1.2**2 - 1)  # "partly explained": held-out RMSE after > 1.2 x the noise floor
+CONFOUND_MIN = 0.8  # an effect whose change of the tips is >= 80 % a lag's (row order) is not named without measured pressures
 
 
 # =============================================================================================
@@ -685,6 +688,28 @@ def _mad_sigma(v):
     return 1.4826 * np.median(np.abs(v - med), axis=0)
 
 
+def _trimmed_sigma(v, k: float = 3.5):
+    """Per-column RMS about the median of the values within k robust sigmas of it: nearly the
+    efficiency of the standard deviation on Gaussian noise (a MAD needs 2.7 times the samples for the
+    same precision), still deaf to a few outliers."""
+    med = np.median(v, axis=0)
+    mad = np.maximum(_mad_sigma(v), 1e-12)
+    out = np.empty(v.shape[1])
+    for j in range(v.shape[1]):
+        x = v[:, j] - med[j]
+        x = x[np.abs(x) <= k * mad[j]]
+        out[j] = math.sqrt(float(np.mean(x**2))) if x.size else mad[j]
+    return out
+
+
+# relative standard error of a noise variance (summed over 3 axes) from N overlapping second
+# differences (neighbours correlate -2/3 and 1/6: about N/1.94 independent ones): MAD-based
+# 2 sqrt(1.36 x 1.94 / (3 N)), trimmed-RMS-based sqrt(2 x 1.94 / (3 N))
+def noise_rel_se(n: int, robust: str) -> float:
+    n = max(int(n), 1)
+    return (2 * math.sqrt(1.36 * 1.94 / (3 * n))) if robust == "mad" else math.sqrt(2 * 1.94 / (3 * n))
+
+
 def noise_floor(data: Data, resid_mm: np.ndarray) -> tuple[np.ndarray, str, int]:
     # resid_mm: (n, 3) measured - model [mm] of the nominal model, NaN at the rows not fitted
     """Per-axis noise RMS [mm] of one row: second differences (robust) of repeated samples in the
@@ -707,16 +732,37 @@ def noise_floor(data: Data, resid_mm: np.ndarray) -> tuple[np.ndarray, str, int]
         j = i[ok]
         d2 = (D.pos[j + 1] - 2 * D.pos[j] + D.pos[j - 1]) * 1e3
         return _mad_sigma(d2) / math.sqrt(6.0), "repeated samples within each dwell (second differences)", int(ok.sum())
-    # neighbouring fitted rows of the same condition: second differences of the nominal residual
+    # neighbouring fitted rows of the same condition: second differences of the nominal residual,
+    # over triplets of points equally spaced on a line in pressure space under the same known load.
+    # There a model error that is smooth in the pressures enters only at second order (its
+    # curvature times the step squared); a triplet that jumps (random rows, a load hung between
+    # rows, the turn of a path) would let the model error itself in, and is left out.
     R = np.asarray(resid_mm, float)
     vi = np.flatnonzero(np.all(np.isfinite(R), axis=1))
     u = D.unit[vi]
     seg = np.cumsum(D.start)[vi]
     same = (u[2:] == u[1:-1]) & (u[1:-1] == u[:-2]) & (seg[2:] == seg[:-2])
+    a_, m0, c_ = vi[:-2], vi[1:-1], vi[2:]
+    P = D.P_cmd
+    step = np.maximum(np.linalg.norm(P[m0] - P[a_], axis=1), np.linalg.norm(P[c_] - P[m0], axis=1))
+    bend = np.linalg.norm(P[c_] - 2 * P[m0] + P[a_], axis=1)
+    smooth = same & (bend <= TRIPLET_BEND * step + 1e-9)
+    if D.force is not None:
+        F = D.force
+        smooth &= np.all(np.abs(F[c_] - F[m0]) < 1e-9, axis=1) & np.all(np.abs(F[m0] - F[a_]) < 1e-9, axis=1)
+    if smooth.sum() >= 10:
+        a, m_, c = a_[smooth], m0[smooth], c_[smooth]
+        d2 = R[c] - 2 * R[m_] + R[a]
+        return (_trimmed_sigma(d2) / math.sqrt(6.0),
+                f"neighbouring points (second differences of the residual over {int(smooth.sum())} triplets equally "
+                "spaced in pressure under one load, where a smooth model error enters only at second order)",
+                int(smooth.sum()))
     if same.sum() >= 10:
         a, m_, c = vi[:-2][same], vi[1:-1][same], vi[2:][same]
         d2 = R[c] - 2 * R[m_] + R[a]
-        return _mad_sigma(d2) / math.sqrt(6.0), "neighbouring points (second differences of the residual)", int(same.sum())
+        return (_mad_sigma(d2) / math.sqrt(6.0), "neighbouring points (second differences of the residual; "
+                "too few equally spaced triplets, so an upper bound where the model error changes from point to point)",
+                int(same.sum()))
     return _mad_sigma(R[vi]), "spread of the residual itself (an upper bound: no repeats in the data)", int(vi.size)
 
 
@@ -782,6 +828,16 @@ def localise(D: Data, pred: np.ndarray, sigma_axis: np.ndarray, rows: np.ndarray
             e2 = np.sum(R[sel] ** 2, axis=1).mean()
             grp.append({"group": g + 1, "rows": int(sel.sum()), "rms_mm": float(math.sqrt(e2))})
     out["dominant_group"] = grp
+    # early / middle / late in the data (time within each run, else row order): a drift
+    tt = np.arange(D.n, dtype=float)
+    idx = np.flatnonzero(rows)
+    thirds = []
+    if idx.size >= 9:
+        for part in np.array_split(idx, 3):
+            e2 = float(np.sum(R[part] ** 2, axis=1).mean())
+            thirds.append({"rows": int(part.size), "from_row": int(part[0]), "to_row": int(part[-1]),
+                           "rms_mm": math.sqrt(e2), "excess_mm": math.sqrt(max(e2 - s2, 0.0))})
+    out["order"] = thirds
     out["load"] = _by_load(D, R, rows, s2)
     # early / late in each dwell, and along / against the motion from the previous dwell
     b = D.block
@@ -882,6 +938,23 @@ def _localisation_text(loc: dict, s2: float) -> str:
                          f"smallest at {span(lo_)} ({lo_['rms_mm']:.2f} mm)" if reg.index(w) > reg.index(lo_) else
                          f"largest at max pressure {span(w)} ({w['rms_mm']:.2f} mm RMS), smallest at {span(lo_)} "
                          f"({lo_['rms_mm']:.2f} mm)")
+    grp = loc.get("dominant_group") or []
+    if len(grp) >= 2:
+        w = max(grp, key=lambda g: g["rms_mm"])
+        others = sorted(g["rms_mm"] for g in grp if g is not w)
+        ref = others[len(others) // 2]
+        if w["rms_mm"] > 1.5 * ref and w["rms_mm"] ** 2 - s2 > 0.25 * s2:
+            span = f"{others[0]:.2f}" if len(others) == 1 else f"{others[0]:.2f}-{others[-1]:.2f}"
+            parts.append(f"largest where group {w['group']} dominates ({w['rms_mm']:.2f} mm RMS against {span} mm "
+                         "where the others do)")
+    thirds = loc.get("order") or []
+    if len(thirds) == 3:
+        lo3, hi3 = min(t["excess_mm"] for t in thirds), max(t["excess_mm"] for t in thirds)
+        if hi3 > 2 * lo3 + 0.1 and hi3 ** 2 > s2:
+            w = max(thirds, key=lambda t: t["excess_mm"])
+            name = ["first", "middle", "last"][thirds.index(w)]
+            parts.append(f"changes along the data: largest in its {name} third ({w['rms_mm']:.2f} mm RMS, rows "
+                         f"{w['from_row']}-{w['to_row']})")
     by_load = _load_text(loc.get("load") or [])
     if by_load:
         parts.append(by_load)
@@ -995,6 +1068,8 @@ class Noise:
 
     per_axis_mm: np.ndarray
     source: str
+    rel_se: float = 0.0      # relative standard error of variance_mm2 (how well the data pin the floor down)
+    samples: int = 0         # differences it was estimated from
 
     @property
     def variance_mm2(self) -> float:
@@ -1029,6 +1104,10 @@ class Diagnosis:
         self.noise: Noise | None = None
         self.ambiguous: list = []
         self.steps: list = []
+        # a lag of the delivered pressure can be told apart from the regulators' own response only
+        # when the measured pressures are the model's input
+        self.lag_identifiable = data.pressure_input == "measured"
+        self.unidentifiable: list = []
 
     # ---- step 0: which rows are fitted ----------------------------------------------------------
     def _fit_rows(self) -> np.ndarray:
@@ -1040,30 +1119,89 @@ class Diagnosis:
             rows[:] = False
             rows[keep] = True
             D.notes.append(f"{int(D.valid.sum())} valid rows: every {every}th is fitted (the filters run on all)")
-        if D.t is None:
-            # no time: only the settled half of each dwell (its transients cannot be modelled without t)
+        if D.t is None or D.pressure_input != "measured":
+            # no time, or no measured pressures: only the settled half of each dwell (its transients
+            # cannot be modelled without t, nor told from the regulators' response without measured pressures)
             first = np.r_[0, np.flatnonzero(np.diff(D.block)) + 1]
             size = np.diff(np.r_[first, D.n])
             if np.median(size) >= 4:
                 pos_in = np.arange(D.n) - np.repeat(first, size)
                 rows &= pos_in >= np.repeat(size, size) / 2.0
-                D.notes.append("no time column: the settled half of each dwell is fitted")
+                D.notes.append("no time column: the settled half of each dwell is fitted" if D.t is None else
+                               "no measured pressures: the settled half of each dwell is fitted")
         return rows
 
     # ---- step 1-2: the nominal model and the noise floor ------------------------------------------
     def fit_nominal(self) -> Fit:
         nominal = self.fitter.nominal()
         residual_mm = np.where(self.rows[:, None], (self.data.pos - nominal.pred) * 1e3, np.nan)
-        sigma_axis, source, _ = noise_floor(self.data, residual_mm)
-        self.noise = Noise(np.maximum(sigma_axis, 1e-3), source)
+        sigma_axis, source, count = noise_floor(self.data, residual_mm)
+        robust = "trimmed" if "triplets equally spaced" in source else "mad"
+        self.noise = Noise(np.maximum(sigma_axis, 1e-3), source, noise_rel_se(count, robust), int(count))
         return nominal
 
     def localise(self, fit: Fit) -> dict:
         return localise(self.data, fit.pred, self.noise.per_axis_mm, self.rows)
 
     def candidate_pool(self) -> list[str]:
-        """Every effect of the registry that the data can show (time effects need dwells in time)."""
-        return [n for n in fx.NAMES if fx.EFFECTS[n].kind != "time" or self.data.dynamic_ok]
+        """Every effect of the registry that the data can show: time effects need dwells in time, and
+        those acting on the delivered pressure (actuation_lag) measured pressures as the input."""
+        unident = set(fx.of_kind("time", "pressure")) if not self.lag_identifiable else set()
+        return [n for n in fx.NAMES if (fx.EFFECTS[n].kind != "time" or self.data.dynamic_ok) and n not in unident]
+
+    # ---- a lag the data cannot identify ---------------------------------------------------------------
+    def motion_signature(self, fit: Fit) -> np.ndarray | None:
+        """(n, 3) mm: at each fitted row, the model's step of the tip from the previous dwell/point (row
+        order, within a run), zero elsewhere. A lag of the delivered pressure leaves the measured tip
+        behind along it; None when the data have no sequence of moves to show it."""
+        D = self.data
+        first = np.r_[0, np.flatnonzero(np.diff(D.block)) + 1]
+        size = np.diff(np.r_[first, D.n])
+        last = np.r_[first[1:] - 1, D.n - 1]
+        run = np.cumsum(D.start)
+        pred = fit.pred
+        d = np.zeros((D.n, 3))
+        for j in range(1, len(first)):
+            i0, p0 = first[j], last[j - 1]
+            if run[i0] != run[p0]:
+                continue
+            sel = np.arange(i0, i0 + size[j])
+            sel = sel[self.rows[sel]]
+            if sel.size == 0 or not np.all(np.isfinite(pred[p0])):
+                continue
+            ok = sel[np.all(np.isfinite(pred[sel]), axis=1)]
+            d[ok] = (pred[ok] - pred[p0]) * 1e3
+        return d if np.sum(d**2) > 0 else None
+
+    def confounded_with_lag(self, current: Fit, fit: Fit) -> float:
+        """Share (0..1) of the change a candidate makes to the fitted tips that a lag along the
+        motion (a multiple of `motion_signature`) would make too; 0 when lag is identifiable."""
+        if self.lag_identifiable:
+            return 0.0
+        d = self.motion_signature(current)
+        if d is None:
+            return 0.0
+        delta = np.nan_to_num((fit.pred - current.pred) * 1e3)[self.rows]
+        dd = d[self.rows]
+        den = float(np.sum(dd**2) * np.sum(delta**2))
+        return float(np.sum(dd * delta) ** 2 / den) if den > 0 else 0.0
+
+    def set_aside_confounded(self, current: Fit, rnd: Round) -> Round:
+        """The round without the significant candidates whose change is a lag's along the motion
+        (CONFOUND_MIN): without measured pressures they cannot be told from an unmodelled lag of the
+        delivered pressure, so they are reported as such, never named."""
+        keep = []
+        for n, f, m in rnd.results:
+            if significant(m):
+                c = self.confounded_with_lag(current, f)
+                if c >= CONFOUND_MIN:
+                    if not any(u["effect"] == n for u in self.unidentifiable):
+                        self.unidentifiable.append({"effect": n, "like": "actuation_lag", "share": _f(c, 3),
+                                                    "parameters": self.parameters_of(n, f),
+                                                    "heldout_rmse_mm": _f(f.heldout_rmse_mm)})
+                    continue
+            keep.append((n, f, m))
+        return Round(keep, rnd.table)
 
     def _compare(self, before: Fit, after: Fit, k_added: int) -> dict:
         D = self.data
@@ -1142,9 +1280,18 @@ class Diagnosis:
         """The fit the round adds: the best one, unless one of this round's ties was settled for another."""
         best_n = rnd.results[0][0]
         chosen = best_n
-        for e in ties:
-            if e["effects"][0] == best_n and e["resolved_by"] and e["chosen"] != best_n:
-                chosen = e["chosen"]
+        resolved = [e for e in ties if e["effects"][0] == best_n and e["resolved_by"] and e["chosen"] != best_n]
+        open_ = [e for e in ties if e["effects"][0] == best_n and not e["resolved_by"]]
+        if resolved:
+            chosen = resolved[0]["chosen"]
+        elif open_:
+            # a tie the data cannot break is not broken by the noise: the fewest parameters, then the
+            # registry's order (so that a re-seeded copy of the data names the same effect)
+            tied = [best_n] + [e["effects"][1] for e in open_]
+            chosen = min(tied, key=lambda n: (fx.EFFECTS[n].size, fx.NAMES.index(n)))
+            for e in open_:
+                e["chosen"] = chosen
+                e["by_rule"] = True
         name, fit, _ = next(r for r in rnd.results if r[0] == chosen)
         self.steps[-1]["added"] = name
         return fit
@@ -1171,8 +1318,8 @@ class Diagnosis:
                 break
             if step > 0 and current is not nominal and self.at_noise_floor(current):
                 break
-            rnd = self.run_round(current, pool, first_round=step == 0)
-            if not significant(rnd.results[0][2]):
+            rnd = self.set_aside_confounded(current, self.run_round(current, pool, first_round=step == 0))
+            if not rnd.results or not significant(rnd.results[0][2]):
                 break
             ties = self.ties_with_best(rnd)
             self.ambiguous += ties
@@ -1254,8 +1401,82 @@ class Diagnosis:
         if not np.any(self.noise.per_axis_mm > 1.1 * clean):
             return False
         self.noise = Noise(np.minimum(self.noise.per_axis_mm, clean),
-                           self.noise.source + "; capped by the residual of the fitted model")
+                           self.noise.source + "; capped by the residual of the fitted model", self.noise.rel_se,
+                           self.noise.samples)
         return True
+
+    # ---- step 6b: where the residual points ---------------------------------------------------------
+    def residual_scores(self, after: Fit) -> list[dict]:
+        """A score test of the residual of `after` against every family it does not hold: the residual
+        (weighted by the noise per axis) projected on the family's sensitivity at the fitted model,
+        orthogonal to what the fitted parameters can already absorb. Under "the fitted model is right"
+        the statistic is chi-square with as many degrees of freedom as the family has parameters;
+        `share` is the part of the residual's excess over the noise that the family could remove
+        (to first order), `rms_mm` that part per row. Ranked by share, best first. Besides the
+        registry's families, two that point to a measurement: a lag along the motion (row order)
+        when lag cannot be identified, and a drift over the rows (time, or row order)."""
+        D, F = self.data, self.fitter
+        rows = self.rows
+        m = int(rows.sum())
+        sig = np.tile(np.maximum(self.noise.per_axis_mm, 1e-6), m)
+        r = (after.r if after.r is not None else F.residual(after.names, after.x)[0]) / sig
+        J0 = after.J / sig[:, None] if after.J is not None and after.J.size else np.zeros((r.size, 0))
+        Q0 = np.linalg.qr(J0)[0] if J0.shape[1] else np.zeros((r.size, 0))
+        # the residual's excess over the noise, in noise variances (at least two standard errors of a
+        # pure-noise residual's, so that a residual at the floor gives every family a share near 0)
+        excess = max(float(r @ r) - (r.size - after.x.size), 2.0 * math.sqrt(2.0 * r.size))
+        cols: dict = {}
+        in_pool = set(self.candidate_pool())
+        for n in fx.NAMES:
+            if n in after.names or n not in in_pool:
+                continue
+            names = after.names + (n,)
+            lo, hi = F.bounds(names)
+            x = np.concatenate([after.x, fx.EFFECTS[n].neutral()])
+            x = np.clip(x, lo, hi)
+            k = fx.EFFECTS[n].size
+            try:
+                cols[n] = F.jacobian(names, x, r * sig, cols=np.arange(after.x.size, after.x.size + k)) / sig[:, None]
+            except Exception:  # noqa: BLE001 - a family the model cannot evaluate here is not ranked
+                continue
+        if not self.lag_identifiable:
+            d = self.motion_signature(after)
+            if d is not None:
+                cols["lag (measured pressures needed)"] = (d[rows]).ravel()[:, None] / sig[:, None]
+        order = (D.t if D.t is not None else np.arange(D.n, dtype=float))
+        run = np.cumsum(D.start)
+        if D.t is not None:
+            starts = {q: float(order[run == q].min()) for q in np.unique(run)}
+            tt = order - np.array([starts[q] for q in run])
+        else:
+            tt = order
+        tr = (tt - tt[rows].mean())[rows]
+        if np.ptp(tr) > 0:
+            cols["drift over time (tracker or rig)"] = np.kron(tr[:, None], np.eye(3)) / sig[:, None]
+        out = []
+        for n, Jf in cols.items():
+            Jp = Jf - Q0 @ (Q0.T @ Jf) if Q0.shape[1] else Jf
+            if not np.any(np.abs(Jp) > 0):
+                continue
+            coef = np.linalg.lstsq(Jp, r, rcond=1e-10)[0]
+            pr = Jp @ coef
+            stat = float(pr @ pr)
+            k = Jf.shape[1]
+            out.append({"family": n, "dof": k, "statistic": _f(stat, 2), "z": _f((stat - k) / math.sqrt(2 * k), 2),
+                        "share": _f(min(max(stat - k, 0.0) / excess, 1.0), 3),
+                        "rms_mm": _f(math.sqrt(float(np.sum((pr * sig) ** 2)) / m), 3),
+                        "in_registry": n in fx.EFFECTS})
+        out.sort(key=lambda e: (-(e["share"] or 0.0), -(e["z"] or 0.0)))
+        return out
+
+    def excess_is_real(self, after: Fit) -> bool:
+        """The held-out mean square error of `after` exceeds the noise floor by more than two standard
+        errors of the two (the floor's own from how many differences it came from, the error's from
+        the number of rows): below that a re-seeded copy of the data could say "agrees"."""
+        mse = float(np.mean(_sq_err_mm2(after.heldout, self.data.pos, self.rows)))
+        m = max(int(self.rows.sum()), 1)
+        se = math.sqrt(self.noise.rel_se**2 + 2.0 / (3 * m))
+        return mse > self.noise.variance_mm2 * (1.0 + 2.0 * se)
 
     def unexplained_mm(self, after: Fit) -> float:
         mse = np.mean(_sq_err_mm2(after.heldout, self.data.pos, self.rows))
@@ -1287,9 +1508,10 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
     for _ in range(2):  # a noise floor above the residual of the fit skews every significance call
         if not run.check_noise_floor(final):
             break
-        run.steps, run.ambiguous = [], []
+        run.steps, run.ambiguous, run.unidentifiable = [], [], []
         final = run.select(nominal, max_effects)
     where_before = run.localise(nominal)
+    run.ambiguous = _unique_ties(run.ambiguous)
 
     found = [{"name": n, "parameters": run.parameters_of(n, final)} for n in final.names]
     after = final if found else nominal
@@ -1300,8 +1522,14 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
                         figures_dir) if figures_dir is not None else [])
     unexplained = run.unexplained_mm(after)
     verdict = "effect" if found else "none"
+    scores = run.residual_scores(after)
+    nf = math.sqrt(run.noise.variance_mm2)
+    real = run.excess_is_real(after)
+    explanation = (("partial" if unexplained > PARTIAL_EXCESS * nf and real else "full") if found else
+                   ("unexplained" if unexplained > 0.5 * nf and real else "agrees"))
     message = _message(verdict, found, nominal, after, run.noise.variance_mm2, run.ambiguous, where_before, data,
-                       write_config, written, first_round, unexplained)
+                       write_config, written, first_round, unexplained, where_after=where_after, scores=scores,
+                       unidentifiable=run.unidentifiable, explanation=explanation)
     ev = run.evaluator
     return plain({
         "verdict": verdict,
@@ -1317,6 +1545,11 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
         "unexplained_mm": _f(unexplained),
         "noise_per_axis_mm": [_f(s) for s in run.noise.per_axis_mm],
         "noise_source": run.noise.source,
+        "noise_floor_rel_se": _f(run.noise.rel_se, 3),
+        "explanation": explanation,
+        "residual_scores": scores,
+        "unidentifiable": run.unidentifiable,
+        "lag_identifiable": bool(run.lag_identifiable),
         "ambiguous": run.ambiguous,
         "localisation": {"before": where_before, "after": where_after},
         "steps": run.steps,
@@ -1359,7 +1592,20 @@ def report_text(res: dict) -> str:
         lines.append(f"ambiguous: {a['effects'][0]} vs {a['effects'][1]} (held-out {a['heldout_rmse_mm'][0]} vs "
                      f"{a['heldout_rmse_mm'][1]} mm)" + (f"; resolved by the {a['resolved_by']}: {a['chosen']}"
                                                           if a["resolved_by"] else "") + (f" — {a['note']}" if a["note"] else ""))
+    for u in res.get("unidentifiable") or []:
+        lines.append(f"not identifiable from these data: {u['effect']} (its change of the tips is {100 * (u['share'] or 0):.0f} % "
+                     f"a lag along the motion; held-out {u['heldout_rmse_mm']} mm)")
+    sc = res.get("residual_scores") or []
+    if sc:
+        lines.append("")
+        lines.append("the residual against the families not in the model (score test, ranked by the share of the "
+                     "excess over the noise each could remove):")
+        lines.append(f"  {'family':<34} {'share':>6} {'RMS mm':>7} {'z':>8}")
+        for c in sc[:8]:
+            lines.append(f"  {c['family']:<34} {100 * (c['share'] or 0):>5.0f}% {c['rms_mm'] or 0:>7.3f} {c['z'] or 0:>8.1f}")
     lines.append("where (before): " + res["localisation"]["before"]["summary"])
+    if res["localisation"].get("after"):
+        lines.append("where (after): " + res["localisation"]["after"]["summary"])
     if res["config_written"]:
         lines.append(f"refined config: {res['config_written']}")
     for f in res["figures"]:
@@ -1369,39 +1615,101 @@ def report_text(res: dict) -> str:
     return "\n".join(lines)
 
 
+def _unique_ties(ambiguous: list) -> list:
+    """Each pair of effects once (a pair met in several rounds or selections keeps its last entry)."""
+    out: dict = {}
+    for a in ambiguous:
+        out[frozenset(a["effects"])] = a
+    return list(out.values())
+
+
+def _pointer(scores: list, G: int, unidentifiable=()) -> str | None:
+    """The family or measurement the remaining residual points to (the score test's best), or None."""
+    top = next((c for c in scores if (c["share"] or 0) >= 0.2 and (c["z"] or 0) >= Z_MIN), None)
+    if top is None:
+        return None
+    share = f"{100 * top['share']:.0f} %"
+    if top["family"].startswith("lag") or top["family"] in {u["effect"] for u in unidentifiable}:
+        cols = ", ".join(f"p{k + 1}" for k in range(G))
+        return (f"it follows the motion from point to point ({share} of it): a lag of the delivered pressure, "
+                f"which only measured pressures ({cols}) can identify")
+    if top["family"].startswith("drift"):
+        return (f"it drifts over the data ({share} of it): a tracker or rig drift; repeating a condition at the "
+                "start and the end of a session separates it from the model")
+    return f"the family that could remove most of it is {top['family']} ({share} of the excess, to first order)"
+
+
 def _message(verdict, eff_out, nominal, after, sigma2, ambiguous, loc, D, write_config, written, cands,
-             unexplained) -> str:
+             unexplained, where_after=None, scores=(), unidentifiable=(), explanation="") -> str:
+    """The verdict in sentences, each printed once."""
     nf = math.sqrt(sigma2)
+    sentences: list = []
+
+    def say(text):
+        if text and text not in sentences:
+            sentences.append(text)
+
     no_time = "" if D.dynamic_ok else (" (actuation_lag and viscoelastic_creep were not tried: they need a t column "
                                        "with dwells of several samples)")
+    cols = ", ".join(f"p{k + 1}" for k in range(D.G))
+    lag_note = None
+    if D.pressure_input != "measured" and (D.dynamic_ok or unidentifiable):
+        lag_note = (f"Without measured pressures ({cols}) a lag of the delivered pressure cannot be identified "
+                    "(it cannot be told from the regulators' own response): actuation_lag is not named"
+                    + (", and the settled half of each dwell is fitted" if D.dynamic_ok else "") + ".")
+    if unidentifiable:
+        names = [u["effect"] for u in unidentifiable]
+        lst = " and ".join(names) if len(names) <= 2 else ", ".join(names[:-1]) + " and " + names[-1]
+        share = max(u["share"] or 0 for u in unidentifiable)
+        unident = (f"{lst} would lower the held-out error further (to {min(u['heldout_rmse_mm'] for u in unidentifiable):.3f} mm), "
+                   f"but {'its' if len(names) == 1 else 'their'} change of the tips is {100 * share:.0f} % that of a lag "
+                   "along the motion, so not named.")
+    else:
+        unident = None
+    pointer = _pointer(list(scores), D.G, unidentifiable)
     if verdict == "none":
         tail = "; nothing changed" + ("; no config written" if write_config is not None else "")
-        if unexplained <= 0.5 * nf:
-            return (f"the model agrees with the measurement to the noise floor that the data shows "
-                    f"(held-out RMSE {nominal.heldout_rmse_mm:.3f} mm, noise floor {nf:.3f} mm); no effect of the "
-                    "library improves it significantly" + tail)
-        best = cands[0] if cands else None
-        b = (f"; the best candidate, {best['name']}, would explain {100 * max(best['explained'] or 0, 0):.0f} % of the "
-             f"excess, too little to name it") if best else ""
-        return (f"the model and the measurement disagree (held-out RMSE {nominal.heldout_rmse_mm:.3f} mm, "
+        if explanation == "agrees":
+            say(f"the model agrees with the measurement to the noise floor that the data shows "
+                f"(held-out RMSE {nominal.heldout_rmse_mm:.3f} mm, noise floor {nf:.3f} mm); no effect of the "
+                "library improves it significantly" + tail)
+        else:
+            best = cands[0] if cands else None
+            b = (f"; the best candidate, {best['name']}, would explain {100 * max(best['explained'] or 0, 0):.0f} % of the "
+                 f"excess, too little to name it") if best and not unidentifiable else ""
+            say(f"the model and the measurement disagree (held-out RMSE {nominal.heldout_rmse_mm:.3f} mm, "
                 f"noise floor {nf:.3f} mm; where: {loc['summary']}), but no effect of the library explains it{b}"
-                + no_time + tail)
+                + no_time + tail + ".")
+            say(unident)
+            say(lag_note)
+            if pointer:
+                say(pointer[0].upper() + pointer[1:] + ".")
+        return " ".join(sentences)
     parts = []
     for e in eff_out:
         p = ", ".join(f"{k} = {v}" for k, v in e["parameters"].items())
         parts.append(f"{e['name']} ({p})")
-    s = (f"{' + '.join(parts)}; held-out RMSE {nominal.heldout_rmse_mm:.3f} -> "
-         f"{after.heldout_rmse_mm:.3f} mm (noise floor {nf:.3f} mm). Where: {loc['summary']}.")
+    head = "partly explained: " if explanation == "partial" else ""
+    say(f"{head}{' + '.join(parts)}; held-out RMSE {nominal.heldout_rmse_mm:.3f} -> "
+        f"{after.heldout_rmse_mm:.3f} mm (noise floor {nf:.3f} mm). Where: {loc['summary']}.")
+    notes_said = set()
     for a in ambiguous:
         if a["resolved_by"]:
-            s += (f" {a['effects'][0]} and {a['effects'][1]} fit the positions about equally; the "
-                  f"{a['resolved_by']} favours {a['chosen']}.")
+            say(f"{a['effects'][0]} and {a['effects'][1]} fit the positions about equally; the "
+                f"{a['resolved_by']} favours {a['chosen']}.")
         else:
-            s += (f" {a['effects'][0]} and {a['effects'][1]} explain the data about equally well (held-out "
-                  f"{a['heldout_rmse_mm'][0]} vs {a['heldout_rmse_mm'][1]} mm): kept {a['chosen']} by a small "
-                  f"margin" + (f" — {a['note']}" if a["note"] else "") + ".")
-    if unexplained > 0.5 * nf:
-        s += f" {unexplained:.2f} mm RMS of the disagreement remain unexplained{no_time}."
+            note = a["note"] if a["note"] and a["note"] not in notes_said else None
+            notes_said.add(a["note"])
+            say(f"{a['effects'][0]} and {a['effects'][1]} explain the data about equally well (held-out "
+                f"{a['heldout_rmse_mm'][0]} vs {a['heldout_rmse_mm'][1]} mm), a tie: kept {a['chosen']} "
+                + ("by the tie rule (fewest parameters, then the registry's order)" if a.get("by_rule") else
+                   "by a small margin") + (f" — {note}" if note else "") + ".")
+    say(unident)
+    say(lag_note)
+    if explanation == "partial":
+        where = where_after["summary"] if where_after else None
+        say(f"{unexplained:.2f} mm RMS of the disagreement remain unexplained{no_time}"
+            + (f"; where: {where}" if where else "") + (f"; {pointer}" if pointer else "") + ".")
     if written:
-        s += f" Refined config written to {written}."
-    return s
+        say(f"Refined config written to {written}.")
+    return " ".join(sentences)
