@@ -211,7 +211,9 @@ class LiveView:
                 loop.run_until_complete(loop.shutdown_asyncgens())
             except Exception:
                 pass
-            loop.close()
+            # tornado's close with all_fds closes every socket its streams registered: the pages'
+            # websockets and keep-alive connections end with the server, not when the process does
+            self._loop.close(all_fds=True)
 
     def _make_server(self):
         # Bokeh's BaseServer with sockets bound here, so that port 0 works and the websocket origin

@@ -8,6 +8,7 @@ asserts a time."""
 from __future__ import annotations
 
 import asyncio
+import http.client
 import json
 import math
 import os
@@ -325,7 +326,13 @@ def test_push_never_raises_and_close_is_idempotent(view):
     assert view.start() == url  # started once
     for junk in (None, 3, "row", {"t": "soon", "x": None, "p1": object()}, {}):
         view.push(junk)  # the control loop's call never raises
+    conn = http.client.HTTPConnection("127.0.0.1", view.port, timeout=30)
+    conn.request("GET", "/")
+    page = conn.getresponse().read().decode()
+    assert "<title>softcli live: 20261217-160000-tracking</title>" in page
     view.close()
+    assert conn.sock.recv(1) == b""  # a connection still open when the view closes is closed with it
+    conn.close()
     view.close()
     view.push(circle_row(0, "after"))  # after close: ignored
     LiveView("unused").close()  # closed before it started
