@@ -64,8 +64,9 @@ def test_the_verdict_is_the_same_for_five_noise_seeds(effects, names):
         verdicts.append(([e["name"] for e in res["effects"]], res["explanation"], res["verdict"]))
         if names:
             assert res["effects"][0]["parameters"]["delta_kpa"] == pytest.approx(-20.0, rel=0.15), res["effects"]
-        # the right model leaves nothing for another family to take (item 2's test on a clean residual)
-        assert all(c["share"] < 0.2 for c in res["residual_scores"]), res["residual_scores"][:3]
+        # the right model leaves nothing for another family to take (item 2's test on a clean residual):
+        # no family both sizeable and significant
+        assert all(c["share"] < 0.2 or c["z"] < dg.Z_MIN for c in res["residual_scores"]), res["residual_scores"][:3]
         assert not set(names) & {c["family"] for c in res["residual_scores"]}
         assert 0.5 * math.sqrt(3) * SIGMA_MM < res["noise_floor_mm"] < 1.5 * math.sqrt(3) * SIGMA_MM
         assert "equally spaced" in res["noise_source"]
@@ -87,7 +88,7 @@ def test_the_residual_points_to_the_hidden_family_even_when_nothing_is_chosen():
     assert shares == sorted(shares, reverse=True)
     # to first order tip_mass removes nearly all of it (its sensitivity is the signature); the score
     # statistic is chi-square with 1 dof under "no tip mass": far above
-    assert fams[0] == "tip_mass" and sc[0]["share"] > 0.8 and sc[0]["z"] > 20, sc[:3]
+    assert fams[0] == "tip_mass" and sc[0]["share"] > 0.8 and sc[0]["z"] > 10, sc[:3]
     assert "tip_mass" in res["message"]
 
 

@@ -1415,6 +1415,8 @@ class Diagnosis:
         (to first order), `rms_mm` that part per row. Ranked by share, best first. Besides the
         registry's families, two that point to a measurement: a lag along the motion (row order)
         when lag cannot be identified, and a drift over the rows (time, or row order)."""
+        from scipy.stats import chi2, norm
+
         D, F = self.data, self.fitter
         rows = self.rows
         m = int(rows.sum())
@@ -1462,7 +1464,9 @@ class Diagnosis:
             pr = Jp @ coef
             stat = float(pr @ pr)
             k = Jf.shape[1]
-            out.append({"family": n, "dof": k, "statistic": _f(stat, 2), "z": _f((stat - k) / math.sqrt(2 * k), 2),
+            # z: the normal quantile of the chi-square tail probability (capped where it underflows)
+            z = float(norm.isf(max(chi2.sf(stat, k), 1e-300)))
+            out.append({"family": n, "dof": k, "statistic": _f(stat, 2), "z": _f(min(z, 37.0), 2),
                         "share": _f(min(max(stat - k, 0.0) / excess, 1.0), 3),
                         "rms_mm": _f(math.sqrt(float(np.sum((pr * sig) ** 2)) / m), 3),
                         "in_registry": n in fx.EFFECTS})
