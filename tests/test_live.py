@@ -45,6 +45,10 @@ def circle_row(i: int, condition: str, groups: int = 4, r_m: float = 0.02, offse
 
 
 # ----------------------------------------------------------------------------- a small DevTools client
+class DevToolsError(Exception):
+    """An error reply of the DevTools protocol, or an exception thrown in the page."""
+
+
 class Chromium:
     """Headless Chromium on a page, and Runtime.evaluate over the DevTools websocket (tornado's client,
     which Bokeh's server already brings)."""
@@ -102,7 +106,8 @@ class Chromium:
                 if reply.get("id") == me:
                     return reply
         reply = self.loop.run_until_complete(asyncio.wait_for(go(), 60))
-        assert "error" not in reply, reply
+        if "error" in reply:  # e.g. "Execution context was destroyed" while a page loads: until() retries
+            raise DevToolsError(f"{method}: {reply['error']}")
         return reply["result"]
 
     def open(self, url: str) -> dict:
@@ -113,7 +118,8 @@ class Chromium:
 
     def evaluate(self, expression: str):
         res = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
-        assert "exceptionDetails" not in res, res["exceptionDetails"]
+        if "exceptionDetails" in res:
+            raise DevToolsError(f"in the page: {res['exceptionDetails']}")
         return res["result"].get("value")
 
     def close(self) -> None:
@@ -136,9 +142,9 @@ def until(probe, what: str, deadline_s: float = DEADLINE_S):
     while time.monotonic() < end:
         try:
             last = probe()
-        except (OSError, ValueError):  # a file or endpoint not there yet
-            last = None
-        if last is not None and last is not False:
+        except (OSError, ValueError, DevToolsError) as e:  # a file, endpoint or page not there yet
+            last = e
+        if last is not None and last is not False and not isinstance(last, Exception):
             return last
         time.sleep(0.05)
     raise AssertionError(f"never saw {what} within {deadline_s:.0f} s (last: {last!r})")
