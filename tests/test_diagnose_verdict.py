@@ -202,3 +202,33 @@ def test_each_sentence_of_the_verdict_once():
     assert "tie rule" in msg
     sentences = [s.strip() for s in msg.split(". ") if s.strip()]
     assert len(sentences) == len(set(sentences))
+
+
+# ---------------------------------------------------------------------------------------------
+# item 2: where the residual lives (group, load direction, along the data)
+# ---------------------------------------------------------------------------------------------
+def test_the_summary_says_where_the_residual_lives():
+    """A 2 mm error under the +x loads alone, in the rows where group 2 dominates, in the last third
+    of the rows: the summary names the group, the load direction and the part of the data."""
+    n = 90
+    rng = np.random.default_rng(0)
+    P = np.zeros((n, 3))
+    P[:30, 0], P[30:60, 2], P[60:, 1] = 0.8, 0.8, 0.8
+    F = np.zeros((n, 3))
+    F[0::3, 2], F[1::3, 1], F[2::3, 0] = -0.1, -0.1, 0.1
+    df = pd.DataFrame({**{f"p{k + 1}_cmd": P[:, k] for k in range(3)}, "x": 0.0, "y": 0.0, "z": 0.115,
+                       "fx": F[:, 0], "fy": F[:, 1], "fz": F[:, 2]})
+    data = dg.load_measurements(df, 3, 2.0, 0.115)
+    R = rng.normal(0.0, SIGMA_MM, (n, 3))
+    sel = np.zeros(n, bool)
+    sel[62::3] = True   # rows 60.. are group 2's, every third of them loaded along +x
+    R[sel] += 2.0
+    pred = data.pos - R * 1e-3
+    loc = dg.localise(data, pred, np.full(3, SIGMA_MM), np.ones(n, bool))
+    s = loc["summary"]
+    assert "group 2 dominates" in s, s
+    assert "under loads along +x" in s, s
+    assert "last third" in s, s
+    # and noise alone says none of it
+    loc = dg.localise(data, data.pos - rng.normal(0.0, SIGMA_MM, (n, 3)) * 1e-3, np.full(3, SIGMA_MM), np.ones(n, bool))
+    assert loc["summary"] == "the residual is at the noise floor on every axis"

@@ -7,7 +7,9 @@ file from anywhere) and the robot config. The steps:
    which axis, which region of pressure space, early or late in each dwell, along or against the
    direction of motion (`localisation`).
 2. **Noise floor** from the data itself: second differences of repeated samples within a dwell (or,
-   without repeats, of the residual along neighbouring points), robust (MAD), per axis.
+   without repeats, of the residual over neighbouring points equally spaced on a line in pressure
+   space under one load, where a smooth model error enters only at second order), robust, per axis,
+   with its standard error (an excess over the floor counts only beyond it).
 3. **Candidates**: every effect of the vocabulary (softcli.effects), each fitted by
    scipy's least_squares over its parameters on top of the current model; every evaluation solves
    the statics of all rows with the batched solver (static effects), or filters the pressures /
@@ -22,7 +24,12 @@ file from anywhere) and the robot config. The steps:
    refit jointly, repeat (screening each candidate with the earlier effects held first), drop an
    earlier effect that the later ones make redundant. Candidates that the chosen one does not beat
    significantly are named in `ambiguous` (the measured tip orientation settles the tie when the
-   data has it and clearly favours one).
+   data has it and clearly favours one; else the fewest parameters, then the registry's order).
+   Without measured pressures a lag of the delivered pressure is not identifiable: it is not tried,
+   and a candidate that moves the tips along the motion as a lag would is set aside, not named.
+6. **What remains**: a score test of the final residual against every family not chosen (ranked,
+   also when nothing is chosen); "partly explained" when the residual stays above the floor, with
+   where it lives and the family or measurement most likely to explain it.
 
 Nominal model + noise gives `verdict: none` and changes nothing.
 """
@@ -828,8 +835,7 @@ def localise(D: Data, pred: np.ndarray, sigma_axis: np.ndarray, rows: np.ndarray
             e2 = np.sum(R[sel] ** 2, axis=1).mean()
             grp.append({"group": g + 1, "rows": int(sel.sum()), "rms_mm": float(math.sqrt(e2))})
     out["dominant_group"] = grp
-    # early / middle / late in the data (time within each run, else row order): a drift
-    tt = np.arange(D.n, dtype=float)
+    # first / middle / last third of the rows (in their order): a drift, or a change during the session
     idx = np.flatnonzero(rows)
     thirds = []
     if idx.size >= 9:
@@ -839,6 +845,7 @@ def localise(D: Data, pred: np.ndarray, sigma_axis: np.ndarray, rows: np.ndarray
                            "rms_mm": math.sqrt(e2), "excess_mm": math.sqrt(max(e2 - s2, 0.0))})
     out["order"] = thirds
     out["load"] = _by_load(D, R, rows, s2)
+    out["load_direction"] = _by_load_direction(D, R, rows, s2)
     # early / late in each dwell, and along / against the motion from the previous dwell
     b = D.block
     first = np.r_[0, np.flatnonzero(np.diff(b)) + 1]
@@ -902,6 +909,38 @@ def _by_load(D: Data, R: np.ndarray, rows: np.ndarray, s2: float) -> list:
     return out
 
 
+def _by_load_direction(D: Data, R: np.ndarray, rows: np.ndarray, s2: float) -> list:
+    """The residual under the known loads by the load's main direction (+x, -x, ... in the measurement frame)."""
+    if D.force is None:
+        return []
+    mag = np.linalg.norm(D.force, axis=1)
+    loaded = rows & (mag > 1e-6)
+    if loaded.sum() < 6:
+        return []
+    k = np.argmax(np.abs(D.force), axis=1)
+    sign = np.sign(D.force[np.arange(D.n), k])
+    out = []
+    for ax in range(3):
+        for sg in (1.0, -1.0):
+            sel = loaded & (k == ax) & (sign == sg)
+            if sel.sum() >= 3:
+                e2 = float(np.sum(R[sel] ** 2, axis=1).mean())
+                out.append({"direction": ("+" if sg > 0 else "-") + "xyz"[ax], "rows": int(sel.sum()),
+                            "rms_mm": math.sqrt(e2), "excess_mm": math.sqrt(max(e2 - s2, 0.0))})
+    return out
+
+
+def _load_direction_text(dirs: list, s2: float) -> str | None:
+    if len(dirs) < 2:
+        return None
+    w = max(dirs, key=lambda d: d["excess_mm"])
+    rest = [d["excess_mm"] for d in dirs if d is not w]
+    if w["excess_mm"] > 2 * max(rest) + 0.1 and w["excess_mm"] ** 2 > s2:
+        return (f"largest under loads along {w['direction']} ({w['rms_mm']:.2f} mm RMS against "
+                + ", ".join(f"{d['rms_mm']:.2f} mm along {d['direction']}" for d in dirs if d is not w) + ")")
+    return None
+
+
 def _load_text(bins: list) -> str | None:
     if len(bins) < 2:
         return None
@@ -958,6 +997,9 @@ def _localisation_text(loc: dict, s2: float) -> str:
     by_load = _load_text(loc.get("load") or [])
     if by_load:
         parts.append(by_load)
+    by_dir = _load_direction_text(loc.get("load_direction") or [], s2)
+    if by_dir:
+        parts.append(by_dir)
     dw = loc.get("dwell")
     if dw and dw["early_over_late"] > 1.3:
         parts.append(f"larger early in each dwell ({dw['early_rms_mm']:.2f} vs {dw['late_rms_mm']:.2f} mm late): "
