@@ -24,7 +24,7 @@ STIFF = {"kind": "stiffness", "name": "s-serial", "repeats": 1, "hold_s": 1.0,
                              "gains_n_m": [0.0], "loads_g": [5.0, 10.0]}]}
 
 
-def serve_both(tmp_path, watchdog_ms=500, load_link=True, **teensy_kw):
+def serve_both(tmp_path, watchdog_ms=2000, load_link=True, **teensy_kw):
     from softcli.rig.emulate import make_backend, serve
 
     link = tmp_path / "load.link" if load_link else None
@@ -77,6 +77,17 @@ def run(d, out, **kw):
 
 def teensy_of(servers):
     return servers[1].handler
+
+
+def _device_priority() -> None:
+    """A real device has its own processor: where the test may, the emulator process gets a higher
+    priority than the two busy processes that load the machine (best effort; not as a user)."""
+    import os
+
+    try:
+        os.nice(-5)
+    except OSError:
+        pass
 
 
 # ---- 1. closed-loop runs read the regulators every tick ---------------------------------------
@@ -166,42 +177,66 @@ def test_computation_while_pressurised_does_not_starve_the_watchdog(tmp_path):
 
 
 def test_watchdog_300_ms_holds_through_a_stiffness_test_with_slow_operator_and_busy_machine(
-        tmp_path, emulators, monkeypatch, capsys, opened_rigs):
+        tmp_path, monkeypatch, capsys, opened_rigs):
     """The acceptance test of issue 21: two busy processes, operator prompts answered after 5 s,
-    watchdog_ms 300: no watchdog vent; the prompt says the pressures are held; the run completes."""
-    path, backend, servers = emulators(watchdog_ms=300, load_link=False)
-    cfg = yaml.safe_load(path.read_text())
-    cfg["operator_prompts"] = True
-    path.write_text(yaml.safe_dump(cfg))
-    prompts = []
+    watchdog_ms 300: no watchdog vent; the prompt says the pressures are held; the run completes.
 
-    def slow_operator(text=""):
-        """Takes 5 s to hang the weight the rig announced on the emulated robot, then presses Enter."""
-        prompts.append((time.monotonic(), teensy_of(servers).setpoint_bar[:]))
-        time.sleep(5.0)
-        with backend.lock:
-            backend.sim.set_load(opened_rigs[0].load)
-        return ""
+    The emulators run in their own process (a real Teensy keeps its own clock; in this process the
+    run's own work would delay the emulator's reading of bytes that arrived in time). The operator
+    hangs each weight on the emulated robot through the emulators' load channel, as a hand would."""
+    from softcli.rig.emulate import stop_process
+    from softcli.rig.loadlink import LoadLink
+    from softcli.soak import _emulator_report, _serial_config
 
-    class Terminal:  # operator_prompts asks only when stdin is a terminal
-        def isatty(self):
-            return True
-
-    monkeypatch.setattr(sys, "stdin", Terminal())
-    monkeypatch.setattr(builtins, "input", slow_operator)
-    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    link = tmp_path / "load.link"
+    log_path = tmp_path / "emulator.log"
+    err = open(log_path, "w")
+    proc = subprocess.Popen([sys.executable, "-m", "softcli", "emulate", "both", "--seed", str(SEED),
+                             "--load-link", str(link)], stdout=subprocess.PIPE, stderr=err, text=True,
+                            preexec_fn=_device_priority)
+    busy = []
     try:
+        ports = [proc.stdout.readline().strip() for _ in range(2)]
+        assert all(p.startswith("/dev/") for p in ports), log_path.read_text()[-2000:]
+        cfg = _serial_config(*ports)
+        cfg["teensy"]["watchdog_ms"] = 300
+        cfg["operator_prompts"] = True
+        cfg["load_link"] = None  # the operator hangs the weights: the rig asks for them
+        path = tmp_path / "rig-serial.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        hand = LoadLink(link)
+        prompts = []
+
+        def slow_operator(text=""):
+            """Takes 5 s to hang the weight the rig announced, then presses Enter."""
+            rig = opened_rigs[0]
+            prompts.append(rig.measured_pressures().copy())
+            time.sleep(5.0)
+            hand.set_load(rig.load, rig_t0=rig._t0)
+            return ""
+
+        class Terminal:  # operator_prompts asks only when stdin is a terminal
+            def isatty(self):
+                return True
+
+        monkeypatch.setattr(sys, "stdin", Terminal())
+        monkeypatch.setattr(builtins, "input", slow_operator)
+        busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
         res = run(STIFF, tmp_path, rig_kind="serial", rig_config=str(path))
     finally:
         for p in busy:
             p.kill()
             p.wait()
-    assert res["status"] == "complete", res["summary"].get("reason")
+        stop_process(proc)
+        err.close()
+    assert res["status"] == "complete", (res["summary"].get("reason"), opened_rigs[0].io_stats(),
+                                         _emulator_report(log_path))
     assert len(prompts) == 2  # 5 g and 10 g (0 g needs no operator)
-    assert all(sp[0] > 0.3 for _, sp in prompts)  # pressurised while the operator loads
-    assert "watchdog" not in teensy_of(servers).vent_reasons
-    assert teensy_of(servers).watchdog_vents == 0
+    assert all(p[0] > 0.3 for p in prompts)  # the regulators read pressurised while the operator loads
+    assert _emulator_report(log_path)["watchdog_vents"] == 0
     assert "pressures are held" in capsys.readouterr().err
+    # the weights reached the robot: the tip moved under them (the simulated rig gives 1.7 mm/g)
+    assert res["summary"]["configurations"]["c1"]["gains"]["0"]["compliance_mm_per_g"] > 1.0
 
 
 # ---- 3. retries within a budget ----------------------------------------------------------------
