@@ -1637,7 +1637,8 @@ def report_text(res: dict) -> str:
     for a in res["ambiguous"]:
         lines.append(f"ambiguous: {a['effects'][0]} vs {a['effects'][1]} (held-out {a['heldout_rmse_mm'][0]} vs "
                      f"{a['heldout_rmse_mm'][1]} mm)" + (f"; resolved by the {a['resolved_by']}: {a['chosen']}"
-                                                          if a["resolved_by"] else "") + (f" — {a['note']}" if a["note"] else ""))
+                                                          if a["resolved_by"] else "")
+                     + (f" — {a['note']}" if a["note"] and a["note"] not in res["message"] else ""))  # each sentence once
     for u in res.get("unidentifiable") or []:
         lines.append(f"not identifiable from these data: {u['effect']} (its change of the tips is {100 * (u['share'] or 0):.0f} % "
                      f"a lag along the motion; held-out {u['heldout_rmse_mm']} mm)")
