@@ -39,6 +39,7 @@ import logging
 import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import Callable, Iterable
 
@@ -119,6 +120,23 @@ def run_metadata(operator: str | None = None) -> dict:
             "python": platform.python_version(), "versions": _versions()}
 
 
+_RUN_THREADS: dict[int, int] = {}  # open run.log handler -> the thread driving that run
+_SAVED_LEVEL: list = [None]  # the `softcli` logger's level before the first run.log opened
+class _StderrNow(logging.StreamHandler):
+    """A StreamHandler on whatever sys.stderr is when it writes (a test's capture, rich's proxy)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value):
+        pass
+
+
+_LIBRARY_CONSOLE = _StderrNow()  # warnings on stderr while a library run logs (no CLI console)
+
+
 class _RunLogFile:
     """run.log of one run: a handler on the `softcli` logger from the run's start to its end, every
     record at debug level (the console's -v/-q do not filter it), each line flushed as written."""
@@ -126,7 +144,6 @@ class _RunLogFile:
     def __init__(self, run_dir: Path):
         self.path = Path(run_dir) / RUN_LOG
         self.handler = None
-        self._level = None
 
     def __enter__(self):
         try:
@@ -136,8 +153,19 @@ class _RunLogFile:
             return self
         handler.setLevel(logging.DEBUG)
         handler.setFormatter(_RunLogFormatter())
+        me = threading.get_ident()
+        # two runs at once in one process (a threaded dask worker): a run's own thread writes only to
+        # its own run.log; a helper thread's records (a keep-alive's warning) go to every open one
+        handler.addFilter(lambda r: r.thread == me or r.thread not in _RUN_THREADS.values())
         root = logging.getLogger("softcli")
-        self._level = root.level
+        if not _RUN_THREADS:  # the first open run.log: the logger's level, restored when the last closes
+            _SAVED_LEVEL[0] = root.level
+            if not root.handlers and not logging.getLogger().handlers:
+                # used as a library (no CLI console): warnings still reach stderr, as logging's last
+                # resort would have said them had run.log not been the one handler
+                _LIBRARY_CONSOLE.setLevel(logging.WARNING)
+                root.addHandler(_LIBRARY_CONSOLE)
+        _RUN_THREADS[id(handler)] = me
         if root.getEffectiveLevel() > logging.DEBUG:
             root.setLevel(logging.DEBUG)  # the console handler's own level keeps the console as asked
         root.addHandler(handler)
@@ -148,8 +176,12 @@ class _RunLogFile:
         if self.handler is not None:
             root = logging.getLogger("softcli")
             root.removeHandler(self.handler)
-            if self._level is not None:
-                root.setLevel(self._level)
+            _RUN_THREADS.pop(id(self.handler), None)
+            if not _RUN_THREADS:
+                root.removeHandler(_LIBRARY_CONSOLE)
+                if _SAVED_LEVEL[0] is not None:
+                    root.setLevel(_SAVED_LEVEL[0])
+                    _SAVED_LEVEL[0] = None
             try:
                 self.handler.close()
             except OSError:
@@ -245,8 +277,10 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
             log.debug("run %s left with %s: %s", run_dir, type(e).__name__, e, exc_info=True,
                       extra={FILE_ONLY: True})
             raise
-        log.info("run %s: %s%s", run_dir.name, result["status"],
-                 f" ({result['reason']})" if result.get("reason") else "")
+        if result.get("reason"):  # the CLI says why a run stopped, once (the console does not repeat it)
+            log.info("run %s: %s (%s)", run_dir.name, result["status"], result["reason"], extra={FILE_ONLY: True})
+        else:
+            log.info("run %s: %s", run_dir.name, result["status"])
     return result
 
 
