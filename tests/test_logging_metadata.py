@@ -185,3 +185,30 @@ def test_a_real_run_is_found_by_todays_date_and_shows_its_operator(tmp_path):
     assert [x["run"] for x in rows] == [run_dir.name] and rows[0]["operator"] == "frank"
     shown = CliRunner().invoke(app, ["runs", "show", run_dir.name, "--out", str(tmp_path / "res")])
     assert shown.exit_code == 0 and "frank" in shown.stdout and socket.gethostname() in shown.stdout
+
+
+def test_calibrate_takes_overrides_tags_operator_and_live_like_the_run_commands(tmp_path, monkeypatch):
+    """`softcli calibrate FILE key=value --tag T`: the experiment as overridden, and the bending run's
+    record (overrides, tags), operator and live handed to the run engine; a bad value is refused in
+    one line naming the dotted key before anything runs."""
+    from softcli.experiments import calibrate as cal
+
+    seen = {}
+
+    def fake_run(exp, exp_path, **kw):
+        seen.update(exp=exp, exp_path=exp_path, **kw)
+        return {"run_dir": str(tmp_path / "r"), "status": "interrupted", "summary": {"reason": "stopped by the test"},
+                "exit_code": 130, "reason": "stopped by the test"}
+
+    monkeypatch.setattr(cal, "run_experiment", fake_run)
+    root = Path(__file__).resolve().parents[1]
+    r = CliRunner().invoke(app, ["calibrate", str(root / "experiments" / "calibration.yaml"), "refine_delta_kpa=[0,-10]",
+                                 "--set", "pressure_step_bar=0.5", "--tag", "cal-pilot", "--operator", "gina",
+                                 "--live", "--out", str(tmp_path), "--json"])
+    assert r.exit_code == 130, r.output
+    assert seen["exp"].refine_delta_kpa == [0.0, -10.0] and seen["exp"].pressure_step_bar == 0.5
+    assert seen["record"] == {"overrides": ["refine_delta_kpa=[0,-10]", "pressure_step_bar=0.5"], "tags": ["cal-pilot"]}
+    assert seen["operator"] == "gina" and seen["live"] is True
+
+    bad = CliRunner().invoke(app, ["calibrate", str(root / "experiments" / "calibration.yaml"), "pressure_step_bar=0"])
+    assert bad.exit_code == 2 and "override pressure_step_bar" in bad.stderr and "Traceback" not in bad.output
