@@ -132,6 +132,7 @@ class LiveView:
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._closed = False
+        self._stopping = False
         self._lock = threading.Lock()  # start/close against each other, never taken by push
 
     # ------------------------------------------------------------------ the control loop's side
@@ -204,6 +205,8 @@ class LiveView:
             loop.close()
             return
         self._ready.set()
+        if self._closed:  # close() came while the server was starting: it found no loop to stop
+            loop.call_soon(self._shutdown)
         try:
             loop.run_forever()
         finally:
@@ -237,8 +240,8 @@ class LiveView:
         try:
             origins = [f"{self.host}:{port}", f"localhost:{port}", f"127.0.0.1:{port}"]
             app = Tornado({"/": Application(FunctionHandler(self._make_document))},
-                               extra_websocket_origins=origins, absolute_url=f"http://{self.host}:{port}",
-                               log_function=lambda handler: None)  # no access log lines in the run's log
+                          extra_websocket_origins=origins, absolute_url=f"http://{self.host}:{port}",
+                          log_function=lambda handler: None)  # no access log lines in the run's log
             http = HTTPServer(app)
             http.add_sockets(sockets)
         except BaseException:
@@ -250,6 +253,9 @@ class LiveView:
         return BaseServer(IOLoop.current(), app, http)
 
     def _shutdown(self) -> None:
+        if self._stopping:  # close() and a start() that lost the race to it may both ask
+            return
+        self._stopping = True
         try:
             self._drain_cb.stop()
             self._server.stop(wait=False)
