@@ -141,6 +141,7 @@ def test_a_path_mostly_out_of_reach_is_one_warning_line_and_the_run_goes_on(tmp_
                                   f"reach (it reaches {5 - out_of_reach}, {100 * (5 - out_of_reach) / 5:.0f} %")
     res = yaml.safe_load(r.stdout)
     assert res["status"] == "complete"
+    assert warnings[0].split("warning: ", 1)[1] in (Path(res["run_dir"]) / "run.log").read_text()  # run.log has it
     assert res["summary"]["conditions"]["far"]["unreachable_points"] == out_of_reach  # the run agrees
 
 

@@ -62,6 +62,7 @@ __all__ = ["run_experiment", "report_subscriber", "git_commit", "Condition", "Co
 
 log = logging.getLogger(__name__)
 RUN_LOG = "run.log"
+FILE_ONLY = "softcli_file_only"  # a record attribute: run.log only, never the console (tracebacks)
 # the distributions whose versions run.yaml records (`versions:`), as pip names them
 DEPENDENCIES = ("numpy", "scipy", "numba", "pandas", "pyserial", "matplotlib", "softcli")
 
@@ -135,6 +136,7 @@ class _StderrNow(logging.StreamHandler):
 
 
 _LIBRARY_CONSOLE = _StderrNow()  # warnings on stderr while a library run logs (no CLI console)
+_LIBRARY_CONSOLE.addFilter(lambda r: not getattr(r, FILE_ONLY, False))
 
 
 class _RunLogFile:
@@ -210,7 +212,6 @@ class _RunLogFormatter(logging.Formatter):
         return text
 
 
-FILE_ONLY = "softcli_file_only"  # a record attribute: run.log only, never the console (tracebacks)
 
 
 def report_subscriber(result: dict) -> None:
@@ -256,8 +257,9 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     rig_config = defaults.rig_config(rig_kind, rig_config)
     rig = make_rig(rig_kind, exp.rig, seed, realtime, rig_config, robot_cfg=robot_cfg)
     preflight.check_rig_groups(rig, model, robot_cfg_path)
+    said = []  # the warnings said before the run directory exists, for run.log too
     if not (allow_unreachable or getattr(exp, "allow_unreachable", False)):
-        _check_reach(exp, model)
+        said = _check_reach(exp, model)
     as_run = _as_run(exp, robot_cfg, rig_kind, rig)
     files = _files_used(exp_path, robot_cfg_path, rig_config, rig)
     if resume:
@@ -270,6 +272,8 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
         log.debug("experiment %s (kind %s), robot %s, rig %s %s, seed %s, %d conditions (%d points) to do",
                   exp_path or "(in memory)", exp.kind, robot_cfg_path or "built-in", rig_kind, rig_config or "",
                   seed, len(plan) - len(set(meta.get("finished_conditions") or [])), sum(c.points for c in plan))
+        for text in said:
+            log.warning(text, extra={FILE_ONLY: True})
         try:
             result = _run_in(run_dir, exp, exp_path, plan, meta, as_run, seed, files, record, rig, model, progress,
                              resume, live, operator, report, subscribers)
@@ -363,9 +367,10 @@ def _report_with_status(progress: bool) -> Subscriber:
     return report
 
 
-def _check_reach(exp, model) -> None:
+def _check_reach(exp, model) -> list[str]:
     """Refuse a plan none of whose waypoints is reachable (exit 3); warn, on one line per path, of
-    each path most of whose waypoints are out of reach (the run goes on)."""
+    each path most of whose waypoints are out of reach (the run goes on). Returns the warnings."""
+    said = []
     rows = preflight.reachability(exp, model)
     if rows and all(len(r["unreachable"]) == r["points"] for r in rows):
         preflight.refuse_all_unreachable(exp, model)  # its own words (exit 3)
@@ -373,9 +378,10 @@ def _check_reach(exp, model) -> None:
         bad, n = len(r["unreachable"]), r["points"]
         if n and 2 * bad > n:
             miss = f", the nearest admissible tip up to {r['worst_mm']:.1f} mm away" if r.get("worst_mm") else ""
-            log.warning("path %s: %d of %d waypoints are out of the robot's reach (it reaches %d, %.0f %%%s); "
-                        "the run goes on (`--dry-run` lists them)", r["path"], bad, n, n - bad,
-                        100.0 * (n - bad) / n, miss)
+            said.append(f"path {r['path']}: {bad} of {n} waypoints are out of the robot's reach (it reaches "
+                        f"{n - bad}, {100.0 * (n - bad) / n:.0f} %{miss}); the run goes on (`--dry-run` lists them)")
+            log.warning("%s", said[-1])
+    return said
 
 
 def _start_live(run_dir: Path):
