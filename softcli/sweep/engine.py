@@ -365,7 +365,7 @@ class Bar:
 
             self.p = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                               TextColumn("chunks{task.fields[skipped]}  {task.fields[rows]} rows  {task.fields[rate]}"),
-                              TimeElapsedColumn(), TextColumn("to go"), TimeRemainingColumn(),
+                              TextColumn("elapsed"), TimeElapsedColumn(), TextColumn("to go"), TimeRemainingColumn(),
                               console=Console(stderr=True), transient=False)
             self.p.start()
             self.tid = self.p.add_task(label, total=n_tasks, rate=f"0 {unit}/s", rows="0",
