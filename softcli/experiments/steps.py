@@ -9,7 +9,6 @@ import numpy as np
 
 from ..control import AdaptiveSettings, ComplianceController, Supervisor, SupervisorSettings, check_gains, natural_stiffness
 from ..errors import InputError
-from ..units import G_ACC
 
 __all__ = ["AXES", "check_pressures", "check_gains_at", "dwell", "mean_quaternion", "xyz_columns",
            "pressure_columns", "reached_pressures", "make_controller", "start_controller", "track_with_controller", "rmse_mm_between"]
@@ -132,11 +131,11 @@ def track_with_controller(ctx, cond, pts, schedule, load, region=None, extra_fn=
     exp, rig, model = ctx.exp, ctx.rig, ctx.model
     model.reset()
     ctl = make_controller(ctx)
-    force = None if load is None else (lambda t, p: load.force(p, t, G_ACC))
+    force = None if load is None else (lambda t, p: load.force(p, t, model.gravity_m_s2))
     # the adaptive law learns the robot's compliance from a change of the known load: it starts
     # at the first waypoint unloaded, then the load is applied there (logged as point 0, force 0
     # then the load) and held while the law probes it; the points start after that
-    probe = (exp.law == "adaptive" and load is not None and np.any(load.force(np.asarray(pts[0], float), 0.0, G_ACC)))
+    probe = (exp.law == "adaptive" and load is not None and np.any(load.force(np.asarray(pts[0], float), 0.0, model.gravity_m_s2)))
     rig.set_load(None if probe else load)
     for i, q in enumerate(pts):
         K = schedule.at(i)

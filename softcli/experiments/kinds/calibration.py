@@ -23,7 +23,6 @@ from ...config import ConfigModel
 from ...errors import InputError
 from ...geometry import bending_angle_deg, quat_to_rot
 from ...rig.base import Load, Rig
-from ...units import G_ACC
 from ..fields import Common, Field, Grams, NonNeg, PathSpec, Pos, Real, StrictBool, integer
 from ..runtypes import Condition
 from ..steps import check_pressures, dwell, mean_quaternion, pressure_columns, reached_pressures, xyz_columns
@@ -200,7 +199,7 @@ class CalibrationKind(ExperimentKind):
                     print("softcli: operator: remove every load from the tip", file=sys.stderr, flush=True)
                     input("press Enter when ready ")
                 rig.set_load(load)
-                f = (load or Load()).force(np.zeros(3), 0.0, G_ACC)
+                f = (load or Load()).force(np.zeros(3), 0.0, ctx.model.gravity_m_s2)
                 mean, valid = dwell(ctx, st.hold_s, cond.id, j, P, n_avg, force=f)
                 theta = bending_angle_deg(quat_to_rot(mean_quaternion(valid))) if valid else np.nan
                 fr = model.forward(P, tip_force=f, warm=False)

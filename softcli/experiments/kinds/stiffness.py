@@ -87,7 +87,7 @@ class StiffnessKind(ExperimentKind):
                 d[ax] = 1.0
                 load = Load("pulley", grams=g, direction=tuple(d))
             rig.set_load(load)
-            f = load.force(p_ref, 0.0, G_ACC)
+            f = load.force(p_ref, 0.0, ctx.model.gravity_m_s2)  # the robot's one gravity
             n_avg = max(exp.average_samples, int(exp.hold_s * exp.settle_fraction * 40))
             mean, valid = dwell(ctx, exp.hold_s, cond.id, j, P, n_avg, ref=p_ref, K=np.diag(K), force=f, ctl=ctl)
             if base is None:
