@@ -98,15 +98,24 @@ def operator_name(operator: str | None = None) -> str | None:
         return None
 
 
+_MODULE_OF = {"pyserial": "serial"}  # a distribution whose module has another name
+
+
 def _versions() -> dict:
+    """Each dependency's version: the imported module's own __version__ (free: most are imported
+    by then), else the installed distribution's metadata (a scan of sys.path, ~10 ms each)."""
     from importlib import metadata
 
     out = {}
     for dist in DEPENDENCIES:
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = None
+        mod = sys.modules.get(_MODULE_OF.get(dist, dist))
+        version = getattr(mod, "__version__", None) if mod is not None else None
+        if not isinstance(version, str):
+            try:
+                version = metadata.version(dist)
+            except metadata.PackageNotFoundError:
+                version = None
+        out[dist] = version
     if out.get("softcli") is None:
         out["softcli"] = __version__
     return out
