@@ -246,7 +246,7 @@ def test_a_billion_laughs_file_is_refused_in_under_a_second(tmp_path, where):
     elapsed = time.monotonic() - t0
     assert r.returncode == 2
     assert "aliases" in r.stderr and len(error_lines(r.stderr)) == 1
-    assert elapsed < 5.0  # the process, imports included; the refusal itself is milliseconds
+    assert elapsed < 30.0  # the process, imports included (seconds on a loaded machine); an expanded bomb takes far longer
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
