@@ -79,7 +79,9 @@ def test_operator_from_the_environment_and_quiet_console_full_run_log(tmp_path):
     assert "softcli: starting run" not in r.stderr and "debug:" not in r.stderr  # -q: no info lines
     text = (run_dir / "run.log").read_text()
     lines = text.strip().splitlines()
-    assert "starting run tiny" in lines[0] and lines[-1].endswith(": complete")
+    starting = next(i for i, ln in enumerate(lines) if "starting run tiny" in ln)
+    condition = next(i for i, ln in enumerate(lines) if "condition 1/1" in ln)
+    assert starting < condition and lines[-1].endswith(": complete")
     assert " DEBUG " in text and "condition 1/1: track circle (2 points)" in text  # run.log has debug whatever -q says
     stamp = dt.datetime.fromisoformat(lines[0].split(" ", 1)[0])
     assert stamp.tzinfo is not None

@@ -277,7 +277,6 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     _preload_summary_modules()
     run_dir = Path(resume) if resume else _new_run_dir(out, exp.name)
     with _RunLogFile(run_dir):
-        log.info("%s run %s: %s", "resuming" if resume else "starting", exp.name, run_dir)
         log.debug("experiment %s (kind %s), robot %s, rig %s %s, seed %s, %d conditions (%d points) to do",
                   exp_path or "(in memory)", exp.kind, robot_cfg_path or "built-in", rig_kind, rig_config or "",
                   seed, len(plan) - len(set(meta.get("finished_conditions") or [])), sum(c.points for c in plan))
@@ -322,9 +321,12 @@ def _run_in(run_dir: Path, exp, exp_path, plan, meta, as_run, seed, files, recor
                 shutil.rmtree(run_dir, ignore_errors=True)
             raise
         phase = "conditions"
+        # said once the rig is open (a refusal at start-up, or a rig that cannot be opened, stays the
+        # one line on stderr)
+        started = f"{'resuming' if resume else 'starting'} run {exp.name}: {run_dir}"
         try:
             outcome = _execute_conditions(plan, done, meta, run_dir, rig, model, exp, progress, clock, reserve,
-                                          signals, on_row=_live_pusher(view))
+                                          signals, on_row=_live_pusher(view), started=started)
             phase = "summary"
             log.debug("writing the summary")
             summary = _finish(exp, run_dir, rig, meta, outcome)
@@ -635,7 +637,7 @@ def _io_stats(rig) -> dict | None:
 
 def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: Path, rig, model, exp,
                         progress: bool, clock: tuple[float, int] | None = None, reserve=None,
-                        signals: RunSignals | None = None, on_row=None) -> dict:
+                        signals: RunSignals | None = None, on_row=None, started: str | None = None) -> dict:
     """Run the unfinished conditions inside the rig (vented on every way out); run.yaml records
     each finished one. Returns the outcome: status, reason, exit code, points.csv rows written now.
     Raises _RigNotOpened when the rig could not be opened (nothing measured)."""
@@ -653,6 +655,8 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
     try:
         with session:
             _record_devices(rig, meta, run_dir)
+            if started:
+                log.info("%s", started)
             log.debug("rig open%s", f", devices {meta['devices']}" if meta.get("devices") else "")
             for k, cond in enumerate(todo, 1):
                 log.debug("condition %d/%d: %s (%d points)", k, len(todo), cond.label, cond.points)
