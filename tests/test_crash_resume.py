@@ -49,7 +49,7 @@ def emulators(tmp_path):
 def deaf_at_9600(port: str) -> bool:
     """True if the Aurora does not answer INIT at 9600 (it was left at another rate). Harmless to
     it: bytes at the wrong rate are noise it drops."""
-    with serial.Serial(port, 9600, timeout=0.4) as s:
+    with serial.Serial(port, 9600, timeout=2.0) as s:  # long: a loaded machine answers late, not never
         s.reset_input_buffer()
         s.write(ndi.frame_command("INIT:"))
         return s.read(9) == b""

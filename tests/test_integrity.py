@@ -410,6 +410,8 @@ def test_chaos_sigkill_at_random_moments_then_resume_loses_and_duplicates_nothin
     deadline = time.monotonic() + 240
     rd = None
     while time.monotonic() < deadline:
+        while rd is None and proc.poll() is None and not (out.exists() and any(out.iterdir())):
+            time.sleep(0.05)  # a loaded machine may take longer than any delay below just to start
         time.sleep(rnd.uniform(0.4, 2.5))
         if proc.poll() is None:
             proc.kill()

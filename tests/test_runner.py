@@ -140,7 +140,9 @@ def assert_every_received_frame_logged_once(res):
     log = pd.read_csv(f"{res['run_dir']}/log.csv")
     steps = np.diff(log["frame"].to_numpy())
     assert len(steps) > 0 and np.all(steps >= 1)
-    assert res["summary"]["tracker_frames_skipped"] == int(np.sum(steps - 1))
+    # every hole in the log is counted; the count may hold more: frames skipped while nothing was
+    # logged (between the rig's opening and the first dwell, on a descheduled start)
+    assert int(np.sum(steps - 1)) <= res["summary"]["tracker_frames_skipped"] <= int(np.sum(steps - 1)) + 5
     assert res["summary"]["tracker_frames_skipped"] <= 0.05 * len(steps)
     return log
 
