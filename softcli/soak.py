@@ -57,6 +57,46 @@ def frame_gaps(frames) -> dict:
             "duplicates": int(f.size - unique)}
 
 
+def machine_sample() -> dict:
+    """How busy the machine is: the 1-minute load average, and the CPU time since boot that was
+    busy (not idle or waiting) and that the hypervisor stole from this virtual machine [s], from
+    /proc/stat (absent where there is none). Whether a soak ran on an otherwise idle machine is
+    then a record, not a claim."""
+    out = {}
+    try:
+        out["load_1min"] = round(os.getloadavg()[0], 2)
+    except (OSError, AttributeError):
+        pass
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+        hz = os.sysconf("SC_CLK_TCK")
+        steal = v[7] if len(v) > 7 else 0
+        out["cpu_busy_s"] = round((sum(v[:8]) - v[3] - v[4] - steal) / hz, 2)
+        out["cpu_steal_s"] = round(steal / hz, 2)
+    except (OSError, ValueError, IndexError):
+        pass
+    return out
+
+
+def machine_load(samples: list, skip_s: float) -> dict | None:
+    """Over the samples after `skip_s`: load average (median and largest), the busy CPU (in cores,
+    beside this soak's own two processes) and the hypervisor's steal (in cores, and its largest
+    over one interval)."""
+    rows = [s for s in samples if s.get("t_s", 0) >= skip_s and "load_1min" in s]
+    if len(rows) < 2:
+        return None
+    loads = sorted(s["load_1min"] for s in rows)
+    out = {"load_1min_median": loads[len(loads) // 2], "load_1min_max": loads[-1]}
+    if all("cpu_steal_s" in s for s in rows):
+        span = rows[-1]["t_s"] - rows[0]["t_s"]
+        steps = [(b["cpu_steal_s"] - a["cpu_steal_s"]) / max(b["t_s"] - a["t_s"], 1e-9) for a, b in zip(rows, rows[1:])]
+        out.update(busy_cores_mean=round((rows[-1]["cpu_busy_s"] - rows[0]["cpu_busy_s"]) / span, 3),
+                   steal_cores_mean=round((rows[-1]["cpu_steal_s"] - rows[0]["cpu_steal_s"]) / span, 4),
+                   steal_cores_max=round(max(steps), 4))
+    return out
+
+
 def memory_drift_kb(samples: list, skip_s: float) -> dict:
     """Per process: the RSS at the first sample after `skip_s` (the start, once the loop runs) and
     the largest and last later ones, in kB; the drift is the largest minus the start."""
@@ -104,7 +144,7 @@ class _Sampler(threading.Thread):
     def run(self) -> None:
         while not self._halt.is_set():
             self.samples.append({"t_s": round(time.monotonic() - self.t0, 2), "host_kb": rss_kb(),
-                                 "emulator_kb": rss_kb(self.pid)})
+                                 "emulator_kb": rss_kb(self.pid), **machine_sample()})
             self._halt.wait(self.every_s)
 
     def stop(self) -> None:
@@ -202,6 +242,7 @@ def _figures(res: dict, soak_dir: Path, samples: list, wall_s: float, duration_s
         "io": io, "emulator": emu,
         "watchdog_vents": emu.get("watchdog_vents") if emu else io.get("watchdog_vents"),
         "memory": mem, "memory_samples": samples,
+        "machine": machine_load(samples, skip_s=min(60.0, 0.1 * wall_s)),
     }
     write_atomic(soak_dir / "soak.json", json.dumps(plain(figures), indent=2))
     if len(log):
@@ -283,6 +324,12 @@ def soak_rows(fig: dict) -> list:
             ["longest turn of the emulators' loops (aurora / teensy) [s]",
              None if not (fig["emulator"] or {}).get("loop_turn_max_s") else
              " / ".join(str(v) for v in fig["emulator"]["loop_turn_max_s"].values())],
+            ["machine load average, median / largest",
+             None if not fig.get("machine") else f"{fig['machine']['load_1min_median']} / {fig['machine']['load_1min_max']}"],
+            ["CPU busy, all processes [cores]", (fig.get("machine") or {}).get("busy_cores_mean")],
+            ["hypervisor steal, mean / largest over a sample [cores]",
+             None if (fig.get("machine") or {}).get("steal_cores_mean") is None else
+             f"{fig['machine']['steal_cores_mean']} / {fig['machine']['steal_cores_max']}"],
             ["host memory start / peak / end [MB]",
              None if not mem.get("host") else f"{mb(mem['host'], 'start_kb')} / {mb(mem['host'], 'peak_kb')} / {mb(mem['host'], 'end_kb')}"],
             ["emulator memory start / peak / end [MB]",

@@ -16,7 +16,7 @@ from softcli.experiments.plans import build
 from softcli.experiments.spec import experiment_from_dict
 from softcli.model import RobotModel
 from softcli.config import load_robot_config
-from softcli.soak import frame_gaps, memory_drift_kb, rss_kb, soak_experiment
+from softcli.soak import machine_load, machine_sample, frame_gaps, memory_drift_kb, rss_kb, soak_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,6 +46,21 @@ def test_memory_drift_after_start_up():
     assert m["host"]["start_kb"] == 1010.0 and m["host"]["peak_kb"] == 1095.0
     assert m["host"]["drift_kb"] == pytest.approx(85.0)
     assert m["emulator"]["drift_kb"] == 0.0
+
+
+def test_machine_load_by_hand():
+    """Steal and busy CPU as rates over the samples after start-up, worked by hand."""
+    samples = [{"t_s": 0, "load_1min": 9.0, "cpu_busy_s": 0.0, "cpu_steal_s": 0.0},  # start-up: skipped
+               {"t_s": 10, "load_1min": 1.0, "cpu_busy_s": 100.0, "cpu_steal_s": 1.0},
+               {"t_s": 20, "load_1min": 3.0, "cpu_busy_s": 105.0, "cpu_steal_s": 1.5},
+               {"t_s": 30, "load_1min": 2.0, "cpu_busy_s": 110.0, "cpu_steal_s": 1.6}]
+    m = machine_load(samples, skip_s=5)
+    assert m["load_1min_median"] == 2.0 and m["load_1min_max"] == 3.0
+    assert m["busy_cores_mean"] == pytest.approx(0.5)     # 10 s of CPU in 20 s
+    assert m["steal_cores_mean"] == pytest.approx(0.03)   # 0.6 s stolen in 20 s
+    assert m["steal_cores_max"] == pytest.approx(0.05)    # 0.5 s in the first 10 s
+    live = machine_sample()
+    assert live.get("load_1min", 0) >= 0 and live.get("cpu_steal_s", 0) >= 0
 
 
 def test_rss_of_this_process_is_plausible():
