@@ -40,6 +40,7 @@ from ..config import load_robot_config, robot_config_from_dict
 from ..errors import InputError
 from ..geometry import rot_z
 from ..model import RobotModel
+from ..rig.base import Load
 from ..units import G_ACC
 
 __all__ = ["Simulator", "commanding_config"]
@@ -137,9 +138,14 @@ class Simulator:
     def _compliance(self, e, cand):
         a = _AXES[e.axis]
         direction = np.zeros(3)
-        direction[2 if e.load == "hanging" else a] = 1.0
+        direction[a] = 1.0
         grams = np.array([0.0] + list(e.loads_g))
-        forces = [g * 1e-3 * G_ACC * direction for g in grams]
+        # weighed as the rig weighs them: a hung weight along the candidate robot's one gravity
+        # vector, a pulley's along its string (rig.base.Load)
+        g_vec = cand.model.gravity_m_s2
+        forces = [(Load("hanging", grams=g) if e.load == "hanging" else
+                   Load("pulley", grams=g, direction=tuple(direction))).force(np.zeros(3), 0.0, g_vec)
+                  for g in grams]
         P0 = np.asarray(e.pressures_bar, float)
         if e.gain_n_m == 0:
             m = cand.model
