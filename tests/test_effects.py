@@ -118,7 +118,10 @@ def test_axial_scale_leaves_bending_stiffness_alone():
     m, nominal = model_with({"axial_stiffness_scale": {"factor": 3.0}}), model_with()
     Ca, Cn = m.forward([0.5, 0, 0], compliance=True).compliance, nominal.forward([0.5, 0, 0], compliance=True).compliance
     assert Ca[3:, 3:] == pytest.approx(Cn[3:, 3:], rel=0.25)  # rotations: mostly bending
-    assert m.geo[3] == pytest.approx(3 * nominal.geo[3]) and np.array_equal(m.geo[4:7], nominal.geo[4:7])
+    from softcli.core.layout import GEO_KBT_S, GEO_KSE_AXIAL
+
+    assert m.geo[GEO_KSE_AXIAL] == pytest.approx(3 * nominal.geo[GEO_KSE_AXIAL])
+    assert np.array_equal(m.geo[GEO_KBT_S], nominal.geo[GEO_KBT_S])
 
 
 # ---------------------------------------------------------------------------------------------
