@@ -279,7 +279,8 @@ def fk(
     if plot is not None:
         from .plots import centreline_figure
 
-        centreline_figure(model, [r], plot, title="Forward statics at p = (" + ", ".join(f"{x:g}" for x in p) + ") bar")
+        centreline_figure(model, [r], plot, title="Forward statics at p = (" + ", ".join(f"{x:g}" for x in p) + ") bar",
+                          forces=[force])
     if as_json:
         _emit_json(r.to_json())
         return

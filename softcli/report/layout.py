@@ -13,7 +13,7 @@ import contextlib
 from matplotlib.legend import Legend
 from matplotlib.text import Text
 
-__all__ = ["drawn_texts", "layout_problems"]
+__all__ = ["drawn_texts", "layout_problems", "frame_problems", "figure_problems"]
 
 
 @contextlib.contextmanager
@@ -82,4 +82,34 @@ def layout_problems(fig, tol_pt: float = 0.5) -> list[str]:
         for lb_, bb in legends[i + 1:]:
             if _overlap(ba, bb, tol):
                 out.append("two legends overlap")
+    return out
+
+
+def frame_problems(fig, tol_pt: float = 0.5) -> list[str]:
+    """Texts of one axes (tick labels, axis labels, titles, notes) lying on another axes' frame: the right
+    panel's "y [mm]" drawn over the left panel, a 3-D panel's tick labels running into its neighbour."""
+    texts, _ = drawn_texts(fig)
+    tol = tol_pt * fig.dpi / 72.0
+    frames = [(ax, ax.get_window_extent()) for ax in fig.axes if ax.get_visible() and ax.axison]
+    out = []
+    for t, bb in texts:
+        own = getattr(t, "axes", None)
+        if own is None:
+            continue
+        for ax, fb in frames:
+            if ax is own or ax in (getattr(own, "_colorbar_of", None),):
+                continue
+            if _overlap(bb, fb, tol):
+                out.append(f"{_name(t)} (of {own.get_label() or type(own).__name__}) lies on another panel's frame "
+                           f"({ax.get_title()[:30] or ax.get_ylabel()[:30] or type(ax).__name__})")
+    return out
+
+
+def figure_problems(fig, tol_pt: float = 0.5, min_pt: float = 8.0) -> list[str]:
+    """Everything layout_problems finds, plus frame_problems, plus drawn text under min_pt points."""
+    out = layout_problems(fig, tol_pt) + frame_problems(fig, tol_pt)
+    texts, _ = drawn_texts(fig)
+    small = [t.get_text()[:30] for t, _ in texts if t.get_fontsize() < min_pt - 1e-9]
+    if small:
+        out.append(f"text under {min_pt:g} pt: {small[:5]}")
     return out
