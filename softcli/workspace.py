@@ -126,8 +126,24 @@ def _displacement_map(C, force_n):
 
 
 def _figure(ws: Workspace, path: Path, title: str, force_n: float | None) -> float:
-    """Top, side, reach-per-height and 3-D views; returns the force F the ellipsoids are drawn for."""
-    from .report.style import ellipse_2d, new_figure, save
+    """Top, side, reach-per-height and 3-D views, saved in the house style; returns the force F the
+    ellipsoids are drawn for."""
+    from .report.style import save
+
+    fig, force_n = workspace_figure(ws, title, force_n)
+    save(fig, path)
+    return force_n
+
+
+def workspace_figure(ws: Workspace, title: str = "", force_n: float | None = None):
+    """The Figure of workspace.png (two columns wide, softcli.report.style) and the force F [N] its
+    compliance ellipsoids are drawn for: top view (x-y, colour z), the x-z slice, the reach per height and
+    a 3-D view."""
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import FixedLocator, MaxNLocator
+
+    from .report.style import (DOUBLE, MEASURED, OKABE_ITO, Z_LABEL, ellipse_2d, figure_legend, new_figure,
+                               set_title, suptitle, tidy_3d, z_down)
 
     t = ws.tips_m * 1e3
     r = np.hypot(t[:, 0], t[:, 1])
@@ -136,59 +152,81 @@ def _figure(ws: Workspace, path: Path, title: str, force_n: float | None) -> flo
     if force_n is None:  # the largest ellipsoid about 12 % of the workspace's span, at a round force
         force_n = 0.12 * span / (lam_max * 1e3) if lam_max > 0 else 0.0
         force_n = float(f"{force_n:.1g}") if force_n > 0 else 0.0
-    fig = new_figure(12, 8)
-    ax_top = fig.add_subplot(2, 2, 1)
-    ax_side = fig.add_subplot(2, 2, 2)
-    ax_r = fig.add_subplot(2, 2, 3)
-    ax3 = fig.add_subplot(2, 2, 4, projection="3d")
-    sc = ax_top.scatter(t[:, 0], t[:, 1], c=t[:, 2], s=3, cmap="viridis", linewidths=0)
-    fig.colorbar(sc, ax=ax_top, label="z [mm]", shrink=0.85)
+    ell = OKABE_ITO["vermillion"]
+    fig = new_figure(DOUBLE, 6.4)
+    gs = fig.add_gridspec(2, 2)
+    ax_top = fig.add_subplot(gs[0, 0])
+    ax_side = fig.add_subplot(gs[0, 1])
+    ax_r = fig.add_subplot(gs[1, 0])
+    ax3 = fig.add_subplot(gs[1, 1], projection="3d")
+    sc = ax_top.scatter(t[:, 0], t[:, 1], c=t[:, 2], s=3, cmap="viridis", linewidths=0, rasterized=True)
+    fig.colorbar(sc, ax=ax_top, label="z [mm] (down)", shrink=0.85)
     slab = max(2.0, 0.03 * span)  # the x-z slice: tips within this of the plane y = 0
     near = np.abs(t[:, 1]) <= slab
-    ax_side.scatter(t[:, 0], t[:, 2], s=2, color="0.8", linewidths=0, label="all tips (projection)")
-    ax_side.scatter(t[near, 0], t[near, 2], s=4, color="#1f4e79", linewidths=0, label=f"slice |y| ≤ {slab:.0f} mm")
-    ax_r.scatter(r, t[:, 2], s=3, color="0.45", linewidths=0, label="tips on the pressure grid")
+    ax_side.scatter(t[:, 0], t[:, 2], s=2, color="0.8", linewidths=0, rasterized=True)
+    ax_side.scatter(t[near, 0], t[near, 2], s=4, color=MEASURED["color"], linewidths=0, rasterized=True)
+    ax_r.scatter(r, t[:, 2], s=3, color="0.55", linewidths=0, rasterized=True)
+    handles = [Line2D([], [], ls="none", marker="o", ms=3, color="0.75", label="all tips on the pressure grid (projection)"),
+               Line2D([], [], ls="none", marker="o", ms=3, color=MEASURED["color"],
+                      label=f"tips of the x-z slice |y| ≤ {slab:.0f} mm"),
+               Line2D([], [], color=ell, lw=1.0, label=f"compliance ellipsoid (shadow), |F| = {force_n:g} N")]
     # the reach envelope: the largest radius in each height band
     if len(t) > 1:
         edges = np.linspace(t[:, 2].min(), t[:, 2].max(), 25)
         band = np.clip(np.digitize(t[:, 2], edges) - 1, 0, len(edges) - 2)
         env = [(r[band == k].max(), t[band == k, 2].mean()) for k in range(len(edges) - 1) if np.any(band == k)]
         env = np.array(env)
-        ax_r.plot(env[:, 0], env[:, 1], "-", color="#c0392b", lw=1.5, label="largest radius per height")
-    ax3.scatter(t[:, 0], t[:, 1], t[:, 2], c=t[:, 2], s=1, cmap="viridis", alpha=0.35, linewidths=0)
+        ax_r.plot(env[:, 0], env[:, 1], ls="--", color=OKABE_ITO["bluish green"], lw=1.4, marker="s", ms=2.5)
+        handles.append(Line2D([], [], ls="--", color=OKABE_ITO["bluish green"], lw=1.4, marker="s", ms=2.5,
+                              label="reach: the largest radius per height"))
+    ax3.scatter(t[:, 0], t[:, 1], t[:, 2], c=t[:, 2], s=1, cmap="viridis", alpha=0.35, linewidths=0, rasterized=True)
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 16), np.linspace(0, np.pi, 9))
     sphere = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)])
     for k, pose in enumerate(ws.poses):
         c = pose["tip_m"] * 1e3
         A = _displacement_map(pose["compliance_m_n"], force_n)
-        label = f"compliance ellipsoid, |F| = {force_n:g} N" if k == 0 else None
         for ax, (i, j) in ((ax_top, (0, 1)), (ax_side, (0, 2))):
             M = A[[i, j], :]
             L = np.linalg.cholesky(M @ M.T + 1e-12 * np.eye(2))  # the shadow of the ellipsoid on plane ij
             e = ellipse_2d(L, c[[i, j]])
-            ax.plot(e[:, 0], e[:, 1], color="#c0392b", lw=1.1, label=label)
+            ax.plot(e[:, 0], e[:, 1], color=ell, lw=1.0)
             ax.plot(*c[[i, j]], "k.", ms=3)
         s = np.tensordot(A, sphere, axes=1) + c[:, None, None]
-        ax3.plot_wireframe(s[0], s[1], s[2], color="#c0392b", lw=0.4, alpha=0.8)
-    ax_top.set(xlabel="x [mm]", ylabel="y [mm]", title="top view (x-y), colour: z")
-    ax_side.set(xlabel="x [mm]", ylabel="z [mm]", title="side view (x-z): the slice y ≈ 0")
-    ax_r.set(xlabel="radius √(x²+y²) [mm]", ylabel="z [mm]", title="reach per height (any azimuth)")
+        ax3.plot_wireframe(s[0], s[1], s[2], color=ell, lw=0.4, alpha=0.8)
+    ax_top.set(xlabel="x [mm]", ylabel="y [mm]")
+    set_title(ax_top, "top view (x-y), colour: z")
+    ax_side.set(xlabel="x [mm]", ylabel=Z_LABEL)
+    set_title(ax_side, "side view (x-z), slice y ≈ 0")
+    ax_r.set(xlabel="radius √(x² + y²) [mm]", ylabel=Z_LABEL)
+    set_title(ax_r, "reach per height (any azimuth)")
     for ax in (ax_top, ax_side):
         ax.set_aspect("equal", adjustable="datalim")
     for ax in (ax_side, ax_r):
-        ax.invert_yaxis()  # z points down from the clamp
-    ax_top.legend(loc="lower left", fontsize=7)
-    ax_side.legend(loc="lower left", fontsize=7)
-    ax_r.legend(loc="lower right", fontsize=7)
-    ax3.set(xlabel="x [mm]", ylabel="y [mm]", zlabel="z [mm]", title="3-D view with compliance ellipsoids")
+        z_down(ax, "y")  # z points down from the clamp
+    for ax in (ax_top, ax_side, ax_r):
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    ax3.set_xlabel("x [mm]")
+    ax3.set_ylabel("y [mm]")
+    ax3.set_zlabel("z [mm]")
     if len(t):
         mid = 0.5 * (t.min(axis=0) + t.max(axis=0))
         half = 0.5 * max(float(np.ptp(t, axis=0).max()), 10.0)
         ax3.set_xlim(mid[0] - half, mid[0] + half)
         ax3.set_ylim(mid[1] - half, mid[1] + half)
         ax3.set_zlim(mid[2] + half, mid[2] - half)  # z down
-    fig.suptitle(title or "Reachable workspace", fontsize=11)
-    if fig.get_layout_engine() is None:  # the house style lays figures out itself (constrained)
-        fig.tight_layout()
-    save(fig, path)
-    return force_n
+    ax3.set_box_aspect((1, 1, 1))
+    tidy_3d(ax3)
+    for axis, lim, drop in ((ax3.xaxis, ax3.get_xlim(), max), (ax3.yaxis, ax3.get_ylim(), min)):
+        # no tick label at the corner the x and y axes share (the default view's: x's largest, y's smallest),
+        # where "100" beside "-100" read as "100-100"
+        lo, hi = sorted(lim)
+        ticks = [v for v in MaxNLocator(3, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi) if lo <= v <= hi]
+        if len(ticks) > 2:
+            ticks.remove(drop(ticks))
+        axis.set_major_locator(FixedLocator(ticks))
+    for axis in (ax3.xaxis, ax3.yaxis):
+        axis.labelpad = 17  # clear of the tick labels at the box's near corner
+    set_title(ax3, "3-D view")
+    figure_legend(fig, handles, [h.get_label() for h in handles], max_cols=2)
+    suptitle(fig, title or "Reachable workspace")
+    return fig, force_n
