@@ -1016,13 +1016,31 @@ def _localisation_text(loc: dict, s2: float) -> str:
 # figures
 # =============================================================================================
 def _figures(D: Data, before, after, rows, names, cands, sigma_axis, out_dir) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """residuals.png and (with candidates) candidates.png in out_dir, in the house style
+    (softcli.report.style: journal width, 8-9 pt, Okabe-Ito colours, 300 dpi)."""
+    from ..report.style import save
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    p1 = out / "residuals.png"
+    save(residual_figure(D, before, after, rows, names, sigma_axis), p1)
+    paths = [str(p1)]
+    if cands:
+        p2 = out / "candidates.png"
+        save(candidates_figure(cands, sigma_axis), p2)
+        paths.append(str(p2))
+    return paths
+
+
+def residual_figure(D: Data, before, after, rows, names, sigma_axis):
+    """The tip position residual per axis [mm] before and after, against the largest commanded pressure
+    and (when the data has times) against time: a Figure two columns wide."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from ..report.style import (DOUBLE, MEASURED, OKABE_ITO, figure_legend, fit_text, new_figure, panel_width,
+                                set_title, suptitle)
+
     Rb = (D.pos - before)[rows] * 1e3
     Ra = (D.pos - after)[rows] * 1e3
     pm = D.P_cmd.max(axis=1)[rows]
@@ -1039,48 +1057,61 @@ def _figures(D: Data, before, after, rows, names, cands, sigma_axis, out_dir) ->
             offs = tt[sel].max() + 1.0
         tt = tt[rows]
     panels = [("pressure", "before"), ("pressure", "after")] + ([("time", "before"), ("time", "after")] if has_t else [])
-    fig, axes = plt.subplots(3, len(panels), figsize=(3.4 * len(panels) + 0.6, 7.8), dpi=110, squeeze=False)
+    fig = new_figure(DOUBLE, 6.2)
+    gs = fig.add_gridspec(3, len(panels))
+    styles = {"before": dict(color="0.45", marker="o", ms=1.8, alpha=0.6, ls="none"),
+              "after": dict(color=MEASURED["color"], marker="s", ms=1.6, alpha=0.6, ls="none")}
+    band = OKABE_ITO["bluish green"]
     for k, a in enumerate("xyz"):
         for j, (xk, which) in enumerate(panels):
-            ax = axes[k, j]
+            ax = fig.add_subplot(gs[k, j])
             Rr = Rb if which == "before" else Ra
             xv = pm if xk == "pressure" else tt
-            ax.plot(xv, Rr[:, k], ".", ms=2.5, alpha=0.6, rasterized=True,
-                    color="0.45" if which == "before" else "tab:blue")
-            ax.axhspan(-2 * sigma_axis[k], 2 * sigma_axis[k], color="tab:green", alpha=0.15, lw=0)
+            ax.plot(xv, Rr[:, k], **styles[which])
+            ax.axhspan(-2 * sigma_axis[k], 2 * sigma_axis[k], color=band, alpha=0.2, lw=0)
             rms = float(np.sqrt(np.mean(Rr[:, k] ** 2)))
-            ax.text(0.02, 0.95, f"RMS {rms:.2f} mm", transform=ax.transAxes, va="top", fontsize=8,
+            ax.text(0.03, 0.95, f"RMS {rms:.2f} mm", transform=ax.transAxes, va="top",
                     bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8))
             if k == 0:
-                ax.set_title(("before: nominal model" if which == "before" else label_after), fontsize=9)
+                set_title(ax, which)  # what "after" adds: the legend
             if j == 0:
-                ax.set_ylabel(f"{a}: measured − model [mm]")
+                ax.set_ylabel(f"Δ{a} [mm]")
             if k == 2:
-                ax.set_xlabel("max commanded pressure [bar]" if xk == "pressure" else "time [s] (runs in sequence)")
-    fig.suptitle("tip position residual per axis, before and after (green: ±2σ noise floor; each panel its own scale)",
-                 fontsize=10)
-    fig.tight_layout()
-    p1 = out / "residuals.png"
-    fig.savefig(p1)
-    plt.close(fig)
-    paths = [str(p1)]
-    if cands:
-        fig, ax = plt.subplots(figsize=(7, 0.45 * len(cands) + 1.6), dpi=110)
-        names_c = [c["name"] for c in cands][::-1]
-        vals = [c["heldout_rmse_mm"] for c in cands][::-1]
-        colors = ["tab:blue" if c["significant"] else "0.7" for c in cands][::-1]
-        ax.barh(names_c, vals, color=colors)
-        ax.axvline(cands[0]["heldout_rmse_before_mm"], color="k", ls="--", lw=1, label="nominal model")
-        ax.axvline(math.sqrt(float(np.sum(sigma_axis**2))), color="tab:green", ls=":", lw=1.5, label="noise floor")
-        ax.set_xlabel("held-out RMSE with the effect added [mm]")
-        ax.legend(fontsize=8, loc="lower right")
-        ax.set_title("candidate effects (first round; blue: significant)")
-        fig.tight_layout()
-        p2 = out / "candidates.png"
-        fig.savefig(p2)
-        plt.close(fig)
-        paths.append(str(p2))
-    return paths
+                ax.set_xlabel(fit_text("largest command [bar]" if xk == "pressure" else
+                                       "time [s] (runs in sequence)", 0.75 * panel_width(ax)))
+            else:
+                ax.tick_params(labelbottom=False)
+    handles = [Patch(color=band, alpha=0.3, label="±2σ noise floor"),
+               Line2D([], [], **dict(styles["before"], ms=3, alpha=1.0), label="before: nominal model"),
+               Line2D([], [], **dict(styles["after"], ms=3, alpha=1.0), label=label_after)]
+    figure_legend(fig, handles, [h.get_label() for h in handles], max_cols=3)
+    suptitle(fig, "Tip residual Δ = measured − model per axis, before and after\n(each panel its own scale)")
+    return fig
+
+
+def candidates_figure(cands, sigma_axis):
+    """Each first-round candidate effect's held-out RMSE [mm] against the nominal model and the noise floor."""
+    from matplotlib.patches import Patch
+
+    from ..report.style import DOUBLE, MEASURED, OKABE_ITO, figure_legend, new_figure, set_title
+
+    fig = new_figure(DOUBLE, 0.2 * len(cands) + 1.5)
+    ax = fig.add_subplot(1, 1, 1)
+    names_c = [c["name"] for c in cands][::-1]
+    vals = [c["heldout_rmse_mm"] for c in cands][::-1]
+    sig = [bool(c["significant"]) for c in cands][::-1]
+    ax.barh(names_c, vals, color=[MEASURED["color"] if s_ else "0.75" for s_ in sig],
+            hatch=[None if s_ else "///" for s_ in sig], edgecolor="0.3", lw=0.4)
+    lines = [ax.axvline(cands[0]["heldout_rmse_before_mm"], color="k", ls="--", lw=1, label="nominal model"),
+             ax.axvline(math.sqrt(float(np.sum(np.asarray(sigma_axis) ** 2))), color=OKABE_ITO["bluish green"],
+                        ls=":", lw=1.5, label="noise floor")]
+    ax.set_xlabel("held-out RMSE with the effect added [mm]")
+    ax.grid(axis="y", visible=False)
+    set_title(ax, "Candidate effects (first round)")
+    handles = [Patch(fc=MEASURED["color"], ec="0.3", lw=0.4, label="significant"),
+               Patch(fc="0.75", ec="0.3", lw=0.4, hatch="///", label="not significant"), *lines]
+    figure_legend(fig, handles, [h.get_label() for h in handles], max_cols=4)
+    return fig
 
 
 # =============================================================================================
