@@ -22,6 +22,20 @@ def _arrow_2d(ax, end, vec, colour, label=None):
         ax.plot([], [], color=colour, lw=1.4, marker=">", ms=4, label=label)  # the legend's handle
 
 
+def _styled(build):
+    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
+    import functools
+
+    @functools.wraps(build)
+    def wrapper(*args, **kwargs):
+        from .report.style import styled
+
+        return styled(build)(*args, **kwargs)
+
+    return wrapper
+
+
+@_styled
 def build_centreline_figure(model, results, title: str = "Centreline", forces=None):
     """The Figure of centreline_figure: 3D, side (x-z) and top (x-y) views [mm] of solved centrelines, each
     tip's compliance ellipse (scaled) and, when a result has a non-zero tip force (forces[k], N, base

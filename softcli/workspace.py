@@ -135,6 +135,20 @@ def _figure(ws: Workspace, path: Path, title: str, force_n: float | None) -> flo
     return force_n
 
 
+def _styled(build):
+    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
+    import functools
+
+    @functools.wraps(build)
+    def wrapper(*args, **kwargs):
+        from .report.style import styled
+
+        return styled(build)(*args, **kwargs)
+
+    return wrapper
+
+
+@_styled
 def workspace_figure(ws: Workspace, title: str = "", force_n: float | None = None):
     """The Figure of workspace.png (two columns wide, softcli.report.style) and the force F [N] its
     compliance ellipsoids are drawn for: top view (x-y, colour z), the x-z slice, the reach per height and

@@ -1032,6 +1032,20 @@ def _figures(D: Data, before, after, rows, names, cands, sigma_axis, out_dir) ->
     return paths
 
 
+def _styled(build):
+    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
+    import functools
+
+    @functools.wraps(build)
+    def wrapper(*args, **kwargs):
+        from ..report.style import styled
+
+        return styled(build)(*args, **kwargs)
+
+    return wrapper
+
+
+@_styled
 def residual_figure(D: Data, before, after, rows, names, sigma_axis):
     """The tip position residual per axis [mm] before and after, against the largest commanded pressure
     and (when the data has times) against time: a Figure two columns wide."""
@@ -1089,6 +1103,7 @@ def residual_figure(D: Data, before, after, rows, names, sigma_axis):
     return fig
 
 
+@_styled
 def candidates_figure(cands, sigma_axis):
     """Each first-round candidate effect's held-out RMSE [mm] against the nominal model and the noise floor."""
     from matplotlib.patches import Patch

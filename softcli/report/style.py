@@ -38,7 +38,7 @@ __all__ = ["SINGLE", "DOUBLE", "MAX_HEIGHT", "DPI", "MIN_DPI", "FORMATS", "OKABE
            "FONT_PT", "TITLE_PT", "pressure_colour", "pressure_lw", "pressure_style", "series_colours",
            "series_style", "RUN_COLOURS", "RUN_STYLES", "RUN_MARKERS", "run_colour", "run_style", "new_figure", "save",
            "check_formats", "figure_legend", "fit_text", "panel_width", "set_title", "suptitle", "tidy_3d", "grid_with_3d", "z_down", "min_span", "equal_3d", "views", "label_top_and_side", "pressure_lines",
-           "shade_region", "ellipse_2d", "note"]
+           "shade_region", "ellipse_2d", "note", "quantity_label", "styled"]
 
 SINGLE = 3.5  # in: one journal column
 DOUBLE = 7.0  # in: two columns (the page width)
@@ -424,3 +424,34 @@ def note(ax, text: str) -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.4", wrap=True)
     ax.set_xticks([])
     ax.set_yticks([])
+
+
+_UNIT_SUFFIXES = (("_mm_per_n", "mm/N"), ("_m_per_n", "m/N"), ("_n_per_m", "N/m"), ("_n_m", "N/m"), ("_kpa", "kPa"),
+                  ("_mpa", "MPa"), ("_pa", "Pa"), ("_bar", "bar"), ("_deg", "deg"), ("_rad", "rad"), ("_mm", "mm"),
+                  ("_m", "m"), ("_s", "s"), ("_g", "g"), ("_n", "N"), ("_hz", "Hz"))
+
+
+def quantity_label(name: str, default_unit: str = "") -> str:
+    """An axis label from a (dotted) key with its unit suffix: "chambers.distance_m" -> "chambers.distance [m]",
+    "rmse_mm" -> "rmse [mm]"; a key without a known suffix keeps its name, with [default_unit] if given
+    ("seed" -> "seed", or "seed [-]")."""
+    s = str(name)
+    low = s.lower()
+    for suf, unit in _UNIT_SUFFIXES:
+        if low.endswith(suf) and len(s) > len(suf):
+            return f"{s[: -len(suf)]} [{unit}]"
+    return f"{s} [{default_unit}]" if default_unit else s
+
+
+def styled(build):
+    """Decorator: `build` (a function returning a Figure) runs under the house style's rcParams (STYLE), so its
+    texts, lines and markers take the style's sizes when they are made (a Text keeps the font size it was
+    created with; `save` alone cannot change it)."""
+    import functools
+
+    @functools.wraps(build)
+    def wrapper(*args, **kwargs):
+        with matplotlib.rc_context(STYLE):
+            return build(*args, **kwargs)
+
+    return wrapper

@@ -209,13 +209,35 @@ def summary(df, plan: Plan) -> dict:
 
 
 def figures(df, out_dir: Path, plan: Plan) -> list[str]:
-    """Workspace slices coloured by c1, ellipsoids on a sub-grid, stiffness range vs design."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Workspace slices coloured by c1, ellipsoids on a sub-grid, stiffness range vs design (house style,
+    softcli.report.style: journal width, Okabe-Ito, PNG at 300 dpi)."""
+    from ...report.style import save
 
     out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in build_figures(df, plan):
+        path = out_dir / name
+        save(fig, path)
+        paths.append(str(path))
+    return paths
+
+
+def _styled(build):
+    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
+    import functools
+
+    @functools.wraps(build)
+    def wrapper(*args, **kwargs):
+        from ...report.style import styled
+
+        return styled(build)(*args, **kwargs)
+
+    return wrapper
+
+
+@_styled
+def build_figures(df, plan: Plan) -> list:
+    """[(file name, Figure)] of figures(): nothing is written."""
     var_cols = list(plan.spec.get("axes", {}))
     first = df
     title = ""
@@ -224,14 +246,14 @@ def figures(df, out_dir: Path, plan: Plan) -> list[str]:
         first = df[(df[var_cols] == key.values).all(axis=1)]
         title = " (" + ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in key.items()) + ")"
     first = first[first["converged"]]
-    paths = []
+    out = []
     if len(first):
-        paths.append(_slices(plt, first, out_dir / "atlas-slices.png", title))
-        paths.append(_ellipses(plt, first, out_dir / "atlas-ellipsoids.png", title))
+        out.append(("atlas-slices.png", _slices(first, title)))
+        out.append(("atlas-ellipsoids.png", _ellipses(first, title)))
     design = [c for c in var_cols if c not in LOAD_KEYS and is_numeric_dtype(df[c]) and not is_bool_dtype(df[c])]
     for c in design:
-        paths.append(_stiffness_range(plt, df, c, var_cols, out_dir / f"atlas-stiffness-vs-{c.replace('.', '-')}.png"))
-    return [str(p) for p in paths]
+        out.append((f"atlas-stiffness-vs-{c.replace('.', '-')}.png", _stiffness_range(df, c, var_cols)))
+    return out
 
 
 def _slab(df, col, width_frac=0.08):
@@ -245,40 +267,48 @@ def _slab(df, col, width_frac=0.08):
     return df[keep], centre
 
 
-def _slices(plt, df, path, title):
+def _slices(df, title):
     from matplotlib.colors import LogNorm
 
-    fig, axs = plt.subplots(1, 2, figsize=(10, 4.6))
+    from ...report.style import DOUBLE, TITLE_PT, Z_LABEL, fit_text, new_figure, set_title, z_down
+
+    fig = new_figure(DOUBLE, 3.4)
+    axs = [fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)]
     c = df["c1_m_per_n"].to_numpy()
     norm = LogNorm(vmin=np.nanmin(c), vmax=np.nanmax(c)) if np.nanmin(c) > 0 else None
     s1, _ = _slab(df, "y")
     if len(s1) < 10:
         s1 = df
-    sc = axs[0].scatter(s1["x"] * 1e3, s1["z"] * 1e3, c=s1["c1_m_per_n"], s=6, cmap="viridis", norm=norm)
-    axs[0].set(xlabel="x [mm]", ylabel="z [mm] (down)", title="slice near y = 0")
-    axs[0].invert_yaxis()
+    sc = axs[0].scatter(s1["x"] * 1e3, s1["z"] * 1e3, c=s1["c1_m_per_n"], s=5, cmap="viridis", norm=norm,
+                        linewidths=0)
+    axs[0].set(xlabel="x [mm]", ylabel=Z_LABEL)
+    set_title(axs[0], "slice near y = 0")
+    z_down(axs[0], "y")
     s2, zc = _slab(df, "z")
-    axs[1].scatter(s2["x"] * 1e3, s2["y"] * 1e3, c=s2["c1_m_per_n"], s=6, cmap="viridis", norm=norm)
-    axs[1].set(xlabel="x [mm]", ylabel="y [mm]", title=f"slice near z = {zc * 1e3:.0f} mm")
-    axs[1].set_aspect("equal", adjustable="datalim")
-    axs[0].set_aspect("equal", adjustable="datalim")
+    axs[1].scatter(s2["x"] * 1e3, s2["y"] * 1e3, c=s2["c1_m_per_n"], s=5, cmap="viridis", norm=norm, linewidths=0)
+    axs[1].set(xlabel="x [mm]", ylabel="y [mm]")
+    set_title(axs[1], f"slice near z = {zc * 1e3:.0f} mm")
+    for ax in axs:
+        ax.set_aspect("equal", adjustable="datalim")
     cb = fig.colorbar(sc, ax=axs, shrink=0.9)
     cb.set_label("largest compliance eigenvalue c1 [m/N]")
-    fig.suptitle("Workspace, coloured by the softest direction's compliance" + title, fontsize=10)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    fig.suptitle(fit_text("Workspace, coloured by the softest direction's compliance" + title, 0.8 * DOUBLE, TITLE_PT))
+    return fig
 
 
-def _ellipses(plt, df, path, title, n_side=6):
+def _ellipses(df, title, n_side=6):
     """Shadows on the x-z plane of the compliance ellipsoids x^T C_ff^-1 x = 1 on a sub-grid."""
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Ellipse
+
+    from ...report.style import OKABE_ITO, SINGLE, Z_LABEL, fit_text, new_figure, panel_width, z_down
 
     s, _ = _slab(df, "y")
     if len(s) < 10:
         s = df
-    fig, ax = plt.subplots(figsize=(6.4, 5.6))
-    ax.scatter(s["x"] * 1e3, s["z"] * 1e3, s=2, color="0.8", label="poses (slice near y = 0)")
+    fig = new_figure(SINGLE, 3.9)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.scatter(s["x"] * 1e3, s["z"] * 1e3, s=2, color="0.75", linewidths=0)
     x, z = s["x"].to_numpy(), s["z"].to_numpy()
     bx = np.linspace(x.min(), x.max() + 1e-12, n_side + 1)
     bz = np.linspace(z.min(), z.max() + 1e-12, n_side + 1)
@@ -291,7 +321,9 @@ def _ellipses(plt, df, path, title, n_side=6):
     rows = s.iloc[picks]
     cmax = float(rows["c1_m_per_n"].max())
     cell = min(np.ptp(x), np.ptp(z)) / n_side * 1e3 if len(rows) > 1 else 10.0
+    cell = cell if cell > 0 else 10.0
     scale = 0.45 * cell / math.sqrt(cmax)  # mm per sqrt(m/N)
+    colour = OKABE_ITO["vermillion"]
     for _, r in rows.iterrows():
         w = r[["c1_m_per_n", "c2_m_per_n", "c3_m_per_n"]].to_numpy(float)
         V = np.array([[r[f"e{k}{a}"] for a in "xyz"] for k in (1, 2, 3)]).T
@@ -301,36 +333,41 @@ def _ellipses(plt, df, path, title, n_side=6):
         lam = np.clip(lam, 0, None)
         ang = math.degrees(math.atan2(U[1, 1], U[0, 1]))
         e = Ellipse((r["x"] * 1e3, r["z"] * 1e3), 2 * scale * math.sqrt(lam[1]), 2 * scale * math.sqrt(lam[0]),
-                    angle=ang, fill=False, color="C3", lw=1.2)
+                    angle=ang, fill=False, color=colour, lw=1.0)
         ax.add_patch(e)
-    ax.set(xlabel="x [mm]", ylabel="z [mm] (down)",
-           title=f"Compliance ellipsoids (x-z shadow), semi-axis ~ sqrt(c)\n{scale:.1f} mm per sqrt(m/N)" + title)
+    ax.set(xlabel="x [mm]", ylabel=Z_LABEL)
+    head = f"Compliance ellipsoids (x-z shadow)\nsemi-axis ∝ √c: {scale:.1f} mm per √(m/N)"
+    ax.set_title(head + ("\n" + fit_text(title.strip()[1:-1], 0.7 * panel_width(ax)) if title else ""))
     ax.set_aspect("equal", adjustable="datalim")
-    ax.invert_yaxis()
-    ax.legend(loc="lower left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    ax.update_datalim(np.c_[x, z] * 1e3)
+    ax.autoscale_view()
+    z_down(ax, "y")
+    handles = [Line2D([], [], ls="none", marker="o", ms=3, color="0.75", label="poses (slice near y = 0)"),
+               Line2D([], [], color=colour, lw=1.0, label="compliance ellipsoid (shadow)")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=1)
+    return fig
 
 
-def _stiffness_range(plt, df, col, var_cols, path):
+def _stiffness_range(df, col, var_cols):
+    from ...report.style import DOUBLE, figure_legend, new_figure, quantity_label, run_style, set_title
+
     d = df[df["converged"]].assign(k=1.0 / df["c1_m_per_n"])
     others = [c for c in var_cols if c != col]
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    fig = new_figure(DOUBLE, 3.0)
+    ax = fig.add_subplot(1, 1, 1)
     groups = d.groupby(others, sort=True) if others else [((), d)]
     for i, (key, g) in enumerate(groups):
+        st = run_style(i)
         s = g.groupby(col)["k"].agg(["min", "median", "max"]).sort_index()
         label = ", ".join(f"{k} = {v}" for k, v in zip(others, key if isinstance(key, tuple) else (key,))) or None
-        ax.fill_between(s.index, s["min"], s["max"], alpha=0.2, color=f"C{i}")
-        ax.plot(s.index, s["median"], "o-", color=f"C{i}", label=(label + " (median)") if label else "median")
-        ax.plot(s.index, s["min"], "--", color=f"C{i}", lw=0.8)
-        ax.plot(s.index, s["max"], "--", color=f"C{i}", lw=0.8)
+        ax.fill_between(s.index, s["min"], s["max"], alpha=0.15, color=st["color"], lw=0)
+        ax.plot(s.index, s["median"], color=st["color"], ls=st["ls"], marker=st["marker"],
+                label=(label + " (median)") if label else "median")
+        ax.plot(s.index, s["min"], color=st["color"], ls=":", lw=0.7)
+        ax.plot(s.index, s["max"], color=st["color"], ls=":", lw=0.7)
     ax.set_yscale("log")
-    ax.set(xlabel=col, ylabel="1 / c1 [N/m] (softest direction)",
-           title="Stiffness range over the workspace (band: min to max)")
-    ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    ax.set(xlabel=quantity_label(col), ylabel="1 / c1 [N/m] (softest direction)")
+    set_title(ax, "Stiffness range over the workspace (band and dotted: min to max)")
+    h, lab = ax.get_legend_handles_labels()
+    figure_legend(fig, h, lab)
+    return fig
