@@ -345,52 +345,84 @@ def summary(df, plan: Plan) -> dict:
     })
 
 
-def figures(df, out_dir: Path, plan: Plan) -> list[str]:
-    import matplotlib
+def _styled(build):
+    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
+    import functools
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    @functools.wraps(build)
+    def wrapper(*args, **kwargs):
+        from ...report.style import styled
+
+        return styled(build)(*args, **kwargs)
+
+    return wrapper
+
+
+def _save_all(built, out_dir: Path) -> list[str]:
+    from ...report.style import save
 
     out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in built:
+        path = out_dir / name
+        save(fig, path)
+        paths.append(str(path))
+    return paths
+
+
+def figures(df, out_dir: Path, plan: Plan) -> list[str]:
+    """diagnose-confusion.png and diagnose-detection.png in the house style (softcli.report.style)."""
+    return _save_all(build_figures(df, plan), out_dir)
+
+
+@_styled
+def build_figures(df, plan: Plan) -> list:
+    """[(file name, Figure)] of figures(): nothing is written."""
+    from matplotlib.ticker import NullFormatter
+
+    from ...report.style import (DOUBLE, SINGLE, fit_text, figure_legend, new_figure, panel_width, run_style,
+                                 set_title, suptitle)
+
     vocab = sorted(plan.spec["effects"])
     frac, count = confusion(df, vocab)
-    paths = []
-    fig, ax = plt.subplots(figsize=(1.0 + 0.75 * len(frac.columns), 1.0 + 0.6 * len(frac.index)))
-    im = ax.imshow(frac.to_numpy(float), vmin=0, vmax=1, cmap="Blues")
-    ax.set_xticks(range(len(frac.columns)), frac.columns, rotation=40, ha="right", fontsize=8)
-    ax.set_yticks(range(len(frac.index)), [f"{h} ({count[h]})" for h in frac.index], fontsize=8)
+    out = []
+    nc, nr = len(frac.columns), len(frac.index)
+    fig = new_figure(DOUBLE if nc > 4 else SINGLE, 1.9 + 0.3 * nr)
+    ax = fig.add_subplot(1, 1, 1)
+    im = ax.imshow(frac.to_numpy(float), vmin=0, vmax=1, cmap="Blues", aspect="auto")  # cells fill the width
+    ax.set_xticks(range(nc), frac.columns, rotation=90)  # upright boxes: neighbours never touch
+    ax.set_yticks(range(nr), [f"{h} ({count[h]})" for h in frac.index])
+    ax.grid(False)
     for i in range(frac.shape[0]):
         for j in range(frac.shape[1]):
             v = frac.iat[i, j]
             if np.isfinite(v) and v > 0:
-                ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=7,
-                        color="white" if v > 0.6 else "black")
+                ax.text(j, i, f"{v:.2f}", ha="center", va="center", color="white" if v > 0.6 else "black")
     ax.set(xlabel="named by diagnose", ylabel="hidden in the data (datasets)")
     noise = ", ".join(f"{v:g}" for v in sorted(df["noise_mm"].unique())) if "noise_mm" in df else "?"
-    ax.set_title(f"Confusion: {len(df)} datasets, noise {noise} mm", fontsize=10)
-    fig.colorbar(im, ax=ax, shrink=0.8, label="fraction of the row's datasets")
-    fig.tight_layout()
-    p = out_dir / "diagnose-confusion.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(str(p))
+    set_title(ax, f"Confusion: {len(df)} datasets, noise {noise} mm")
+    fig.colorbar(im, ax=ax, shrink=0.8, label=fit_text("fraction of the row's datasets", 1.2))
+    out.append(("diagnose-confusion.png", fig))
 
     n = len(vocab)
     cols = min(3, n)
     rows = (n + cols - 1) // cols
-    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    fig = new_figure(DOUBLE if cols > 1 else SINGLE, 0.9 + 1.9 * rows)
     levels = sorted(df["noise_mm"].unique()) if "noise_mm" in df else [None]
-    for ax, name in zip(axs.flat, vocab):
+    axs = [fig.add_subplot(rows, cols, k + 1) for k in range(n)]
+    for ax, name in zip(axs, vocab):
         col = f"hidden_{name}"
         lo, hi = plan.spec["effects"][name]["magnitude"]
         edges = np.geomspace(lo, hi * 1.0001, 6) if plan.spec.get("scale") == "log" else np.linspace(lo, hi * 1.0001, 6)
         for k, nz in enumerate(levels):
+            st = run_style(k)
             d = df if nz is None else df[df["noise_mm"] == nz]
             d = d[d[col].notna()]
             if not len(d):
                 continue
             y = d[f"named_{name}"].astype(float)
-            ax.scatter(d[col], y + (k - len(levels) / 2) * 0.02, s=10, alpha=0.4, color=f"C{k}")
+            ax.plot(d[col], y + (k - len(levels) / 2) * 0.02, ls="none", marker=st["marker"], ms=2.5, alpha=0.4,
+                    color=st["color"])
             idx = np.digitize(d[col], edges) - 1
             centres, rates = [], []
             for b in range(len(edges) - 1):
@@ -399,26 +431,20 @@ def figures(df, out_dir: Path, plan: Plan) -> list[str]:
                     centres.append(math.sqrt(edges[b] * edges[b + 1]) if plan.spec.get("scale") == "log"
                                    else 0.5 * (edges[b] + edges[b + 1]))
                     rates.append(float(y[sel].mean()))
-            ax.plot(centres, rates, "o-", color=f"C{k}", label=f"noise {nz:g} mm" if nz is not None else None)
+            ax.plot(centres, rates, color=st["color"], ls=st["ls"], marker=st["marker"], ms=3.5,
+                    label=f"noise {nz:g} mm (binned rate)" if nz is not None else "binned rate")
         if plan.spec.get("scale") == "log":
-            from matplotlib.ticker import NullFormatter
-
             ax.set_xscale("log")
             ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlim(lo / 1.15, hi * 1.15)
         else:
             ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
         ax.set_ylim(-0.08, 1.08)
-        ax.set_title(name, fontsize=9)
-        ax.set_xlabel(f"hidden magnitude [{MAGNITUDE[name][0]}]", fontsize=8)
-        ax.set_ylabel("detected (named)", fontsize=8)
-    for ax in list(axs.flat)[n:]:
-        ax.axis("off")
-    axs.flat[0].legend(fontsize=7, loc="lower right")
-    fig.suptitle("Detection against magnitude (binned rate; dots: datasets)", fontsize=10)
-    fig.tight_layout()
-    p = out_dir / "diagnose-detection.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(str(p))
-    return paths
+        set_title(ax, name)
+        ax.set_xlabel(fit_text(f"hidden magnitude [{MAGNITUDE[name][0]}]", 0.8 * panel_width(ax)))
+        ax.set_ylabel("detected (named)")
+    h, lab = axs[0].get_legend_handles_labels()
+    figure_legend(fig, h, lab)
+    suptitle(fig, "Detection against magnitude (lines: binned rate; dots: datasets)")
+    out.append(("diagnose-detection.png", fig))
+    return out

@@ -135,44 +135,88 @@ def summary(df, plan: Plan) -> dict:
     return adapters.plain(out)
 
 
-def figures(df, out_dir: Path, plan: Plan) -> list[str]:
-    """Each metric against each swept parameter: every run, and the mean per value."""
-    import matplotlib
+def _styled(build):
+    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
+    import functools
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    @functools.wraps(build)
+    def wrapper(*args, **kwargs):
+        from ...report.style import styled
+
+        return styled(build)(*args, **kwargs)
+
+    return wrapper
+
+
+def _save_all(built, out_dir: Path) -> list[str]:
+    from ...report.style import save
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in built:
+        path = out_dir / name
+        save(fig, path)
+        paths.append(str(path))
+    return paths
+
+
+def figures(df, out_dir: Path, plan: Plan) -> list[str]:
+    """Each metric against each swept parameter: every run, and the mean per value (house style)."""
+    return _save_all(build_figures(df, plan), out_dir)
+
+
+def _wrap_key(label: str, width_in: float, pt: float = 8.0) -> str:
+    """A dotted key's label in lines that fit width_in inches, broken after its dots (never inside a word)."""
+    from ...report.style import fit_text
+
+    n = max(12, int(width_in * 72.0 / (0.62 * pt)))
+    lines, cur = [], ""
+    for part in [x + "." for x in label.split(".")[:-1]] + [label.split(".")[-1]]:
+        if cur and len(cur) + len(part) > n:
+            lines.append(cur)
+            cur = ""
+        cur += part
+    lines.append(cur)
+    return "\n".join(fit_text(x, width_in, pt) if len(x) > n else x for x in lines)
+
+
+@_styled
+def build_figures(df, plan: Plan) -> list:
+    """[(file name, Figure)] of figures(): nothing is written."""
+    from matplotlib.lines import Line2D
+
+    from ...report.style import (DOUBLE, MEASURED, OKABE_ITO, SINGLE, figure_legend, new_figure, panel_width,
+                                 quantity_label, suptitle)
 
     params = list(plan.spec.get("axes", {}))
     metrics = _metrics(df, params)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
+    out = []
+    runs_st = dict(ls="none", marker="o", ms=3, alpha=0.6, color=MEASURED["color"])
+    mean_st = dict(ls="--", marker="s", ms=3.5, color=OKABE_ITO["vermillion"], lw=1.2)
     for p in params:
         if not metrics:
             break
         n = len(metrics)
         cols = min(3, n)
         rows = (n + cols - 1) // cols
-        fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+        fig = new_figure(DOUBLE if cols > 1 else SINGLE, 0.9 + 1.9 * rows)
         numeric = is_numeric_dtype(df[p]) and not is_bool_dtype(df[p])
         levels = sorted(df[p].unique(), key=lambda v: (str(type(v)), v))
         xs = df[p].to_numpy(float) if numeric else np.array([levels.index(v) for v in df[p]], float)
-        for ax, m in zip(axs.flat, metrics):
-            ax.scatter(xs, df[m], s=14, alpha=0.6, color="C0", label="runs")
+        for k, m in enumerate(metrics):
+            ax = fig.add_subplot(rows, cols, k + 1)
+            ax.plot(xs, df[m], **runs_st)
             mean = df.groupby(p)[m].mean()
             mx = mean.index.to_numpy(float) if numeric else np.array([levels.index(v) for v in mean.index], float)
             order = np.argsort(mx)
-            ax.plot(mx[order], mean.to_numpy()[order], "o-", color="C3", label="mean")
-            ax.set_xlabel(p)
-            ax.set_ylabel(m, fontsize=8)
+            ax.plot(mx[order], mean.to_numpy()[order], **mean_st)
+            w = 0.8 * panel_width(ax)
+            ax.set_xlabel(_wrap_key(quantity_label(p), w))
+            ax.set_ylabel(_wrap_key(quantity_label(m), 0.7 * (fig.get_figheight() - 0.9) / rows))
             if not numeric:
                 ax.set_xticks(range(len(levels)), [str(v) for v in levels])
-        for ax in list(axs.flat)[n:]:
-            ax.axis("off")
-        axs.flat[0].legend(fontsize=8)
-        fig.suptitle(f"{plan.name}: metrics against {p} ({len(df)} runs)", fontsize=10)
-        fig.tight_layout()
-        path = out_dir / f"experiment-vs-{p.replace('.', '-')}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(str(path))
-    return paths
+        handles = [Line2D([], [], label="runs", **runs_st), Line2D([], [], label="mean per value", **mean_st)]
+        figure_legend(fig, handles, ["runs", "mean per value"])
+        suptitle(fig, f"{plan.name}: metrics against {p} ({len(df)} runs)")
+        out.append((f"experiment-vs-{p.replace('.', '-')}.png", fig))
+    return out
