@@ -85,31 +85,52 @@ def layout_problems(fig, tol_pt: float = 0.5) -> list[str]:
     return out
 
 
-def frame_problems(fig, tol_pt: float = 0.5) -> list[str]:
+def _owners(fig) -> dict:
+    """{id(Text): axes} for the texts each axes draws: tick labels, axis labels, titles, its own texts."""
+    out = {}
+    for ax in fig.axes:
+        own = [getattr(ax, n, None) for n in ("title", "_left_title", "_right_title")] + list(ax.texts)
+        for axis in [getattr(ax, f"{c}axis", None) for c in "xyz"]:
+            if axis is None:
+                continue
+            own.append(axis.label)
+            own.append(getattr(axis, "offsetText", None))
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                own += [tick.label1, tick.label2]
+        for t in own:
+            if t is not None:
+                out[id(t)] = ax
+    return out
+
+
+def frame_problems(fig, tol_pt: float = 0.5, drawn=None) -> list[str]:
     """Texts of one axes (tick labels, axis labels, titles, notes) lying on another axes' frame: the right
-    panel's "y [mm]" drawn over the left panel, a 3-D panel's tick labels running into its neighbour."""
-    texts, _ = drawn_texts(fig)
+    panel's "y [mm]" drawn over the left panel, a 3-D panel's tick labels running into its neighbour.
+    drawn: drawn_texts(fig) already made (else the figure is drawn here)."""
+    texts, _ = drawn if drawn is not None else drawn_texts(fig)
     tol = tol_pt * fig.dpi / 72.0
+    owner = _owners(fig)
     frames = [(ax, ax.get_window_extent()) for ax in fig.axes if ax.get_visible() and ax.axison]
     out = []
     for t, bb in texts:
-        own = getattr(t, "axes", None)
+        own = owner.get(id(t))
         if own is None:
             continue
         for ax, fb in frames:
-            if ax is own or ax in (getattr(own, "_colorbar_of", None),):
+            if ax is own:
                 continue
             if _overlap(bb, fb, tol):
-                out.append(f"{_name(t)} (of {own.get_label() or type(own).__name__}) lies on another panel's frame "
+                out.append(f"{_name(t)} lies on another panel's frame "
                            f"({ax.get_title()[:30] or ax.get_ylabel()[:30] or type(ax).__name__})")
     return out
 
 
 def figure_problems(fig, tol_pt: float = 0.5, min_pt: float = 8.0) -> list[str]:
     """Everything layout_problems finds, plus frame_problems, plus drawn text under min_pt points."""
-    out = layout_problems(fig, tol_pt) + frame_problems(fig, tol_pt)
-    texts, _ = drawn_texts(fig)
-    small = [t.get_text()[:30] for t, _ in texts if t.get_fontsize() < min_pt - 1e-9]
+    out = layout_problems(fig, tol_pt)
+    drawn = drawn_texts(fig)
+    out += frame_problems(fig, tol_pt, drawn)
+    small = [t.get_text()[:30] for t, _ in drawn[0] if t.get_fontsize() < min_pt - 1e-9]
     if small:
         out.append(f"text under {min_pt:g} pt: {small[:5]}")
     return out
