@@ -17,9 +17,9 @@ def _arrow_2d(ax, end, vec, colour, label=None):
     start = np.asarray(end) - np.asarray(vec)
     ax.annotate("", xy=tuple(end), xytext=tuple(start),
                 arrowprops=dict(arrowstyle="-|>", color=colour, lw=1.4, mutation_scale=9, shrinkA=0, shrinkB=0))
-    ax.plot([start[0], end[0]], [start[1], end[1]], color=colour, lw=0)  # the arrow inside the axes' limits
+    ax.plot([start[0], end[0]], [start[1], end[1]], color=colour, ls="none")  # the arrow inside the axes' limits
     if label:
-        ax.plot([], [], color=colour, lw=1.4, marker=">", ms=4, label=label)  # the legend's handle
+        ax.plot([], [], color=colour, ls="-", lw=1.4, marker=">", ms=4, label=label)  # the legend's handle
 
 
 def _styled(build):

@@ -203,7 +203,7 @@ def workspace_figure(ws: Workspace, title: str = "", force_n: float | None = Non
             M = A[[i, j], :]
             L = np.linalg.cholesky(M @ M.T + 1e-12 * np.eye(2))  # the shadow of the ellipsoid on plane ij
             e = ellipse_2d(L, c[[i, j]])
-            ax.plot(e[:, 0], e[:, 1], color=ell, lw=1.0)
+            ax.plot(e[:, 0], e[:, 1], color=ell, ls="-", lw=1.0)
             ax.plot(*c[[i, j]], "k.", ms=3)
         s = np.tensordot(A, sphere, axes=1) + c[:, None, None]
         ax3.plot_wireframe(s[0], s[1], s[2], color=ell, lw=0.4, alpha=0.8)
