@@ -285,7 +285,7 @@ def soak_figure(fig_data: dict, log, path: Path) -> Path:
         ax_f.set_ylabel("tracker frames missing, cumulative")
         fr = fig_data["frames"]
         style.set_title(ax_f, f"{fr['missing']} of {fr['expected']} frames missing; "
-                              f"{fig_data.get('watchdog_vents')} watchdog vents")
+                              f"watchdog vents: {fig_data.get('watchdog_vents')}")
         style.save(fig, path, ("png",))
     return path
 

@@ -104,9 +104,9 @@ def test_short_soak_over_the_emulators(tmp_path):
     assert fig["watchdog_vents"] == 0
 
 
-def _table(md: str) -> dict:
-    """The `| what | value |` rows after the soak-figures marker of docs/soak.md."""
-    block = md.split("<!-- soak-figures", 1)[1].split("\n\n", 1)[0]
+def _table(md: str, marker: str = "<!-- soak-figures") -> dict:
+    """The `| what | value |` rows after a soak-figures marker of docs/soak.md."""
+    block = md.split(marker, 1)[1].split("\n\n", 1)[0]
     rows = {}
     for line in block.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
@@ -140,3 +140,31 @@ def test_docs_quote_the_committed_soak():
     # the record is what the soak's own counting makes of its memory samples
     again = memory_drift_kb(d["memory_samples"], skip_s=60.0)
     assert again["host"]["drift_kb"] == mem["host"]["drift_kb"]
+
+
+def test_docs_quote_the_second_soak_and_where_it_stalled():
+    md = (ROOT / "docs" / "soak.md").read_text()
+    d = json.loads((ROOT / "data" / "soak" / "soak-1h-attributed.json").read_text())
+    rows, fr, io, emu, mem = _table(md, "<!-- soak-figures-2"), d["frames"], d["io"], d["emulator"], d["memory"]
+    assert rows["status"] == d["status"]
+    assert rows["logged span"] == f"{d['logged_span_s']} s"
+    assert int(rows["tracker frames expected (first to last)"]) == fr["expected"]
+    assert int(rows["frames missing"]) == fr["missing"] and int(rows["gaps"]) == fr["gaps"]
+    assert rows["longest gap"] == f"{fr['longest_gap_frames']} frames"
+    assert int(rows["watchdog vents (the emulator's count)"]) == emu["watchdog_vents"] == d["watchdog_vents"]
+    assert rows["retries (Teensy / Aurora)"] == f"{io['teensy']['retries']} / {io['aurora']['retries']}"
+    assert rows["host: longest interval between tracker frames"] == f"{io['max_frame_interval_s']} s"
+    assert rows["host: longest silence to the pressurised Teensy"] == f"{io['teensy']['max_silence_s']} s"
+    assert rows["host: keep-alive thread's latest wake-up"] == f"{io['teensy']['keepalive_late_max_s']} s"
+    turns = emu["loop_turn_max_s"]
+    assert rows["emulators: longest loop turn (Aurora / Teensy)"] == f"{turns['aurora']} / {turns['teensy']} s"
+    assert rows["host memory drift after start-up"] == f"{mem['host']['drift_kb']:.0f} kB"
+    assert f"{100 * fr['missing'] / fr['expected']:.2f} %" in md
+    # the prose's reading of where the stall lived follows from the record: the host's silence
+    # passed the 0.5 s watchdog while no emulator loop stalled for half as long
+    assert io["teensy"]["max_silence_s"] > 0.5 and max(turns.values()) < 0.25
+    assert again_drift(d) == mem["host"]["drift_kb"]
+
+
+def again_drift(d: dict) -> float:
+    return memory_drift_kb(d["memory_samples"], skip_s=60.0)["host"]["drift_kb"]
