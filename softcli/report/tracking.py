@@ -42,9 +42,11 @@ def path_figure(run, cond):
         ax.axhline(rmse, color=MEASURED["color"], ls="--", lw=0.8, label=f"RMSE {fmt(rmse)} mm")
     ax.set_xlabel("waypoint index [–]")
     ax.set_ylabel("tip position error [mm]")
-    ax.set_ylim(bottom=0, top=1.45 * max(np.nanmax(run.col(df, "error_mm")) if len(df) else 1.0, rmse or 0, 1e-3))
+    # headroom above the largest error for a one-column legend inside the frame (two columns ran
+    # past the panel's right edge)
+    ax.set_ylim(bottom=0, top=2.0 * max(np.nanmax(run.col(df, "error_mm")) if len(df) else 1.0, rmse or 0, 1e-3))
     ax.set_title("error along the path")
-    ax.legend(loc="upper left", ncol=2)
+    ax.legend(loc="upper left", ncol=1)
     h, lab = axt.get_legend_handles_labels()
     figure_legend(fig, h, lab)
     suptitle(fig, f"Tracking, {cond}: {len(df)} points, RMSE {fmt(rmse)} mm, max {fmt(s.get('max_error_mm'))} mm"
