@@ -207,3 +207,16 @@ def test_frame_check_sees_a_label_on_the_neighbouring_panel():
     for k in (1, 2):
         fig2.add_subplot(1, 2, k).set_ylabel("y [mm]")
     assert frame_problems(fig2) == []
+
+
+def test_model_error_sweep_figure_from_the_committed_summary(tmp_path):
+    """The heat map of docs/model-error.md, from the summary the docs quote: house-style text
+    (8 pt in every cell), no label on another, and the PNG a model-error sweep writes."""
+    import json
+
+    from softcli.sweep.kinds import model_error
+
+    root = Path(__file__).resolve().parents[1]
+    summ = json.loads((root / "data" / "model-error" / "summary.json").read_text())["summary"]
+    _check(model_error.build_figure(summ), "model-error")
+    _png_ok(model_error.draw(summ, tmp_path / "model-error.png"))

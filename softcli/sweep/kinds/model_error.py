@@ -533,7 +533,15 @@ def _metric(r, key):
 
 
 def draw(summ: dict, path: Path) -> Path:
-    """The heat map of docs/model-error.md: cells x laws, per metric, log colour scale centred on 1."""
+    """The heat map of docs/model-error.md, written as a PNG in the house style."""
+    from ...report import style
+
+    style.save(build_figure(summ), Path(path), ("png",))
+    return Path(path)
+
+
+def build_figure(summ: dict):
+    """The heat map: cells x laws, per metric, log colour scale centred on 1 (not written)."""
     import matplotlib
     from matplotlib.colors import LogNorm
 
@@ -557,11 +565,11 @@ def draw(summ: dict, path: Path) -> Path:
                     txt = "–" if v is None else (f"{v:.2f}" if v < 9.95 else f"{v:.0f}")
                     if bad:
                         txt += " R"
-                    ax.text(j, i, txt, ha="center", va="center", fontsize=6.5,
+                    ax.text(j, i, txt, ha="center", va="center", fontsize=style.FONT_PT,
                             color="white" if v is not None and v > 0 and abs(math.log(max(min(v, 4), 0.25))) > 0.9
                             else "black")
             im = ax.imshow(np.ma.masked_invalid(M), cmap=cmap, norm=norm, aspect="auto")
-            ax.set_xticks(range(len(laws)), laws, rotation=30, ha="right", rotation_mode="anchor")
+            ax.set_xticks(range(len(laws)), laws, rotation=90)  # upright names overlap; slanted boxes too
             ax.set_yticks(range(len(cells)), cells)
             ax.grid(False)
             ax.set_title(title, fontsize=style.FONT_PT)
@@ -572,8 +580,7 @@ def draw(summ: dict, path: Path) -> Path:
         style.suptitle(fig, f"Compliance laws on true robots that differ from the model. Stiffness: the gain "
                             f"farthest from 1; R: a run-away (> {summ['runaway_mm']:g} mm off the commanded spring, "
                             "or stopped); grey: no number")
-        style.save(fig, Path(path), ("png",))
-    return Path(path)
+    return fig
 
 
 def figures(df, out_dir: Path, plan: Plan) -> list[str]:
