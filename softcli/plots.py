@@ -23,16 +23,10 @@ def _arrow_2d(ax, end, vec, colour, label=None):
 
 
 def _styled(build):
-    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
-    import functools
+    """`build` under the house style, matplotlib imported only when drawn (softcli.figstyle.styled)."""
+    from .figstyle import styled
 
-    @functools.wraps(build)
-    def wrapper(*args, **kwargs):
-        from .report.style import styled
-
-        return styled(build)(*args, **kwargs)
-
-    return wrapper
+    return styled(build)
 
 
 @_styled

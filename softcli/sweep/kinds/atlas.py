@@ -211,28 +211,16 @@ def summary(df, plan: Plan) -> dict:
 def figures(df, out_dir: Path, plan: Plan) -> list[str]:
     """Workspace slices coloured by c1, ellipsoids on a sub-grid, stiffness range vs design (house style,
     softcli.report.style: journal width, Okabe-Ito, PNG at 300 dpi)."""
-    from ...report.style import save
+    from ...figstyle import save_all
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, fig in build_figures(df, plan):
-        path = out_dir / name
-        save(fig, path)
-        paths.append(str(path))
-    return paths
+    return save_all(build_figures(df, plan), out_dir)
 
 
 def _styled(build):
-    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
-    import functools
+    """`build` under the house style, matplotlib imported only when drawn (softcli.figstyle.styled)."""
+    from ...figstyle import styled
 
-    @functools.wraps(build)
-    def wrapper(*args, **kwargs):
-        from ...report.style import styled
-
-        return styled(build)(*args, **kwargs)
-
-    return wrapper
+    return styled(build)
 
 
 @_styled

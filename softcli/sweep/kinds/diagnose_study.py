@@ -346,28 +346,16 @@ def summary(df, plan: Plan) -> dict:
 
 
 def _styled(build):
-    """`build` run under the house style's rcParams (softcli.report.style.styled), matplotlib imported only when drawn."""
-    import functools
+    """`build` under the house style, matplotlib imported only when drawn (softcli.figstyle.styled)."""
+    from ...figstyle import styled
 
-    @functools.wraps(build)
-    def wrapper(*args, **kwargs):
-        from ...report.style import styled
-
-        return styled(build)(*args, **kwargs)
-
-    return wrapper
+    return styled(build)
 
 
 def _save_all(built, out_dir: Path) -> list[str]:
-    from ...report.style import save
+    from ...figstyle import save_all
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, fig in built:
-        path = out_dir / name
-        save(fig, path)
-        paths.append(str(path))
-    return paths
+    return save_all(built, out_dir)
 
 
 def figures(df, out_dir: Path, plan: Plan) -> list[str]:
