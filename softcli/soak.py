@@ -36,7 +36,7 @@ from .errors import HardwareError, InputError
 from .rig.emulate import rss_kb, stop_process
 from .serialize import plain, write_atomic
 
-__all__ = ["run_soak", "rss_kb", "frame_gaps", "soak_experiment", "memory_drift_kb"]
+__all__ = ["run_soak", "rss_kb", "frame_gaps", "soak_experiment", "memory_drift_kb", "gaps_against_steal", "refigure"]
 
 TRACKER_HZ = 40.0
 EMULATOR_START_S = 60.0  # a cold kernel cache compiles in the emulator's simulated rig first
@@ -97,6 +97,33 @@ def machine_load(samples: list, skip_s: float) -> dict | None:
     return out
 
 
+def gaps_against_steal(t, frames, samples: list, steal_cores: float = 0.25, offset_s: float = 0.0) -> dict | None:
+    """Where the lost frames fell against the hypervisor's steal: each gap (a jump of the frame
+    number, at log time t of the frame after it) is put in the sampler's interval that holds it,
+    whose steal rate [cores] /proc/stat gives. Returns the gaps and missing frames in intervals
+    with at least `steal_cores` stolen, and the mean steal over the intervals with a gap against
+    over all intervals (None without steal samples). `offset_s` is the sampler's time at log time 0
+    (the run's start, known to the second from run.yaml; the interval is 5 s)."""
+    rows = [s for s in samples if "cpu_steal_s" in s and "t_s" in s]
+    if len(rows) < 2:
+        return None
+    ts = np.array([s["t_s"] for s in rows], float)
+    steal = np.diff([s["cpu_steal_s"] for s in rows]) / np.maximum(np.diff(ts), 1e-9)
+    t, f = np.asarray(t, float), np.asarray(frames, float)
+    ok = np.isfinite(t) & np.isfinite(f)
+    t, f = t[ok], f[ok]
+    jump = np.diff(f) - 1
+    at, lost = t[1:][jump > 0], jump[jump > 0]
+    k = np.clip(np.searchsorted(ts, at + offset_s, side="right") - 1, 0, steal.size - 1)
+    stolen = steal[k] >= steal_cores if k.size else np.zeros(0, bool)
+    return {"steal_cores_threshold": steal_cores, "intervals": int(steal.size),
+            "intervals_stolen": int((steal >= steal_cores).sum()),
+            "gaps": int(at.size), "gaps_in_stolen_intervals": int(stolen.sum()),
+            "missing": int(lost.sum()), "missing_in_stolen_intervals": int(lost[stolen].sum()),
+            "steal_cores_mean_at_gaps": round(float(steal[k].mean()), 4) if k.size else None,
+            "steal_cores_mean": round(float(steal.mean()), 4)}
+
+
 def memory_drift_kb(samples: list, skip_s: float) -> dict:
     """Per process: the RSS at the first sample after `skip_s` (the start, once the loop runs) and
     the largest and last later ones, in kB; the drift is the largest minus the start."""
@@ -138,7 +165,7 @@ class _Sampler(threading.Thread):
         super().__init__(name="soak-memory", daemon=True)
         self.pid, self.every_s = emulator_pid, every_s
         self.samples: list = []
-        self.t0 = time.monotonic()
+        self.t0, self.t0_epoch = time.monotonic(), time.time()
         self._halt = threading.Event()
 
     def run(self) -> None:
@@ -217,10 +244,31 @@ def run_soak(duration_s: float, out="results", seed: int = 0, config=None, rig_s
             sampler.stop()
         finally:  # the child emulators never outlive the soak
             _stop_emulators(proc, err)
-    return _figures(res, soak_dir, sampler.samples, wall_s, duration_s)
+    return _figures(res, soak_dir, sampler.samples, wall_s, duration_s, sampler.t0_epoch)
 
 
-def _figures(res: dict, soak_dir: Path, samples: list, wall_s: float, duration_s: float) -> dict:
+def _run_start_epoch(run_dir: Path) -> float | None:
+    try:
+        start = yaml.safe_load((run_dir / "run.yaml").read_text()).get("start_time")
+        return _dt.datetime.fromisoformat(str(start)).timestamp()
+    except (OSError, ValueError, TypeError, AttributeError, yaml.YAMLError):
+        return None
+
+
+def refigure(soak_dir) -> dict:
+    """A finished soak's figures again from its directory (soak.json's samples and times, the run's
+    log, summary and run.yaml, the emulator's report): `python -m softcli.soak SOAK_DIR` rewrites
+    soak.json and soak.png, e.g. after the soak learned to count something new."""
+    soak_dir = Path(soak_dir)
+    old = json.loads((soak_dir / "soak.json").read_text())
+    run_dir = Path(old["run_dir"])
+    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").is_file() else {}
+    res = {"run_dir": str(run_dir), "status": old.get("status"), "reason": old.get("reason"), "summary": summary}
+    return _figures(res, soak_dir, old["memory_samples"], old["wall_s"], old["duration_s"], old.get("sampler_t0_epoch"))
+
+
+def _figures(res: dict, soak_dir: Path, samples: list, wall_s: float, duration_s: float,
+             sampler_t0_epoch: float | None = None) -> dict:
     import pandas as pd
 
     run_dir = Path(res["run_dir"])
@@ -243,6 +291,10 @@ def _figures(res: dict, soak_dir: Path, samples: list, wall_s: float, duration_s
         "watchdog_vents": emu.get("watchdog_vents") if emu else io.get("watchdog_vents"),
         "memory": mem, "memory_samples": samples,
         "machine": machine_load(samples, skip_s=min(60.0, 0.1 * wall_s)),
+        "sampler_t0_epoch": sampler_t0_epoch,
+        "gaps_against_steal": gaps_against_steal(
+            t, log["frame"].to_numpy(float) if "frame" in log else [], samples,
+            offset_s=max(0.0, start - sampler_t0_epoch) if (start := _run_start_epoch(run_dir)) and sampler_t0_epoch else 0.0),
     }
     write_atomic(soak_dir / "soak.json", json.dumps(plain(figures), indent=2))
     if len(log):
@@ -334,3 +386,9 @@ def soak_rows(fig: dict) -> list:
              None if not mem.get("host") else f"{mb(mem['host'], 'start_kb')} / {mb(mem['host'], 'peak_kb')} / {mb(mem['host'], 'end_kb')}"],
             ["emulator memory start / peak / end [MB]",
              None if not mem.get("emulator") else f"{mb(mem['emulator'], 'start_kb')} / {mb(mem['emulator'], 'peak_kb')} / {mb(mem['emulator'], 'end_kb')}"]]
+
+
+if __name__ == "__main__":  # python -m softcli.soak SOAK_DIR: its figures again, from what it recorded
+    if len(sys.argv) != 2:
+        sys.exit("usage: python -m softcli.soak SOAK_DIR")
+    print(json.dumps(plain({k: v for k, v in refigure(sys.argv[1]).items() if k != "memory_samples"}), indent=2))

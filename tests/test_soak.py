@@ -16,7 +16,8 @@ from softcli.experiments.plans import build
 from softcli.experiments.spec import experiment_from_dict
 from softcli.model import RobotModel
 from softcli.config import load_robot_config
-from softcli.soak import machine_load, machine_sample, frame_gaps, memory_drift_kb, rss_kb, soak_experiment
+from softcli.soak import (frame_gaps, gaps_against_steal, machine_load, machine_sample, memory_drift_kb, rss_kb,
+                          soak_experiment)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -28,6 +29,25 @@ def test_frame_gaps_counts_holes_and_repeats():
     # 0..29 expected; 10-12 and 21-24 missing (7 frames, 2 gaps, the longest 4); 20 seen twice
     assert g["expected"] == 30 and g["recorded"] == len(f)
     assert g["missing"] == 7 and g["gaps"] == 2 and g["longest_gap_frames"] == 4 and g["duplicates"] == 1
+
+
+def test_gaps_are_put_in_the_sampler_interval_that_holds_them():
+    # samples every 5 s; steal 0.1 core in [0, 5), 0.8 in [5, 10), 0 in [10, 15)
+    samples = [{"t_s": 0.0, "cpu_steal_s": 0.0}, {"t_s": 5.0, "cpu_steal_s": 0.5},
+               {"t_s": 10.0, "cpu_steal_s": 4.5}, {"t_s": 15.0, "cpu_steal_s": 4.5}]
+    t = np.arange(0, 15, 0.025)  # 40 Hz of log time
+    f = np.arange(t.size, dtype=float)
+    f[int(6.0 * 40):] += 2   # 2 frames lost at t = 6 s (the stolen interval)
+    f[int(12.0 * 40):] += 1  # 1 lost at t = 12 s
+    t, f = t[:-3], f[:-3]
+    g = gaps_against_steal(t, f, samples)
+    assert g["gaps"] == 2 and g["missing"] == 3 and g["intervals"] == 3 and g["intervals_stolen"] == 1
+    assert g["gaps_in_stolen_intervals"] == 1 and g["missing_in_stolen_intervals"] == 2
+    assert g["steal_cores_mean_at_gaps"] == pytest.approx(0.4) and g["steal_cores_mean"] == pytest.approx(0.3)
+    # the sampler started 4 s before the run: log time 6 s is sampler time 10 s, not stolen
+    g = gaps_against_steal(t, f, samples, offset_s=4.0)
+    assert g["gaps_in_stolen_intervals"] == 0
+    assert gaps_against_steal(t, f, [{"t_s": 0.0}]) is None
 
 
 def test_frame_gaps_by_hand():
@@ -168,3 +188,37 @@ def test_docs_quote_the_second_soak_and_where_it_stalled():
 
 def again_drift(d: dict) -> float:
     return memory_drift_kb(d["memory_samples"], skip_s=60.0)["host"]["drift_kb"]
+
+
+def test_docs_quote_the_idle_hour_and_where_its_frames_went():
+    md = (ROOT / "docs" / "soak.md").read_text()
+    d = json.loads((ROOT / "data" / "soak" / "soak-1h-idle.json").read_text())
+    rows, fr, io, emu, mem, m = (_table(md, "<!-- soak-figures-3"), d["frames"], d["io"], d["emulator"], d["memory"],
+                                 d["machine"])
+    g = d["gaps_against_steal"]
+    assert rows["status"] == d["status"] == "complete"
+    assert rows["logged span"] == f"{d['logged_span_s']} s"
+    assert int(rows["tracker frames expected (first to last)"]) == fr["expected"]
+    assert int(rows["frames missing"]) == fr["missing"] and int(rows["gaps"]) == fr["gaps"]
+    assert rows["longest gap"] == f"{fr['longest_gap_frames']} frames"
+    assert int(rows["watchdog vents (the emulator's count)"]) == emu["watchdog_vents"] == d["watchdog_vents"]
+    assert rows["retries (Teensy / Aurora)"] == f"{io['teensy']['retries']} / {io['aurora']['retries']}"
+    assert rows["host: longest interval between tracker frames"] == f"{io['max_frame_interval_s']} s"
+    assert rows["host: longest silence to the pressurised Teensy"] == f"{io['teensy']['max_silence_s']} s"
+    assert rows["host memory drift after start-up"] == f"{mem['host']['drift_kb']:.0f} kB"
+    assert rows["emulator memory drift after start-up"] == f"{mem['emulator']['drift_kb']:.0f} kB"
+    assert rows["machine load average, median / largest"] == f"{m['load_1min_median']} / {m['load_1min_max']}"
+    assert rows["CPU busy, all processes"] == f"{m['busy_cores_mean']} cores"
+    assert rows["hypervisor steal, mean / largest over 5 s"] == f"{m['steal_cores_mean']} / {m['steal_cores_max']} cores"
+    assert rows["5-s intervals with >= 0.25 core stolen"] == f"{g['intervals_stolen']} of {g['intervals']}"
+    assert rows["gaps in those intervals"] == f"{g['gaps_in_stolen_intervals']} of {g['gaps']}"
+    assert rows["mean steal where a gap fell / overall"] == f"{g['steal_cores_mean_at_gaps']} / {g['steal_cores_mean']} cores"
+    # the record is what the soak's own counting makes of its samples (the same machine figures)
+    assert machine_load(d["memory_samples"], skip_s=60.0) == m
+    assert again_drift(d) == mem["host"]["drift_kb"]
+    # the prose's reading: gaps fall where the hypervisor steals, several times as often per interval
+    per_stolen = g["gaps_in_stolen_intervals"] / g["intervals_stolen"]
+    per_other = (g["gaps"] - g["gaps_in_stolen_intervals"]) / (g["intervals"] - g["intervals_stolen"])
+    assert per_stolen > 3 * per_other
+    assert f"{per_stolen / per_other:.1f} times" in md
+    assert f"{100 * fr['missing'] / fr['expected']:.3f} %" in md
