@@ -12,10 +12,9 @@ the sha256 of its bytes.
 from __future__ import annotations
 
 import hashlib
-import sys
 from pathlib import Path
 
-from .errors import InputError
+from .errors import InputError, note
 from .shipped import PACKAGE_ROOT  # the repository, or the defaults an installed wheel ships
 
 __all__ = ["PACKAGE_ROOT", "ROBOT", "RIG_FILES", "resolve", "load_robot_config", "experiment_file", "robot_config", "rig_config",
@@ -31,7 +30,7 @@ def _note(relative: str, packaged: Path) -> None:
     if relative in _noted:
         return
     _noted.add(relative)
-    print(f"softcli: note: no {relative} in {Path.cwd()}; using the packaged {packaged}", file=sys.stderr, flush=True)
+    note(f"note: no {relative} in {Path.cwd()}; using the packaged {packaged}", "softcli.defaults")
 
 
 def resolve(relative: str, given=None, *, note: bool = True) -> Path | None:

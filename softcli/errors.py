@@ -47,3 +47,15 @@ class ControllerDiverged(SoftcliError):
     the data kept, `status: interrupted` with the reason."""
 
     exit_code = 5
+
+
+def note(msg: str, logger: str = "softcli") -> None:
+    """An informational line for the user: through the CLI's logging (so `-q` hides it and run.log
+    keeps it) when the CLI has configured the "softcli" logger, else on stderr as "softcli: msg"."""
+    import logging
+    import sys
+
+    if logging.getLogger("softcli").handlers:
+        logging.getLogger(logger).info(msg)
+    else:
+        print(f"softcli: {msg}", file=sys.stderr, flush=True)

@@ -26,6 +26,7 @@ TINY = ("kind: tracking\nname: tiny\ndwell_s: 0.02\naverage_samples: 1\n"
 
 
 def _run(tmp_path, *args, env=None, before=()):
+    tmp_path.mkdir(parents=True, exist_ok=True)
     exp = tmp_path / "tiny.yaml"
     exp.write_text(TINY)
     return CliRunner().invoke(app, [*before, "run", str(exp), "--no-report", "--out", str(tmp_path / "res"), *args],
@@ -85,6 +86,20 @@ def test_operator_from_the_environment_and_quiet_console_full_run_log(tmp_path):
     assert " DEBUG " in text and "condition 1/1: track circle (2 points)" in text  # run.log has debug whatever -q says
     stamp = dt.datetime.fromisoformat(lines[0].split(" ", 1)[0])
     assert stamp.tzinfo is not None
+
+
+def test_quiet_hides_the_packaged_file_note_and_verbose_shows_it(tmp_path, monkeypatch):
+    """The note that a packaged config is used (no ./configs here) is an info line: -q hides it."""
+    from softcli import defaults
+
+    monkeypatch.chdir(tmp_path)
+    seen = {}
+    for flag in ("-q", None):
+        monkeypatch.setattr(defaults, "_noted", set())  # the note is said once per process
+        r = _run(tmp_path / (flag or "plain"), before=(flag,) if flag else ())
+        assert r.exit_code == 0, r.output
+        seen[flag] = "using the packaged" in r.stderr
+    assert seen == {"-q": False, None: True}
 
 
 def test_verbose_adds_debug_lines_and_the_flags_are_hoisted_from_after_the_command(tmp_path, monkeypatch):

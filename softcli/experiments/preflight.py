@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InfeasibleError, InputError
+from ..errors import InfeasibleError, InputError, note
 from .kinds import get_kind
 from .paths import make_path
 from .spec import path_specs
@@ -131,11 +131,10 @@ def warm_up(model, exp=None) -> dict:
     does), inverse with a tip force and a stiffness metric, and a plain inverse (tracking).
     Returns {"seconds", "compiled"}; says on stderr when numba compiles (an empty kernel cache).
     The model's warm starts are reset afterwards, so the run starts exactly as it would have."""
-    import sys
     import time
 
     def say(msg):
-        print(f"softcli: {msg}", file=sys.stderr, flush=True)
+        note(msg, "softcli.preflight")
 
     t0 = time.perf_counter()
     misses0 = _cache_misses()
