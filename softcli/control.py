@@ -128,20 +128,28 @@ def _sym3(e) -> np.ndarray:
 class AdaptiveSettings:
     """The adaptive law's bounds and rates (docs/control.md, "The adaptive law")."""
 
-    probe_s: float = 0.3            # pressures held after a known-load change: the natural deflection
+    probe_s: float = 0.4            # pressures held after a known-load change: the natural deflection
     probe_settle_s: float = 0.05    # first part of the probe not averaged (the tip's own settling)
-    pre_samples: int = 12           # samples before the change averaged as its baseline
+    pre_samples: int = 40           # settled samples before the change averaged as its baseline (at most)
     min_load_change_n: float = 0.005  # excitation: a known-load change of at least this (~0.5 g)
-    dead_zone_sigma: float = 5.0    # ... and a deflection off the prediction by more than this x its noise (chi^2, 3 axes)
+    dead_zone_sigma: float = 5.0    # the estimate in use takes the filter's when a probe's deflection is off its
+                                    # prediction by more than this x its noise (chi^2, 3 axes) ...
+    switch_sigma: float = 3.0       # ... or when the filter's compliance along the probed direction, pooled over
+                                    # the probes, differs from it by more than this x its standard deviation
     compliance_ratio_min: float = 0.1   # the estimate stays within [min, max] x the model's compliance,
     compliance_ratio_max: float = 10.0  # in every direction (projection)
     max_update_ratio: float = 4.0   # one update moves C by at most this fraction of |C| (Frobenius)
     prior_rel_std: float = 1.0      # prior uncertainty of the compliance scale sigma (C = L (sigma I + E) L^T)
     residual_rel_std: float = 0.1   # ... and of each entry of the residual E (C = L (sigma I + E) L^T)
-    forgetting: float = 0.8         # per accepted update (the compliance changes with the pose)
+    forgetting: float = 0.8         # per probe (the compliance changes with the pose)
     offset_tau_s: float = 0.15      # time constant of the tip-offset integrator
     offset_rate_m_s: float = 0.1    # its rate limit
     offset_max_m: float = 0.03      # its bound
+    offset_settle_frames: int = 3   # it integrates once the tip has settled after a new reference or a probe:
+    offset_settle_mm: float = 0.6   # the means of its last two windows of this many frames this close,
+    offset_settle_max_s: float = 0.4  # or this long after (an unmodelled lag's transient is not an offset)
+    offset_memory_m: float = 0.002  # a reference this close to one held before (same load and estimate)
+                                    # starts from the offset learnt there (a path's later laps)
     force_max_n: float = 1.0        # bound of an unknown-load estimate
     max_excursion_m: float = 0.05   # bound of the spring's excursion from the reference
 
@@ -364,6 +372,12 @@ class ComplianceController:
         self._probe = None
         self._C_clipped = False
         self._gain_floored = False
+        self._theta_s = None        # the filter's (sigma, E) and covariance, updated by every probe; the
+        self._Sigma_s = None        # estimate in use (_theta) takes them when the evidence is significant
+        self._settled = False       # the offset integrator's gate (opens once per reference / probe)
+        self._settle_t0 = None
+        self._recent = []           # tips since the gate closed
+        self._memory = []           # (reference, known load, estimate version, offset) held before
 
     # ---- the known load, per tick ----------------------------------------------------------------
     def observe_load(self, force, known: bool = True) -> None:
@@ -389,6 +403,8 @@ class ComplianceController:
                                   f"{ik.error_m * 1e3:.2f} mm out of reach")
         if not ik.converged:  # the spring is centred where the model can be: its nearest admissible tip
             p_ref = ik.tip
+        if self.law == "adaptive":
+            self._remember_offset()
         fr = self.model.forward(ik.pressures_bar, tip_force=self.known_force, compliance=True)
         self.C_ref = fr.compliance
         self.K_nat = natural_stiffness(fr.compliance)
@@ -405,6 +421,9 @@ class ComplianceController:
         self._miss_metric = np.abs(K_d) + np.linalg.eigvalsh(K_sym)[0] * np.eye(3)
         if self.law == "adaptive":
             self._adaptive_reference(fr.compliance[:3, :3], where)
+            self._recall_offset()
+            self._close_gate()
+            self._hist = []  # the frames at another reference are no baseline here
             if self.n_known_ticks or np.any(self.F_hat):
                 self._adaptive_command()  # what has been learnt carries over to the new reference
             return self.P_cmd
@@ -460,6 +479,8 @@ class ComplianceController:
             self._theta = np.zeros(7)
             self._theta[0] = 1.0
             self._Sigma = np.diag([a.prior_rel_std ** 2] + [a.residual_rel_std ** 2] * 6)
+        if self._theta_s is None:
+            self._theta_s, self._Sigma_s = self._theta.copy(), self._Sigma.copy()
         self._where = where
         self._compose_compliance()
         self._adaptive_gain()
@@ -535,6 +556,10 @@ class ComplianceController:
                     return self.P_cmd
                 self._probe = None
                 self._learn(F0, pre, Fk, np.array(post))
+                self._close_gate()  # the loop now moves the tip to the new goal: a transient again
+            self._watch_settling(p_meas, t)
+            if not self._settled:  # a transient: neither a baseline nor an offset
+                return self._adaptive_command()
             self._hist.append(np.concatenate([p_meas, P]))
             if len(self._hist) > a.pre_samples:
                 del self._hist[0]
@@ -562,6 +587,58 @@ class ComplianceController:
             self.F_hat = self.F_hat + k * (F_new - self.F_hat)
         return self._adaptive_command()
 
+    # ---- the offset integrator's gate and memory
+    def _close_gate(self):
+        self._settled, self._settle_t0, self._recent = False, None, []
+
+    def _watch_settling(self, p_meas, t):
+        """Opens the gate once the tip has settled: the means of the last two windows of
+        offset_settle_frames frames within offset_settle_mm, or offset_settle_max_s after it closed.
+        Until then the tip is in a transient the model's statics do not describe (the regulators',
+        or an unmodelled actuation lag), and integrating it would read the lag as an offset."""
+        if self._settled:
+            return
+        a = self.adapt
+        if self._settle_t0 is None:
+            self._settle_t0 = t
+        self._recent.append(np.asarray(p_meas, float))
+        n = max(1, int(a.offset_settle_frames))
+        if len(self._recent) > 2 * n:
+            del self._recent[0]
+        if len(self._recent) == 2 * n:
+            w = np.array(self._recent)
+            if np.linalg.norm(w[n:].mean(axis=0) - w[:n].mean(axis=0)) <= a.offset_settle_mm * 1e-3:
+                self._settled = True
+        if t - self._settle_t0 >= a.offset_settle_max_s - 1e-9:
+            self._settled = True
+        if self._settled:
+            self._recent = []
+
+    def _remember_offset(self):
+        """The offset learnt at the reference being left, if the gate was open there (it is learnt)."""
+        a = self.adapt
+        if self.p_ref is None or not self._settled or not self.load_known or a.offset_memory_m <= 0:
+            return
+        # the latest visit supersedes the earlier ones there (it has learnt longer)
+        self._memory = [m for m in self._memory if not self._same_place(m, self.p_ref)]
+        self._memory.append((self.p_ref.copy(), self._F_k.copy(), self.n_updates, self.b_hat.copy()))
+        if len(self._memory) > 400:
+            del self._memory[0]
+
+    def _same_place(self, m, p_ref) -> bool:
+        q, F, version, _ = m
+        return (version == self.n_updates and np.linalg.norm(F - self._F_k) < self.adapt.min_load_change_n
+                and float(np.linalg.norm(q - p_ref)) <= self.adapt.offset_memory_m)
+
+    def _recall_offset(self):
+        """At a reference near one held before with the same known load and estimate, start from the
+        offset learnt at the latest such visit: a bounded reset of the integrator's state
+        (|b| <= offset_max_m)."""
+        for m in reversed(self._memory):
+            if self._same_place(m, self.p_ref):
+                self.b_hat = m[3].copy()
+                return
+
     def _learn(self, F0, pre, F1, post):
         """One projected, rate-limited recursive least-squares (Kalman) update of (sigma, E) from a
         probe: y = C phi + noise (C = L (sigma I + E) L^T), phi the known-load change, y the natural deflection."""
@@ -586,9 +663,9 @@ class ComplianceController:
         # shape (the thesis robot's 25/50 g hanging deflections to 1 %), so sigma is the *tangent*
         # compliance ratio even from a large load step. Iterated Kalman (Gauss-Newton) steps on it,
         # with the model in the shape that matches: its pressures that hold the measured tip under sigma F0
-        ik = self.model.inverse(p_pre, tip_force=self._theta[0] * F0)
+        ik = self.model.inverse(p_pre, tip_force=self._theta_s[0] * F0)
         if not ik.converged:
-            ik = self.model.inverse(p_pre, tip_force=self._theta[0] * F0, warm=False)
+            ik = self.model.inverse(p_pre, tip_force=self._theta_s[0] * F0, warm=False)
         P_h = ik.pressures_bar if ik.error_m < 2e-3 else self.P_ref
 
         def secant(sig):
@@ -605,10 +682,15 @@ class ComplianceController:
         s_now = secant(self._theta[0])
         if s_now is None:
             return
-        innov = y - s_now - H[:, 1:] @ self._theta[1:]
-        if not np.all(np.isfinite(innov)) or float(innov @ innov) / R < a.dead_zone_sigma ** 2:
-            return  # the deflection is what the estimate predicts, within the noise: nothing to learn
-        th0, th = self._theta.copy(), self._theta.copy()
+        innov = y - s_now - H[:, 1:] @ self._theta[1:]  # against the estimate in use
+        if not np.all(np.isfinite(innov)):
+            return
+        # every probe updates the filter (theta_s, Sigma_s); the estimate in use takes the filter's
+        # only when the evidence is significant: this probe alone (the dead zone on its innovation),
+        # or the probes pooled (sigma_s off sigma by switch_sigma of its standard deviation)
+        big = float(innov @ innov) / R >= a.dead_zone_sigma ** 2
+        th0, th = self._theta_s.copy(), self._theta_s.copy()
+        Sig = self._Sigma_s
         Kg = SH = None
         for _it in range(4):
             sig = th[0]
@@ -620,7 +702,7 @@ class ComplianceController:
                 break
             H[:, 0] = (s1 - s0) / (0.01 * sig)
             h = s0 + H[:, 1:] @ th[1:]
-            SH = self._Sigma @ H.T
+            SH = Sig @ H.T
             Kg = SH @ np.linalg.inv(H @ SH + R * np.eye(3))
             th_new = th0 + Kg @ (y - h - H @ (th0 - th))
             th_new[0] = float(np.clip(th_new[0], a.compliance_ratio_min, a.compliance_ratio_max))
@@ -631,16 +713,29 @@ class ComplianceController:
         d_theta = th - th0
         # the rate limit: one update moves C by at most max_update_ratio |C| (Frobenius)
         dC = self._L @ (d_theta[0] * np.eye(3) + _sym3(d_theta[1:])) @ self._L.T
-        nd, lim = np.linalg.norm(dC), a.max_update_ratio * np.linalg.norm(self.C_hat)
+        C_s = self._L @ (th0[0] * np.eye(3) + _sym3(th0[1:])) @ self._L.T
+        nd, lim = np.linalg.norm(dC), a.max_update_ratio * np.linalg.norm(C_s)
         if nd > lim:
             d_theta *= lim / nd
-        self._theta = th0 + d_theta
-        self._Sigma = (self._Sigma - Kg @ SH.T) / a.forgetting
-        self._Sigma = 0.5 * (self._Sigma + self._Sigma.T)
+        th = th0 + d_theta
+        th[0] = float(np.clip(th[0], a.compliance_ratio_min, a.compliance_ratio_max))
+        Sig = Sig - Kg @ SH.T  # the posterior; forgotten in part before the next probe (the pose moves)
+        # the evidence: the filter's compliance along the probed direction u against the one in use, in
+        # its posterior standard deviations (sigma and E are confounded along one direction; their
+        # combination u^T C u = g . theta is what the probes measure)
+        au = L.T @ (phi / np.linalg.norm(phi))
+        g = np.array([au @ au] + [au @ Sk @ au for Sk in _SYM_BASIS])
+        z = abs(g @ (th - self._theta)) / math.sqrt(max(float(g @ Sig @ g), 1e-300))
+        self._theta_s, self._Sigma_s = th, 0.5 * (Sig + Sig.T) / a.forgetting
+        if not (big or z >= a.switch_sigma):
+            return  # the estimate in use explains the evidence within the noise: it stays
+        self._theta, self._Sigma = th.copy(), self._Sigma_s.copy()
         self._compose_compliance()
+        self._theta_s = self._theta.copy()  # (the projection's clip of sigma, if any)
         self.n_updates += 1
         self.updates.append({"sigma": float(self._theta[0]), "load_change_n": phi.tolist(),
-                             "deflection_m": y.tolist(), "innovation_m": innov.tolist(), "noise_m": math.sqrt(R)})
+                             "deflection_m": y.tolist(), "innovation_m": innov.tolist(), "noise_m": math.sqrt(R),
+                             "pooled_z": float(z)})
         # the same tip explained with the new compliance
         pred = self._predict(P_post, F1)
         if pred is not None:

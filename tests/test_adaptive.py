@@ -1,6 +1,8 @@
 """The adaptive law (docs/control.md): it learns a known stiffness mismatch from a load change, holds
 K_nat,true + K_d of the *true* robot, and its estimates never leave their bounds."""
 import copy
+import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,13 +30,13 @@ def stiff_robot_cfg():
     return robot_config_from_dict(d)
 
 
-def hold(model, rig, law, k, grams, axis=0, p0=(0.5, 0.0, 0.0), seconds=(1.0, 1.5)):
+def hold(model, rig, law, k, grams, axis=0, p0=(0.5, 0.0, 0.0), seconds=(1.0, 1.5), adaptive=None):
     """Hold the model's tip at p0 under pulley loads along `axis` (one tracker frame per tick):
     returns (controller, mean tip of the second half of each hold, measured pressures at the first)."""
     p_ref = model.forward(list(p0), warm=False).tip
     K = np.zeros(3)
     K[axis] = k
-    ctl = ComplianceController(model, law=law)
+    ctl = ComplianceController(model, law=law, adaptive=adaptive)
     d = np.zeros(3)
     d[axis] = 1.0
     means, P_hold = [], None
@@ -95,6 +97,89 @@ def test_the_adaptive_law_on_an_exact_model_learns_nothing_and_holds_the_model_s
     assert abs((means[1][0] - means[0][0]) / wanted - 1) < 0.15
 
 
+# ---- the offset's gate and memory, the pooled dead zone -------------------------------------------
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cell_rig(name, seed):
+    """The simulated rig of a model-error cell (configs/model-error/<name>.yaml) over configs/robot.yaml."""
+    return SimRig(load_rig_sim_config(ROOT / "configs" / "model-error" / f"{name}.yaml"), seed=seed)
+
+
+def visit(model, rig, refs, dwell_s=0.5, **settings):
+    """The adaptive law following `refs` unloaded (a known zero load), K_d = 5 N/m, one tracker frame
+    per tick: per waypoint, the offset right after set_reference, the offset and the mean tip of the
+    last 5 frames at its end."""
+    ctl = ComplianceController(model, law="adaptive", adaptive=AdaptiveSettings(**settings))
+    out = []
+    with rig:
+        for i, q in enumerate(refs):
+            P = ctl.set_reference(q, [5.0, 5.0, 5.0])
+            b_start = ctl.b_hat.copy()
+            if i == 0:
+                rig.set_pressures(P)
+            xs = []
+            t_end = rig.time() + dwell_s
+            while rig.time() < t_end - 1e-9:
+                s = rig.read()
+                ctl.observe_load(np.zeros(3))
+                rig.set_pressures(ctl.step(s.position, s.pressures_bar, s.t))
+                xs.append(s.position)
+            out.append((b_start, ctl.b_hat.copy(), np.mean(xs[-5:], axis=0)))
+    return out
+
+
+def waypoints(model):
+    return [model.forward(list(P), warm=False).tip for P in ((0.6, 0.2, 0.2), (0.2, 0.6, 0.2), (0.2, 0.2, 0.6))]
+
+
+def test_an_unmodelled_actuation_lag_is_not_learnt_as_a_tip_offset(model):
+    """The rig's statics are the model's; only a hidden 0.1 s lag sits between regulators and
+    chambers. The offset integrator waits for the tip to settle after each new reference, so the
+    offset it learns stays near the true one (zero) and the tip ends at the waypoint; integrating the
+    transient instead (the gate open from the first frame) reads the lag as millimetres of offset."""
+    refs = waypoints(model) * 2
+    gated = visit(model, cell_rig("actuation-lag", 11), refs)
+    ungated = visit(model, cell_rig("actuation-lag", 11), refs, offset_settle_max_s=0.0)
+    b_gated = max(np.linalg.norm(b) for _, b, _ in gated)
+    b_ungated = max(np.linalg.norm(b) for _, b, _ in ungated)
+    err = [np.linalg.norm(x - q) for (_, _, x), q in zip(gated, refs)]
+    assert b_gated < 0.8e-3, b_gated
+    assert max(err) < 1.2e-3, err
+    assert b_ungated > 2.5 * b_gated and b_ungated > 1.5e-3, (b_ungated, b_gated)
+
+
+def test_a_later_lap_starts_each_waypoint_from_the_offset_learnt_there(model):
+    """On a rig whose regulators deliver 0.8x the command, the offset differs per pose. On the second
+    lap each waypoint starts from the offset its first visit ended with (to the bit), and ends nearer
+    the waypoint than the first lap did."""
+    wp = waypoints(model)
+    out = visit(model, cell_rig("regulator-gain-0.8", 12), wp * 2)
+    lap1, lap2 = out[:3], out[3:]
+    for (_, b_end, _), (b_start, _, _) in zip(lap1, lap2):
+        np.testing.assert_array_equal(b_start, b_end)
+    assert max(np.linalg.norm(b) for _, b, _ in lap1) > 1e-3  # there is a pose-dependent offset to learn
+    e1 = np.mean([np.linalg.norm(x - q) for (_, _, x), q in zip(lap1, wp)])
+    e2 = np.mean([np.linalg.norm(x - q) for (_, _, x), q in zip(lap2, wp)])
+    assert e2 < 0.7 * e1, (e1, e2)
+
+
+@pytest.mark.parametrize("axis, p0, grams", [(0, (0.6, 0.2, 0.2), (0.0, 1.0, 2.0)),
+                                             (2, (0.9, 0.3, 0.3), (0.0, 2.0, 4.0))], ids=["x", "z"])
+def test_a_small_mismatch_is_learnt_from_the_benchmarks_small_probes(model, axis, p0, grams):
+    """A 10 g tip mass the model does not know makes the robot 12-20 % stiffer than the model, a
+    deflection difference of 0.2-0.3 mm under the benchmark's 1-4 g probes with 0.3 mm tracker noise.
+    The learnt compliance along the loaded axis is the true one within 8 % (the model's is not)."""
+    truth = RobotModel(cell_rig("tip-mass-10g", 0).true_cfg)
+    rig = cell_rig("tip-mass-10g", 4)
+    ctl, _, _, P_hold = hold(model, rig, "adaptive", 0.0, grams=grams, axis=axis, p0=p0, seconds=(2.0, 1.5))
+    C_true = np.linalg.inv(natural_stiffness(truth.forward(P_hold, compliance=True, warm=False).compliance))
+    C_model = np.linalg.inv(natural_stiffness(ctl.C_ref))
+    got = (ctl.n_updates, ctl.C_hat[axis, axis] / C_true[axis, axis], C_model[axis, axis] / C_true[axis, axis])
+    assert abs(got[2] - 1) > 0.12, got  # the mismatch to learn
+    assert got[0] >= 1 and abs(got[1] - 1) < 0.08, got
+
+
 # ---- bounds under adversarial data ---------------------------------------------------------------
 def _rel_eigs(C, C_model):
     L = np.linalg.cholesky(C_model)
@@ -142,6 +227,7 @@ def test_bounded_estimates_never_leave_their_bounds_under_noise(ctl_at_reference
     a = ctl.adapt
     ctl._theta = ctl_at_reference._theta.copy()
     ctl._Sigma = ctl_at_reference._Sigma.copy()
+    ctl._theta_s, ctl._Sigma_s = ctl._theta.copy(), ctl._Sigma.copy()
     ctl.b_hat = np.zeros(3)
     ctl.updates = []
     rng = np.random.default_rng(seed)
@@ -157,6 +243,7 @@ def test_bounded_estimates_never_leave_their_bounds_under_noise(ctl_at_reference
             assert type(e).__name__ == "InfeasibleError", e
         F0 = F1
         assert a.compliance_ratio_min <= ctl._theta[0] <= a.compliance_ratio_max
+        assert a.compliance_ratio_min <= ctl._theta_s[0] <= a.compliance_ratio_max  # the filter behind it too
         w = _rel_eigs(ctl.C_hat, ctl._C_model)
         assert w.min() >= a.compliance_ratio_min * (1 - 1e-6) and w.max() <= a.compliance_ratio_max * (1 + 1e-6)
         np.testing.assert_allclose(ctl.C_hat, ctl.C_hat.T, atol=1e-15)

@@ -25,3 +25,5 @@ protocols:                                    # relative to this file
 laws: [seed, observer, adaptive]
 softening_fractions: [0.5]                    # k = 0.5 x the TRUE robot's smallest admissible gain
 runaway_mm: 20                                # > 20 mm from where the commanded spring puts the tip
+oracle: true                                  # + hold and track per cell and law with the controller's model
+                                              #   made exact (the cell's robot and hidden static effects)

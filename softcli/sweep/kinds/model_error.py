@@ -14,6 +14,7 @@
     laws: [seed, observer]             # any law the experiment files accept (one value adds one)
     softening_fractions: [0.5]         # softening gains: these fractions of the TRUE robot's smallest
     runaway_mm: 20                     # a tip this far from where the commanded spring puts it ran away
+    oracle: false                      # true: add the oracle runs (below)
 
 One task per cell x protocol x law, on the simulated rig whose `rig:` is the cell's config; its
 run directories are kept in runs/<task>/. Everything a row calls "commanded" is computed from the
@@ -36,9 +37,21 @@ TRUE robot (the cell's rig robot with its static effects), never from the contro
 
 A run `runaway` when any steady-state tip is more than `runaway_mm` from where the commanded
 spring puts it, or when it did not complete; `supervisor_stop` when it ended with a reason that
-starts "controller diverged". The summary gives, per cell and law, the ratios to the baseline cell
-with the same law (the acceptance of issue 20: stiffness within 15 %, holding RMSE at most 1.2x,
-tracking at most 1.5x, no runaways). `publish(results_dir, json_path, png_path)` writes the
+starts "controller diverged".
+
+`oracle: true` adds one run per cell x {hold, track} x law (rows with model = "oracle"; the others
+have model = "given") on the same true robot with the controller's model made exact: the cell's
+robot file (its `robot:`, else `model`) with the cell's hidden effects in its `effects:`, which a
+robot config's model holds for the static effects of softcli.effects. A cell whose model is exact
+already (no effects, no robot of its own) is its own oracle; a cell with an effect no model holds
+(a time or sensor effect: actuation_lag) has none, and the oracle reading takes the baseline
+cell's run there.
+
+The summary gives, per cell and law, the holding and tracking RMSEs' ratios under both readings
+of issue 20's "a run whose model is exact": `ratio` over the baseline cell's run with the same law
+(a different true robot), `oracle_ratio` over the oracle reading's run (the same true robot); the
+acceptance (stiffness within 15 %, holding RMSE at most 1.2x, tracking at most 1.5x, no runaways)
+is counted under both, `acceptance.reading` naming the one docs/model-error.md argues for. `publish(results_dir, json_path, png_path)` writes the
 committed results file and the figure of docs/model-error.md; `markdown_tables(summary)` its tables.
 """
 from __future__ import annotations
@@ -84,6 +97,7 @@ class ModelErrorSweep(SweepModel):
     laws: list[str] = Field(min_length=1)
     softening_fractions: list[float] = Field(default_factory=lambda: [0.5])
     runaway_mm: float = Field(20.0, gt=0)
+    oracle: bool = False
     figures: bool = True
 
 
@@ -127,7 +141,30 @@ def _cell(source, name, value, base_dir, robot) -> dict:
     true = copy.deepcopy(own if own is not None else robot)
     true["effects"] = {**(true.get("effects") or {}), **(rig.get("effects") or {})}  # the model applies the static ones
     adapters.robot_config(true, f"{path} (its true robot)")
-    return {"file": str(value), "rig": rig, "own_robot": own, "true_robot": true}
+    return {"file": str(value), "rig": rig, "own_robot": own, "true_robot": true,
+            **_oracle_of(robot, own, rig.get("effects") or {})}
+
+
+def static_effects() -> tuple[str, ...]:
+    """The effects a robot config's model holds (softcli.effects' static ones: the robot itself)."""
+    from ...effects import of_kind
+
+    return of_kind("static")
+
+
+def _oracle_of(robot, own, effects) -> dict:
+    """The cell's oracle: the controller's model made exact, the cell's robot file (if it names one)
+    with the cell's hidden effects in its `effects:`. Possible only if every hidden effect is one a
+    model holds (static); a time or sensor effect (actuation_lag) has no exact model in softcli.
+    {"oracle_robot": dict or None, "oracle": "run" | "same" (the model is already exact: the cell's
+    own run is its oracle) | "impossible", "not_held": the effects the model cannot hold}"""
+    held = static_effects()
+    not_held = sorted(k for k in effects if k not in held)
+    if not_held:
+        return {"oracle_robot": None, "oracle": "impossible", "not_held": not_held}
+    o = copy.deepcopy(own if own is not None else robot)
+    o["effects"] = {**(o.get("effects") or {}), **effects}
+    return {"oracle_robot": o, "oracle": "same" if o == robot else "run", "not_held": []}
 
 
 def _protocol(source, role, value, base_dir) -> dict:
@@ -171,27 +208,42 @@ def load(data: dict, source: str, base_dir: Path) -> Plan:
     protocols = {role: _protocol(source, role, spec.protocols[role], base_dir)
                  for role in ORDER if role in spec.protocols}
     tasks, exps = [], []
-    for role in protocols:
-        for cname, cell in cells.items():
-            for law in spec.laws:
-                d = copy.deepcopy(protocols[role]["experiment"])
-                d["law"] = law
-                if law == "adaptive":  # every gain the TRUE robot admits: checked on the stiffness it measures
-                    d.setdefault("gain_check", "measured")
-                d["rig"] = {**(d.get("rig") or {}), **cell["rig"]}
-                adapters.check_experiment(d, f"{source}: laws = {law!r}, cells.{cname}, protocols.{role}")
-                exps.append(d)
-                tid = f"{len(tasks):03d}-{role}-{cname}-{law}"
-                tasks.append(Task(id=tid, kind="model-error",
-                                  params={"cell": cname, "protocol": role, "law": law},
-                                  payload={"experiment": d, "robot": robot, "own_robot": cell["own_robot"],
-                                           "true_robot": cell["true_robot"], "role": role,
-                                           "fractions": list(spec.softening_fractions),
-                                           "runaway_mm": float(spec.runaway_mm)}))
+    # the runs as given (the controller knows `model`), then (oracle: true) the oracle runs: the same
+    # true robot, hold and track, with the controller's model made exact where a model can be
+    variants = [("given", None)] + ([("oracle", r) for r in ("hold", "track")] if spec.oracle else [])
+    for variant, only in variants:
+        for role in protocols:
+            if only is not None and role != only:
+                continue
+            for cname, cell in cells.items():
+                if variant == "oracle" and cell["oracle"] != "run":
+                    continue
+                for law in spec.laws:
+                    d = copy.deepcopy(protocols[role]["experiment"])
+                    d["law"] = law
+                    if law == "adaptive":  # every gain the TRUE robot admits: checked on the stiffness it measures
+                        d.setdefault("gain_check", "measured")
+                    d["rig"] = {**(d.get("rig") or {}), **cell["rig"]}
+                    adapters.check_experiment(d, f"{source}: laws = {law!r}, cells.{cname}, protocols.{role}")
+                    exps.append(d)
+                    if variant == "given":
+                        tid, ctl_robot, own = f"{len(tasks):03d}-{role}-{cname}-{law}", robot, cell["own_robot"]
+                    else:  # the rig's true robot pinned to the cell's (not the run's, now the oracle's)
+                        tid, ctl_robot = f"{len(tasks):03d}-{role}-{cname}-{law}-oracle", cell["oracle_robot"]
+                        own = cell["own_robot"] if cell["own_robot"] is not None else robot
+                    tasks.append(Task(id=tid, kind="model-error",
+                                      params={"cell": cname, "protocol": role, "law": law, "model": variant},
+                                      payload={"experiment": d, "robot": ctl_robot, "own_robot": own,
+                                               "true_robot": cell["true_robot"], "role": role,
+                                               "fractions": list(spec.softening_fractions),
+                                               "runaway_mm": float(spec.runaway_mm)}))
     dumped = spec.model_dump()
+    dumped["oracles"] = {c: {"oracle": v["oracle"], "not_held": v["not_held"]} for c, v in cells.items()}
     return Plan(kind="model-error", name=spec.name, unit=UNIT, spec=dumped, tasks=tasks,
                 fingerprint_inputs={"experiments": exps, "robot": robot,
-                                    "true_robots": {c: v["true_robot"] for c, v in cells.items()}},
+                                    "true_robots": {c: v["true_robot"] for c, v in cells.items()},
+                                    **({"oracle_robots": {c: v["oracle_robot"] for c, v in cells.items()}}
+                                       if spec.oracle else {})},
                 figures=figures if spec.figures else None, summary=summary)
 
 
@@ -420,20 +472,39 @@ def _ratio(a, b):
     return a / b if a is not None and b and b > 0 else None
 
 
+def _whole(df, role, cond, *rows):
+    """Whether every row covers the condition's every waypoint (the most any row of it has): a run
+    stopped part-way has an RMSE over other waypoints, so no ratio of it."""
+    if "points" not in df:
+        return all(len(r) for r in rows)
+    full = _f(df.loc[(df["protocol"] == role) & (df["condition"] == cond), "points"].max())
+    return all(len(r) and _f(r["points"].iloc[0]) == full for r in rows)
+
+
 def summary(df, plan: Plan) -> dict:
-    """Per cell and law: the stiffness ratios, RMSEs and their ratios to the baseline, runaways."""
+    """Per cell and law: the stiffness ratios, RMSEs and their ratios under both readings of "a run
+    whose model is exact" (the baseline cell's run; the oracle run on the same true robot), runaways."""
     spec = plan.spec
     cells, laws, base = list(spec["cells"]), list(spec["laws"]), spec["baseline"]
+    oracles = spec.get("oracles") or {}
+    df = df.assign(model=df["model"].fillna("given") if "model" in df else "given")
+    orc, df_all, df = df[df["model"] == "oracle"], df, df[df["model"] == "given"]
     out = {"baseline": base, "cells": cells, "laws": laws, "protocols": list(spec["protocols"]),
            "runaway_mm": spec["runaway_mm"], "softening_fractions": spec["softening_fractions"],
-           "acceptance": {"stiffness_within": STIFFNESS_TOL, "hold_ratio_max": HOLD_MAX, "track_ratio_max": TRACK_MAX},
+           "acceptance": {"stiffness_within": STIFFNESS_TOL, "hold_ratio_max": HOLD_MAX, "track_ratio_max": TRACK_MAX,
+                          "reading": "oracle"},
+           "oracles": {c: {"oracle": (oracles.get(c) or {}).get("oracle"),
+                           "not_held": (oracles.get(c) or {}).get("not_held") or []} for c in cells},
            "results": {}}
-    def sel(cell, law, role):
-        m = (df["cell"] == cell) & (df["law"] == law) & (df["protocol"] == role)
-        return df[m]
+
+    def sel(cell, law, role, frame=None):
+        frame = df if frame is None else frame
+        m = (frame["cell"] == cell) & (frame["law"] == law) & (frame["protocol"] == role)
+        return frame[m]
 
     for cell in cells:
         per = out["results"][cell] = {}
+        kind = out["oracles"][cell]["oracle"]
         for law in laws:
             r = {"runs": 0, "runaways": 0, "supervisor_stops": 0, "refused": 0}
             st = sel(cell, law, "stiffness")
@@ -459,28 +530,39 @@ def summary(df, plan: Plan) -> dict:
                 d = sel(cell, law, role)
                 if not len(d):
                     continue
-                b = sel(base, law, role)
+                b, o = sel(base, law, role), sel(cell, law, role, orc)
                 vals = {}
                 for _, x in d.iterrows():
-                    bx = b[b["condition"] == x["condition"]]
+                    cond = x["condition"]
+                    bx, ox, mx = b[b["condition"] == cond], o[o["condition"] == cond], d[d["condition"] == cond]
                     bv = bx[key].iloc[0] if len(bx) and key in bx else None
-                    # a ratio only of two whole conditions: a run stopped part-way has an RMSE over other waypoints
-                    if "points" in df:
-                        full = df.loc[(df["protocol"] == role) & (df["condition"] == x["condition"]), "points"].max()
-                        whole = bool(_f(x.get("points")) == _f(full) and len(bx) and _f(bx["points"].iloc[0]) == _f(full))
-                    else:
-                        whole = True
-                    v = {"rmse_mm": _f(x.get(key)), "ratio": _ratio(x.get(key), bv) if whole else None,
+                    v = {"rmse_mm": _f(x.get(key)), "ratio": _ratio(x.get(key), bv) if _whole(df, role, cond, mx, bx) else None,
                          "points": _f(x.get("points")), "status": x["status"],
                          "runaway": bool(x["runaway"]), "max_error_mm": _f(x.get("max_error_mm"))}
+                    # the oracle reading: over the same true robot's run with an exact model (the oracle
+                    # run; the run itself where the model is exact already; the baseline cell's where no
+                    # model holds the cell's effects)
+                    if kind == "run":
+                        ov = ox[key].iloc[0] if len(ox) and key in ox else None
+                        v.update(oracle_baseline="oracle run", oracle_rmse_mm=_f(ov),
+                                 oracle_ratio=_ratio(x.get(key), ov) if _whole(df_all, role, cond, mx, ox) else None,
+                                 oracle_status=ox["status"].iloc[0] if len(ox) else None,
+                                 oracle_runaway=bool(ox["runaway"].iloc[0]) if len(ox) else None)
+                    elif kind == "same":
+                        v.update(oracle_baseline="own run", oracle_rmse_mm=v["rmse_mm"],
+                                 oracle_ratio=_ratio(x.get(key), x.get(key)) if _whole(df, role, cond, mx) else None)
+                    elif kind == "impossible":
+                        v.update(oracle_baseline=base, oracle_rmse_mm=_f(bv), oracle_ratio=v["ratio"])
+                    else:  # a sweep run before oracles existed
+                        v.update(oracle_baseline=None, oracle_rmse_mm=None, oracle_ratio=None)
                     if role == "hold":
                         v["ideal_rmse_mm"] = _f(x.get("ideal_rmse_mm"))
                         v["spring_rmse_mm"] = _f(x.get("spring_rmse_mm"))
                         bi = bx["ideal_rmse_mm"].iloc[0] if len(bx) and "ideal_rmse_mm" in bx else None
-                        v["ideal_ratio"] = _ratio(x.get("ideal_rmse_mm"), bi) if whole else None
+                        v["ideal_ratio"] = _ratio(x.get("ideal_rmse_mm"), bi) if _whole(df, role, cond, mx, bx) else None
                     else:
                         v["first_lap_rmse_mm"] = _f(x.get("first_lap_rmse_mm"))
-                    vals[x["condition"]] = v
+                    vals[cond] = v
                 r[role] = vals
             mine = df[(df["cell"] == cell) & (df["law"] == law)]
             ran = mine[~mine["status"].isin(["inadmissible", "refused"])]
@@ -491,12 +573,19 @@ def summary(df, plan: Plan) -> dict:
             r["supervisor_stops"] = int(runs["supervisor_stop"].sum())
             r["runaways_not_stopped"] = int((runs["runaway"] & ~runs["supervisor_stop"]).sum())
             r["refused"] = int((mine["status"] == "refused").sum())
-            hold_ok = all(v["ratio"] is not None and v["ratio"] <= HOLD_MAX for v in (r.get("hold") or {}).values())
-            track_ok = all(v["ratio"] is not None and v["ratio"] <= TRACK_MAX for v in (r.get("track") or {}).values())
+            mo = orc[(orc["cell"] == cell) & (orc["law"] == law)]
+            if len(mo):
+                oruns = mo.groupby("run_dir")[["runaway", "supervisor_stop"]].agg(lambda v: bool(v.astype(bool).any()))
+                r["oracle_runs"], r["oracle_runaways"] = int(len(oruns)), int(oruns["runaway"].sum())
+            meets = {"no_runaways": r["runaways"] == 0}
+            for key, limit in (("hold", HOLD_MAX), ("track", TRACK_MAX)):
+                vs = (r.get(key) or {}).values()
+                meets[key] = all(v["ratio"] is not None and v["ratio"] <= limit for v in vs) if key in r else None
+                meets[f"{key}_oracle"] = (all(v["oracle_ratio"] is not None and v["oracle_ratio"] <= limit for v in vs)
+                                          if key in r else None)
             stf = r.get("stiffness")
-            stiff_ok = bool(stf and stf["within"] == stf["run"] and stf["refused"] == 0)  # a refused gain: not met
-            r["meets"] = {"no_runaways": r["runaways"] == 0, "stiffness": stiff_ok if stf else None,
-                          "hold": hold_ok if "hold" in r else None, "track": track_ok if "track" in r else None}
+            meets["stiffness"] = bool(stf["within"] == stf["run"] and stf["refused"] == 0) if stf else None  # a refused gain: not met
+            r["meets"] = meets
             per[law] = r
     out["totals"] = {}
     for law in laws:
@@ -506,16 +595,18 @@ def summary(df, plan: Plan) -> dict:
         st = [r["stiffness"] for r in rs if r.get("stiffness")]
         t["gains_within"] = int(sum(x["within"] for x in st))
         t["gains_admissible"] = int(sum(x["run"] + x["refused"] for x in st))  # admitted by the true robot
-        for key in ("hold", "track"):
+        for key in ("hold", "track", "hold_oracle", "track_oracle"):
             judged = [r["meets"][key] for c, r in zip(cells, rs) if c != base and r["meets"][key] is not None]
             t[f"{key}_cells_met"], t[f"{key}_cells"] = int(sum(judged)), len(judged)
+        t["oracle_runs"] = int(sum(r.get("oracle_runs", 0) for r in rs))
+        t["oracle_runaways"] = int(sum(r.get("oracle_runaways", 0) for r in rs))
         out["totals"][law] = t
     return adapters.plain(out)
 
 
 # ---------------------------------------------------------------------------------- the figure
-METRICS = (("stiffness", "stiffness\nachieved / commanded"), ("hold-10g", "hold 10 g\nRMSE / exact model's"),
-           ("hold-20g", "hold 20 g\nRMSE / exact model's"), ("track", "track, laps 2+\nRMSE / exact model's"))
+METRICS = (("stiffness", "stiffness\nachieved / commanded"), ("hold-10g", "hold 10 g\nRMSE / oracle's"),
+           ("hold-20g", "hold 20 g\nRMSE / oracle's"), ("track", "track, laps 2+\nRMSE / oracle's"))
 
 
 def _metric(r, key):
@@ -529,7 +620,7 @@ def _metric(r, key):
     v = vals.get(cond) if cond else (next(iter(vals.values())) if vals else None)
     if not v:
         return None, False
-    return v.get("ratio"), v.get("runaway", False)
+    return v.get("oracle_ratio"), v.get("runaway", False)  # the acceptance's reading
 
 
 def draw(summ: dict, path: Path) -> Path:
@@ -578,8 +669,9 @@ def build_figure(summ: dict):
         cb.set_ticks([0.25, 0.5, 0.8, 1, 1.25, 2, 4], labels=["0.25", "0.5", "0.8", "1", "1.25", "2", "4"])
         cb.minorticks_off()
         style.suptitle(fig, f"Compliance laws on true robots that differ from the model. Stiffness: the gain "
-                            f"farthest from 1; R: a run-away (> {summ['runaway_mm']:g} mm off the commanded spring, "
-                            "or stopped); grey: no number")
+                            f"farthest from 1; hold, track: over the same robot's run with an exact model (oracle; "
+                            f"{summ['baseline']} where no model holds the effect); R: a run-away "
+                            f"(> {summ['runaway_mm']:g} mm off the commanded spring, or stopped); grey: no number")
     return fig
 
 
@@ -594,49 +686,92 @@ def _n(v, nd=2):
     return "–" if v is None else f"{v:.{nd}f}"
 
 
-def markdown_tables(summ: dict) -> str:
-    """The tables of docs/model-error.md, every number from `summ` (the committed summary)."""
+ORACLE_TEXT = {"run": "its own oracle runs", "same": "its own run (the model is exact already)"}
+
+
+def markdown_tables(summ: dict, run: dict | None = None) -> str:
+    """The tables of docs/model-error.md, every number from `summ` (the committed summary); `run`
+    (the results file's `sweep` record) adds the line saying which run they are."""
     cells, laws, base = summ["cells"], summ["laws"], summ["baseline"]
-    lines = ["**Acceptance of issue 20, per law, over the whole grid** (hold and track: the cells other than "
-             f"`{base}` whose every ratio is at most {HOLD_MAX:g}× and {TRACK_MAX:g}×; gains: the gains the true "
-             "robots admit, refused ones counted as not met):", "",
-             "| law | run-aways | supervisor stops | run-aways not stopped | runs | gains within 15 % | hold ≤ 1.2× "
-             "| track ≤ 1.5× |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = []
+    if run:
+        r0 = (run.get("runs") or [{}])[-1]
+        sched = run.get("scheduler") or {}
+        lines += [f"The run: `softcli sweep {run.get('sweep_file')}` at commit `{str(run.get('git_commit'))[:7]}`, "
+                  f"{(run.get('tasks') or {}).get('total')} tasks, {_n(r0.get('elapsed_s'), 0)} s on a "
+                  f"{sched.get('kind')} of {sched.get('workers')} workers (the tasks' own CPU time "
+                  f"{_n(r0.get('task_cpu_s'), 0)} s), started {run.get('start_time')} UTC.", ""]
+    lines += ["**The exact-model runs** (the oracle reading's denominator, per cell; the oracle runs' controller "
+              "knows the cell's robot file with its hidden effects in `effects:`):", "",
+              "| cell | exact-model run of the oracle reading | effects no model holds |", "| --- | --- | --- |"]
+    for c in cells:
+        o = (summ.get("oracles") or {}).get(c) or {}
+        kind = o.get("oracle")
+        txt = ORACLE_TEXT.get(kind) or (f"`{base}`'s runs (no model holds the effect)" if kind == "impossible" else "–")
+        lines.append(f"| {c} | {txt} | {', '.join(o.get('not_held') or []) or '–'} |")
+    ideal = []
+    for c in cells:
+        if c == base:
+            continue
+        h = next(((summ["results"][c][law].get("hold") or {}) for law in reversed(laws)
+                  if all(((summ["results"][c][law].get("hold") or {}).get(k) or {}).get("ideal_ratio") is not None
+                         for k in ("10g", "20g"))), {})
+        if h:
+            ideal.append(f"| {c} | {_n(h['10g']['ideal_ratio'])} | {_n(h['20g']['ideal_ratio'])} |")
+    if ideal:
+        lines += ["", f"**A perfect spring under the exact-cell reading** (the RMSE a perfect K_nat,true + K_d spring "
+                      f"gives on the cell's true robot over the one it gives on `{base}`'s: what a flawless controller "
+                      f"scores in the exact-cell reading; the acceptance's limit is {HOLD_MAX:g}):", "",
+                  f"| cell | ideal hold 10 g ÷ {base} | ideal hold 20 g ÷ {base} |", "| --- | --- | --- |", *ideal]
+    lines += ["", "**Acceptance of issue 20, per law, over the whole grid** (hold and track: the cells other than "
+              f"`{base}` whose every ratio is at most {HOLD_MAX:g}× and {TRACK_MAX:g}×, under each reading of "
+              "\"a run whose model is exact\": the oracle reading, which the acceptance uses, and the exact-cell "
+              "reading; gains: the gains the true robots admit, refused ones counted as not met):", "",
+              "| law | run-aways | supervisor stops | run-aways not stopped | runs | gains within 15 % | hold ≤ 1.2× "
+              "(oracle) | track ≤ 1.5× (oracle) | hold ≤ 1.2× (exact cell) | track ≤ 1.5× (exact cell) |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for law in laws:
         t = summ["totals"][law]
         lines.append(f"| {law} | {t['runaways']} | {t['supervisor_stops']} | {t['runaways_not_stopped']} | {t['runs']} | "
-                     f"{t['gains_within']}/{t['gains_admissible']} | {t['hold_cells_met']}/{t['hold_cells']} | "
-                     f"{t['track_cells_met']}/{t['track_cells']} |")
-    lines += ["", "**Per cell and law** (ratios to the exact-model run with the same law, – where either run was "
-             "stopped before the condition's last waypoint; stiffness: achieved / "
-             f"commanded at the gain farthest from 1, and how many of the gains run were within "
-             f"{STIFFNESS_TOL:.0%}; R = run-aways, S = supervisor stops, of the runs):", "",
-             "| cell | law | stiffness worst | gains within 15 % | hold 10 g | hold 20 g | track laps 2+ | R | S | runs |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                     f"{t['gains_within']}/{t['gains_admissible']} | "
+                     f"{t['hold_oracle_cells_met']}/{t['hold_oracle_cells']} | "
+                     f"{t['track_oracle_cells_met']}/{t['track_oracle_cells']} | "
+                     f"{t['hold_cells_met']}/{t['hold_cells']} | {t['track_cells_met']}/{t['track_cells']} |")
+    lines += ["", "**Per cell and law** (hold and track: the RMSE over the oracle reading's exact-model run and over "
+              f"`{base}`'s, with the same law; – where either run was stopped before the condition's last waypoint; "
+              "stiffness: achieved / "
+              f"commanded at the gain farthest from 1, and how many of the gains run were within "
+              f"{STIFFNESS_TOL:.0%}; R = run-aways, S = supervisor stops, of the runs):", "",
+              "| cell | law | stiffness worst | gains within 15 % | hold 10 g ÷ oracle | hold 20 g ÷ oracle "
+              f"| track ÷ oracle | hold 10 g ÷ {base} | hold 20 g ÷ {base} | track ÷ {base} | R | S | runs |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for c in cells:
         for law in laws:
             r = summ["results"][c][law]
             s = r.get("stiffness") or {}
-            h = r.get("hold") or {}
+            h10, h20 = (r.get("hold") or {}).get("10g") or {}, (r.get("hold") or {}).get("20g") or {}
             t = next(iter((r.get("track") or {}).values()), {})
             within = f"{s.get('within', 0)}/{s.get('run', 0)}" if s else "–"
             if s.get("refused"):
                 within += f" ({s['refused']} refused)"
-            lines.append(f"| {c} | {law} | {_n(s.get('worst_ratio'))} | {within} | {_n((h.get('10g') or {}).get('ratio'))} "
-                         f"| {_n((h.get('20g') or {}).get('ratio'))} | {_n(t.get('ratio'))} | {r['runaways']} "
+            lines.append(f"| {c} | {law} | {_n(s.get('worst_ratio'))} | {within} | {_n(h10.get('oracle_ratio'))} "
+                         f"| {_n(h20.get('oracle_ratio'))} | {_n(t.get('oracle_ratio'))} | {_n(h10.get('ratio'))} "
+                         f"| {_n(h20.get('ratio'))} | {_n(t.get('ratio'))} | {r['runaways']} "
                          f"| {r['supervisor_stops']} | {r['runs']} |")
-    lines += ["", f"**Absolute RMSEs** [mm] (hold: tip against the reference, as `softcli hold` reports it; ideal: "
-                  "what a perfect K_nat,true + K_d spring would give; track: laps 2 and 3):", "",
-              "| cell | law | hold 10 g | ideal 10 g | hold 20 g | ideal 20 g | track laps 2+ | track lap 1 |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines += ["", f"**Absolute RMSEs** [mm] (hold: tip against the reference, as `softcli hold` reports it; oracle: "
+                  "the oracle reading's exact-model run; ideal: what a perfect K_nat,true + K_d spring would give; "
+                  "track: laps 2 and 3):", "",
+              "| cell | law | hold 10 g | oracle 10 g | ideal 10 g | hold 20 g | oracle 20 g | ideal 20 g | "
+              "track laps 2+ | oracle track | track lap 1 |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for c in cells:
         for law in laws:
             r = summ["results"][c][law]
             h10, h20 = (r.get("hold") or {}).get("10g") or {}, (r.get("hold") or {}).get("20g") or {}
             t = next(iter((r.get("track") or {}).values()), {})
-            lines.append(f"| {c} | {law} | {_n(h10.get('rmse_mm'))} | {_n(h10.get('ideal_rmse_mm'))} | "
-                         f"{_n(h20.get('rmse_mm'))} | {_n(h20.get('ideal_rmse_mm'))} | {_n(t.get('rmse_mm'))} | "
+            lines.append(f"| {c} | {law} | {_n(h10.get('rmse_mm'))} | {_n(h10.get('oracle_rmse_mm'))} | "
+                         f"{_n(h10.get('ideal_rmse_mm'))} | {_n(h20.get('rmse_mm'))} | {_n(h20.get('oracle_rmse_mm'))} | "
+                         f"{_n(h20.get('ideal_rmse_mm'))} | {_n(t.get('rmse_mm'))} | {_n(t.get('oracle_rmse_mm'))} | "
                          f"{_n(t.get('first_lap_rmse_mm'))} |")
     conds = []
     for c in cells:
@@ -703,7 +838,7 @@ def publish(results_dir, json_path, png_path, md_path=None) -> dict:
     if md_path:
         text = Path(md_path).read_text()
         a, b = text.index(START) + len(START), text.index(END)
-        Path(md_path).write_text(text[:a] + "\n\n" + markdown_tables(summ) + "\n" + text[b:])
+        Path(md_path).write_text(text[:a] + "\n\n" + markdown_tables(summ, info) + "\n" + text[b:])
     return record
 
 
