@@ -34,7 +34,7 @@ from .errors import InputError
 from .geometry import rot_z
 
 __all__ = ["Parameter", "RobotParams", "RowTiming", "EffectSpec", "OffsetMm", "EFFECTS", "NAMES", "KINDS", "of_kind",
-           "in_chain", "spec", "lag_filter", "creep_filter", "trade_off_note", "group_pressures"]
+           "in_chain", "spec", "excluded_by", "lag_filter", "creep_filter", "play_filter", "trade_off_note", "group_pressures"]
 
 KINDS = ("static", "time", "sensor")
 
@@ -132,6 +132,10 @@ class EffectSpec:
     bounds, `scale` (typical size, least_squares' x_scale), `step` (finite differences) and
     `starts` (starting points tried; the first is neutral); `to_params`/`from_params` convert.
     `alike`: other effects with a similar signature in tip positions, and what separates them.
+    `groups`: an effect with one parameter per chamber group is declared for that many groups, and
+    `usable(robot_dict, n_groups)` says whether it applies to a robot at all (diagnose tries only
+    those); `excludes`: effects that one of this effect's values already is (group_gain with equal
+    gains is regulator_gain on the fluid loads): a model holds at most one of them.
     """
 
     name: str = ""
@@ -147,6 +151,8 @@ class EffectSpec:
     step: tuple = ()
     starts: tuple = ()
     alike: dict = {}
+    groups: int | None = None          # the number of chamber groups the effect is declared for (None: any)
+    excludes: tuple = ()               # effects never in one model with this one (one contains the other)
 
     _REQUIRED = ("name", "kind", "doc", "parameters", "labels", "lower", "upper", "scale", "step", "starts")
 
@@ -179,6 +185,10 @@ class EffectSpec:
 
     def from_params(self, p: dict) -> list:
         return [p.get(self.parameters[0].name, self.parameters[0].neutral)]
+
+    def usable(self, robot_dict: dict, n_groups: int) -> bool:
+        """Whether the effect applies to this robot (its config as a dict, its group count)."""
+        return self.groups in (None, n_groups)
 
     def parameters_of(self, x, exact: bool = False) -> dict:
         """The parameters of the vector x (rounded for output unless exact)."""
@@ -219,6 +229,10 @@ class EffectSpec:
         """sensor: a load vector (..., 3) given in the measurement frame, in the base frame."""
         return force
 
+    def from_measured(self, params: dict, pos: np.ndarray) -> np.ndarray:
+        """sensor: the inverse of `to_measured` for positions (the true point of a measured one)."""
+        return pos
+
 
 EFFECTS: dict[str, EffectSpec] = {}
 
@@ -255,6 +269,9 @@ class SensorOffset(OffsetMm):
     def to_measured(self, params, pos, rot):
         return pos + _vec3(params, "offset_mm") * 1e-3, rot
 
+    def from_measured(self, params, pos):
+        return pos - _vec3(params, "offset_mm") * 1e-3
+
 
 class FrameRotation(EffectSpec):
     name, kind, chain = "frame_rotation", "sensor", 0
@@ -270,6 +287,31 @@ class FrameRotation(EffectSpec):
 
     def load_to_base(self, params, force):
         return force @ rot_z(float(params.get("yaw_deg", 0.0)))
+
+    def from_measured(self, params, pos):
+        return pos @ rot_z(float(params.get("yaw_deg", 0.0)))
+
+
+class SensorScale(EffectSpec):
+    name, kind, chain = "sensor_scale", "sensor", 0  # with the frame's turn (they commute), before the offset
+    doc = ("the tracker's registration scale: every measured position is factor x the true one (about the base "
+           "origin; with sensor_offset and frame_rotation the registration is a rigid transform with a scale)")
+    parameters = (Parameter("factor", None, 1.0, rule={"gt": 0}),)
+    labels, lower, upper, scale, step, starts = ("factor",), (0.8,), (1.25,), (0.001,), (1e-6,), ((1.0,),)
+    alike = {"modulus_offset": "both change how far the tip moves per bar; the unpressurised rest pose separates "
+                               "them (its distance from the base, the robot's length, is scaled by the tracker, "
+                               "never by the stiffness), as does a known distance moved by the tracked tool",
+             "regulator_gain": "both change how far the tip moves per bar; the unpressurised rest pose (its "
+                               "distance from the base is scaled by the tracker only) separates them"}
+
+    def to_params(self, x, r):
+        return {"factor": r(x[0], 6)}
+
+    def to_measured(self, params, pos, rot):
+        return pos * float(params.get("factor", 1.0)), rot
+
+    def from_measured(self, params, pos):
+        return pos / float(params.get("factor", 1.0))
 
 
 # =============================================================================================
@@ -305,6 +347,47 @@ class ModulusOffset(EffectSpec):
         robot.elaw[lay.ELAW_DELTA] += dE
 
 
+class ModulusShape(EffectSpec):
+    name, kind, chain = "modulus_shape", "static", 2  # after modulus_offset: it reads the law's tanh part only
+    doc = ("the shape of E(p) corrected: E changes by high_kpa at robot.pressure_max_bar and not at all at 0 bar, "
+           "in between as the tanh law falls (its amplitude b and its level a changed together: a bounded, "
+           "monotone correction within the law's own form). Needs modulus.law tanh")
+    parameters = (Parameter("high_kpa", "kPa", 0.0),)
+    labels, lower, upper, scale, step, starts = ("high_kpa",), (-120.0,), (120.0,), (10.0,), (1e-2,), ((0.0,),)
+    alike = {"regulator_gain": "both change the bending most at high pressure; bending sweeps from low pressure "
+                               "(0.2 bar, where E is the law's own and a gain still scales the bending) separate "
+                               "them, as does a known load at high pressure (the compliance follows E, not the gain)"}
+
+    def to_params(self, x, r):
+        return {"high_kpa": r(x[0], 3)}
+
+    def usable(self, robot_dict: dict, n_groups: int) -> bool:
+        return (robot_dict.get("modulus") or {}).get("law", "tanh") == "tanh"
+
+    def apply_robot(self, params, robot):
+        dE = float(params.get("high_kpa", 0.0))
+        if not dE:
+            return
+        from .core import layout as lay
+
+        el = robot.elaw
+        if el[lay.ELAW_KIND] != lay.LAW_TANH:
+            raise InputError(f"effects.modulus_shape.high_kpa = {dE:g}: the constant modulus law has no shape to "
+                             "correct; use modulus_offset, or modulus.law tanh")
+        c, d, pmax = el[lay.ELAW_C], el[lay.ELAW_D], robot.pressure_max_bar
+        span = math.tanh(c - d * pmax) - math.tanh(c)  # the law's tanh, at p_max against 0 bar
+        if abs(span * el[lay.ELAW_B]) < 1e-9:
+            raise InputError(f"effects.modulus_shape.high_kpa = {dE:g}: this E(p) law does not change with "
+                             "pressure (b or d is 0); use modulus_offset")
+        db = dE / span
+        a, b = el[lay.ELAW_A] - db * math.tanh(c), el[lay.ELAW_B] + db
+        e_lo = min(a + b * math.tanh(c - d * p) + el[lay.ELAW_DELTA] for p in np.linspace(0, pmax, 201))
+        if e_lo <= 0:
+            raise InputError(f"effects.modulus_shape.high_kpa = {dE:g}: makes E(p) = {e_lo:.4g} kPa <= 0 within "
+                             f"0..{pmax:g} bar")
+        el[lay.ELAW_A], el[lay.ELAW_B] = a, b
+
+
 class ChamberRotation(EffectSpec):
     name, kind, chain = "chamber_rotation", "static", 0  # first: it rebuilds the section
     doc = "the whole chamber layout rotated about the axis (manufacturing)"
@@ -315,6 +398,39 @@ class ChamberRotation(EffectSpec):
         angle = float(params.get("angle_deg", 0.0))
         if angle:
             robot.rotate_chambers(angle)
+
+
+class GroupRotation(EffectSpec):
+    name, kind, chain = "group_rotation", "static", 1  # after chamber_rotation, which rebuilds the section
+    doc = ("each chamber group turned about the axis by its own angle (where each group was cast): the group's "
+           "fluid moment per bar turned by its angle. The section's second moments stay as laid out (the model's "
+           "section has no product of inertia to carry the change: about 1 % of the bending stiffness for one "
+           "group of the default layout turned by 5 degrees). Declared for robots of 3 groups. Three equal angles "
+           "are chamber_rotation for a layout of 3-fold symmetry, so a model holds one of the two (equal angles "
+           "are named chamber_rotation: fewer parameters)")
+    parameters = (Parameter("angles_deg", "degrees", (0.0, 0.0, 0.0), size=3),)
+    labels, lower, upper = ("angle_1_deg", "angle_2_deg", "angle_3_deg"), (-30.0,) * 3, (30.0,) * 3
+    scale, step, starts = (1.0,) * 3, (1e-3,) * 3, ((0.0, 0.0, 0.0),)
+    groups = 3
+    excludes = ("chamber_rotation",)
+
+    def to_params(self, x, r):
+        return {"angles_deg": [r(v, 4) for v in x]}
+
+    def from_params(self, p):
+        return list(p.get("angles_deg", [0.0, 0.0, 0.0]))
+
+    def apply_robot(self, params, robot):
+        a = np.radians(np.asarray(params.get("angles_deg", (0.0, 0.0, 0.0)), float).ravel())
+        if a.size != len(robot.gl):
+            raise InputError(f"effects.group_rotation.angles_deg = {np.degrees(a).tolist()}: one angle per chamber "
+                             f"group; this robot has {len(robot.gl)} groups (group_rotation is declared for robots "
+                             f"of {self.groups})")
+        gl = np.array(robot.gl, float)
+        c, s = np.cos(a), np.sin(a)
+        u, v = gl[:, 0].copy(), gl[:, 1].copy()
+        gl[:, 0], gl[:, 1] = c * u - s * v, s * u + c * v  # A_c (r x e3) turns with r
+        robot.gl = gl
 
 
 class RegulatorGain(EffectSpec):
@@ -329,6 +445,59 @@ class RegulatorGain(EffectSpec):
 
     def apply_robot(self, params, robot):
         robot.gain *= float(params.get("gain", 1.0))
+
+
+class GroupGain(EffectSpec):
+    name, kind, chain = "group_gain", "static", 2  # after chamber_rotation, which rebuilds the fluid loads
+    doc = ("each chamber group's delivered pressure = its own gain x commanded (a regulator per group off by a "
+           "factor): the group's fluid force and moment per bar multiplied by its gain; the modulus law still "
+           "reads the commanded pressure (x regulator_gain). Declared for robots of 3 groups. Three equal gains "
+           "are regulator_gain's common gain on the fluid loads, so a model holds one of the two (equal gains "
+           "are named regulator_gain: fewer parameters)")
+    parameters = (Parameter("gains", None, (1.0, 1.0, 1.0), size=3, rule={"gt": 0}),)
+    labels, lower, upper = ("gain_1", "gain_2", "gain_3"), (0.5,) * 3, (1.5,) * 3
+    scale, step, starts = (0.01,) * 3, (1e-5,) * 3, ((1.0, 1.0, 1.0),)
+    groups = 3
+    excludes = ("regulator_gain",)
+
+    def to_params(self, x, r):
+        return {"gains": [r(v, 5) for v in x]}
+
+    def from_params(self, p):
+        return list(p.get("gains", [1.0, 1.0, 1.0]))
+
+    def apply_robot(self, params, robot):
+        g = np.asarray(params.get("gains", (1.0, 1.0, 1.0)), float).ravel()
+        if g.size != len(robot.gfz):
+            raise InputError(f"effects.group_gain.gains = {g.tolist()}: one gain per chamber group; this robot has "
+                             f"{len(robot.gfz)} groups (group_gain is declared for robots of {self.groups})")
+        robot.gfz = robot.gfz * g
+        robot.gl = robot.gl * g[:, None]
+
+
+class MountTilt(EffectSpec):
+    name, kind, chain = "mount_tilt", "static", 1
+    doc = ("the robot mounted tilted: gravity in the base frame is the configured vector turned by the rotation "
+           "vector (about_x_deg, about_y_deg, 0); every weight follows it (the rod's, tip masses', hung loads')")
+    parameters = (Parameter("about_x_deg", "degrees", 0.0), Parameter("about_y_deg", "degrees", 0.0))
+    labels, lower, upper = ("about_x_deg", "about_y_deg"), (-30.0, -30.0), (30.0, 30.0)
+    scale, step, starts = (1.0, 1.0), (1e-3, 1e-3), ((0.0, 0.0),)
+    alike = {"sensor_offset": "a small tilt moves the unpressurised tip sideways as an offset would; bending sweeps "
+                              "to large angles separate them (the sideways sag changes with the pose, an offset "
+                              "does not), as does a 20 g load hung from the tip at p = (0, 0, 0)"}
+
+    def to_params(self, x, r):
+        return {"about_x_deg": r(x[0], 4), "about_y_deg": r(x[1], 4)}
+
+    def from_params(self, p):
+        return [float(p.get("about_x_deg", 0.0)), float(p.get("about_y_deg", 0.0))]
+
+    def apply_robot(self, params, robot):
+        a = np.radians([float(params.get("about_x_deg", 0.0)), float(params.get("about_y_deg", 0.0)), 0.0])
+        if np.any(a):
+            from .geometry import exp_so3
+
+            robot.gravity = exp_so3(a) @ np.asarray(robot.gravity, float).reshape(3)
 
 
 class TipMass(EffectSpec):
@@ -427,6 +596,34 @@ class ActuationLag(EffectSpec):
         return lag_filter(x, timing.t, timing.start, timing.rest, float(params["tau_s"]), timing.target)
 
 
+class PressureHysteresis(EffectSpec):
+    name, kind, stage, chain = "pressure_hysteresis", "time", "pressure", 1  # after actuation_lag
+    doc = ("a dead band of each group's delivered pressure (a play operator: rate-independent): the delivered "
+           "pressure moves only once the pressure given is width_bar / 2 away, and then follows it at that "
+           "distance, so a dwell approached from below is delivered width_bar / 2 low and one approached from "
+           "above width_bar / 2 high (valve or diaphragm friction)")
+    parameters = (Parameter("width_bar", "bar", 0.0, rule={"ge": 0}),)
+    labels, lower, upper, scale, step = ("width_bar",), (0.0,), (0.4,), (0.01,), (1e-5,)
+    starts = ((0.0,), (0.02,), (0.08,))
+    alike = {"actuation_lag": "both leave the tip behind the motion; a lag only until the dwell settles, the dead "
+                              "band for good: the settled tip at one pressure approached from below and from "
+                              "above (an up-and-down sweep) separates them"}
+
+    def to_params(self, x, r):
+        return {"width_bar": r(x[0], 5)}
+
+    def advance(self, params, state, x, dt):
+        h = 0.5 * float(params.get("width_bar", 0.0))
+        y = np.clip(state, x - h, x + h) if h > 0 else np.array(x, float)
+        return y, y
+
+    def filter_rows(self, params, x, timing):
+        h = 0.5 * float(params.get("width_bar", 0.0))
+        if timing is None or h <= 0:
+            return x
+        return play_filter(x, timing.start, timing.rest, h)
+
+
 class ViscoelasticCreep(EffectSpec):
     name, kind, stage = "viscoelastic_creep", "time", "deflection"
     doc = ("rate-dependent softening: the tip deflection d (from the rest pose) becomes d + fraction * z, "
@@ -482,6 +679,15 @@ def in_chain(effects: dict, kind: str, stage: str | None = None) -> list[tuple[E
     chosen = [(s, effects[n]) for n, s in EFFECTS.items()
               if n in effects and s.kind == kind and (stage is None or s.stage == stage)]
     return sorted(chosen, key=lambda sp: sp[0].chain)
+
+
+def excluded_by(names) -> set:
+    """Effects that cannot join a model holding `names` (an effect one of them already contains, either way)."""
+    out = set()
+    for n in names:
+        out |= set(EFFECTS[n].excludes)
+        out |= {m for m, s in EFFECTS.items() if n in s.excludes}
+    return out
 
 
 def trade_off_note(a: str, b: str, n_groups: int = 3) -> str | None:
@@ -583,6 +789,19 @@ def _creep_filter(d, t, start, rest, tau):
     return z
 
 
+def _play_filter(u, start, rest, h):
+    n, G = u.shape
+    y = np.empty_like(u)
+    for i in range(n):
+        for g in range(G):
+            if start[i]:
+                prev = 0.0 if rest[i] else u[i, g]  # a run from rest starts vented; else the first row is settled
+            else:
+                prev = y[i - 1, g]
+            y[i, g] = min(max(prev, u[i, g] - h), u[i, g] + h)
+    return y
+
+
 _compiled = {}
 
 
@@ -607,3 +826,13 @@ def creep_filter(d, t, start, rest, tau: float) -> np.ndarray:
     return _compiled["creep"](np.ascontiguousarray(d, float), np.ascontiguousarray(t, float),
                               np.ascontiguousarray(start, np.bool_), np.ascontiguousarray(rest, np.bool_),
                               float(tau))
+
+
+def play_filter(u, start, rest, half_width: float) -> np.ndarray:
+    """Pressures after a play operator of half width `half_width` [bar] (rows in time order): each row's
+    output is the previous output clipped to within half_width of the row's input. Exact for inputs
+    monotone between rows (a first-order regulator's approach to each command), as the rig's is."""
+    if "play" not in _compiled:
+        _compiled["play"] = _njit(_play_filter)
+    return _compiled["play"](np.ascontiguousarray(u, float), np.ascontiguousarray(start, np.bool_),
+                             np.ascontiguousarray(rest, np.bool_), float(half_width))

@@ -155,7 +155,10 @@ def test_all_effects_load():
                "modulus_offset": {"delta_kpa": -30}, "chamber_rotation": {"angle_deg": 5},
                "regulator_gain": {"gain": 0.95}, "tip_mass": {"grams": 0}, "actuation_lag": {"tau_s": 0.2},
                "viscoelastic_creep": {"tau_s": 4.0, "fraction": 0.0}, "stiffness_scale": {"factor": 2.5},
-               "axial_stiffness_scale": {"factor": 1.5}, "tip_offset": {"offset_mm": [0, 0, 8]}}
+               "axial_stiffness_scale": {"factor": 1.5}, "tip_offset": {"offset_mm": [0, 0, 8]},
+               "group_gain": {"gains": [1.0, 0.9, 1.05]}, "mount_tilt": {"about_x_deg": 1.5, "about_y_deg": -2},
+               "sensor_scale": {"factor": 1.01}, "modulus_shape": {"high_kpa": -20},
+               "group_rotation": {"angles_deg": [0, 4, -2]}, "pressure_hysteresis": {"width_bar": 0.05}}
     cfg = robot_config_from_dict(with_value(("effects",), effects))
     assert cfg.effects["sensor_offset"] == {"offset_mm": [1.0, -2.0, 0.5]}
     assert set(cfg.effects) == set(effects) == set(config.EFFECT_PARAMETERS)

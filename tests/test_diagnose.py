@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from softcli.analysis.diagnose import diagnose, report_text
-from softcli.effects import NAMES
+from softcli.effects import EFFECTS, NAMES
 from softcli.config import load_robot_config
 from softcli.errors import InputError
 from softcli.experiments.runner import run_experiment
@@ -226,7 +226,7 @@ def test_points_csv_without_time_finds_static_effects_only(bench):
     _, pts = bench.get("modulus_offset", {"modulus_offset": REALISTIC["modulus_offset"]})
     res = diagnose(pts)
     assert not res["time_effects_tried"]
-    assert {c["name"] for c in res["candidates"]} == set(NAMES) - {"actuation_lag", "viscoelastic_creep"}
+    assert {c["name"] for c in res["candidates"]} == {n for n in NAMES if EFFECTS[n].kind != "time"}
     assert [e["name"] for e in res["effects"]] == ["modulus_offset"]
     assert rel_error("modulus_offset", res["effects"][0]["parameters"], REALISTIC["modulus_offset"]) < 0.15
 

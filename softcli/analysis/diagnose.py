@@ -13,8 +13,12 @@ file from anywhere) and the robot config. The steps:
 3. **Candidates**: every effect of the vocabulary (softcli.effects), each fitted by
    scipy's least_squares over its parameters on top of the current model; every evaluation solves
    the statics of all rows with the batched solver (static effects), or filters the pressures /
-   deflections along `t` first (actuation_lag, viscoelastic_creep, tried only when the data has
-   time and dwells with several samples), or transforms the solved tips (sensor effects).
+   deflections along `t` first (actuation_lag, pressure_hysteresis, viscoelastic_creep, tried only
+   when the data has time and dwells with several samples), or transforms the solved tips (sensor
+   effects). In the first round a family of one starting point is fitted only if the residual loads
+   on its sensitivity (a score test, z >= SCREEN_Z); the others are listed as screened. Families
+   that contain one another (group_gain and regulator_gain, group_rotation and chamber_rotation)
+   never share a model.
 4. **Held-out error**: the rows are split by condition (trajectory, bending sweep), or into
    contiguous blocks; each fold is refitted without its rows (Gauss-Newton steps from the full fit
    with its Jacobian) and predicts them.
@@ -62,6 +66,7 @@ MAX_FIT_ROWS = 20000
 HELDOUT = ("condition", "contiguous")
 TRIPLET_BEND = 0.3  # noise floor without repeats: |P_c - 2 P_m + P_a| <= 0.3 x the step (equally spaced, on a line)
 PARTIAL_EXCESS = math.sqrt(1.2**2 - 1)  # "partly explained": held-out RMSE after > 1.2 x the noise floor
+SCREEN_Z = 2.0     # round 1: a family of one starting point whose score test z at the model is below this is not fitted
 CONFOUND_MIN = 0.8  # an effect whose change of the tips is >= 80 % a lag's (row order) is not named without measured pressures
 
 
@@ -327,6 +332,7 @@ class Evaluator:
         self._max_cached = int(min(48, max(4, 4e8 // (96 * max(data.n, 1)))))  # <= ~400 MB of solves
         self.solves = 0
         self.unconverged = 0
+        self._weight_rows = None
 
     def model(self, static: dict):
         from ..config import robot_config_from_dict
@@ -382,7 +388,7 @@ class Evaluator:
         mask = D.valid if rows is None else rows
         need = np.flatnonzero(np.ones(D.n, bool) if (deflection_filters and dyn) else mask)
         model = self.model(static)
-        tips, rots = self._tips(model, pressure_filters, timing, need, self._loads_in_base(effects))
+        tips, rots = self._tips(model, pressure_filters, timing, need, self._loads_in_base(effects, model))
         tips = model.tracked_point(tips, rots)
         if deflection_filters:
             rest = self._rest_tip(model, static)
@@ -394,17 +400,42 @@ class Evaluator:
             tips, rots = effect.to_measured(params, tips, rots)
         return tips, rots
 
-    def _loads_in_base(self, effects: dict):
-        """(key, loads): the known tip loads turned from the measurement frame into the base frame by
-        the sensor effects that turn vectors (frame_rotation), and what that depends on."""
+    def _loads_in_base(self, effects: dict, model=None):
+        """(key, loads): the known tip loads in the base frame, and what they depend on. A load along
+        the configured gravity is a hung weight: it hangs along the candidate model's gravity (which
+        mount_tilt turns), as the rig hangs it, and no sensor effect turns it; every other load is
+        turned from the measurement frame into the base frame by the sensor effects that turn vectors
+        (frame_rotation)."""
         if self.data.force is None:
             return (), None
         turning = [(e, p) for e, p in fx.in_chain(effects, "sensor")
                    if type(e).load_to_base is not fx.EffectSpec.load_to_base]
         F = self.data.force
+        weight = self._weights()
         for effect, params in reversed(turning):
             F = effect.load_to_base(params, F)
-        return tuple(_key({e.name: p}) for e, p in turning), F
+        key = tuple(_key({e.name: p}) for e, p in turning)
+        if weight.any():
+            g_nom = self._gravity_configured()
+            g = g_nom if model is None else np.asarray(model.gravity_m_s2, float)
+            F = np.where(weight[:, None], np.linalg.norm(self.data.force, axis=1)[:, None] / np.linalg.norm(g_nom)
+                         * g[None, :], F)
+            key += (("gravity", tuple(np.round(g, 15))),)
+        return key, F
+
+    def _gravity_configured(self) -> np.ndarray:
+        from ..units import gravity_vector
+
+        return gravity_vector((self.cfg_dict.get("robot") or {}).get("gravity_m_s2", gravity_vector()))
+
+    def _weights(self) -> np.ndarray:
+        """(n,) bool: rows whose known load points along the configured gravity (a hung weight)."""
+        if self._weight_rows is None:
+            F = self.data.force
+            g = self._gravity_configured()
+            nF, ng = np.linalg.norm(F, axis=1), float(np.linalg.norm(g))
+            self._weight_rows = (nF > 0) & (ng > 0) & (F @ g >= (1 - 1e-6) * nF * max(ng, 1e-300))
+        return self._weight_rows
 
     def _tips(self, model, pressure_filters, timing, need, loads):
         """The model's rod ends and rotations at the rows `need` (cached by what the statics depend
@@ -502,7 +533,10 @@ class Fitter:
 
     def residual(self, names, x, rows=None):
         rows = self.rows if rows is None else rows
-        pred, _ = self.ev.predict(self.effects_of(names, x), rows)
+        try:
+            pred, _ = self.ev.predict(self.effects_of(names, x), rows)
+        except InputError:  # parameters the model refuses (E(p) <= 0 somewhere): as far off as can be
+            pred = np.full((self.ev.data.n, 3), np.nan)
         r = ((pred[rows] - self.meas[rows]) * 1e3).ravel()
         return np.nan_to_num(r, nan=1e3, posinf=1e3, neginf=-1e3), pred
 
@@ -1229,7 +1263,8 @@ class Diagnosis:
         """Every effect of the registry that the data can show: time effects need dwells in time, and
         those acting on the delivered pressure (actuation_lag) measured pressures as the input."""
         unident = set(fx.of_kind("time", "pressure")) if not self.lag_identifiable else set()
-        return [n for n in fx.NAMES if (fx.EFFECTS[n].kind != "time" or self.data.dynamic_ok) and n not in unident]
+        return [n for n in fx.NAMES if (fx.EFFECTS[n].kind != "time" or self.data.dynamic_ok) and n not in unident
+                and fx.EFFECTS[n].usable(self.evaluator.cfg_dict, self.data.G)]
 
     # ---- a lag the data cannot identify ---------------------------------------------------------------
     def motion_signature(self, fit: Fit) -> np.ndarray | None:
@@ -1313,8 +1348,57 @@ class Diagnosis:
         self.fitter.crossval(fit)
         return fit, self._compare(current, fit, fx.EFFECTS[name].size)
 
+    def score_screen(self, current: Fit, pool: list[str]) -> dict:
+        """Round 1: {family: z} of the families of one starting point whose sensitivity at `current` the
+        residual does not load on (a score test, as `residual_scores`, z < SCREEN_Z): no fit of theirs
+        could lower the held-out error by the Z_MIN it takes, so they are not fitted (that keeps the
+        cost of a larger vocabulary near that of its Jacobian columns)."""
+        if SCREEN_Z is None:
+            return {}
+        from scipy.stats import chi2, norm
+
+        F = self.fitter
+        m = int(self.rows.sum())
+        sig = np.tile(np.maximum(self.noise.per_axis_mm, 1e-6), m)
+        r0 = current.r if current.r is not None else F.residual(current.names, current.x)[0]
+        r = r0 / sig
+        J0 = current.J / sig[:, None] if current.J is not None and current.J.size else None
+        Q0 = np.linalg.qr(J0)[0] if J0 is not None else None
+        out = {}
+        for n in pool:
+            s = fx.EFFECTS[n]
+            if len(s.starts) != 1:  # several starting points: a nonlinear family, fitted always
+                continue
+            names = current.names + (n,)
+            lo, hi = F.bounds(names)
+            x = np.clip(np.concatenate([current.x, s.neutral()]), lo, hi)
+            try:
+                Jf = F.jacobian(names, x, r0, cols=np.arange(current.x.size, current.x.size + s.size)) / sig[:, None]
+            except Exception:  # noqa: BLE001 - a family the model cannot evaluate here is fitted as usual
+                continue
+            if Q0 is not None:
+                Jf = Jf - Q0 @ (Q0.T @ Jf)
+            if not np.any(np.abs(Jf) > 0):
+                out[n] = 0.0
+                continue
+            pr = Jf @ np.linalg.lstsq(Jf, r, rcond=1e-10)[0]
+            z = float(norm.isf(max(chi2.sf(float(pr @ pr), s.size), 1e-300)))
+            if z < SCREEN_Z:
+                out[n] = z
+        return out
+
+    def not_fitted(self, current: Fit, name: str, z: float):
+        """(fit, comparison) of a family screened out: `current` with it at its neutral value."""
+        x = np.concatenate([current.x, fx.EFFECTS[name].neutral()])
+        f = Fit(current.names + (name,), x, self.fitter.effects_of(current.names + (name,), x), current.pred,
+                current.rmse_mm, current.rss, current.nres, heldout=current.heldout,
+                heldout_rmse_mm=current.heldout_rmse_mm)
+        return f, {"score": 0.0, "z": float("nan"), "delta_bic": float("nan"), "screened": True, "score_z": z}
+
     def run_round(self, current: Fit, pool: list[str], first_round: bool) -> Round:
-        results = [(n, *self.fit_candidate(current, n, first_round)) for n in pool]
+        screened = self.score_screen(current, pool) if first_round else {}
+        results = [(n, *(self.not_fitted(current, n, screened[n]) if n in screened else
+                         self.fit_candidate(current, n, first_round))) for n in pool]
         results.sort(key=lambda r: -r[2]["score"])
         table = [{"name": n, "rmse_mm": _f(f.rmse_mm), "score": _f(m["score"]),
                   "heldout_rmse_mm": _f(f.heldout_rmse_mm), "heldout_rmse_before_mm": _f(current.heldout_rmse_mm),
@@ -1395,7 +1479,8 @@ class Diagnosis:
         then `reconsider` the effects that pull the same way, jointly in the final model."""
         current = nominal
         for step in range(2 * max(0, int(max_effects))):
-            pool = [n for n in self.candidate_pool() if n not in current.names]
+            shut = fx.excluded_by(current.names)  # one of a pair that contains the other (group_gain, regulator_gain)
+            pool = [n for n in self.candidate_pool() if n not in current.names and n not in shut]
             if len(current.names) >= max_effects or not pool:
                 break
             if step > 0 and current is not nominal and self.at_noise_floor(current):
@@ -1420,7 +1505,9 @@ class Diagnosis:
         for name in list(current.names):
             if name not in current.names:
                 continue
-            for alt in [a for a in fx.NAMES if a in pool and a not in current.names and fx.trade_off_note(name, a)]:
+            others = [x for x in current.names if x != name]
+            for alt in [a for a in fx.NAMES if a in pool and a not in current.names and fx.trade_off_note(name, a)
+                        and a not in fx.excluded_by(others)]:
                 names = tuple(alt if x == name else x for x in current.names)
                 start = self.fitter.start_vector(names, current)
                 fit = self.fitter.fit(names, start, new=alt)

@@ -24,8 +24,11 @@ holding_rmse         the same under the entry's load, which the commanding model
 bending_angle_error  mean |theta_commanding - theta_candidate| over one group (single) or two groups
                      at equal pressure (dual), every group or pair, at step_bar .. pressures_max_bar.
 
-The candidate's sensor effects (sensor_offset, frame_rotation) act on every measured tip; its
-static effects are the robot model's own. Dynamic effects do not change a steady state.
+The candidate's sensor effects (softcli.effects' sensor chain: frame_rotation, sensor_scale,
+sensor_offset) act on every measured tip; its static effects are the robot model's own, its one
+gravity vector included (mount_tilt turns it): every known weight, in compliance and holding
+entries alike, is weighed along it as the rig weighs it (rig.base.Load). Dynamic effects do not
+change a steady state.
 """
 from __future__ import annotations
 
@@ -37,11 +40,10 @@ from collections import OrderedDict
 import numpy as np
 
 from ..config import load_robot_config, robot_config_from_dict
+from .. import effects as fx
 from ..errors import InputError
-from ..geometry import rot_z
 from ..model import RobotModel
 from ..rig.base import Load
-from ..units import G_ACC
 
 __all__ = ["Simulator", "commanding_config"]
 
@@ -74,17 +76,32 @@ def commanding_config(nominal: dict, entry) -> dict:
 
 
 class _Candidate:
-    """A candidate robot: its model and its tracker (sensor effects)."""
+    """A candidate robot: its model and its tracker (the sensor effects of softcli.effects, in chain order)."""
 
     def __init__(self, cfg_dict: dict):
         cfg = robot_config_from_dict(cfg_dict, "candidate robot")
         self.model = RobotModel(cfg)
-        eff = cfg.effects or {}
-        self.offset = np.asarray(eff.get("sensor_offset", {}).get("offset_mm", [0, 0, 0]), float) * 1e-3
-        self.R = rot_z(float(eff.get("frame_rotation", {}).get("yaw_deg", 0.0)))
+        self.sensor = fx.in_chain(cfg.effects or {}, "sensor")
 
     def measure(self, tips):
-        return np.asarray(tips) @ self.R.T + self.offset
+        pos = np.asarray(tips, float)
+        for effect, params in self.sensor:
+            pos = effect.to_measured(params, pos, None)[0]
+        return pos
+
+    def true_point(self, measured):
+        """The true tip of a measured one (the tracker undone)."""
+        pos = np.asarray(measured, float)
+        for effect, params in reversed(self.sensor):
+            pos = effect.from_measured(params, pos)
+        return pos
+
+    def load(self, kind: str, grams: float, direction=(1.0, 0.0, 0.0), point_m=(0.0, 0.0, 0.0)):
+        """tip -> force [N]: a known load weighed as the rig weighs it (rig.base.Load along this robot's
+        one gravity vector: a hung weight hangs along it, a string pulls with the weight's size)."""
+        L = Load(kind, grams=float(grams), direction=tuple(direction), point_m=tuple(point_m))
+        g = self.model.gravity_m_s2
+        return lambda tip: L.force(np.zeros(3) if tip is None else np.asarray(tip, float), 0.0, g)
 
 
 def _key(d: dict) -> str:
@@ -197,21 +214,14 @@ class Simulator:
 
     def _holding(self, e, cand):
         pts, P = self._waypoints_and_pressures(e)
-        w = e.load_g * 1e-3 * G_ACC
         L = e.load
+        # weighed as the rig weighs it: a hung weight along the candidate robot's one gravity vector
         if L.kind == "pulley_point":
-            point = np.asarray(L.point_m, float)
-
-            def load_fn(tip):
-                d = point - tip
-                n = np.linalg.norm(d)
-                return w * d / n if n > 1e-9 else np.zeros(3)
+            load_fn = cand.load("pulley_point", e.load_g, point_m=L.point_m)
+        elif L.kind == "pulley":
+            load_fn = cand.load("pulley", e.load_g, direction=L.direction)
         else:
-            const = (w * np.asarray(L.direction, float) / np.linalg.norm(L.direction)
-                     if L.kind == "pulley" else np.array([0.0, 0.0, w]))
-
-            def load_fn(tip):
-                return const
+            load_fn = cand.load("hanging", e.load_g)
         K = np.diag(np.asarray(e.gains_n_m, float))
         m = cand.model
         if not K.any():
@@ -228,9 +238,7 @@ class Simulator:
             return self._rmse_mm(cand.measure(tips), pts)
         ctl = self.commanding(e)
         # the load acts on the true tip, which is measured through the tracker: undo that for the string
-        Rinv = cand.R.T
-        tips = _seed_steady(ctl, cand, list(pts), K,
-                            [lambda meas: load_fn(Rinv @ (meas - cand.offset))] * len(pts))
+        tips = _seed_steady(ctl, cand, list(pts), K, [lambda meas: load_fn(cand.true_point(meas))] * len(pts))
         if tips is None:
             return math.nan
         return self._rmse_mm(tips, pts)

@@ -9,9 +9,11 @@ emulators) the simulation follows the wall clock on every call. Deterministic un
 Where each hidden effect acts is what its entry in softcli.effects says:
   static   the true robot (softcli.model builds it with them);
   time     "pressure" stage: after the regulator, before the chambers (actuation_lag, a second
-           first-order lag); "deflection" stage: on the tip deflection d from the unloaded rest pose
+           first-order lag; pressure_hysteresis, a dead band after it); "deflection" stage: on the tip deflection d from the unloaded rest pose
            (viscoelastic_creep: d + fraction*z, z a first-order low-pass copy of d);
-  sensor   the tracker (sensor_offset, frame_rotation: p_meas = Rz(yaw) p + offset).
+  sensor   the tracker (frame_rotation, sensor_scale, sensor_offset: p_meas = s Rz(yaw) p + offset).
+A static effect that turns the robot's gravity (mount_tilt) turns the hung loads too: they hang
+along the true robot's gravity vector.
 The regulator's own pressure reading is its belief (lagged command), so a regulator_gain error
 is hidden from the measured pressures, as it would be on a miscalibrated regulator.
 """
@@ -78,6 +80,7 @@ class SimRig(Rig):
         self._deflection_filters = in_chain(eff, "time", "deflection")
         self._sensor = in_chain(eff, "sensor")
         taus = [f.time_constant_s(p) for f, p in self._pressure_filters]
+        taus = [t for t in taus if t > 0]  # a filter without a time constant (a dead band) needs no substeps
         self._tau_act = min(taus) if taus else 0.0
         ob = self.cfg.obstacle
         self.obstacle_xy = np.array(ob.centre_m, float) if ob.enabled else None

@@ -56,6 +56,19 @@ def _sign(rng):
     return 1.0 if rng.random() < 0.5 else -1.0
 
 
+def _one_group(m, rng, neutral):
+    """A per-group parameter of magnitude m (group_gain, group_rotation): one group (drawn) off its
+    neutral value by +-m, the others at it."""
+    k = int(rng.integers(3))
+    return [float(neutral + (_sign(rng) * m if j == k else 0.0)) for j in range(3)]
+
+
+def _tilt(m, rng):
+    """mount_tilt of magnitude m [deg]: a tilt of m degrees about a horizontal axis drawn uniformly."""
+    a = rng.uniform(0.0, 2.0 * math.pi)
+    return {"about_x_deg": float(m * math.cos(a)), "about_y_deg": float(m * math.sin(a))}
+
+
 # effect -> (unit of the magnitude, magnitude -> parameters, parameters -> magnitude)
 MAGNITUDE = {
     "sensor_offset": ("mm", lambda m, r: {"offset_mm": [float(x) for x in m * _unit(r)]},
@@ -72,6 +85,14 @@ MAGNITUDE = {
     "stiffness_scale": ("|factor - 1|", lambda m, r: {"factor": 1.0 + _sign(r) * m}, lambda p: abs(p["factor"] - 1.0)),
     "axial_stiffness_scale": ("|factor - 1|", lambda m, r: {"factor": 1.0 + _sign(r) * m},
                               lambda p: abs(p["factor"] - 1.0)),
+    "group_gain": ("largest |gain - 1|", lambda m, r: {"gains": _one_group(m, r, 1.0)},
+                   lambda p: float(np.max(np.abs(np.asarray(p["gains"], float) - 1.0)))),
+    "mount_tilt": ("deg", lambda m, r: _tilt(m, r), lambda p: float(np.hypot(p["about_x_deg"], p["about_y_deg"]))),
+    "sensor_scale": ("|factor - 1|", lambda m, r: {"factor": 1.0 + _sign(r) * m}, lambda p: abs(p["factor"] - 1.0)),
+    "group_rotation": ("largest |angle| deg", lambda m, r: {"angles_deg": _one_group(m, r, 0.0)},
+                       lambda p: float(np.max(np.abs(p["angles_deg"])))),
+    "pressure_hysteresis": ("bar", lambda m, r: {"width_bar": m}, lambda p: p["width_bar"]),
+    "modulus_shape": ("kPa at p_max", lambda m, r: {"high_kpa": _sign(r) * m}, lambda p: abs(p["high_kpa"])),
 }
 
 
