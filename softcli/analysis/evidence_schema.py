@@ -262,7 +262,7 @@ def _check_pose(entry, where: str, p_max: float, n_groups: int) -> None:
         raise InputError(f"{where}: pressures_max_bar = {entry.pressures_max_bar:g} bar: allowed up to "
                          f"{p_max:g} bar (the robot's pressure_max_bar)")
     if isinstance(entry, (TrackingRmse, HoldingRmse)):
-        from ..experiments.paths import make_path
+        from ..paths import make_path
 
         try:
             make_path(entry.path.args())
