@@ -188,7 +188,7 @@ class Simulator:
     def _waypoints_and_pressures(self, e):
         key = ("ik", e.id)
         if key not in self._cache:
-            from ..experiments.paths import make_path
+            from ..paths import make_path
 
             pts = make_path(e.path.args())
             ctl = self.commanding(e)
