@@ -450,6 +450,7 @@ def _run_file(path: Path, kind: str | None, config, rig, rig_config, out, seed, 
     if dry_run:
         return _dry_run(exp, path, config, rig, rig_config, as_json, allow_unreachable)
     from .catalog import index_subscriber
+    from . import report as _report  # noqa: F401 - subscribes the report to finished runs (report=True)
     from .experiments.runner import run_experiment
 
     res = run_experiment(exp, str(path), config, rig, out, seed, resume,
@@ -866,6 +867,7 @@ def calibrate(
 ):
     """Bending tests, E(p) identification, absolute stiffness from known tip loads, Delta E refinement on the circle, cross-validation; writes the calibrated config."""
     from . import defaults
+    from . import report as _report  # noqa: F401 - subscribes the report to finished runs
     from .experiments.calibrate import calibrate as _calibrate
     from .experiments.kinds import get_kind
     from .overrides import load_with_overrides, overrides_of, split_arguments, tags_of

@@ -247,150 +247,140 @@ def choose_candidate(names_rows: list, n_parameters=None, seed: int = 0) -> dict
             "seed": seed}
 
 
-def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_offset",), *,
-        nominal_config=None, simulator: Simulator | None = None, max_nfev: int = 60) -> FitResult:
-    """Identify `effects` (names of the robot config's vocabulary) on top of `base_config` (None: the
-    nominal config) from the fit entries; predict the held-out ones before and after.
+class _FitProblem:
+    """The least-squares problem of `fit`: the fitted vector (start, bounds, scales, steps) of the
+    effects on top of the base config, the residuals of the fit entries and their Jacobian."""
 
-    Residuals are log(predicted / measured) of the fit entries; a number the candidate cannot produce
-    (no steady state) counts as FAILED_RESIDUAL. scipy's least_squares (trust region, bounds of each
-    effect's parameters, forward-difference Jacobian with steps of 1 % of each parameter's typical
-    size). Uncertainty: sqrt(diag(s^2 (J^T J)^-1)), s^2 = SSR / (m - n), in the effects' own
-    parameters (delta method); None when m <= n.
-    """
-    from scipy.optimize import least_squares
+    def __init__(self, base: dict, specs: list, sim, entries_fit: list):
+        self.base, self.specs, self.sim, self.entries_fit = base, specs, sim, entries_fit
+        self.sizes = [len(s.labels) for s in specs]
+        x0 = np.concatenate([np.asarray(s.from_params(base["effects"].get(s.name, {})), float)
+                             if s.name in base["effects"] else np.asarray(s.neutral, float) for s in specs]) \
+            if specs else np.zeros(0)
+        self.lo = np.concatenate([s.lower for s in specs]) if specs else np.zeros(0)
+        self.hi = np.concatenate([s.upper for s in specs]) if specs else np.zeros(0)
+        scale = np.concatenate([s.scale for s in specs]) if specs else np.zeros(0)
+        self.x0 = np.clip(x0, self.lo, self.hi)
+        self.meas_fit = np.array([e.value for e in entries_fit])
+        # finite-difference steps: the registry's, but not below 1 % of the typical size (the fixed points
+        # of the gain rows are solved to FIXED_POINT_ACCEPT_M, which a smaller step would see as noise)
+        self.steps = np.maximum(np.concatenate([s.step for s in specs]) if specs else np.zeros(0), 1e-2 * scale)
+        # least_squares' x_scale: the typical size, or a twentieth of the bounds' span if larger
+        self.span = np.maximum(scale, 0.05 * (self.hi - self.lo))
 
-    entries_fit, entries_heldout = list(entries_fit), list(entries_heldout)
-    for e in entries_fit + entries_heldout:
-        if e.kind not in FITTABLE:
-            raise InputError(f"evidence {e.id!r}: kind {e.kind} is context only and cannot be fitted or predicted")
-    if not entries_fit:
-        raise InputError("fit: no entries to fit (the fit set is empty)")
-    nominal = load_robot_config(None) if nominal_config is None else (
-        nominal_config if hasattr(nominal_config, "to_dict") else robot_config_from_dict(nominal_config))
-    sim = simulator or Simulator(nominal)
-    base = copy.deepcopy(nominal.to_dict() if base_config is None else (
-        base_config.to_dict() if hasattr(base_config, "to_dict") else robot_config_from_dict(base_config).to_dict()))
-    specs = effect_specs(list(effects))
-    sizes = [len(s.labels) for s in specs]
-    x0 = np.concatenate([np.asarray(s.from_params(base["effects"].get(s.name, {})), float)
-                         if s.name in base["effects"] else np.asarray(s.neutral, float) for s in specs]) \
-        if specs else np.zeros(0)
-    lo = np.concatenate([s.lower for s in specs]) if specs else np.zeros(0)
-    hi = np.concatenate([s.upper for s in specs]) if specs else np.zeros(0)
-    scale = np.concatenate([s.scale for s in specs]) if specs else np.zeros(0)
-    x0 = np.clip(x0, lo, hi)
-    n_x = len(x0)
-
-    def config_of(x) -> dict:
-        d = copy.deepcopy(base)
+    def config_of(self, x) -> dict:
+        d = copy.deepcopy(self.base)
         k = 0
-        for s, n in zip(specs, sizes):
+        for s, n in zip(self.specs, self.sizes):
             d["effects"][s.name] = s.to_params(x[k:k + n])
             k += n
         return d
 
-    meas_fit = np.array([e.value for e in entries_fit])
-
-    def preds(entries, x):
+    def preds(self, entries, x):
         try:
-            cfg = config_of(x)
-            return sim.predict_many(entries, cfg)
+            cfg = self.config_of(x)
+            return self.sim.predict_many(entries, cfg)
         except SoftcliError:  # e.g. a modulus made non-positive: nothing this candidate can predict
             return np.full(len(entries), math.nan)
 
-    def residuals(x):
-        return _log_ratios(preds(entries_fit, x), meas_fit)
+    def residuals(self, x):
+        return _log_ratios(self.preds(self.entries_fit, x), self.meas_fit)
 
-    # finite-difference steps: the registry's, but not below 1 % of the typical size (the fixed points
-    # of the gain rows are solved to FIXED_POINT_ACCEPT_M, which a smaller step would see as noise)
-    steps = np.maximum(np.concatenate([s.step for s in specs]) if specs else np.zeros(0), 1e-2 * scale)
-    # least_squares' x_scale: the typical size, or a twentieth of the bounds' span if larger
-    span = np.maximum(scale, 0.05 * (hi - lo))
-
-    def jac(x, r0=None):
-        r0 = residuals(x) if r0 is None else r0
+    def jac(self, x, r0=None):
+        r0 = self.residuals(x) if r0 is None else r0
         J = np.empty((len(r0), len(x)))
         for j in range(len(x)):
-            h = steps[j] if x[j] + steps[j] <= hi[j] else -steps[j]
+            h = self.steps[j] if x[j] + self.steps[j] <= self.hi[j] else -self.steps[j]
             xj = x.copy()
             xj[j] += h
-            J[:, j] = (residuals(xj) - r0) / h
+            J[:, j] = (self.residuals(xj) - r0) / h
         return J
 
-    before_fit = preds(entries_fit, base_x := x0.copy())
-    notes = []
-    if specs:
-        # an RMSE is |a distance|: its log has a cusp where the distance vanishes (e.g. at a nominal
-        # start that tracks exactly), and an effect such as a stiffness factor of 3 lies far from its
-        # neutral value in the registry's typical sizes. So the starts are: neutral, and the result of
-        # two passes of a coordinate search over a coarse grid spanning each parameter's bounds
-        # (COARSE_FRACTIONS of the way to each bound; geometric for a positive multiplicative one)
-        starts = [x0]
-        xc, cc = x0.copy(), float(np.sum(residuals(x0) ** 2))
+    def starts(self) -> list:
+        """Neutral, and the result of two passes of a coordinate search over a coarse grid spanning each
+        parameter's bounds (COARSE_FRACTIONS of the way to each bound; geometric for a positive
+        multiplicative one). An RMSE is |a distance|: its log has a cusp where the distance vanishes
+        (e.g. at a nominal start that tracks exactly), and an effect such as a stiffness factor of 3
+        lies far from its neutral value in the registry's typical sizes."""
+        x0 = self.x0
+        out = [x0]
+        xc, cc = x0.copy(), float(np.sum(self.residuals(x0) ** 2))
         for _ in range(2):
-            for j in range(n_x):
-                for v in _coarse_values(x0[j], lo[j], hi[j]):
+            for j in range(len(x0)):
+                for v in _coarse_values(x0[j], self.lo[j], self.hi[j]):
                     xt = xc.copy()
                     xt[j] = v
-                    ct = float(np.sum(residuals(xt) ** 2))
+                    ct = float(np.sum(self.residuals(xt) ** 2))
                     if ct < cc:
                         xc, cc = xt, ct
         if np.any(xc != x0):
-            starts.append(xc)
-        best = None
-        nfev = 0
-        for xs in starts:
-            sol = least_squares(residuals, xs, jac=lambda x: jac(x), bounds=(lo, hi), x_scale=span,
-                                method="trf", max_nfev=max_nfev)
+            out.append(xc)
+        return out
+
+    def solve(self, max_nfev: int):
+        """(x, success, message, nfev): scipy's least_squares (trust region, the bounds) from each start,
+        the lowest cost kept."""
+        from scipy.optimize import least_squares
+
+        best, nfev = None, 0
+        for xs in self.starts():
+            sol = least_squares(self.residuals, xs, jac=lambda x: self.jac(x), bounds=(self.lo, self.hi),
+                                x_scale=self.span, method="trf", max_nfev=max_nfev)
             nfev += int(sol.nfev)
             if best is None or sol.cost < best.cost:
                 best = sol
-        x, success, message = best.x, bool(best.success), str(best.message)
-    else:
-        x, success, message, nfev = x0, True, "no effects to fit", 0
-    r = residuals(x)
-    m, n = len(r), len(x)
-    unc = [None] * n
-    if n and m > n:
-        J = jac(x, r)
-        s2 = float(np.sum(r ** 2) / (m - n))
-        try:
-            cov = s2 * np.linalg.pinv(J.T @ J)
-            unc = list(np.sqrt(np.clip(np.diag(cov), 0, None)))
-        except np.linalg.LinAlgError:
-            notes.append("the Jacobian is singular at the solution: no uncertainty")
-    elif n:
-        notes.append(f"{m} numbers for {n} parameters: no residual variance, no uncertainty")
-    eff_out, k = [], 0
-    for s, size in zip(specs, sizes):
-        xs = x[k:k + size]
-        params = s.to_params(xs)
-        # delta method: each parameter's change for a 1-sigma change of each vector entry
-        flat0 = [v for _, v in _flat(params)]
-        var = np.zeros(len(flat0))
-        if all(u is not None for u in unc[k:k + size]):
-            for j in range(size):
-                xj = xs.copy()
-                xj[j] += unc[k + j] if unc[k + j] > 0 else 0.0
-                d = np.array([v for _, v in _flat(s.to_params(xj))]) - np.array(flat0)
-                var += d ** 2
-            u_flat = list(np.sqrt(var))
-        else:
-            u_flat = [None] * len(flat0)
-        u_params, i = {}, 0
-        for key, val in params.items():
-            if isinstance(val, (list, tuple)):
-                u_params[key] = u_flat[i:i + len(val)]
-                i += len(val)
+        return best.x, bool(best.success), str(best.message), nfev
+
+    def uncertainty(self, x, r, notes: list) -> list:
+        """1-sigma of each vector entry: sqrt(diag(s^2 (J^T J)^-1)), s^2 = SSR / (m - n); None when m <= n."""
+        m, n = len(r), len(x)
+        unc = [None] * n
+        if n and m > n:
+            J = self.jac(x, r)
+            s2 = float(np.sum(r ** 2) / (m - n))
+            try:
+                cov = s2 * np.linalg.pinv(J.T @ J)
+                unc = list(np.sqrt(np.clip(np.diag(cov), 0, None)))
+            except np.linalg.LinAlgError:
+                notes.append("the Jacobian is singular at the solution: no uncertainty")
+        elif n:
+            notes.append(f"{m} numbers for {n} parameters: no residual variance, no uncertainty")
+        return unc
+
+    def effects_out(self, x, unc) -> list:
+        """[{"name", "parameters", "uncertainty"}] of the fitted effects, the uncertainty carried into each
+        effect's own parameters by the delta method (each parameter's change for a 1-sigma change of each
+        vector entry)."""
+        out, k = [], 0
+        for s, size in zip(self.specs, self.sizes):
+            xs = x[k:k + size]
+            params = s.to_params(xs)
+            flat0 = [v for _, v in _flat(params)]
+            var = np.zeros(len(flat0))
+            if all(u is not None for u in unc[k:k + size]):
+                for j in range(size):
+                    xj = xs.copy()
+                    xj[j] += unc[k + j] if unc[k + j] > 0 else 0.0
+                    d = np.array([v for _, v in _flat(s.to_params(xj))]) - np.array(flat0)
+                    var += d ** 2
+                u_flat = list(np.sqrt(var))
             else:
-                u_params[key] = u_flat[i]
-                i += 1
-        eff_out.append({"name": s.name, "parameters": params, "uncertainty": u_params})
-        k += size
-    after_fit = preds(entries_fit, x)
-    before_held = preds(entries_heldout, base_x) if entries_heldout else np.zeros(0)
-    after_held = preds(entries_heldout, x) if entries_heldout else np.zeros(0)
+                u_flat = [None] * len(flat0)
+            u_params, i = {}, 0
+            for key, val in params.items():
+                if isinstance(val, (list, tuple)):
+                    u_params[key] = u_flat[i:i + len(val)]
+                    i += len(val)
+                else:
+                    u_params[key] = u_flat[i]
+                    i += 1
+            out.append({"name": s.name, "parameters": params, "uncertainty": u_params})
+            k += size
+        return out
+
+
+def _fit_rows(entries_fit, entries_heldout, before_fit, after_fit, before_held, after_held) -> list:
+    """One row per number: measured, predicted before and after, and their ratios to the measurement."""
     rows = []
     for role, es, b, a in (("fit", entries_fit, before_fit, after_fit),
                            ("heldout", entries_heldout, before_held, after_held)):
@@ -398,6 +388,12 @@ def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_off
             rows.append({"id": e.id, "kind": e.kind, "group": e.group, "role": role, "unit": e.unit,
                          "measured": float(e.value), "before": float(pb), "after": float(pa),
                          "ratio_before": float(pb / e.value), "ratio_after": float(pa / e.value)})
+    return rows
+
+
+def _fit_result(rows, eff_out, config, success, message, nfev, notes, r, x) -> FitResult:
+    """The FitResult of the rows: the gaps (fit and held out, before and after, their parts apart) and
+    the rows left unexplained (ratio after outside x/÷ UNEXPLAINED_FACTOR)."""
 
     def gap(role, key):
         rr = [r_ for r_ in rows if r_["role"] == role]
@@ -410,9 +406,49 @@ def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_off
     return FitResult(effects=eff_out, rows=rows,
                      gap_before={"fit": parts["fit", "before"]["gap"], "heldout": parts["heldout", "before"]["gap"]},
                      gap_after={"fit": parts["fit", "after"]["gap"], "heldout": parts["heldout", "after"]["gap"]},
-                     unexplained=unexplained, config=config_of(x), success=success, message=message,
+                     unexplained=unexplained, config=config, success=success, message=message,
                      nfev=nfev, notes=notes, gap_parts={f"{role}_{key}": v for (role, key), v in parts.items()},
                      cost=float(np.sum(r ** 2)), x=[float(v) for v in x])
+
+
+def fit(entries_fit, entries_heldout=(), base_config=None, effects=("modulus_offset",), *,
+        nominal_config=None, simulator: Simulator | None = None, max_nfev: int = 60) -> FitResult:
+    """Identify `effects` (names of the robot config's vocabulary) on top of `base_config` (None: the
+    nominal config) from the fit entries; predict the held-out ones before and after.
+
+    Residuals are log(predicted / measured) of the fit entries; a number the candidate cannot produce
+    (no steady state) counts as FAILED_RESIDUAL. scipy's least_squares (trust region, bounds of each
+    effect's parameters, forward-difference Jacobian with steps of 1 % of each parameter's typical
+    size). Uncertainty: sqrt(diag(s^2 (J^T J)^-1)), s^2 = SSR / (m - n), in the effects' own
+    parameters (delta method); None when m <= n. The pieces are _FitProblem's (the vector, residuals,
+    starts, solve, uncertainty), _fit_rows and _fit_result.
+    """
+    entries_fit, entries_heldout = list(entries_fit), list(entries_heldout)
+    for e in entries_fit + entries_heldout:
+        if e.kind not in FITTABLE:
+            raise InputError(f"evidence {e.id!r}: kind {e.kind} is context only and cannot be fitted or predicted")
+    if not entries_fit:
+        raise InputError("fit: no entries to fit (the fit set is empty)")
+    nominal = load_robot_config(None) if nominal_config is None else (
+        nominal_config if hasattr(nominal_config, "to_dict") else robot_config_from_dict(nominal_config))
+    sim = simulator or Simulator(nominal)
+    base = copy.deepcopy(nominal.to_dict() if base_config is None else (
+        base_config.to_dict() if hasattr(base_config, "to_dict") else robot_config_from_dict(base_config).to_dict()))
+    problem = _FitProblem(base, effect_specs(list(effects)), sim, entries_fit)
+    base_x = problem.x0.copy()
+    before_fit = problem.preds(entries_fit, base_x)
+    notes = []
+    if problem.specs:
+        x, success, message, nfev = problem.solve(max_nfev)
+    else:
+        x, success, message, nfev = problem.x0, True, "no effects to fit", 0
+    r = problem.residuals(x)
+    eff_out = problem.effects_out(x, problem.uncertainty(x, r, notes))
+    after_fit = problem.preds(entries_fit, x)
+    before_held = problem.preds(entries_heldout, base_x) if entries_heldout else np.zeros(0)
+    after_held = problem.preds(entries_heldout, x) if entries_heldout else np.zeros(0)
+    rows = _fit_rows(entries_fit, entries_heldout, before_fit, after_fit, before_held, after_held)
+    return _fit_result(rows, eff_out, problem.config_of(x), success, message, nfev, notes, r, x)
 
 
 # ----------------------------------------------------------------------------- the workflow
@@ -483,6 +519,29 @@ def _groups(arg, default, what) -> list:
     return out
 
 
+def _fit_and_heldout(fittable, fit_groups, heldout_groups, fit_gains, path):
+    """The fit and held-out groups (checked against the file's) and their rows: (fit groups, held-out
+    groups, fit rows, held-out rows). A fit group's rows with a controller gain are held out unless
+    fit_gains."""
+    known = sorted({e.group for e in fittable})
+    fg = _groups(fit_groups, DEFAULT_FIT_GROUPS, "--fit-groups")
+    hg = _groups(heldout_groups, DEFAULT_HELDOUT_GROUPS, "--heldout-groups")
+    for what, gs in (("--fit-groups", fg), ("--heldout-groups", hg)):
+        for g in gs:
+            if g not in known:
+                raise InputError(f"{what}: group {g!r} has no fittable entry in {path}; allowed {', '.join(known)}")
+    both = set(fg) & set(hg)
+    if both:
+        raise InputError(f"--heldout-groups: {', '.join(sorted(both))} also in --fit-groups; a number is fitted or held out, not both")
+    in_fit = select(fittable, groups=set(fg))
+    fit_rows = [e for e in in_fit if fit_gains or not _has_gain(e)]
+    fit_ids = {e.id for e in fit_rows}
+    held_rows = [e for e in in_fit if e.id not in fit_ids] + select(fittable, groups=set(hg))
+    if not fit_rows:
+        raise InputError(f"--fit-groups {','.join(fg)}: no row without a controller gain to fit (use fit_gains)")
+    return fg, hg, fit_rows, held_rows
+
+
 def diagnose_evidence(path, config=None, write_config=None, effects=None, fit_groups=None, heldout_groups=None,
                       fit_gains: bool = False, max_nfev: int = 40, readings_of_unknowns: bool = True,
                       progress=None) -> dict:
@@ -515,22 +574,7 @@ def diagnose_evidence(path, config=None, write_config=None, effects=None, fit_gr
     nominal = load_robot_config(config)
     entries = load_evidence(path, nominal)
     fittable = [e for e in entries if e.kind in FITTABLE]
-    known = sorted({e.group for e in fittable})
-    fg = _groups(fit_groups, DEFAULT_FIT_GROUPS, "--fit-groups")
-    hg = _groups(heldout_groups, DEFAULT_HELDOUT_GROUPS, "--heldout-groups")
-    for what, gs in (("--fit-groups", fg), ("--heldout-groups", hg)):
-        for g in gs:
-            if g not in known:
-                raise InputError(f"{what}: group {g!r} has no fittable entry in {path}; allowed {', '.join(known)}")
-    both = set(fg) & set(hg)
-    if both:
-        raise InputError(f"--heldout-groups: {', '.join(sorted(both))} also in --fit-groups; a number is fitted or held out, not both")
-    in_fit = select(fittable, groups=set(fg))
-    fit_rows = [e for e in in_fit if fit_gains or not _has_gain(e)]
-    fit_ids = {e.id for e in fit_rows}
-    held_rows = [e for e in in_fit if e.id not in fit_ids] + select(fittable, groups=set(hg))
-    if not fit_rows:
-        raise InputError(f"--fit-groups {','.join(fg)}: no row without a controller gain to fit (use fit_gains)")
+    fg, hg, fit_rows, held_rows = _fit_and_heldout(fittable, fit_groups, heldout_groups, fit_gains, path)
     candidates = _effects_list(effects)
     sim = Simulator(nominal)
     results = []

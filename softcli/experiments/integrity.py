@@ -16,6 +16,8 @@ The runner calls these; each is a small rule with a reason:
   `shield()` defers them around what must not be cut short (the vent, the end record).
 - without_port_paths: what a resume compares of the rig leaves out where its devices are plugged
   in (a re-enumerated /dev/ttyUSB1 is the same rig); devices are matched by identity instead.
+- DeclaredLog: points.csv holds the columns its kind declares, no other: the header is the declaration
+  (not the first row), an undeclared column is refused naming it, a resume under another declaration too.
 """
 from __future__ import annotations
 
@@ -30,8 +32,9 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from .runtypes import CsvLog
 
-__all__ = ["RunLock", "SignalInterrupt", "fingerprint", "first_difference", "check_same_experiment",
+__all__ = ["DeclaredLog", "RunLock", "SignalInterrupt", "fingerprint", "first_difference", "check_same_experiment",
            "repair_torn_tail", "set_aside_unfinished", "log_clock_end", "signals_as_interrupts",
            "is_disk_full", "SpaceReserve", "LOCK_NAME", "PARTIAL_DIR", "RunSignals", "without_port_paths",
            "lock_holder", "check_devices", "comparable",
@@ -466,3 +469,36 @@ class SpaceReserve:
 
 def is_disk_full(exc: BaseException) -> bool:
     return isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
+
+
+# ---------------------------------------------------------------------------------- declared data
+class DeclaredLog(CsvLog):
+    """points.csv under a kind's declared columns (ExperimentKind.columns, expanded per group): the
+    header is the declaration, whatever the first row holds (a later row may carry a column the first
+    one had no value for), and a row with a column the kind does not declare is refused, naming the
+    kind, the column and the declaration, before anything of it is written.
+
+    A resumed file keeps its own header; one that lacks a declared column (a run recorded under another
+    declaration) is refused when the log is opened, before the rig moves."""
+
+    def __init__(self, path: Path, columns, owner: str, on_row=None):
+        super().__init__(path, on_row=on_row)
+        self.columns, self.owner = list(columns), owner
+        self._declared = set(self.columns)
+        if self.header is not None:
+            lack = [c for c in self.columns if c not in self.header]
+            if lack:
+                self.close()
+                raise InputError(f"{self.path}: its header lacks the columns {lack} that {owner} declares: it was "
+                                 "recorded under another declaration and cannot be resumed by this softcli")
+
+    def write(self, row: dict) -> None:
+        extra = [k for k in row if k not in self._declared]
+        if extra:
+            from .kinds.base import KindError
+
+            raise KindError(f"{self.path.name}: {self.owner} writes the columns {extra}, which it does not declare "
+                            f"(its columns: {', '.join(self.columns)}); add them to its `columns`")
+        if self.header is None:  # the first row: the header is the declaration, in its order
+            row = {c: row.get(c, "") for c in self.columns}
+        super().write(row)

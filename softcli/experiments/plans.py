@@ -3,7 +3,7 @@
 build(exp, model)   -> the conditions (checked before anything moves: gains admissible, ...)
 execute(cond, ctx)  -> runs one condition, writing log.csv rows (every tracker sample) and
                        points.csv rows (one per steady-state point)
-summarize(exp, dir) -> the metrics of summary.json, from the recorded CSVs alone
+summarize(exp, dir) -> the metrics of summary.json, from the recorded run alone (a kinds.base.RunView)
 
 Each dispatches on `kind:` to the registered kind (experiments/kinds/<kind>.py); the steps they
 are made of are in experiments/steps.py.
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from ..errors import InputError
 from .kinds import get_kind
+from .kinds.base import RunView
 from .runtypes import Condition
 from .steps import dwell
 
@@ -37,7 +38,5 @@ def execute(cond: Condition, ctx) -> None:
 
 
 def summarize(exp, run_dir) -> dict:
-    import pandas as pd
-
-    pts = pd.read_csv(run_dir / "points.csv")
-    return kind_of(exp.kind).summarize(exp, pts, run_dir)
+    run = RunView.of(run_dir)  # points.csv, log.csv, run.yaml, read when the kind asks
+    return kind_of(exp.kind).summarize(exp, run.points, run)

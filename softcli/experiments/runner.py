@@ -29,7 +29,8 @@ Plans (softcli.experiments.kinds, dispatched by softcli.experiments.plans) never
 a file directly: they get a Context (experiments.runtypes). The engine returns a finished run
 directory and then calls its subscribers with the result (as bluesky's RunEngine.subscribe):
 the report is one such subscriber, added by `run_experiment(report=True)`, never called from
-inside the run.
+inside the run. The engine never imports the report: softcli.report subscribes its builder to the
+engine's report hooks (experiments.hooks) when it is imported, and `report=True` calls those.
 """
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Iterable
 
 import yaml
 
@@ -49,15 +50,16 @@ from .. import defaults
 from ..version import __version__
 from ..defaults import file_record
 from ..errors import ControllerDiverged, HardwareError, InfeasibleError, InputError
-from ..rig.base import TruthSource
+from ..rig.base import DeviceIdentity, IoCounters, TruthSource
 from ..rig.registry import make_rig
 from ..serialize import plain, write_atomic
 from . import plans, preflight
-from .integrity import (RunLock, RunSignals, SignalInterrupt, check_devices, check_same_experiment, comparable,
+from .hooks import Subscriber, report_hooks, subscribe_report
+from .integrity import (DeclaredLog, RunLock, RunSignals, SignalInterrupt, check_devices, check_same_experiment, comparable,
                         fingerprint, is_disk_full, log_clock_end, plain_message, repair_torn_tail, set_aside_unfinished, SpaceReserve)
 from .runtypes import Condition, Context, CsvLog, Progress, status
 
-__all__ = ["run_experiment", "report_subscriber", "git_commit", "Condition", "Context", "CsvLog", "Progress",
+__all__ = ["run_experiment", "report_subscriber", "subscribe_report", "Subscriber", "git_commit", "Condition", "Context", "CsvLog", "Progress",
            "now_iso", "run_metadata", "operator_name", "RUN_LOG", "DEPENDENCIES"]
 
 log = logging.getLogger(__name__)
@@ -66,7 +68,6 @@ FILE_ONLY = "softcli_file_only"  # a record attribute: run.log only, never the c
 # the distributions whose versions run.yaml records (`versions:`), as pip names them
 DEPENDENCIES = ("numpy", "scipy", "numba", "pandas", "pyserial", "matplotlib", "softcli")
 
-Subscriber = Callable[[dict], None]  # called with the result of a finished run
 FRAME_GAP_S = 0.025  # a resumed part's clock starts one tracker frame (40 Hz) after the last sample
 
 
@@ -224,12 +225,19 @@ class _RunLogFormatter(logging.Formatter):
 
 
 def report_subscriber(result: dict) -> None:
-    """Build figures/ and report.md of the finished run (softcli.report); not on a full disk."""
+    """The finished run's report (figures/ and report.md): every hook subscribed to it in
+    experiments.hooks, in order (softcli.report subscribes its builder when it is imported; the engine
+    never imports the report); not on a full disk. With no hook subscribed: one warning, the run kept
+    as it is (`softcli report RUN_DIR` builds its report later)."""
     if str(result.get("reason") or "").startswith("disk full"):
         return
-    from ..report import build_report
-
-    build_report(result["run_dir"])
+    hooks = report_hooks()
+    if not hooks:
+        log.warning("no report is subscribed to finished runs (import softcli.report, which subscribes on import): "
+                    "%s has no report.md; `softcli report %s` builds it", result["run_dir"], result["run_dir"])
+        return
+    for hook in hooks:
+        hook(result)
 
 
 def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str = "sim", out: str = "results",
@@ -239,7 +247,8 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
                    record: dict | None = None, live: bool = False, operator: str | None = None) -> dict:
     """Execute an experiment; returns {"run_dir", "status", "summary"} (INTERFACES.md), plus
     "exit_code" when the run did not complete. Each subscriber is then called with that result;
-    report=True subscribes the report (figures and report.md). `record`: more of run.yaml, written
+    report=True then runs the report hooks (figures and report.md; softcli.report subscribes them when
+    imported, the CLI imports it; with none subscribed the run is kept and a warning says so). `record`: more of run.yaml, written
     from the start (the CLI's `overrides` and `tags`; a resume's tags join those already there).
     live: serve softcli.live.LiveView of the run (imported only then). operator: run.yaml's
     `operator` (None: $SOFTCLI_OPERATOR, else the login user).
@@ -266,6 +275,7 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
     rig_config = defaults.rig_config(rig_kind, rig_config)
     rig = make_rig(rig_kind, exp.rig, seed, realtime, rig_config, robot_cfg=robot_cfg)
     preflight.check_rig_groups(rig, model, robot_cfg_path)
+    plans.kind_of(exp.kind).check_rig(rig)  # a capability the kind needs (ScriptedLoads, ...), before anything moves
     said = []  # the warnings said before the run directory exists, for run.log too
     if not (allow_unreachable or getattr(exp, "allow_unreachable", False)):
         said = _check_reach(exp, model)
@@ -473,7 +483,7 @@ def _record_end(run_dir: Path, rig, meta: dict, exc: BaseException, phase: str) 
     meta["status"] = "interrupted"
     meta["reason"] = outcome["reason"] if outcome else f"error{when}: {type(exc).__name__}: {exc}"
     if meta.get("vented") is None:
-        meta["vented"] = getattr(rig, "vented", None)
+        meta["vented"] = rig.vented
     meta["end_time"] = now_iso()
     _write_record(run_dir, meta)
     summary = {"status": "interrupted", "reason": meta["reason"]}
@@ -548,7 +558,7 @@ def _prepare_resume(run_dir: Path, meta: dict) -> set:
 def _as_run(exp, robot_cfg, rig_kind, rig) -> dict:
     """The experiment, robot and rig exactly as run.yaml records them (and resume compares)."""
     return {"experiment": plain(exp.model_dump()), "robot": plain(robot_cfg.to_dict()),
-            "rig": {"kind": rig_kind, **plain(getattr(getattr(rig, "cfg", None), "model_dump", dict)())}}
+            "rig": {"kind": rig_kind, **plain(rig.cfg.model_dump() if rig.cfg is not None else {})}}
 
 
 def _files_used(exp_path, robot_path, rig_path, rig) -> dict:
@@ -556,7 +566,7 @@ def _files_used(exp_path, robot_path, rig_path, rig) -> dict:
     part of the fingerprint: a resume compares contents, not where the files are."""
     files = {"experiment": file_record(exp_path), "robot": file_record(robot_path), "rig": file_record(rig_path)}
     if isinstance(rig, TruthSource):  # the simulated rig's true robot: its own file, or the run's robot
-        own = getattr(getattr(rig, "cfg", None), "robot", None)
+        own = getattr(rig.cfg, "robot", None)
         files["rig_true_robot"] = file_record(own) if own else files["robot"]
     return files
 
@@ -614,10 +624,9 @@ class _RigSession:
 def _record_devices(rig, meta: dict, run_dir: Path) -> None:
     """The devices' identity (serial numbers, IDs) in run.yaml once the rig is open; a resume on other
     devices than the run's is refused here, before any pressure, whatever port they are on."""
-    ident = getattr(rig, "device_identity", None)
-    if not callable(ident):
+    if not isinstance(rig, DeviceIdentity):
         return
-    now = plain(ident() or {})
+    now = plain(rig.device_identity() or {})
     if not now:
         return
     check_devices(meta.get("devices"), now, run_dir)
@@ -626,11 +635,10 @@ def _record_devices(rig, meta: dict, run_dir: Path) -> None:
 
 
 def _io_stats(rig) -> dict | None:
-    stats = getattr(rig, "io_stats", None)
-    if not callable(stats):
+    if not isinstance(rig, IoCounters):
         return None
     try:
-        return plain(stats())
+        return plain(rig.io_stats())
     except Exception as e:  # noqa: BLE001 - counters must never cost the run's record
         return {"error": f"{type(e).__name__}: {e}"}
 
@@ -644,8 +652,12 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
     import contextlib
 
     todo = [c for c in plan if c.id not in done]
+    # points.csv under the kind's declared columns (refused here, before the rig opens, when a resumed
+    # file was recorded under another declaration); log.csv's are the engine's measurement columns
+    pts = DeclaredLog(run_dir / "points.csv", plans.kind_of(exp.kind).columns_for(model.n_groups),
+                      f"experiment kind {exp.kind!r}")
+    samples = CsvLog(run_dir / "log.csv", on_row=on_row)
     bar = Progress(progress, len(todo), sum(c.points for c in todo))
-    samples, pts = CsvLog(run_dir / "log.csv", on_row=on_row), CsvLog(run_dir / "points.csv")
     ctx = Context(rig, model, exp, samples, pts, bar, truth=isinstance(rig, TruthSource))
     if clock is not None:  # a resumed part continues the run's clock, one frame after its last sample
         ctx.t_offset, ctx.frame_offset = clock[0] + FRAME_GAP_S, clock[1] + 1
@@ -700,7 +712,7 @@ def _execute_conditions(plan: list[Condition], done: set, meta: dict, run_dir: P
         with (signals.shield() if signals is not None else contextlib.nullcontext()):
             bar.stop()
             _close_quietly(samples, pts)
-            meta["vented"] = getattr(rig, "vented", None)
+            meta["vented"] = rig.vented
             meta["end_time"] = now_iso()
             log.debug("rig closed (vented: %s); %d conditions finished", meta["vented"], len(done))
             io = _io_stats(rig)

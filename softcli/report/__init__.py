@@ -11,6 +11,9 @@ A figure that cannot be drawn from what a run recorded (an older run without som
 listed in report.md instead of failing the report; a directory that is not a readable run is one
 InputError.
 
+Importing this package subscribes `report_finished_run` to the run engine's report hooks
+(softcli.experiments.hooks): `run_experiment(report=True)` then builds each finished run's report.
+
 Also: `python -m softcli.report RUN_DIR [OTHER_RUN ...] [--out DIR] [--label NAME ...] [--format pdf ...]`.
 """
 from __future__ import annotations
@@ -19,11 +22,12 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..experiments.hooks import subscribe_report
 from ..serialize import write_atomic
 from .base import Plot
 from .rundata import Run, kind_of_run, load_run
 
-__all__ = ["build_report", "figure_options", "FORMATS_ENV", "DPI_ENV", "load_run", "plots_for", "compare_plots", "Run", "Plot"]
+__all__ = ["build_report", "report_finished_run", "figure_options", "FORMATS_ENV", "DPI_ENV", "load_run", "plots_for", "compare_plots", "Run", "Plot"]
 
 
 def plots_for(run: Run) -> list[Plot]:
@@ -184,3 +188,11 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return e.exit_code
     return 0
+
+
+@subscribe_report
+def report_finished_run(result: dict) -> None:
+    """A finished run's figures/ and report.md: the report's subscription to the run engine
+    (experiments.hooks), made when this package is imported. `run_experiment(report=True)` calls it
+    with the run's result; the engine itself never imports the report."""
+    build_report(result["run_dir"])

@@ -7,7 +7,14 @@ call repeatedly and after a fault.
 What only some rigs can do is a capability, a `typing.Protocol` checked with `isinstance` (as
 bluesky's `Readable`/`Movable`), never a rig's name: `TruthSource` (a simulation knows the true
 tip and contact), `MovableObstacle` (an obstacle a plan can place), `ScriptedLoads` (known loads
-and scripted force profiles: the simulated rig applies them, the serial rig asks the operator).
+and scripted force profiles: the simulated rig applies them, the serial rig asks the operator),
+`DeviceIdentity` and `IoCounters`. A rig has a capability by implementing its methods itself: the
+`Rig` base class's `set_load` is a placeholder taking no load, so a rig that keeps it cannot script
+loads and does not claim ScriptedLoads.
+
+The contract every rig keeps is `RigProtocol` (what the engine, the plans and their steps use of a
+rig: cfg and vented included); `Rig` implements it but the devices, and `rig.registry.make_rig`
+refuses a rig that lacks a member, naming it (`contract_gaps`).
 """
 from __future__ import annotations
 
@@ -20,7 +27,9 @@ import numpy as np
 from ..errors import InputError
 from ..units import G_ACC, gravity_vector
 
-__all__ = ["Sample", "Load", "Rig", "TruthSource", "MovableObstacle", "ScriptedLoads"]
+__all__ = ["Sample", "Load", "Rig", "RigProtocol", "RigConfig", "TruthSource", "MovableObstacle", "ScriptedLoads",
+           "DeviceIdentity", "IoCounters", "CAPABILITIES", "protocol_members", "contract_gaps", "capabilities_of",
+           "missing_capabilities"]
 
 
 @dataclass
@@ -82,6 +91,7 @@ class Rig(abc.ABC):
     n_groups: int = 3
     pressure_max_bar: float = 2.0
     name: str = "rig"
+    cfg = None  # the rig's validated config (RigConfig: model_dump() is run.yaml's rig:), None without one
 
     @property
     def frames_skipped(self) -> int:
@@ -169,8 +179,15 @@ class Rig(abc.ABC):
         """Rig clock [s] since open."""
 
     def set_load(self, load: Load | None) -> None:
-        """Apply (sim) or announce (hardware: the operator hangs it) a known external load."""
-        self.load = load or Load()
+        """No load: the placeholder of a rig without ScriptedLoads, which takes only None (or a load
+        of nothing: kind "none", or 0 g). A rig that can apply or announce loads overrides this and
+        so has the ScriptedLoads capability; any other load is refused here, naming the rig."""
+        load = load or Load()
+        if load.kind != "none" and (load.kind == "profile" or load.grams != 0):
+            what = load.kind if load.kind == "profile" else f"{load.kind}, {load.grams:g} g"
+            raise InputError(f"the {self.name} rig cannot apply a load ({what}): it has no ScriptedLoads "
+                             "capability (rig.base)")
+        self.load = load
 
     def settle(self, seconds: float, average_last: int = 10) -> Sample:
         """Dwell, then average the last valid samples: a quasi-static measurement."""
@@ -193,8 +210,26 @@ class Rig(abc.ABC):
 
 
 # ---- capabilities ---------------------------------------------------------------------------------
+class _Capability(type(Protocol)):
+    """The metaclass of the capabilities: `isinstance(rig, Capability)` holds when the rig has the
+    capability's methods and has them itself. A method it only inherits from `Rig`'s placeholder (Rig.set_load,
+    which takes no load) does not count: a rig that cannot script loads does not claim ScriptedLoads."""
+
+    def __instancecheck__(cls, obj) -> bool:
+        if not super().__instancecheck__(obj):
+            return False
+        own = _METHODS.get(cls)
+        if own is None:
+            own = _METHODS[cls] = tuple(n for n, v in vars(cls).items() if callable(v) and not n.startswith("_"))
+        return not any(getattr(type(obj), n, None) is getattr(Rig, n, _ABSENT) for n in own)
+
+
+_ABSENT = object()
+_METHODS: dict = {}  # capability -> the names of its methods
+
+
 @runtime_checkable
-class TruthSource(Protocol):
+class TruthSource(Protocol, metaclass=_Capability):
     """A rig that knows the truth behind its measurement (a simulation): the true tip, the
     obstacle's place, contact force and penetration. Logged beside the measurement, never fed
     to a controller. A truth source delivers every tracker frame (none is skipped unseen)."""
@@ -204,7 +239,7 @@ class TruthSource(Protocol):
 
 
 @runtime_checkable
-class MovableObstacle(Protocol):
+class MovableObstacle(Protocol, metaclass=_Capability):
     """A rig with an obstacle a plan can put at a known place before a condition."""
 
     def place_obstacle(self, centre_m, radius_m: float, height_m: float) -> None:
@@ -212,8 +247,113 @@ class MovableObstacle(Protocol):
 
 
 @runtime_checkable
-class ScriptedLoads(Protocol):
-    """A rig on which a plan can apply a known `Load` (a weight, a pulley, a scripted profile)."""
+class ScriptedLoads(Protocol, metaclass=_Capability):
+    """A rig on which a plan can apply a known `Load` (a weight, a pulley, a scripted profile): the
+    simulated rig applies it, the serial rig announces it to the operator (or its load link applies
+    it). A rig that keeps `Rig.set_load` (no load but none) does not have it; an experiment kind
+    that needs it declares `requires = (ScriptedLoads,)` and is refused on such a rig before anything
+    moves."""
 
     def set_load(self, load: Load | None) -> None:
         """Apply (simulated) or announce to the operator (hardware) the load; None removes it."""
+
+
+@runtime_checkable
+class DeviceIdentity(Protocol, metaclass=_Capability):
+    """A rig whose devices say who they are: run.yaml records it, and a resume on other devices is refused."""
+
+    def device_identity(self) -> dict:
+        """Device -> its identity (serial number, firmware), None where a device cannot say."""
+
+
+@runtime_checkable
+class IoCounters(Protocol, metaclass=_Capability):
+    """A rig with link counters (frames, retries, timeouts): run.yaml's and summary.json's `io`."""
+
+    def io_stats(self) -> dict:
+        """Counter name -> value, plain data."""
+
+
+CAPABILITIES = (TruthSource, MovableObstacle, ScriptedLoads, DeviceIdentity, IoCounters)
+
+
+# ---- the contract ---------------------------------------------------------------------------------
+class RigConfig(Protocol):
+    """What the engine reads of a rig's config: `model_dump()`, the `rig:` block of run.yaml (the
+    fingerprint a resume compares), and, on a TruthSource, `robot` (the true robot's file, or None)."""
+
+    def model_dump(self) -> dict:
+        """The config as plain data."""
+
+
+@runtime_checkable
+class RigProtocol(Protocol):
+    """The rig contract: everything the run engine, the plans and their steps rely on of a rig.
+    `Rig` below implements all of it but the devices; a rig built otherwise must have every member
+    (`make_rig` refuses one that does not, naming what it lacks). What only some rigs can do is a
+    capability above, never a member here.
+
+    - name, n_groups, pressure_max_bar: the rig's pressure channels and their limit [bar];
+    - cfg: its validated config (`RigConfig`), or None: run.yaml records `cfg.model_dump()`;
+    - vented: after the `with` block, whether the vent on the way out went through (run.yaml's `vented`);
+    - frames_skipped: tracker frames lost while nobody read (summary.json; 0 where none can be);
+    - the context manager (opens; vents and closes on every way out), open, close, vent;
+    - set_pressures [bar], read / latest / fresh (Samples), wait(seconds), time() [s since open];
+    - set_load(None): every rig takes "no load" (steps remove a load they may not have set);
+      applying one is ScriptedLoads.
+    """
+
+    name: str
+    n_groups: int
+    pressure_max_bar: float
+    cfg: RigConfig | None
+    vented: bool | None
+
+    @property
+    def frames_skipped(self) -> int: ...
+
+    def __enter__(self): ...
+
+    def __exit__(self, exc_type, exc, tb) -> bool: ...
+
+    def open(self): ...
+
+    def close(self) -> None: ...
+
+    def vent(self) -> None: ...
+
+    def set_pressures(self, pressures_bar) -> None: ...
+
+    def read(self) -> Sample: ...
+
+    def latest(self) -> Sample: ...
+
+    def fresh(self) -> list[Sample]: ...
+
+    def wait(self, seconds: float) -> None: ...
+
+    def time(self) -> float: ...
+
+    def set_load(self, load: Load | None) -> None: ...
+
+
+def protocol_members(protocol) -> tuple[str, ...]:
+    """The members a protocol asks for: its annotated attributes, methods and properties."""
+    names = set(vars(protocol).get("__annotations__", {}))
+    names |= {n for n in vars(protocol) if not n.startswith("_") or n in ("__enter__", "__exit__")}
+    return tuple(sorted(names))
+
+
+def contract_gaps(rig, protocol=RigProtocol) -> list[str]:
+    """The members of `protocol` (the rig contract by default) that `rig` lacks."""
+    return [n for n in protocol_members(protocol) if not hasattr(rig, n)]
+
+
+def capabilities_of(rig) -> list[str]:
+    """The names of the capabilities `rig` has (for messages and `softcli list`)."""
+    return [c.__name__ for c in CAPABILITIES if isinstance(rig, c)]
+
+
+def missing_capabilities(rig, required) -> list[str]:
+    """The names of the capabilities in `required` that `rig` does not have."""
+    return [c.__name__ for c in required if not isinstance(rig, c)]

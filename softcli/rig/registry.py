@@ -8,6 +8,12 @@ in its own file under rig/ plus one `register_rig(...)` line here. What a rig ca
 
 A factory may also take a `robot_cfg` keyword (the robot config of the run, `--config`): the
 simulated rig then solves that robot as its true robot, unless its own YAML names one (`robot:`).
+
+An experiment's `rig:` overrides (fields of the simulated rig's config) reach only a rig that
+declares it honours them (`register_rig(..., overrides=True)`): for any other rig an experiment
+with overrides is refused, naming them and the rigs that take them, never run with them ignored.
+Every rig a factory builds must keep the rig contract (`rig.base.RigProtocol`): one that lacks a
+member is refused with a `RigError` naming it.
 """
 from __future__ import annotations
 
@@ -17,16 +23,22 @@ from typing import Callable
 
 from ..errors import InputError
 
-__all__ = ["RigEntry", "RIGS", "register_rig", "make_rig", "rig_names"]
+__all__ = ["RigEntry", "RigError", "RIGS", "register_rig", "make_rig", "rig_names"]
+
+
+class RigError(TypeError):
+    """A registered rig that does not keep the rig contract (a programming error of its factory)."""
 
 
 @dataclass(frozen=True)
 class RigEntry:
-    """One `--rig` choice. make(overrides, seed, realtime, rig_config[, robot_cfg=]) -> an unopened Rig."""
+    """One `--rig` choice. make(overrides, seed, realtime, rig_config[, robot_cfg=]) -> an unopened Rig.
+    overrides: whether the rig honours an experiment's `rig:` overrides."""
 
     name: str
     help: str
     make: Callable
+    overrides: bool = False
 
     @property
     def takes_robot(self) -> bool:
@@ -40,10 +52,10 @@ class RigEntry:
 RIGS: dict[str, RigEntry] = {}
 
 
-def register_rig(name: str, make: Callable, help: str) -> RigEntry:
+def register_rig(name: str, make: Callable, help: str, overrides: bool = False) -> RigEntry:
     if name in RIGS:
         raise ValueError(f"rig {name!r} is registered twice")
-    RIGS[name] = entry = RigEntry(name, help, make)
+    RIGS[name] = entry = RigEntry(name, help, make, bool(overrides))
     return entry
 
 
@@ -51,16 +63,38 @@ def rig_names() -> list[str]:
     return list(RIGS)
 
 
+def _refuse_overrides(entry: RigEntry, overrides: dict) -> None:
+    """An experiment's `rig:` overrides on a rig that cannot honour them: one InputError (exit 2)."""
+    takers = [n for n, e in RIGS.items() if e.overrides]
+    keys = ", ".join(sorted(map(str, overrides)))
+    where = (f"only --rig {' or '.join(takers)} takes them" if takers else "no registered rig takes them")
+    raise InputError(f"rig: {{{keys}}}: the {entry.name} rig cannot honour an experiment's rig: overrides ({where}); "
+                     "remove them from the experiment, or run it on that rig")
+
+
 def make_rig(name: str, overrides: dict | None = None, seed: int | None = None, realtime: bool = False,
              rig_config=None, robot_cfg=None):
     """The rig `--rig name` means, built (not opened). robot_cfg: the run's robot config, given to
-    a factory that takes it (the simulated rig's true robot when its YAML names none)."""
+    a factory that takes it (the simulated rig's true robot when its YAML names none). Refused:
+    an unknown name, and overrides on a rig that does not honour them (InputError, exit 2); a built
+    rig that lacks a member of the rig contract (RigError)."""
     entry = RIGS.get(name)
     if entry is None:
         raise InputError(f"--rig {name!r}: allowed {', '.join(RIGS)}")
+    overrides = dict(overrides or {})
+    if overrides and not entry.overrides:
+        _refuse_overrides(entry, overrides)
     if entry.takes_robot:
-        return entry.make(overrides or {}, seed, realtime, rig_config, robot_cfg=robot_cfg)
-    return entry.make(overrides or {}, seed, realtime, rig_config)
+        rig = entry.make(overrides, seed, realtime, rig_config, robot_cfg=robot_cfg)
+    else:
+        rig = entry.make(overrides, seed, realtime, rig_config)
+    from .base import contract_gaps
+
+    gaps = contract_gaps(rig)
+    if gaps:
+        raise RigError(f"rig {name!r} ({type(rig).__module__}.{type(rig).__qualname__}) does not keep the rig contract "
+                       f"(rig.base.RigProtocol): it lacks {', '.join(gaps)}")
+    return rig
 
 
 def _make_sim(overrides, seed, realtime, rig_config, robot_cfg=None):
@@ -86,5 +120,5 @@ def _make_serial(overrides, seed, realtime, rig_config):
 
 
 register_rig("sim", _make_sim, "the simulated rig (configs/rig-sim.yaml plus the experiment's rig: overrides); "
-             "its true robot is the --config robot unless rig-sim.yaml names one")
+             "its true robot is the --config robot unless rig-sim.yaml names one", overrides=True)
 register_rig("serial", _make_serial, "the Aurora tracker and Teensy regulators (configs/rig-serial.yaml)")

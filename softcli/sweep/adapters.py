@@ -119,6 +119,8 @@ def write_robot(robot: dict | None, directory) -> str | None:
 
 def run_experiment(d: dict, out: str, seed: int | None, report: bool, robot_path: str | None = None) -> dict:
     """Run one experiment (plain dict) on the simulated rig; {"run_dir", "status", "summary"}."""
+    if report:
+        from .. import report as _report  # noqa: F401 - subscribes the report to finished runs (a worker too)
     from ..experiments.runner import run_experiment as _run
 
     exp = check_experiment(d, f"experiment {d.get('name')!r}")

@@ -47,6 +47,8 @@ class AvoidanceKind(ExperimentKind):
     help = "Obstacle avoidance by region-gated softening."
     order = 6
     figures = "softcli.report.avoidance"  # its plots, tables and overlays
+    columns = ("condition", "point", "x_ref", "y_ref", "z_ref", "x", "y", "z", "kx", "ky", "kz", "error_mm", "p{g}_cmd",
+               "in_region", "obstacle_x", "obstacle_y", "obstacle_shift_mm", "contact_n", "penetration_mm", "strategy")
 
     def build(self, exp, model):
         out = []

@@ -116,6 +116,10 @@ class CalibrationKind(ExperimentKind):
             "the circle, cross-validation; writes the calibrated config.")
     order = 2
     figures = "softcli.report.calibration"  # its plots, tables and overlays
+    # the bending rows and the loaded stage's share one header (the loaded columns blank in bending rows)
+    columns = ("condition", "point", "test", "groups", "pressure_bar", "p{g}_cmd", "x", "y", "z", "x_model", "y_model",
+               "z_model", "theta_deg", "theta_model_deg", "pose", "direction", "repeat", "load_g", "fx_n", "fy_n", "fz_n",
+               "p{g}_meas", "n_samples", "load_source", "note")
 
     def build(self, exp, model):
         steps = np.arange(exp.pressure_start_bar, exp.pressure_stop_bar + 1e-9, exp.pressure_step_bar)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ...config import ConfigModel
 from ...control import GainSchedule
-from ...rig.base import Load
+from ...rig.base import Load, ScriptedLoads
 from ..fields import Common, Gains3, Grams, PathSpec, Vec3, integer
 from ..paths import make_path
 from ..runtypes import Condition
@@ -48,6 +48,9 @@ class HoldingKind(ExperimentKind):
     help = "Trajectory holding under external load with stiffening gains."
     order = 5
     figures = "softcli.report.holding"  # its plots, tables and overlays
+    columns = ("condition", "point", "x_ref", "y_ref", "z_ref", "x", "y", "z", "kx", "ky", "kz", "error_mm", "p{g}_cmd",
+               "in_region", "load_g", "repeat", "path")
+    requires = (ScriptedLoads,)  # the known load along the path
 
     def build(self, exp, model):
         out = []

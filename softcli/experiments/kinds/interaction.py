@@ -6,12 +6,12 @@ from typing import Literal
 import numpy as np
 
 from ...config import ConfigModel
-from ...rig.base import Load
+from ...rig.base import Load, ScriptedLoads
 from ...units import G_ACC
 from ..fields import Common, Field, Gains3, NonNeg, Pos, Real
 from ..runtypes import Condition
 from ..steps import AXES, check_gains_at, check_pressures, dwell, start_controller
-from .base import ExperimentKind, metrics_per_row, register
+from .base import ExperimentKind, RunView, metrics_per_row, register
 
 __all__ = ["Stage", "Interaction", "InteractionKind", "push_profile"]
 
@@ -75,6 +75,8 @@ class InteractionKind(ExperimentKind):
     order = 4
     figures = "softcli.report.interaction"  # its plots, tables and overlays
     plots_from_log = True  # its figures come from log.csv
+    columns = ("condition", "point", "axis", "kx", "ky", "kz", "amplitude_n", "expected_mm_per_n")
+    requires = (ScriptedLoads,)  # the scripted push (a finger, announced, on hardware)
 
     def build(self, exp, model):
         check_pressures(model, exp.pressures_bar, "pressures_bar")
@@ -104,10 +106,8 @@ class InteractionKind(ExperimentKind):
                           "expected_mm_per_n": np.linalg.inv(ctl.expected_stiffness())[ax, ax] * 1e3})
         ctx.progress.advance_point()
 
-    def summarize(self, exp, pts, run_dir):
-        import pandas as pd
-
-        log = pd.read_csv(run_dir / "log.csv")
+    def summarize(self, exp, pts, run):
+        log = RunView.of(run).log  # the view's log.csv (a directory is viewed as well)
         out = {}
         for cond, df in log.groupby("condition", sort=False):
             ax = cond.split("-")[-1]

@@ -6,7 +6,7 @@ from typing import Literal
 import numpy as np
 
 from ...config import ConfigModel
-from ...rig.base import Load
+from ...rig.base import Load, ScriptedLoads
 from ...units import G_ACC
 from ..fields import Common, Gain, Grams, NonNeg, Pos, StrictBool, integer, number
 from ..runtypes import Condition
@@ -48,6 +48,9 @@ class StiffnessKind(ExperimentKind):
     help = "Directional loading: weights x gains x configurations -> compliance table."
     order = 3
     figures = "softcli.report.stiffness"  # its plots, tables and overlays
+    columns = ("condition", "point", "configuration", "axis", "gain_n_m", "repeat", "load_g", "deflection_mm", "dx_mm",
+               "dy_mm", "dz_mm", "x", "y", "z", "p{g}_cmd", "expected_mm_per_g", "natural_mm_per_g")
+    requires = (ScriptedLoads,)  # the known weights
 
     def build(self, exp, model):
         out = []

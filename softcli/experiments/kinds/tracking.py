@@ -29,6 +29,8 @@ class TrackingKind(ExperimentKind):
     help = "Trajectory tracking (circle, square, heart, ...)."
     order = 1
     figures = "softcli.report.tracking"  # its plots, tables and overlays
+    columns = ("condition", "point", "x_ref", "y_ref", "z_ref", "x", "y", "z", "x_model", "y_model", "z_model",
+               "p{g}_cmd", "p{g}_meas", "reachable", "ik_error_mm", "error_mm", "model_error_mm")
 
     def build(self, exp, model):
         return [Condition(id=p.name, label=f"track {p.name}", params={"path": p},
