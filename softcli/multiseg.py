@@ -618,8 +618,9 @@ def achievable_compliance(model: MultiSegModel, target_m, axes=((1, 0, 0), (0, 1
         a = np.asarray(ax, float) / np.linalg.norm(ax)
         vals = [float(a @ np.array(s["compliance_ff"]) @ a) for s in out["samples"]]
         ext = []
-        for goal in (min(vals) * 0.2, max(vals) * 5.0):
-            r = stiffness_inverse(model, target_m, a, goal, last_bar=base.pressures_bar)
+        for goal, k in ((min(vals) * 0.2, int(np.argmin(vals))), (max(vals) * 5.0, int(np.argmax(vals)))):
+            # from the sample that is already the stiffest (softest) along the axis
+            r = stiffness_inverse(model, target_m, a, goal, last_bar=np.array(out["samples"][k]["pressures_bar"]))
             if r.reachable:
                 ext.append((_axis_compliance(model, r.pressures_bar, a), r.pressures_bar.tolist()))
         lo = min([v for v, _ in ext] + vals)
@@ -665,7 +666,7 @@ class RedundantComplianceController:
     offset b is the measured tip less the model's, the compliance ratio sigma the measured axis
     compliance over the model's: what the model gets wrong, learnt from what the loop measures."""
 
-    def __init__(self, model: MultiSegModel, plant: SimulatedPlant, probe_n: float = 0.02, frames: int = 100):
+    def __init__(self, model: MultiSegModel, plant: SimulatedPlant, probe_n: float = 0.005, frames: int = 100):
         self.model, self.plant = model, plant
         self.probe_n, self.frames = probe_n, frames
 
@@ -676,13 +677,15 @@ class RedundantComplianceController:
         ym = self.plant.measure(P, -self.probe_n * a, f)
         return float(a @ (yp - ym) / (2 * self.probe_n))
 
-    def hold(self, target_m, axis, k_target_n_m: float, ticks: int = 5) -> dict:
+    def hold(self, target_m, axis, k_target_n_m: float, ticks: int = 5, start_bar=None) -> dict:
+        """Hold the tip at target_m with the compliance along axis at 1/k_target_n_m; the first
+        tick's inverse starts from start_bar (e.g. the reachable set's sample nearest the target)."""
         a = np.asarray(axis, float) / np.linalg.norm(axis)
         t = np.asarray(target_m, float)
         c_star = 1.0 / k_target_n_m
         b = np.zeros(3)
         sigma = 1.0
-        P = None
+        P = None if start_bar is None else np.asarray(start_bar, float)
         history = []
         for _ in range(ticks):
             r = stiffness_inverse(self.model, t - b, a, c_star / sigma, last_bar=P)
@@ -696,8 +699,7 @@ class RedundantComplianceController:
                             "compliance_m_n": c_meas})
         y = self.plant.measure(P, None, 4 * self.frames)
         c_meas = self.measure_compliance(P, a, 4 * self.frames)
-        true_c = float(a @ (self.plant.true_tip(P, 0.5 * self.probe_n * a) - self.plant.true_tip(P, -0.5 * self.probe_n * a))
-                       / self.probe_n)
+        true_c = _axis_compliance(self.plant.true, P, a)  # the plant's exact (tangent) compliance
         return {"target_mm": (t * 1e3).tolist(), "axis": a.tolist(), "k_target_n_m": k_target_n_m,
                 "pressures_bar": P.tolist(), "groups": self.model.groups,
                 "tip_error_measured_mm": float(np.linalg.norm(y - t) * 1e3),
@@ -713,7 +715,7 @@ CONTROL_AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 TABLE_LIMITS = {"tip_mm": 1.0, "compliance_pct": 15.0}
 
 
-def run_control(config_path="configs/robot-2seg.yaml", seed: int = 0, target_fraction: float = 0.35) -> dict:
+def run_control(config_path="configs/robot-2seg.yaml", seed: int = 0, target_fraction: float = 0.15) -> dict:
     """The acceptance runs: three poses (the model's tips at CONTROL_POSES_BAR) x two axes. At each,
     the target stiffness is 1/c* with c* at `target_fraction` of the way from the least to the most
     compliance the null space reaches along the axis (on the model)."""
@@ -727,8 +729,11 @@ def run_control(config_path="configs/robot-2seg.yaml", seed: int = 0, target_fra
         reach = achievable_compliance(model, target, CONTROL_AXES, samples=6, seed=seed)
         for ax in reach["axes"]:
             c_star = ax["min_m_n"] + target_fraction * (ax["max_m_n"] - ax["min_m_n"])
+            a = np.asarray(ax["axis"])
+            near = min(reach["samples"] + [{"pressures_bar": P_} for _, P_ in ax["extremes"]],
+                       key=lambda s_: abs(_axis_compliance(model, s_["pressures_bar"], a) - c_star))
             model.reset()
-            row = ctl.hold(target, ax["axis"], 1.0 / c_star)
+            row = ctl.hold(target, a, 1.0 / c_star, start_bar=near["pressures_bar"])
             row.update({"pose_bar": list(P), "reachable_compliance_m_n": [ax["min_m_n"], ax["max_m_n"]],
                         "least_norm_compliance_m_n": ax["least_norm_m_n"]})
             rows.append(row)
@@ -740,9 +745,10 @@ def run_control(config_path="configs/robot-2seg.yaml", seed: int = 0, target_fra
 def control_table(data: dict) -> str:
     """The markdown table of docs/multisegment.md from run_control's JSON."""
     names = {(1.0, 0.0, 0.0): "x", (0.0, 1.0, 0.0): "y"}
-    lines = ["| pose (p1..p6 bar) | target tip [mm] | axis | reachable k [N/m] | k target [N/m] | k measured [N/m] "
-             "| compliance error | tip error measured / true [mm] | within limits |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| pose (p1..p6 bar) | target tip [mm] | axis | reachable k [N/m] | k at least pressure [N/m] "
+             "| k target [N/m] | k measured (true) [N/m] | compliance error | tip error measured / true [mm] "
+             "| within limits |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in data["rows"]:
         ax = names.get(tuple(round(v, 6) for v in r["axis"]), str(r["axis"]))
         cmin, cmax = r["reachable_compliance_m_n"]
@@ -750,7 +756,8 @@ def control_table(data: dict) -> str:
             r["tip_error_measured_mm"] <= data["limits"]["tip_mm"]
         lines.append(
             f"| {', '.join(f'{p:g}' for p in r['pose_bar'])} | {', '.join(f'{v:.1f}' for v in r['target_mm'])} | {ax} "
-            f"| {1 / cmax:.2f}..{1 / cmin:.2f} | {r['k_target_n_m']:.2f} | {r['stiffness_measured_n_m']:.2f} "
+            f"| {1 / cmax:.2f}..{1 / cmin:.2f} | {1 / r['least_norm_compliance_m_n']:.2f} | {r['k_target_n_m']:.2f} "
+            f"| {r['stiffness_measured_n_m']:.3f} ({1 / r['compliance_true_m_n']:.3f}) "
             f"| {r['compliance_error_pct']:+.1f} % | {r['tip_error_measured_mm']:.2f} / {r['tip_error_true_mm']:.2f} "
             f"| {'yes' if ok else 'NO'} |")
     return "\n".join(lines)
@@ -779,6 +786,13 @@ def stiffness_figure(config_path="configs/robot-2seg.yaml", out="docs/multiseg-s
             drawn.append((f"{which} along {name}", np.array(P), dict(color=col, lw=1.3, ls=ls if which == "softest" else "-")))
     drawn.append(("least pressure (default)", np.array(reach["samples"][0]["pressures_bar"]),
                   dict(color="#0072B2", lw=1.8, ls="-")))
+    with plt.rc_context({"font.size": 8}):
+        _draw_stiffness(plt, model, drawn, target, out)
+    return reach
+
+
+def _draw_stiffness(plt, model, drawn, target, out):
+    """stiffness_figure's drawing: the ellipses of each pressure set, the shapes, one legend."""
     fig, axs = plt.subplots(1, 3, figsize=(7.2, 2.9), constrained_layout=True)
     th = np.linspace(0, 2 * np.pi, 200)
     f = np.vstack([np.cos(th), np.sin(th)])
@@ -789,7 +803,7 @@ def stiffness_figure(config_path="configs/robot-2seg.yaml", out="docs/multiseg-s
         seen.add(label)
         for ax, (i, j) in zip(axs[:2], ((0, 1), (0, 2))):
             e = C[np.ix_([i, j], [i, j])] @ f
-            ax.plot(e[0], e[1], **kw)
+            ax.plot(e[0], e[1], **(kw if ax is axs[0] else style))
         cl = model.centreline(model.forward(P))
         axs[2].plot(cl[:, 0] * 1e3, cl[:, 2] * 1e3, **dict(style, label=None))
     for ax, (xl, yl) in zip(axs[:2], (("x", "y"), ("x", "z"))):
@@ -804,10 +818,9 @@ def stiffness_figure(config_path="configs/robot-2seg.yaml", out="docs/multiseg-s
     axs[2].set_xlabel("x [mm]")
     axs[2].set_ylabel("z [mm] (down)")
     axs[2].set_title("one tip, other pressures", fontsize=8)
-    fig.legend(loc="outside lower center", ncol=3, fontsize=7, frameon=False)
+    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     fig.savefig(out, dpi=300)
     plt.close(fig)
-    return reach
 
 
 # ----------------------------------------------------------------------------- command line
