@@ -225,3 +225,22 @@ def test_pressure_hysteresis_delivers_half_the_band_behind_the_motion_on_the_rig
     out = fx.EFFECTS["pressure_hysteresis"].filter_rows({"width_bar": w}, np.array(meas), fx.RowTiming(
         np.arange(n) / 40.0, start, rest))
     assert np.allclose(np.clip(out, 0, None), np.array(delivered), atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# the diagnose-study draws each family at a magnitude
+# ---------------------------------------------------------------------------------------------
+NEW = ("group_gain", "group_rotation", "mount_tilt", "sensor_scale", "modulus_shape", "pressure_hysteresis")
+
+
+@pytest.mark.parametrize("name", NEW)
+def test_the_study_draws_each_new_family_at_its_magnitude_as_a_valid_config(name):
+    from softcli.sweep.kinds.diagnose_study import MAGNITUDE
+
+    unit, draw, size = MAGNITUDE[name]
+    rng = np.random.default_rng(3)
+    for m in (0.01, 0.05, 0.2):
+        params = draw(m, rng)
+        assert size(params) == pytest.approx(m, rel=1e-12), (name, params)
+        cfg = robot_config_from_dict({"effects": {name: params}}, "drawn")
+        assert cfg.effects[name] == params
