@@ -14,6 +14,9 @@ not move) are retried, since a TX/BX poll is safe to repeat: within a budget of 
 (a token bucket holding max(1, retries_per_s); 0 turns retries off) and at most MAX_RETRIES_PER_POLL times in a row.
 Each is counted in `retries` and noted in `retry_log`; beyond the budget the error is raised.
 
+The bytes go through a `rig.transport.Transport`: pyserial on the port by default, or the
+`transport=` given (a `RecordedTransport` replays recorded exchanges in tests).
+
 open() finds the tracker at whatever rate it was left at (a host killed while tracking leaves it
 at the session's rate): INIT at 9600, then at the configured baud, then after a serial break
 (which resets it to 9600 and makes it answer RESET), and the unit's serial number is read (VER).
@@ -36,6 +39,7 @@ from ..errors import DeviceLost, DeviceTimeout, InputError, ProtocolError, ToolM
 from . import ndi
 from .base import Sample
 from .ndi import ToolReading, TrackingFrame
+from .transport import SerialTransport, Transport
 
 try:  # pyserial lets termios.error (not an OSError) through from tcflush on a vanished pty
     from termios import error as _TermiosError
@@ -65,7 +69,7 @@ class AuroraClient:
     def __init__(self, port: str, baud: int = 115200, timeout_s: float = 0.5, mode: str = "tx",
                  registration=None, max_missing_frames: int = 20, poll_interval_s: float = 0.002,
                  reply_option: int = ndi.REPLY_TRANSFORMS, retries_per_s: float = 3.0,
-                 reset_timeout_s: float = RESET_TIMEOUT_S):
+                 reset_timeout_s: float = RESET_TIMEOUT_S, transport=None):
         _check_mode(mode)
         ndi.comm_command(baud)  # validates baud
         if reply_option not in (ndi.REPLY_TRANSFORMS, ndi.REPLY_TRANSFORMS | ndi.REPLY_ALL_TRANSFORMS):
@@ -92,7 +96,8 @@ class AuroraClient:
         self.warnings: list[str] = []  # WARNINGxx replies during bring-up, kept for the run log
         self.frames_dropped = 0  # frames the tracker made that next_frame() never saw
         self.tracking = False
-        self._serial: serial.Serial | None = None
+        self.transport = transport  # an open rig.transport.Transport (recorded exchanges); None: pyserial on `port`
+        self._serial: Transport | None = None
         self._last_frame: int | None = None
         self._missing_run: dict[int, int] = {}
 
@@ -104,9 +109,9 @@ class AuroraClient:
         self.serial_number = self.found_at = None
         try:
             with self._io("open"):
-                self._serial = serial.Serial(self.port, 9600, bytesize=8, parity="N", stopbits=1,
-                                             timeout=self.timeout_s, write_timeout=self.timeout_s,
-                                             exclusive=True)
+                self._serial = self.transport if self.transport is not None else SerialTransport.open(
+                    self.port, 9600, bytesize=8, parity="N", stopbits=1, timeout=self.timeout_s,
+                    write_timeout=self.timeout_s, exclusive=True)
             self._initialise()
             self._expect_okay(ndi.comm_command(self.baud))
             time.sleep(INIT_SETTLE_S)
@@ -198,7 +203,7 @@ class AuroraClient:
         ndicapi allows). Whether RESET came back; a pty passes no break, and INIT decides anyway."""
         self._set_baud(9600)
         with self._io("serial break"):
-            self._serial.reset_input_buffer()
+            self._serial.reset_input()
             self._serial.send_break(BREAK_S)
         try:
             reply = self._checked(ndi.check_reply, self._read_text(self.reset_timeout_s))
@@ -395,7 +400,7 @@ class AuroraClient:
         if self._serial is None:
             raise DeviceLost(f"{self._who}: port is not open")
         with self._io(f"send {cmd}"):
-            self._serial.reset_input_buffer()
+            self._serial.reset_input()
             self._serial.write(ndi.frame_command(cmd))
 
     def _read_text(self, timeout_s: float | None = None) -> bytes:

@@ -9,6 +9,9 @@ never raises, because it is called on every way out.
 The framing helpers (`checksum`, `frame`, `unframe`) and the reply parser live here and are shared
 with the emulator, so both ends of the link cannot disagree on the wire format.
 
+The bytes go through a `rig.transport.Transport`: pyserial on the port by default, or the
+`transport=` given (a `RecordedTransport` replays the exchanges of docs/teensy-protocol.md in tests).
+
 Thread-safe: one lock covers each exchange (a command, its reply and any resend of it), so a
 keep-alive thread may feed the watchdog while the main thread sets pressures; no other line can
 fall between a command and its resend.
@@ -33,6 +36,7 @@ except ImportError:  # Windows
         pass
 
 from ..errors import DeviceLost, DeviceTimeout, InputError, ProtocolError
+from .transport import SerialTransport, Transport
 
 log = logging.getLogger(__name__)
 
@@ -256,7 +260,7 @@ class TeensyClient:
 
     def __init__(self, port: str, limits_bar, baud: int = 115200, timeout_s: float = 0.2,
                  watchdog_ms: int = 500, limits_field: str = "limits_bar", max_retries_per_s: int = 3,
-                 use_setr: bool | None = None):
+                 use_setr: bool | None = None, transport=None):
         self.port = port
         self.limits_field = limits_field
         self.limits_bar = _check_limits(limits_bar, limits_field)
@@ -278,7 +282,8 @@ class TeensyClient:
         self.pressurised = False  # a SET went out since the last confirmed VENT
         self.stats = collections.Counter()  # exchanges by command word, timeouts, garbled, err5
         self._lock = threading.RLock()
-        self._ser: serial.Serial | None = None
+        self.transport = transport  # an open rig.transport.Transport (recorded exchanges); None: pyserial on `port`
+        self._ser: Transport | None = None
 
     @property
     def retries(self) -> int:
@@ -308,7 +313,7 @@ class TeensyClient:
         self._ser = self._open_port()
         try:
             with self._lock:
-                self._ser.reset_input_buffer()
+                self._ser.reset_input()
                 self._ser.write(b"\n")  # ends any half line a previous session left in the device buffer
             self.info = self._query("ID?", "ID").info
             self._check_device(self.info)
@@ -414,11 +419,13 @@ class TeensyClient:
             return False
 
     # ---- internals -----------------------------------------------------------------------------
-    def _open_port(self) -> serial.Serial:
+    def _open_port(self) -> Transport:
+        if self.transport is not None:
+            return self.transport
         # exclusive: two processes driving one regulator would fight and feed each other's watchdog
         try:
-            return serial.Serial(self.port, self.baud, timeout=self.timeout_s,
-                                 write_timeout=self.timeout_s, exclusive=True)
+            return SerialTransport.open(self.port, self.baud, timeout=self.timeout_s,
+                                        write_timeout=self.timeout_s, exclusive=True)
         except PORT_ERRORS as exc:
             raise DeviceLost(f"{self.where}: cannot open the port ({exc})") from exc
 
@@ -503,7 +510,7 @@ class TeensyClient:
         answer to the next command.
         """
         try:
-            self._ser.reset_input_buffer()
+            self._ser.reset_input()
             self._ser.write(data)
             line = self._ser.read_until(b"\n", MAX_LINE + 2)
         except serial.SerialTimeoutException as exc:
