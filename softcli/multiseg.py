@@ -260,6 +260,7 @@ class MultiSegModel:
         self.lengths_m = np.array([s.length_m for s in cfg.segments])
         self.length_m = float(self.lengths_m.sum())
         self._m0 = np.zeros(3)
+        self._ws = np.zeros(10)  # the kernels' warm state: [have A, A = dm(L)/dm0 (9)]
         self._ends = np.empty((S, 15))
         self._info = np.empty(4)
         self._ik_P = None  # the last inverse solution [bar]: the warm start and "change"'s reference
@@ -299,12 +300,15 @@ class MultiSegModel:
     def _solve(self, P, F, M, warm=True):
         """Equilibrium at P [Pa]: (converged, m0); the state of every end in self._ends."""
         m0 = self._m0.copy() if warm else np.zeros(3)
+        if not warm:
+            self._ws[0] = 0.0  # (the stored Jacobian too)
         ok = self._k.ms_forward(m0, P, F, M, self.geos, self.gfzs, self.gls, self.elaws, self.gofs, self.steps,
-                                self.tol, self.max_iter, self._ends, self._info)
+                                self.tol, self.max_iter, self._ends, self._info, self._ws)
         if not ok and warm:
             m0 = np.zeros(3)
+            self._ws[0] = 0.0
             ok = self._k.ms_forward(m0, P, F, M, self.geos, self.gfzs, self.gls, self.elaws, self.gofs,
-                                    self.steps, self.tol, self.max_iter, self._ends, self._info)
+                                    self.steps, self.tol, self.max_iter, self._ends, self._info, self._ws)
         if ok:
             self._m0[:] = m0
         return ok, m0
@@ -449,7 +453,7 @@ class MultiSegModel:
 
         def secondary(x_start):
             r = minimize(fun, x_start, jac=True, method="SLSQP", bounds=list(zip(lo, hi)), constraints=[cons],
-                         options={"ftol": 1e-12, "maxiter": max_iter})
+                         options={"ftol": 1e-10, "maxiter": max_iter})
             return self._polish(np.clip(r.x, lo, hi), t, lo, hi, tipjac)
 
         # 1. reach the target (bounded damped Gauss-Newton) from the start, and for "norm" also from
@@ -546,6 +550,7 @@ class MultiSegModel:
 
     def reset(self) -> None:
         self._m0[:] = 0.0
+        self._ws[:] = 0.0
         self._ik_P = None
 
 

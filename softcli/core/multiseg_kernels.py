@@ -221,10 +221,12 @@ def _m0_seeds(S, G, extra):
 
 
 @njit(cache=True)
-def _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info):
-    """Newton on m0 with the exact Jacobian dm(L)/dm0 (three tangents through every segment) and
-    backtracking (each step a descent step of the residual). info = [converged, residual
-    (|m(L) - M| over the moment scale), iterations, integrations of the whole robot]."""
+def _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws):
+    """Newton on m0 with backtracking (each step a descent step of the residual). The Jacobian
+    A = dm(L)/dm0 is exact (three tangents through every segment) or, when ws[0] == 1, the last
+    solve's (ws[1:10]), Broyden-updated after every cheap trial integration and recomputed exactly
+    when a step fails (as kernels.forward's warm path). On convergence ws keeps A.
+    info = [converged, residual (|m(L) - M| over the moment scale), iterations, integrations]."""
     S = geos.shape[0]
     T0, dnseg, jm, pg = _m0_seeds(S, gfzs.shape[0], 0)
     Tends = np.empty((S, 3, 15))
@@ -234,7 +236,7 @@ def _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, i
     p0 = np.zeros(0, dtype=np.int64)
     Te0 = np.empty((S, 0, 15))
     et = np.empty((S, 15))
-    A = np.empty((3, 3))
+    A = ws[1:10].reshape(3, 3)
     r = np.empty(3)
     dx = np.empty(3)
     mt = np.empty(3)
@@ -244,21 +246,30 @@ def _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, i
     scale = _scale(geos, Es)
     res = raw / scale
     converged = res < tol  # a warm start at the answer: no tangents at all
+    have = ws[0] == 1.0
+    fresh = False
     rt = np.inf
     while not converged and np.isfinite(res) and it < max_iter:
         it += 1
-        chain(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, et, Tends, Es)
-        nint += 1
+        if not have:
+            chain(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, et, Tends, Es)
+            nint += 1
+            for a in range(3):
+                for d in range(3):
+                    A[a, d] = Tends[S - 1, d, 12 + a]
+            have = True
+            fresh = True
         for a in range(3):
-            r[a] = -(et[S - 1, 12 + a] - M[S - 1, a])
-            for d in range(3):
-                A[a, d] = Tends[S - 1, d, 12 + a]
+            r[a] = -(ends[S - 1, 12 + a] - M[S - 1, a])
         if not solve_small(A, r, dx):
-            break
+            if fresh:
+                break
+            have = False
+            continue
         step = 2.0  # halved before the first trial: the full Newton step first
         rt = np.inf
         tries = 0
-        while not rt < res and tries < 14:  # backtracking: every accepted step lowers the residual
+        while not rt < res and tries < (14 if fresh else 1):  # a stored Jacobian gets one trial
             step *= 0.5
             tries += 1
             for a in range(3):
@@ -266,16 +277,35 @@ def _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, i
             rt = chain(mt, P, F, M, geos, gfzs, gls, elaws, gofs, N, e0, d0, d0, p0, et, Te0, Es) / scale
             nint += 1
         if not rt < res:
-            break
+            if fresh:
+                break
+            have = False  # the stored Jacobian led astray: an exact one at the same point
+            continue
+        _broyden(A, step * dx, r, et[S - 1], M[S - 1])
         for a in range(3):
             m0[a] = mt[a]
         for i in range(S):
             for q in range(15):
                 ends[i, q] = et[i, q]
         res = rt
+        fresh = False
         converged = res < tol
+    ws[0] = 1.0 if (converged and have) else 0.0
     _report(info, converged, res, it, nint)
     return converged
+
+
+@njit(cache=True)
+def _broyden(A, s, r_old, y_new, M_tip):
+    """A += (df - A s) s^T / s^T s, df = f(new) - f(old), f = m(L) - M (r_old = -f(old))."""
+    ss = s[0] * s[0] + s[1] * s[1] + s[2] * s[2]
+    if not ss > 0.0:
+        return
+    for a in range(3):
+        As = A[a, 0] * s[0] + A[a, 1] * s[1] + A[a, 2] * s[2]
+        f = (y_new[12 + a] - M_tip[a] + r_old[a] - As) / ss
+        for d in range(3):
+            A[a, d] += f * s[d]
 
 
 @njit(cache=True)
@@ -296,15 +326,16 @@ def _ramped(f, P, F, M, Ps, Fs, Ms):
 
 
 @njit(cache=True)
-def ms_forward(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info):
+def ms_forward(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws):
     """Shooting solve of the whole robot for pressures P [Pa] and end wrenches (F, M).
 
     m0 is the warm start on entry and the solution on exit. Newton from the given start; if it
     fails, continuation from the unloaded straight robot: pressures and loads ramped in 4, then 16
     stages, each warm-started from the last (as kernels.forward). ends (S, 15): every segment end's
-    state. info as _newton's, iterations and integrations summed over the stages."""
+    state. ws (10): the warm state of a trajectory, [have A, A = dm(L)/dm0], zeros for none.
+    info as _newton's, iterations and integrations summed over the stages."""
     m_in = m0.copy()
-    if _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info):
+    if _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws):
         return True
     its, nint = info[2], info[3]
     Ps, Fs, Ms = np.empty_like(P), np.empty_like(F), np.empty_like(M)
@@ -316,7 +347,8 @@ def ms_forward(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends
         while ok and k < stages:
             k += 1
             _ramped(k / stages, P, F, M, Ps, Fs, Ms)
-            ok = _newton(m0, Ps, Fs, Ms, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info)
+            ws[0] = 0.0
+            ok = _newton(m0, Ps, Fs, Ms, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws)
             its += info[2]
             nint += info[3]
         if ok:
@@ -489,11 +521,13 @@ def ms_forward_batch(Ps, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, n
         m0 = np.zeros(3)
         ends = np.empty((S, 15))
         info = np.empty(4)
+        ws = np.zeros(10)
         for b in range(lo, hi):
-            ok = ms_forward(m0, Ps[b], F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info)
+            ok = ms_forward(m0, Ps[b], F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws)
             if not ok:
                 m0[:] = 0.0
-                ok = ms_forward(m0, Ps[b], F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info)
+                ws[0] = 0.0
+                ok = ms_forward(m0, Ps[b], F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws)
             for j in range(3):
                 tips[b, j] = ends[S - 1, j]
                 m0s[b, j] = m0[j]
@@ -505,7 +539,7 @@ def ms_forward_batch(Ps, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, n
 
 
 _KERNELS = (_rt, _base_forces, _at_base, _report, _ramped, _segment_inputs, _to_base, _to_local, chain, _scale,
-            _m0_seeds, _newton, ms_forward, _twist, _tangent_pass, ms_compliance, ms_jacobian, ms_centreline,
+            _m0_seeds, _newton, _broyden, ms_forward, _twist, _tangent_pass, ms_compliance, ms_jacobian, ms_centreline,
             ms_forward_batch)
 
 
