@@ -136,17 +136,20 @@ def waypoints(model):
 def test_an_unmodelled_actuation_lag_is_not_learnt_as_a_tip_offset(model):
     """The rig's statics are the model's; only a hidden 0.1 s lag sits between regulators and
     chambers. The offset integrator waits for the tip to settle after each new reference, so the
-    offset it learns stays near the true one (zero) and the tip ends at the waypoint; integrating the
-    transient instead (the gate open from the first frame) reads the lag as millimetres of offset."""
+    offset it learns stays near the true one (zero: what it reads is the lag's last creep, about
+    1 mm after 30-40 mm steps) and the tip ends within the lag's own tail of the waypoint;
+    integrating the transient instead (the gate open from the first frame) reads the lag as over
+    4 mm of offset and ends 7-12 mm off."""
     refs = waypoints(model) * 2
     gated = visit(model, cell_rig("actuation-lag", 11), refs)
     ungated = visit(model, cell_rig("actuation-lag", 11), refs, offset_settle_max_s=0.0)
     b_gated = max(np.linalg.norm(b) for _, b, _ in gated)
     b_ungated = max(np.linalg.norm(b) for _, b, _ in ungated)
     err = [np.linalg.norm(x - q) for (_, _, x), q in zip(gated, refs)]
-    assert b_gated < 0.8e-3, b_gated
-    assert max(err) < 1.2e-3, err
-    assert b_ungated > 2.5 * b_gated and b_ungated > 1.5e-3, (b_ungated, b_gated)
+    err_ungated = [np.linalg.norm(x - q) for (_, _, x), q in zip(ungated, refs)]
+    assert b_gated < 1.5e-3, b_gated
+    assert max(err) < 2e-3, err
+    assert b_ungated > 3 * b_gated and min(err_ungated) > 2 * max(err), (b_ungated, b_gated, err_ungated)
 
 
 def test_a_later_lap_starts_each_waypoint_from_the_offset_learnt_there(model):
