@@ -34,7 +34,7 @@ from .errors import InputError
 from .geometry import rot_z
 
 __all__ = ["Parameter", "RobotParams", "RowTiming", "EffectSpec", "OffsetMm", "EFFECTS", "NAMES", "KINDS", "of_kind",
-           "in_chain", "spec", "excluded_by", "lag_filter", "creep_filter", "play_filter", "trade_off_note", "group_pressures"]
+           "in_chain", "spec", "excluded_by", "alike", "lag_filter", "creep_filter", "play_filter", "trade_off_note", "group_pressures"]
 
 KINDS = ("static", "time", "sensor")
 
@@ -131,7 +131,9 @@ class EffectSpec:
     Fit space: `labels` name the entries of the vector a fit works on, with `lower`/`upper`
     bounds, `scale` (typical size, least_squares' x_scale), `step` (finite differences) and
     `starts` (starting points tried; the first is neutral); `to_params`/`from_params` convert.
-    `alike`: other effects with a similar signature in tip positions, and what separates them.
+    `alike`: other effects with a similar signature in tip positions, and what separates them
+    (diagnose reconsiders those pairs in the final model); `separated_by`: the same note for a tie
+    only.
     `groups`: an effect with one parameter per chamber group is declared for that many groups, and
     `usable(robot_dict, n_groups)` says whether it applies to a robot at all (diagnose tries only
     those); `excludes`: effects that one of this effect's values already is (group_gain with equal
@@ -151,6 +153,7 @@ class EffectSpec:
     step: tuple = ()
     starts: tuple = ()
     alike: dict = {}
+    separated_by: dict = {}            # like alike, for the tie notes only (not reconsidered in the final model)
     groups: int | None = None          # the number of chamber groups the effect is declared for (None: any)
     excludes: tuple = ()               # effects never in one model with this one (one contains the other)
 
@@ -298,7 +301,7 @@ class SensorScale(EffectSpec):
            "origin; with sensor_offset and frame_rotation the registration is a rigid transform with a scale)")
     parameters = (Parameter("factor", None, 1.0, rule={"gt": 0}),)
     labels, lower, upper, scale, step, starts = ("factor",), (0.8,), (1.25,), (0.001,), (1e-6,), ((1.0,),)
-    alike = {"modulus_offset": "both change how far the tip moves per bar; the unpressurised rest pose separates "
+    separated_by = {"modulus_offset": "both change how far the tip moves per bar; the unpressurised rest pose separates "
                                "them (its distance from the base, the robot's length, is scaled by the tracker, "
                                "never by the stiffness), as does a known distance moved by the tracked tool",
              "regulator_gain": "both change how far the tip moves per bar; the unpressurised rest pose (its "
@@ -354,7 +357,7 @@ class ModulusShape(EffectSpec):
            "monotone correction within the law's own form). Needs modulus.law tanh")
     parameters = (Parameter("high_kpa", "kPa", 0.0),)
     labels, lower, upper, scale, step, starts = ("high_kpa",), (-120.0,), (120.0,), (10.0,), (1e-2,), ((0.0,),)
-    alike = {"regulator_gain": "both change the bending most at high pressure; bending sweeps from low pressure "
+    separated_by = {"regulator_gain": "both change the bending most at high pressure; bending sweeps from low pressure "
                                "(0.2 bar, where E is the law's own and a gain still scales the bending) separate "
                                "them, as does a known load at high pressure (the compliance follows E, not the gain)"}
 
@@ -482,7 +485,7 @@ class MountTilt(EffectSpec):
     parameters = (Parameter("about_x_deg", "degrees", 0.0), Parameter("about_y_deg", "degrees", 0.0))
     labels, lower, upper = ("about_x_deg", "about_y_deg"), (-30.0, -30.0), (30.0, 30.0)
     scale, step, starts = (1.0, 1.0), (1e-3, 1e-3), ((0.0, 0.0),)
-    alike = {"sensor_offset": "a small tilt moves the unpressurised tip sideways as an offset would; bending sweeps "
+    separated_by = {"sensor_offset": "a small tilt moves the unpressurised tip sideways as an offset would; bending sweeps "
                               "to large angles separate them (the sideways sag changes with the pose, an offset "
                               "does not), as does a 20 g load hung from the tip at p = (0, 0, 0)"}
 
@@ -605,7 +608,7 @@ class PressureHysteresis(EffectSpec):
     parameters = (Parameter("width_bar", "bar", 0.0, rule={"ge": 0}),)
     labels, lower, upper, scale, step = ("width_bar",), (0.0,), (0.4,), (0.01,), (1e-5,)
     starts = ((0.0,), (0.02,), (0.08,))
-    alike = {"actuation_lag": "both leave the tip behind the motion; a lag only until the dwell settles, the dead "
+    separated_by = {"actuation_lag": "both leave the tip behind the motion; a lag only until the dwell settles, the dead "
                               "band for good: the settled tip at one pressure approached from below and from "
                               "above (an up-and-down sweep) separates them"}
 
@@ -694,8 +697,22 @@ def trade_off_note(a: str, b: str, n_groups: int = 3) -> str | None:
     """What separates two effects whose signatures in tip positions are alike (None: not known alike),
     its pressures for a robot of n_groups groups: the notes' "p = (0.8, 0, 0)" (group 1 alone) is
     written with one number per group."""
-    note = EFFECTS[a].alike.get(b) or EFFECTS[b].alike.get(a) if a in EFFECTS and b in EFFECTS else None
+    note = _alike(a, b) if a in EFFECTS and b in EFFECTS else None
     return None if note is None else group_pressures(note, n_groups)
+
+
+def _alike(a: str, b: str, notes_too: bool = True) -> str | None:
+    sa, sb = EFFECTS[a], EFFECTS[b]
+    note = sa.alike.get(b) or sb.alike.get(a)
+    if note is None and notes_too:
+        note = sa.separated_by.get(b) or sb.separated_by.get(a)
+    return note
+
+
+def alike(a: str, b: str) -> bool:
+    """Whether two effects are declared alike (`alike`, not only a tie note): diagnose reconsiders
+    such pairs in the final model."""
+    return a in EFFECTS and b in EFFECTS and _alike(a, b, notes_too=False) is not None
 
 
 def group_pressures(text: str, n_groups: int) -> str:

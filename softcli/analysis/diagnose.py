@@ -15,8 +15,8 @@ file from anywhere) and the robot config. The steps:
    the statics of all rows with the batched solver (static effects), or filters the pressures /
    deflections along `t` first (actuation_lag, pressure_hysteresis, viscoelastic_creep, tried only
    when the data has time and dwells with several samples), or transforms the solved tips (sensor
-   effects). In the first round a family of one starting point is fitted only if the residual loads
-   on its sensitivity (a score test, z >= SCREEN_Z); the others are listed as screened. Families
+   effects). In every round a family of one starting point is fitted only if the residual loads on
+   its sensitivity (a score test, z >= SCREEN_Z); the others are listed as screened. Families
    that contain one another (group_gain and regulator_gain, group_rotation and chamber_rotation)
    never share a model.
 4. **Held-out error**: the rows are split by condition (trajectory, bending sweep), or into
@@ -66,7 +66,7 @@ MAX_FIT_ROWS = 20000
 HELDOUT = ("condition", "contiguous")
 TRIPLET_BEND = 0.3  # noise floor without repeats: |P_c - 2 P_m + P_a| <= 0.3 x the step (equally spaced, on a line)
 PARTIAL_EXCESS = math.sqrt(1.2**2 - 1)  # "partly explained": held-out RMSE after > 1.2 x the noise floor
-SCREEN_Z = 2.0     # round 1: a family of one starting point whose score test z at the model is below this is not fitted
+SCREEN_Z = 2.0     # every round: a family of one starting point whose score test z at the model is below this is not fitted
 CONFOUND_MIN = 0.8  # an effect whose change of the tips is >= 80 % a lag's (row order) is not named without measured pressures
 
 
@@ -1349,7 +1349,7 @@ class Diagnosis:
         return fit, self._compare(current, fit, fx.EFFECTS[name].size)
 
     def score_screen(self, current: Fit, pool: list[str]) -> dict:
-        """Round 1: {family: z} of the families of one starting point whose sensitivity at `current` the
+        """Every round: {family: z} of the families of one starting point whose sensitivity at `current` the
         residual does not load on (a score test, as `residual_scores`, z < SCREEN_Z): no fit of theirs
         could lower the held-out error by the Z_MIN it takes, so they are not fitted (that keeps the
         cost of a larger vocabulary near that of its Jacobian columns)."""
@@ -1396,7 +1396,7 @@ class Diagnosis:
         return f, {"score": 0.0, "z": float("nan"), "delta_bic": float("nan"), "screened": True, "score_z": z}
 
     def run_round(self, current: Fit, pool: list[str], first_round: bool) -> Round:
-        screened = self.score_screen(current, pool) if first_round else {}
+        screened = self.score_screen(current, pool)
         results = [(n, *(self.not_fitted(current, n, screened[n]) if n in screened else
                          self.fit_candidate(current, n, first_round))) for n in pool]
         results.sort(key=lambda r: -r[2]["score"])
@@ -1506,7 +1506,7 @@ class Diagnosis:
             if name not in current.names:
                 continue
             others = [x for x in current.names if x != name]
-            for alt in [a for a in fx.NAMES if a in pool and a not in current.names and fx.trade_off_note(name, a)
+            for alt in [a for a in fx.NAMES if a in pool and a not in current.names and fx.alike(name, a)
                         and a not in fx.excluded_by(others)]:
                 names = tuple(alt if x == name else x for x in current.names)
                 start = self.fitter.start_vector(names, current)
