@@ -80,8 +80,9 @@ def test_the_docs_quote_the_committed_results_file():
         assert row[2] == (", ".join(o["not_held"]) or "–"), row
     for row in ideal:  # the perfect spring's RMSE over the exact cell's, as the summary has it (any law's)
         hs = [summ["results"][row[0]][law]["hold"] for law in summ["laws"]]
-        assert any(_close(_num(row[1]), h["10g"]["ideal_ratio"]) and _close(_num(row[2]), h["20g"]["ideal_ratio"])
-                   for h in hs), row
+        for txt, k in zip(row[1:3], ("10g", "20g")):
+            vals = [h[k]["ideal_ratio"] for h in hs if h[k]["ideal_ratio"] is not None]
+            assert (txt == "–" and not vals) or any(_close(_num(txt), v) for v in vals), row
     assert len(ideal) == len(summ["cells"]) - 1
     run = rec["sweep"]
     assert f"at commit `{run['git_commit'][:7]}`, {run['tasks']['total']} tasks, " \

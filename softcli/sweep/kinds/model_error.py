@@ -713,11 +713,12 @@ def markdown_tables(summ: dict, run: dict | None = None) -> str:
     for c in cells:
         if c == base:
             continue
-        h = next(((summ["results"][c][law].get("hold") or {}) for law in reversed(laws)
-                  if all(((summ["results"][c][law].get("hold") or {}).get(k) or {}).get("ideal_ratio") is not None
-                         for k in ("10g", "20g"))), {})
-        if h:
-            ideal.append(f"| {c} | {_n(h['10g']['ideal_ratio'])} | {_n(h['20g']['ideal_ratio'])} |")
+        # per load, from any law whose run got through it (the perfect spring is the same for all)
+        got = [next((v for law in reversed(laws) if (v := (((summ["results"][c][law].get("hold") or {}).get(k) or {})
+                                                              .get("ideal_ratio"))) is not None), None)
+               for k in ("10g", "20g")]
+        if any(v is not None for v in got):
+            ideal.append(f"| {c} | {_n(got[0])} | {_n(got[1])} |")
     if ideal:
         lines += ["", f"**A perfect spring under the exact-cell reading** (the RMSE a perfect K_nat,true + K_d spring "
                       f"gives on the cell's true robot over the one it gives on `{base}`'s: what a flawless controller "
