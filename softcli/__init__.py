@@ -34,12 +34,17 @@ _LAZY = {
     "compute_workspace": ("softcli.workspace", "compute_workspace"),
 }
 
+# names whose runs build their report (report=True): the report package subscribes on import
+_WITH_REPORT = ("run_experiment", "calibrate")
+
 
 def __getattr__(name: str):
     try:
         module, attr = _LAZY[name]
     except KeyError:
         raise AttributeError(f"module 'softcli' has no attribute {name!r}") from None
+    if name in _WITH_REPORT:  # the report subscribes to finished runs when it is imported
+        importlib.import_module("softcli.report")
     value = getattr(importlib.import_module(module), attr)
     globals()[name] = value  # later lookups skip __getattr__
     return value

@@ -393,6 +393,21 @@ def test_import_softcli_is_light_and_exports_the_api():
     assert r.stdout.strip() == "", f"import softcli imported {r.stdout.strip()}"
 
 
+def test_api_run_builds_its_report_without_importing_the_report_package(tmp_path):
+    """softcli.run_experiment(..., report=True) writes report.md: the report subscribes to finished
+    runs when imported, and the API imports it for the caller (experiments never import the report)."""
+    code = ("import softcli\n"
+            "exp = softcli.experiment_from_dict({'kind': 'tracking', 'name': 'tiny', 'dwell_s': 0.02, 'average_samples': 1,"
+            " 'paths': [{'name': 'circle', 'shape': 'circle', 'radius_m': 0.03, 'z_m': 0.12, 'n': 2}]}, 'tiny')\n"
+            "r = softcli.run_experiment(exp, None, out='res', progress=False)\n"
+            "print(r['status'], r['run_dir'])\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=ENV, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    status, run_dir = r.stdout.strip().splitlines()[-1].split(" ", 1)
+    assert status == "complete"
+    assert (tmp_path / run_dir / "report.md").is_file(), sorted(p.name for p in (tmp_path / run_dir).iterdir())
+
+
 def test_api_doc_example_runs(tmp_path):
     text = (REPO / "docs" / "api.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)

@@ -194,6 +194,7 @@ def dry_run(exp, exp_path=None, robot_cfg_path=None, rig_kind: str = "sim", rig_
     rig_path = defaults.rig_config(rig_kind, rig_config)
     rig = make_rig(rig_kind, exp.rig, exp.seed, False, rig_path, robot_cfg=robot_cfg)
     check_rig_groups(rig, model, robot_path)
+    plans.kind_of(exp.kind).check_rig(rig)  # a capability the kind's plans need (ScriptedLoads), as a run checks
     paths = reachability(exp, model)
     unreachable = sum(len(p["unreachable"]) for p in paths)
     waypoints = sum(p["points"] for p in paths)
