@@ -178,6 +178,7 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
     Long because it is a flat list of measurements, each a few lines (its inputs, the timed call,
     its median); they share the model, the pressure sets and the run loop.
     """
+    # long: the reason is the docstring's last paragraph
     import numba
 
     from .baseline import baseline_forward, baseline_ik

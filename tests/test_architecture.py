@@ -57,13 +57,8 @@ LONG_REASON = re.compile(r"#\s*long:\s*\S")
 # Violations in files this change does not own, to be removed by their owners; the lead empties
 # this set. Each entry is the exact message the checks below produce. Nothing else may fail.
 KNOWN_VIOLATIONS_TO_REMOVE: set[str] = set()
-# Functions over MAX_FUNCTION_LINES in files this change does not own, without a `# long:` reason yet: their
-# owners give each a reason (or split it) and the lead removes it here. core.kernels.inverse is one numba kernel
-# (splitting it costs calls in the inner loop; a comment in kernels.py would also recompile the cache).
-LONG_WITHOUT_REASON_TO_REMOVE: set[str] = {
-    "softcli.core.kernels.inverse", "softcli.analysis.diagnose.load_measurements", "softcli.bench.run_bench",
-    "softcli.sweep.kinds.model_error.summary",
-}
+# Functions over MAX_FUNCTION_LINES still without a `# long:` reason (none: every one states why)
+LONG_WITHOUT_REASON_TO_REMOVE: set[str] = set()
 
 
 @dataclass(frozen=True)

@@ -197,6 +197,8 @@ def load_measurements(data, n_groups: int, pressure_max_bar: float, length_m: fl
     each a few lines that check and convert one group; split up, each piece would need most of the
     others' state.
     """
+    # long: one column-by-column validation of a user's CSV, each check with its own message, in the
+    # order a user reads them; split, the checks would pass the half-built table between functions
     df, src, where = _read_table(data)
     G = int(n_groups)
     req = [f"p{k + 1}_cmd" for k in range(G)] + ["x", "y", "z"]

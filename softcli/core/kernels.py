@@ -1091,6 +1091,7 @@ def inverse(tp, Sp, tR, wR, P, m0, F, M, Fn, off, lo, hi, geo, gfz, gl, elaw, N,
     Long on purpose: numba compiles one function into one loop without call overhead, and the
     scratch arrays are allocated once here, outside the iteration (the hot path).
     """
+    # long: the reason is the docstring's last paragraph
     G = P.shape[0]
     nv = 3 + G
     nq = 6 if wR > 0.0 else 3

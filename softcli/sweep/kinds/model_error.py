@@ -484,6 +484,8 @@ def _whole(df, role, cond, *rows):
 def summary(df, plan: Plan) -> dict:
     """Per cell and law: the stiffness ratios, RMSEs and their ratios under both readings of "a run
     whose model is exact" (the baseline cell's run; the oracle run on the same true robot), runaways."""
+    # long: the summary's tables are built together per cell and law (both readings of the baseline,
+    # stiffness, hold, track, run-aways); split, each would re-group the same rows
     spec = plan.spec
     cells, laws, base = list(spec["cells"]), list(spec["laws"]), spec["baseline"]
     oracles = spec.get("oracles") or {}
