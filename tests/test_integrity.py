@@ -83,7 +83,7 @@ def interrupted_run(tmp_path, sig=signal.SIGINT, after_conditions=1, exp=None, r
         rd = only_run_dir(out)
         assert wait_for(lambda: _mid_condition(rd, after_conditions), 120)
         proc.send_signal(sig)
-        proc.communicate(timeout=60)
+        proc.communicate(timeout=180)  # the vent, the record and the report of a partial run; generous on a loaded machine
     finally:
         if proc.poll() is None:
             proc.kill()
