@@ -273,7 +273,8 @@ def _figures(res: dict, soak_dir: Path, samples: list, wall_s: float, duration_s
 
     run_dir = Path(res["run_dir"])
     log = pd.read_csv(run_dir / "log.csv") if (run_dir / "log.csv").is_file() else pd.DataFrame()
-    frames = frame_gaps(log["frame"].to_numpy(float) if "frame" in log else [])
+    frame = log["frame"].to_numpy(float) if "frame" in log else np.array([])
+    frames = frame_gaps(frame)
     t = log["t"].to_numpy(float) if "t" in log else np.array([])
     rig_s = float(t.max() - t.min()) if t.size else 0.0
     summary = res.get("summary") or {}
@@ -293,7 +294,7 @@ def _figures(res: dict, soak_dir: Path, samples: list, wall_s: float, duration_s
         "machine": machine_load(samples, skip_s=min(60.0, 0.1 * wall_s)),
         "sampler_t0_epoch": sampler_t0_epoch,
         "gaps_against_steal": gaps_against_steal(
-            t, log["frame"].to_numpy(float) if "frame" in log else [], samples,
+            t, frame, samples,
             offset_s=max(0.0, start - sampler_t0_epoch) if (start := _run_start_epoch(run_dir)) and sampler_t0_epoch else 0.0),
     }
     write_atomic(soak_dir / "soak.json", json.dumps(plain(figures), indent=2))

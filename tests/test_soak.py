@@ -167,14 +167,7 @@ def test_docs_quote_the_second_soak_and_where_it_stalled():
     d = json.loads((ROOT / "data" / "soak" / "soak-1h-attributed.json").read_text())
     rows, fr, io, emu, mem = _table(md, "<!-- soak-figures-2"), d["frames"], d["io"], d["emulator"], d["memory"]
     assert rows["status"] == d["status"]
-    assert rows["logged span"] == f"{d['logged_span_s']} s"
-    assert int(rows["tracker frames expected (first to last)"]) == fr["expected"]
-    assert int(rows["frames missing"]) == fr["missing"] and int(rows["gaps"]) == fr["gaps"]
-    assert rows["longest gap"] == f"{fr['longest_gap_frames']} frames"
-    assert int(rows["watchdog vents (the emulator's count)"]) == emu["watchdog_vents"] == d["watchdog_vents"]
-    assert rows["retries (Teensy / Aurora)"] == f"{io['teensy']['retries']} / {io['aurora']['retries']}"
-    assert rows["host: longest interval between tracker frames"] == f"{io['max_frame_interval_s']} s"
-    assert rows["host: longest silence to the pressurised Teensy"] == f"{io['teensy']['max_silence_s']} s"
+    _assert_link_rows(rows, d)
     assert rows["host: keep-alive thread's latest wake-up"] == f"{io['teensy']['keepalive_late_max_s']} s"
     turns = emu["loop_turn_max_s"]
     assert rows["emulators: longest loop turn (Aurora / Teensy)"] == f"{turns['aurora']} / {turns['teensy']} s"
@@ -184,6 +177,20 @@ def test_docs_quote_the_second_soak_and_where_it_stalled():
     # passed the 0.5 s watchdog while no emulator loop stalled for half as long
     assert io["teensy"]["max_silence_s"] > 0.5 and max(turns.values()) < 0.25
     assert again_drift(d) == mem["host"]["drift_kb"]
+
+
+def _assert_link_rows(rows: dict, d: dict) -> None:
+    """The rows every soak table of docs/soak.md quotes from its record: span, frames, vents, retries
+    and the host's longest pauses."""
+    fr, io, emu = d["frames"], d["io"], d["emulator"]
+    assert rows["logged span"] == f"{d['logged_span_s']} s"
+    assert int(rows["tracker frames expected (first to last)"]) == fr["expected"]
+    assert int(rows["frames missing"]) == fr["missing"] and int(rows["gaps"]) == fr["gaps"]
+    assert rows["longest gap"] == f"{fr['longest_gap_frames']} frames"
+    assert int(rows["watchdog vents (the emulator's count)"]) == emu["watchdog_vents"] == d["watchdog_vents"]
+    assert rows["retries (Teensy / Aurora)"] == f"{io['teensy']['retries']} / {io['aurora']['retries']}"
+    assert rows["host: longest interval between tracker frames"] == f"{io['max_frame_interval_s']} s"
+    assert rows["host: longest silence to the pressurised Teensy"] == f"{io['teensy']['max_silence_s']} s"
 
 
 def again_drift(d: dict) -> float:
@@ -197,14 +204,7 @@ def test_docs_quote_the_idle_hour_and_where_its_frames_went():
                                  d["machine"])
     g = d["gaps_against_steal"]
     assert rows["status"] == d["status"] == "complete"
-    assert rows["logged span"] == f"{d['logged_span_s']} s"
-    assert int(rows["tracker frames expected (first to last)"]) == fr["expected"]
-    assert int(rows["frames missing"]) == fr["missing"] and int(rows["gaps"]) == fr["gaps"]
-    assert rows["longest gap"] == f"{fr['longest_gap_frames']} frames"
-    assert int(rows["watchdog vents (the emulator's count)"]) == emu["watchdog_vents"] == d["watchdog_vents"]
-    assert rows["retries (Teensy / Aurora)"] == f"{io['teensy']['retries']} / {io['aurora']['retries']}"
-    assert rows["host: longest interval between tracker frames"] == f"{io['max_frame_interval_s']} s"
-    assert rows["host: longest silence to the pressurised Teensy"] == f"{io['teensy']['max_silence_s']} s"
+    _assert_link_rows(rows, d)
     assert rows["host memory drift after start-up"] == f"{mem['host']['drift_kb']:.0f} kB"
     assert rows["emulator memory drift after start-up"] == f"{mem['emulator']['drift_kb']:.0f} kB"
     assert rows["machine load average, median / largest"] == f"{m['load_1min_median']} / {m['load_1min_max']}"
