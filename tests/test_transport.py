@@ -263,3 +263,63 @@ def test_the_serial_transport_is_pyserial_underneath():
     t.close()
     with pytest.raises(serial.SerialException):  # pyserial's own exception, unchanged
         t.read(1)
+
+
+class _CountingPort:
+    """A loop:// port that counts its reads (pyserial's read_until makes one per byte)."""
+
+    def __init__(self, timeout):
+        self._port = serial.serial_for_url("loop://", timeout=timeout)
+        self.reads = 0
+
+    def __getattr__(self, name):
+        return getattr(self._port, name)
+
+    def read(self, size=1):
+        self.reads += 1
+        return self._port.read(size)
+
+
+def test_the_serial_transport_reads_a_line_in_chunks_not_byte_by_byte():
+    """Each read gives up the GIL; a reader thread waits for it again after every one while another
+    thread computes (~5 ms each), so a 30-byte reply read a byte at a time outlasted its 0.2 s."""
+    line = b"P 0.60 0.00 0.00 t=131900*5A\n"
+    port = _CountingPort(timeout=0.05)
+    t = SerialTransport(port)
+    port.write(line + b"P 0.61")
+    assert t.read_until(b"\n", 66) == line and port.reads == 1
+    assert t.in_waiting == 6  # read past the terminator, kept
+    assert t.read_until(b"\n", 66) == b"P 0.61"  # no terminator within the timeout: what came
+    port.write(line)
+    assert t.read_until(b"\n", 10) == line[:10] and t.read(3) == line[10:13]  # size bounds it
+    t.reset_input()
+    assert t.in_waiting == 0 and t.read(1) == b""
+
+
+def test_a_reader_thread_gets_whole_lines_while_the_main_thread_computes():
+    """The failure the chunked read mends, on a real pty: a thread reads ten 29-byte replies while
+    this thread spins in pure Python. Read a byte per call (pyserial's read_until) it got 8-21 bytes
+    of each within the 0.2 s timeout on this 2-core machine; chunked, each whole line."""
+    import os
+    import threading
+
+    master, slave = os.openpty()
+    port = serial.Serial(os.ttyname(slave), 115200, timeout=0.2)
+    t = SerialTransport(port)
+    line = b"P 0.60 0.00 0.00 t=131900*5A\n"
+    got = []
+
+    def reader():
+        for _ in range(10):
+            os.write(master, line)
+            got.append(t.read_until(b"\n", 66))
+
+    th = threading.Thread(target=reader)
+    th.start()
+    x = 0
+    while th.is_alive():  # the busy main thread: a first forward, a numba compilation
+        x += 1
+    t.close()
+    os.close(master)
+    os.close(slave)
+    assert got == [line] * 10

@@ -7,7 +7,11 @@ The Teensy and Aurora clients (rig/teensy.py, rig/aurora.py) speak to a `Transpo
   send_break(duration_s), close();
 - `SerialTransport`: pyserial underneath, the clients' default. Every call is pyserial's own, and its
   exceptions (SerialException, SerialTimeoutException, OSError, termios.error) pass through unchanged,
-  so the clients map them to softcli's errors exactly as they did on a bare `serial.Serial`;
+  so the clients map them to softcli's errors exactly as they did on a bare `serial.Serial`. One
+  call is not: read_until reads what is waiting in one go, where pyserial's reads one byte per call.
+  Each of those calls gives up the GIL, and a thread reading while another computes waits for it
+  again after every byte (Python's "convoy effect", ~5 ms a time): a 30-byte Teensy reply then took
+  longer than its 0.2 s timeout, and the keep-alive thread failed while the main thread was busy;
 - `RecordedTransport`: replays expected exchanges, as pymeasure's `expected_protocol` does. Each
   exchange is (what the host must write, what the device answers): a write that is not the next
   expected one fails at once (AssertionError naming the exchange, both byte strings), the reply is
@@ -24,6 +28,7 @@ SerialTransport on their port with the settings they always used.
 """
 from __future__ import annotations
 
+import time
 from typing import Protocol, runtime_checkable
 
 import serial
@@ -61,6 +66,7 @@ class SerialTransport:
 
     def __init__(self, port: serial.Serial):
         self.port = port
+        self._rest = bytearray()  # read past a terminator by read_until, returned first by the next read
 
     @classmethod
     def open(cls, url: str, baudrate: int, **settings) -> "SerialTransport":
@@ -85,18 +91,45 @@ class SerialTransport:
 
     @property
     def in_waiting(self) -> int:
-        return self.port.in_waiting
+        return len(self._rest) + self.port.in_waiting
 
     def write(self, data: bytes):
         return self.port.write(data)
 
     def read(self, size: int = 1) -> bytes:
-        return self.port.read(size)
+        if not self._rest:
+            return self.port.read(size)
+        out = bytes(self._rest[:size])
+        del self._rest[:size]
+        return out if len(out) == size else out + self.port.read(size - len(out))
 
     def read_until(self, terminator: bytes = b"\n", size: int | None = None) -> bytes:
-        return self.port.read_until(terminator, size)
+        """Bytes up to and including `terminator` (or `size` bytes), within the port's timeout
+        overall, as pyserial's read_until; read in chunks of what is waiting (see the module
+        docstring). Bytes read past the terminator are kept for the next read; a byte that
+        arrives as the timeout ends may extend the wait by up to one more timeout."""
+        timeout = self.port.timeout
+        deadline = None if timeout is None else time.monotonic() + timeout
+        buf, first = self._rest, True
+        while True:
+            end = buf.find(terminator)
+            n = len(buf) if end < 0 else end + len(terminator)
+            if size is not None:
+                n = min(n, size)
+            if end >= 0 or (size is not None and n >= size):
+                break
+            if deadline is not None and not first and time.monotonic() >= deadline:
+                break  # (one read at least: timeout 0 returns what is waiting, as pyserial's)
+            first = False
+            # what is waiting, or else block for one byte (the port's own timeout: changing it
+            # would reconfigure the port, so a device that trickles may take up to twice as long)
+            buf += self.port.read(self.port.in_waiting or 1)
+        out = bytes(buf[:n])
+        del buf[:n]
+        return out
 
     def reset_input(self) -> None:
+        self._rest.clear()
         self.port.reset_input_buffer()
 
     def send_break(self, duration: float = 0.25) -> None:
