@@ -74,6 +74,7 @@ SECTIONS = {
                                                                 ev, root, progress=say),
     "implied_controller": lambda t, ev, root, say: implied_controller(t["identification"], ev, root),
     "bending_scan": lambda t, ev, root, say: bending_scan(t["identification"], ev, root, progress=say),
+    "controller_fitted": lambda t, ev, root, say: controller_fitted(t, ev, root, progress=say),
 }
 
 
@@ -342,6 +343,35 @@ def bending_scan(d: dict, evidence=DEFAULT_EVIDENCE, root=".", scans=BENDING_SCA
     return {"scans": out}
 
 
+def controller_fitted(t: dict, evidence=DEFAULT_EVIDENCE, root=".", progress=None) -> dict:
+    """One model for every row with a gain: the controller's model configs/robot.yaml stiffened by the
+    factor that Table 6 configuration 1's gain rows choose in the controller scan (the fit group's
+    rows; _scan_fit), the holding rows with a gain predicted with it too, every row under its decided
+    reading. Counted on all held-out rows, and apart on those not used to choose the factor."""
+    fitted = _scan_fit(t, "controller_scan")
+    if fitted is None:
+        return {}
+    f, j = fitted
+    d = t["identification"]
+    hold = controller_scan(d, t["counts"]["decided_readings"], evidence, root, factors=(f,), kinds=("holding_rmse",),
+                           progress=progress)
+    ratios = {}
+    for key, rows, col in (("controller_scan", t["controller_scan"]["rows"], j), ("holding", hold["rows"], 0)):
+        want = {i: c["reading"] for i, c in t["counts"]["ids"].items()}
+        for r in rows:
+            if r["reading"] == want.get(r["id"], "stated") or (r["reading"] == "stated" and r["id"] not in ratios):
+                ratios[r["id"]] = r["ratios"][col]
+    lim = d["unexplained_factor"]
+    group = {r["id"]: r["group"] for r in d["rows"]}
+    held = [r for r in d["rows"] if r["role"] == "heldout"]
+    per = {r["id"]: ratios.get(r["id"], t["counts"]["ids"][r["id"]]["ratio"]) for r in held}
+    used = [r["id"] for r in held if group[r["id"]] in d["fit_groups"]]
+    return {"factor": f, "ratios": per, "used_to_fit": used,
+            "within": sum(_within(v, lim) for v in per.values()),
+            "within_not_used": sum(_within(v, lim) for i, v in per.items() if i not in used),
+            "n_not_used": len(per) - len(used)}
+
+
 def implied_controller(d: dict, evidence=DEFAULT_EVIDENCE, root=".") -> dict:
     """Closed form, from the thesis's own numbers: under the virtual-spring law with a controller whose
     kinematics match the robot's (S = I), the slope at gain k is C / (1 + c k), C the robot's slope at
@@ -419,6 +449,11 @@ def _alternatives(t: dict) -> list:
         for row in (s or {}).get("rows", []):
             for f, r in zip(s["factors"], row["ratios"]):
                 put(f"{what}{f:g}" + ("" if row["reading"] == "stated" else f", {row['reading']}"), row["id"], r, whole=False)
+    cf = t.get("controller_fitted") or {}
+    if cf.get("ratios"):
+        for rid, r in cf["ratios"].items():
+            put(f"controller = configs/robot.yaml, stiffness ×{cf['factor']:g} (chosen by Table 6 configuration 1's "
+                f"gain rows), decided readings", rid, r)
     for s in (t.get("bending_scan") or {}).get("scans", []):
         for row in s["rows"]:
             for v, r in zip(s["values"], row["ratios"]):
@@ -775,7 +810,7 @@ def render_blocks(t: dict) -> dict:
     B["controller"] = _controller_block(t)
     B["open-conditions"] = _open_conditions_block(t)
     B["bending-scan"] = _bending_scan_block(t)
-    B["readme"] = _readme_block(d, c, hb, ha, lim, t.get("explained"))
+    B["readme"] = _readme_block(d, c, hb, ha, lim, t.get("explained"), t.get("controller_fitted"))
     return B
 
 
@@ -1010,6 +1045,17 @@ def _class_block(t) -> list:
     return L
 
 
+def _controller_fitted_line(t) -> list:
+    c = t.get("controller_fitted") or {}
+    if not c.get("ratios"):
+        return []
+    lim = t["identification"]["unexplained_factor"]
+    return [f"- With the decided readings and, for every row with a gain, the controller's model `configs/robot.yaml` "
+            f"stiffened ×{c['factor']:g} (the factor Table 6 configuration 1's gain rows choose; below): "
+            f"**{c['within']} of {len(c['ratios'])}** within ×/÷{lim:g}, {c['within_not_used']} of the "
+            f"{c['n_not_used']} rows not used to choose it."]
+
+
 def _per_row_block(t) -> str:
     x = t.get("explained")
     if not x:
@@ -1024,6 +1070,7 @@ def _per_row_block(t) -> str:
          f"**{x['within']} of {x['n']}** within ×/÷{lim:g} of the thesis.",
          f"- With the decided readings and the identified robot as the controller's model: "
          f"{x['within_decided_identified']} of {x['n']} (not a held-out figure: the readings are decided on these rows).",
+         *_controller_fitted_line(t),
          f"- Within under at least one of the {x['n_alternatives']} tested alternatives (each row under its own "
          f"alternative: an upper bound, not one model): {x['within_some_tested']} of {x['n']}. Outside under every "
          f"one: {len(out)} ({', '.join(out) or 'none'}).",
@@ -1136,6 +1183,11 @@ def _controller_block(t) -> str:
             L += ["", f"Fitted on Table 6 configuration 1's gain rows (the fit group's; the smallest sum of squared "
                   f"log-ratios over the factors tried): **×{f:g}**, which puts {n1} of those {m1} and {n} of the other "
                   f"{m} rows with a gain within ×/÷{lim:g}."]
+        cfit = t.get("controller_fitted") or {}
+        if cfit.get("ratios"):
+            L += ["", f"That controller model for every row with a gain (the holding rows too), and every row under its "
+                  f"decided reading: **{cfit['within']} of {len(cfit['ratios'])}** held-out rows within ×/÷{lim:g}; "
+                  f"{cfit['within_not_used']} of the {cfit['n_not_used']} not used to choose the factor."]
     return "\n".join(L) + "\n"
 
 
@@ -1203,7 +1255,7 @@ def _open_conditions_block(t) -> str:
     return ("\n".join(L) + "\n") if L else "Every inconsistency is decided.\n"
 
 
-def _readme_block(d, c, hb, ha, lim, x=None) -> str:
+def _readme_block(d, c, hb, ha, lim, x=None, cf=None) -> str:
     eff = "; ".join(f"{e['name']} " + ", ".join(f"{k} = {_f(v)} ± {_f(e['uncertainty'].get(k), 2)}"
                                                 for k, v in e["parameters"].items()) for e in d["effects"])
     soft = c["softening"]
@@ -1218,16 +1270,25 @@ def _readme_block(d, c, hb, ha, lim, x=None) -> str:
             f"model's reach (IK error {_f(r['ik_error_min_mm'])}–{_f(r['ik_error_max_mm'])} mm), and "
             f"`stiffness-softening.yaml` is "
             + "; ".join(f"{'refused' if s['refused'] else 'admitted'} with {name} as the controller's model"
-                        for name, s in soft.items()) + ". " + _issues_sentence(d) + _explained_sentence(x, lim) + "\n")
+                        for name, s in soft.items()) + ". " + _issues_sentence(d) + _explained_sentence(x, lim, cf) + "\n")
 
 
-def _explained_sentence(x, lim) -> str:
+def _cf_sentence(cf, lim) -> str:
+    if not cf or not cf.get("ratios"):
+        return ""
+    return (f" With one controller model for every row with a gain, `configs/robot.yaml` stiffened "
+            f"×{cf['factor']:g} (chosen by Table 6 configuration 1's gain rows), and the decided readings: "
+            f"{cf['within']} of {len(cf['ratios'])} ({cf['within_not_used']} of the {cf['n_not_used']} rows not used "
+            f"to choose it).")
+
+
+def _explained_sentence(x, lim, cf=None) -> str:
     if not x:
         return ""
     return (f" Row by row (docs/thesis.md, \"Every held-out row, explained\"): {x['within_some_single_model']} of "
             f"{x['n']} come within ×/÷{lim:g} under at least one tested model or reading, each row under its own (an "
             f"upper bound, not one model), {x['within_some_tested']} with the one-parameter scans, and "
-            f"{len(x['outside_every_tested'])} under none.")
+            f"{len(x['outside_every_tested'])} under none." + _cf_sentence(cf, lim))
 
 
 def _issues_sentence(d) -> str:

@@ -161,3 +161,24 @@ def test_the_scans_at_factor_1_are_the_identifications_own_rows(committed):
                 assert r["ratios"][0] == pytest.approx(want, rel=1e-4), r["id"]
             n += 1
     assert n >= 20
+
+
+def test_the_fitted_controller_factor_is_chosen_by_configuration_1s_gain_rows_only(committed):
+    """Recomputed from the controller scan: the factor minimising the sum of squared log-ratios (a row
+    without a steady state counting 3, as in the fit) over Table 6 configuration 1's gain rows; the
+    compliance rows' ratios are the scan's at that factor; the counts follow."""
+    c, s = committed["controller_fitted"], committed["controller_scan"]
+    d = committed["identification"]
+    c1 = [r for r in s["rows"] if r["id"].startswith("t6-c1-") and r["reading"] == "stated"]
+    assert len(c1) == 6
+    cost = [sum(min(_lr(r["ratios"][j]), 3.0) ** 2 for r in c1) for j in range(len(s["factors"]))]
+    j = cost.index(min(cost))
+    assert c["factor"] == s["factors"][j]
+    want = {i: x["reading"] for i, x in committed["counts"]["ids"].items()}
+    for r in s["rows"]:
+        if r["reading"] == want[r["id"]]:
+            assert c["ratios"][r["id"]] == r["ratios"][j]
+    lim = math.log(d["unexplained_factor"])
+    assert c["within"] == sum(_lr(v) <= lim for v in c["ratios"].values())
+    assert sorted(c["used_to_fit"]) == sorted(r["id"] for r in c1)
+    assert c["within_not_used"] == sum(_lr(v) <= lim for i, v in c["ratios"].items() if i not in c["used_to_fit"])
