@@ -75,6 +75,7 @@ SECTIONS = {
     "implied_controller": lambda t, ev, root, say: implied_controller(t["identification"], ev, root),
     "bending_scan": lambda t, ev, root, say: bending_scan(t["identification"], ev, root, progress=say),
     "controller_fitted": lambda t, ev, root, say: controller_fitted(t, ev, root, progress=say),
+    "family_scan": lambda t, ev, root, say: family_scan(t, ev, root, progress=say),
 }
 
 
@@ -370,6 +371,44 @@ def controller_fitted(t: dict, evidence=DEFAULT_EVIDENCE, root=".", progress=Non
             "within": sum(_within(v, lim) for v in per.values()),
             "within_not_used": sum(_within(v, lim) for i, v in per.items() if i not in used),
             "n_not_used": len(per) - len(used)}
+
+
+# two effects at once on the rows without a gain: whether a pressure-dependent stiffness (modulus_shape:
+# E changed at p_max, not at 0 bar) with a stiffness factor serves the fit rows and the holding rows together
+FAMILY_SCAN = (("stiffness_scale", "factor", (2.0, 2.5, 3.0, 3.5, 4.0)),
+               ("modulus_shape", "high_kpa", (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0)))
+
+
+def family_scan(t: dict, evidence=DEFAULT_EVIDENCE, root=".", grid=FAMILY_SCAN, progress=None) -> dict:
+    """Every row without a gain (its decided reading) on configs/robot.yaml with the two effects of `grid`
+    at every pair of values (commanded by configs/robot.yaml): per pair, the ratio of each row. The fit
+    rows choose the pair (the smallest sum of squared log-ratios); the held-out rows are its figure."""
+    import copy
+
+    from .analysis.evidence import Simulator
+    from .config import load_robot_config
+
+    say = progress or (lambda m: None)
+    d = t["identification"]
+    base = load_robot_config(Path(root) / "configs/robot.yaml").to_dict()
+    sim = Simulator(base)
+    by_id = _fittable(root, evidence)
+    decided = t["counts"]["decided_readings"]
+    entries = []
+    for i in d["fit_ids"] + d["heldout_ids"]:
+        if not _gain(by_id[i]):
+            vs = _decided_variants(by_id[i], decided)
+            entries.append((i, vs[-1][0], vs[-1][1]))  # the decided reading where there is one
+    (n1, p1, v1), (n2, p2, v2) = grid
+    say(f"family scan: {len(entries)} rows without a gain x {len(v1)} x {len(v2)} ({n1}, {n2})")
+    points = []
+    for a in v1:
+        for b in v2:
+            c = copy.deepcopy(base)
+            c["effects"] = {n1: {p1: float(a)}, n2: {p2: float(b)}}
+            points.append({n1: a, n2: b, "ratios": {i: float(sim.predict(e, c)) / float(e.value) for i, _, e in entries}})
+    return {"effects": [[n1, p1, list(v1)], [n2, p2, list(v2)]], "readings": {i: lab for i, lab, _ in entries},
+            "points": points}
 
 
 def implied_controller(d: dict, evidence=DEFAULT_EVIDENCE, root=".") -> dict:
@@ -810,6 +849,7 @@ def render_blocks(t: dict) -> dict:
     B["controller"] = _controller_block(t)
     B["open-conditions"] = _open_conditions_block(t)
     B["bending-scan"] = _bending_scan_block(t)
+    B["family-scan"] = _family_scan_block(t)
     B["readme"] = _readme_block(d, c, hb, ha, lim, t.get("explained"), t.get("controller_fitted"))
     return B
 
@@ -1206,6 +1246,33 @@ def _bending_scan_block(t) -> str:
         L += ["", f"Both within ×/÷{lim:g} at {s['parameter']} = " + ", ".join(f"{s['values'][j]:g}" for j in both) + "."
               if both else f"No value tried puts both within ×/÷{lim:g}.", ""]
     return "\n".join(L)
+
+
+def _family_scan_block(t) -> str:
+    s = t.get("family_scan")
+    if not s:
+        return "Not evaluated.\n"
+    d = t["identification"]
+    lim = d["unexplained_factor"]
+    (n1, p1, v1), (n2, p2, v2) = s["effects"]
+    fit = [i for i in d["fit_ids"] if i in s["readings"]]
+    held = [i for i in d["heldout_ids"] if i in s["readings"]]
+
+    def score(pt, ids):
+        return sum(_within(pt["ratios"][i], lim) for i in ids)
+
+    L = [f"| {n1} {p1} \\ {n2} {p2} | " + " | ".join(f"{b:g}" for b in v2) + " |",
+         "| --- | " + " | ".join("---:" for _ in v2) + " |"]
+    for a in v1:
+        pts = [p for p in s["points"] if p[n1] == a]
+        L.append(f"| {a:g} | " + " | ".join(f"{score(p, fit)}/{len(fit)}, {score(p, held)}/{len(held)}" for p in pts) + " |")
+    best = min(s["points"], key=lambda p: sum(min(_lr_abs(p["ratios"][i]), 3.0) ** 2 for i in fit))
+    top = max(score(p, held) for p in s["points"])
+    L += ["", f"Each cell: fit rows within ×/÷{lim:g}, then held-out rows without a gain within (each under its decided "
+          f"reading). The fit rows choose {n1} {p1} = {best[n1]:g}, {n2} {p2} = {best[n2]:g}: held out "
+          f"{score(best, held)}/{len(held)} (" + ", ".join(i for i in held if _within(best["ratios"][i], lim))
+          + f"); the most any pair puts within is {top}/{len(held)}."]
+    return "\n".join(L) + "\n"
 
 
 def _open_conditions_block(t) -> str:

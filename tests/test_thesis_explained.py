@@ -182,3 +182,19 @@ def test_the_fitted_controller_factor_is_chosen_by_configuration_1s_gain_rows_on
     assert c["within"] == sum(_lr(v) <= lim for v in c["ratios"].values())
     assert sorted(c["used_to_fit"]) == sorted(r["id"] for r in c1)
     assert c["within_not_used"] == sum(_lr(v) <= lim for i, v in c["ratios"].items() if i not in c["used_to_fit"])
+
+
+def test_family_scan_without_the_shape_is_the_stiffness_scan(committed):
+    """At modulus_shape 0 the family scan is configs/robot.yaml with a stiffness factor: the stiffness
+    scan's rows at the same factors (built the other way: the identified robot's factor replaced)."""
+    f, s = committed["family_scan"], committed["stiffness_scan"]
+    by = {(r["id"], r["reading"]): r for r in s["rows"]}
+    n = 0
+    for p in f["points"]:
+        if p["modulus_shape"] == 0 and p["stiffness_scale"] in s["factors"]:
+            j = s["factors"].index(p["stiffness_scale"])
+            for i, q in p["ratios"].items():
+                want = by[(i, f["readings"][i])]["ratios"][j]
+                assert q == pytest.approx(want, rel=1e-4, abs=1e-9), (i, p["stiffness_scale"])
+                n += 1
+    assert n >= 3 * len(f["readings"])
