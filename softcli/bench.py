@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["machine_string", "circle", "control_step", "law_step_timer", "rig_figures", "run_bench", "format_table"]
+__all__ = ["machine_string", "circle", "control_step", "law_step_timer", "rig_figures", "multiseg_figures", "run_bench",
+           "format_table"]
 
 
 def machine_string() -> str:
@@ -172,6 +173,104 @@ def rig_figures(quick: bool = False) -> dict:
             "aurora_frame_gaps": gaps}
 
 
+def _median_runs(figs: dict) -> tuple[dict, dict]:
+    """{key: median over runs}, {key: [min, max]} of per-run figures (None where none was taken)."""
+    out, spread = {}, {}
+    for k, v in figs.items():
+        out[k] = float(np.median(v)) if v else None
+        if v:
+            spread[k] = [float(np.min(v)), float(np.max(v))]
+    return out, spread
+
+
+def multiseg_figures(runs: int = 5, quick: bool = False, say=lambda m: None) -> dict:
+    """The multi-segment solves (docs/multisegment.md) beside the single-segment ones of the same
+    run: the warm forward of 1, 2 and 3 segments (MultiSegModel; configs/robot.yaml's robot,
+    robot-2seg.yaml, robot-3seg.yaml) along a smooth pressure path, each segment's pressures
+    following the single-segment path; the warm two- and three-segment inverse (numba,
+    least pressure and least change) along the tips of a smooth path; the same two-segment path
+    by the scipy inverse (BVLS + SLSQP, method="scipy": the plain-scipy baseline). Each figure is
+    a run's median; the ratios are taken within each run (the single-segment time of the same run),
+    then their median over runs. Empty when the configs are not found."""
+    from .defaults import resolve
+    from .model import RobotModel
+    from .multiseg import MultiSegModel, load_multiseg_config
+
+    paths = {S: resolve(f"configs/robot-{S}seg.yaml", note=False) for S in (2, 3)}
+    if None in paths.values():
+        return {}
+    single = RobotModel()
+    models = {1: MultiSegModel(single.cfg), 2: MultiSegModel(load_multiseg_config(paths[2])),
+              3: MultiSegModel(load_multiseg_config(paths[3]))}
+    n = 40 if quick else 200
+    s = np.linspace(0, 2 * np.pi, n)
+    path = np.c_[0.4 + 0.3 * np.sin(s), 0.3 + 0.2 * np.cos(s), 0.1 + 0.1 * np.sin(2 * s)]
+    m = 20 if quick else 80
+    u = np.linspace(0, 2 * np.pi, m)
+    ik_paths = {S: np.array([0.3 + 0.15 * np.sin(u + k) for k in range(3 * S)]).T * np.tile([1.0, 0.6, 0.2], S)
+                for S in (2, 3)}
+    tips = {S: np.array([models[S].forward(P, warm=False).tip for P in ik_paths[S]]) for S in (2, 3)}
+    single_tips = np.array([single.forward(P, warm=False).tip for P in ik_paths[2][:, :3]])
+    n_scipy = 3 if quick else 8
+    keys = ["ms_single_fk_us", "ms_fk_1_us", "ms_fk_2_us", "ms_fk_3_us", "ratio_ms_fk_1", "ratio_ms_fk_2",
+            "ratio_ms_fk_3", "ms_single_ik_us", "ms_ik_2_us", "ms_ik_2_change_us", "ms_ik_3_us", "ms_ik_2_cold_us",
+            "ms_ik_2_scipy_us", "ratio_ms_ik_2_scipy", "ratio_ms_ik_2_single"]
+    figs: dict[str, list] = {k: [] for k in keys}
+    for S, mo in models.items():  # load the kernels outside the timings
+        mo.forward(np.tile(path[0], S), compliance=True)
+        if S > 1:
+            mo.inverse(tips[S][0])
+    for run in range(runs):
+        say(f"bench: multi-segment, run {run + 1}/{runs}")
+        single.reset()
+        single.forward(path[0])
+        t1 = _timed(lambda p: single.forward(p), path)
+        figs["ms_single_fk_us"].append(t1 * 1e6)
+        for S, mo in models.items():
+            Ps = np.tile(path, S)
+            mo.reset()
+            mo.forward(Ps[0])
+            tS = _timed(lambda p: mo.forward(p), Ps)
+            figs[f"ms_fk_{S}_us"].append(tS * 1e6)
+            figs[f"ratio_ms_fk_{S}"].append(tS / (S * t1))
+        single.reset()
+        single.inverse(single_tips[0])
+        ts = _timed(lambda q: single.inverse(q), list(single_tips[1:]))
+        figs["ms_single_ik_us"].append(ts * 1e6)
+        for S in (2, 3):
+            mo = models[S]
+            mo.reset()
+            mo.inverse(tips[S][0])
+            figs[f"ms_ik_{S}_us"].append(_timed(lambda q: mo.inverse(q), list(tips[S][1:])) * 1e6)
+        two = models[2]
+        two.reset()
+        two.inverse(tips[2][0], objective="change")
+        figs["ms_ik_2_change_us"].append(_timed(lambda q: two.inverse(q, objective="change"), list(tips[2][1:])) * 1e6)
+        figs["ms_ik_2_cold_us"].append(_timed(lambda q: two.inverse(q, warm=False), list(tips[2][1:n_scipy + 1])) * 1e6)
+        figs["ratio_ms_ik_2_single"].append(figs["ms_ik_2_us"][-1] / figs["ms_single_ik_us"][-1])
+        if run < 2:  # tens of ms per call: two runs are enough for its median
+            two.reset()
+            two.inverse(tips[2][0], method="scipy")
+            tsc = _timed(lambda q: two.inverse(q, method="scipy"), list(tips[2][1:n_scipy + 1]))
+            figs["ms_ik_2_scipy_us"].append(tsc * 1e6)
+            figs["ratio_ms_ik_2_scipy"].append(tsc * 1e6 / figs["ms_ik_2_us"][-1])
+    out, spread = _median_runs(figs)
+    out["ms_spread"] = spread
+    out["ms_notes"] = {
+        "ms_fk_S_us": "warm MultiSegModel.forward of S segments along the bench's 200-point pressure path "
+                      "(every segment's groups on it); ratio_ms_fk_S = ms_fk_S_us / (S ms_single_fk_us), "
+                      "the single-segment RobotModel.forward on the same path in the same run (target <= 1.2)",
+        "ms_ik_S_us": "warm MultiSegModel.inverse (numba, least pressure) along the tips of an 80-point pressure "
+                      "path of S segments (target for 2: <= 100 us); ms_ik_2_change_us: least change; "
+                      "ms_ik_2_cold_us: warm=False (the cold start and a start from the last answer)",
+        "ms_ik_2_scipy_us": "the same two-segment path by method='scipy' (BVLS then SLSQP around the kernels); "
+                            "ratio_ms_ik_2_scipy = its time over the numba one's",
+        "ms_single_ik_us": "RobotModel.inverse along the tips of the first segment's pressures of the same path; "
+                           "ratio_ms_ik_2_single = ms_ik_2_us over it",
+    }
+    return out
+
+
 def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = True) -> dict:
     """Every figure of `softcli bench` (INTERFACES.md's JSON plus spreads and notes), medians over runs.
 
@@ -270,6 +369,7 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
         out["control_loop_hz"] = 1e6 / out["control_step_us"]
     if out.get("law_observer_step_us") and out.get("law_adaptive_step_us"):
         out["ratio_adaptive_observer_step"] = out["law_adaptive_step_us"] / out["law_observer_step_us"]
+    out.update(multiseg_figures(runs, quick, say))
     say("bench: simulated rig and serial path")
     out.update(rig_figures(quick))
     say("bench: command-line start-up")
@@ -318,6 +418,17 @@ def format_table(res: dict) -> str:
         ("baseline forward (scipy), warm", res["baseline_fk_us"], "us", ""),
         ("baseline forward (scipy), cold", res["baseline_fk_cold_us"], "us", ""),
         ("baseline IK (scipy)", res["baseline_ik_us"], "us", ""),
+        ("multi-segment: forward, 1 segment", res.get("ms_fk_1_us"), "us", ""),
+        ("  forward, 2 segments", res.get("ms_fk_2_us"), "us", ""),
+        ("  forward, 3 segments", res.get("ms_fk_3_us"), "us", ""),
+        ("  2 segments / (2 x single-segment)", res.get("ratio_ms_fk_2"), "x", "<= 1.2"),
+        ("  3 segments / (3 x single-segment)", res.get("ratio_ms_fk_3"), "x", "<= 1.2"),
+        ("  IK, 2 segments, least pressure", res.get("ms_ik_2_us"), "us", "<= 100"),
+        ("  IK, 2 segments, least change", res.get("ms_ik_2_change_us"), "us", ""),
+        ("  IK, 3 segments, least pressure", res.get("ms_ik_3_us"), "us", ""),
+        ("  IK, 2 segments, cold (warm=False)", res.get("ms_ik_2_cold_us"), "us", ""),
+        ("  IK, 2 segments, scipy (BVLS+SLSQP)", res.get("ms_ik_2_scipy_us"), "us", ""),
+        ("  IK, single segment, same path", res.get("ms_single_ik_us"), "us", ""),
         ("interaction protocol (25 s sim, 1 kHz loop)", res["interaction_25s_wall_s"], "s", "< 15"),
         ("Aurora client vs emulator, pose rate", res["aurora_pose_hz"], "Hz", ">= 40"),
         ("softcli --help", res["help_s"], "s", "< 1"),

@@ -39,6 +39,7 @@ __all__ = ["Segment", "MultiRobot", "MultiSegConfig", "load_multiseg_config", "m
 MAX_SEGMENTS = 8
 _NO_VALUE = Invalid("").value  # an Invalid without a value to show
 OBJECTIVES = ("norm", "change", "reference")  # the redundancy's secondary objectives; "norm" is the default
+PATH_STEP_M = 5e-3  # a warm inverse whose target is this close to the last one follows its answer alone
 
 
 # ----------------------------------------------------------------------------- config
@@ -203,7 +204,7 @@ class MultiInverseResult:
     reachable: bool
     objective: str             # the secondary objective: "norm", "change" or "reference"
     objective_value: float     # its value at the answer [bar^2]
-    iterations: int            # forward solves with their Jacobian
+    iterations: int            # integrations (numba path) or Jacobians (scipy path) of the answer's start
     groups: list
     at_bounds: list = field(default_factory=list)  # indices of the groups at a bound
 
@@ -260,31 +261,57 @@ class MultiSegModel:
         self.lengths_m = np.array([s.length_m for s in cfg.segments])
         self.length_m = float(self.lengths_m.sum())
         self._m0 = np.zeros(3)
-        self._ws = np.zeros(10)  # the kernels' warm state: [have A, A = dm(L)/dm0 (9)]
+        from .core.multiseg_kernels import ws_size
+
+        self._ws = np.zeros(ws_size(self.n_groups))  # the kernels' warm state (ms_forward's docstring)
+        self._P = np.empty(self.n_groups)  # buffers: nothing returned holds them
+        self._F0, self._M0 = np.zeros((S, 3)), np.zeros((S, 3))  # no load (the kernels never write them)
+        self._pmax_eps = self.pressure_max_bar * (1 + 1e-12)
         self._ends = np.empty((S, 15))
         self._info = np.empty(4)
         self._ik_P = None  # the last inverse solution [bar]: the warm start and "change"'s reference
-        ensure_compiled()
+        self._ik_m0 = np.zeros(3)  # its base moment, its target and the kernel's Hessian estimate (ms_inverse)
+        self._ik_t = None
+        self._ik_hs = None
+        ensure_compiled(multiseg=True)
         from .core import multiseg_kernels as mk
 
         self._k = mk
 
     # ---- edges ---------------------------------------------------------------------------
     def pressures_pa(self, pressures_bar) -> np.ndarray:
-        p = np.asarray(pressures_bar, dtype=float).reshape(-1)
-        if p.size != self.n_groups:
+        return np.array(self._bar_values(pressures_bar)) * BAR
+
+    def _bar_values(self, pressures_bar) -> list:
+        """Pressures [bar] as a validated list of plain floats (count, 0..p_max, finite): plain-float
+        checks, as RobotModel's (on the hot path they cost less than one numpy reduction)."""
+        vals = None
+        if isinstance(pressures_bar, np.ndarray) and pressures_bar.ndim == 1:
+            vals = pressures_bar.tolist()
+        elif isinstance(pressures_bar, (list, tuple)):
+            try:
+                vals = [float(x) for x in pressures_bar]
+            except (TypeError, ValueError):
+                pass
+        if vals is None:
+            vals = np.array(pressures_bar, dtype=float).ravel().tolist()
+        if len(vals) != self.n_groups:
             names = ", ".join(f"{g['name']} (segment {g['segment']})" for g in self.groups)
-            raise InputError(f"pressures_bar = {p.tolist()}: this robot has {self.n_groups} pressure groups "
+            raise InputError(f"pressures_bar = {vals}: this robot has {self.n_groups} pressure groups "
                              f"({names}), give {self.n_groups} values")
-        for i, x in enumerate(p.tolist()):
-            if not (0.0 <= x <= self.pressure_max_bar * (1 + 1e-12)):
+        pmax = self._pmax_eps
+        for i, x in enumerate(vals):
+            if not (0.0 <= x <= pmax):  # NaN fails too
                 g = self.groups[i]
                 raise InputError(f"pressure {g['name']} (segment {g['segment']}) = {x:g} bar: allowed 0 to "
                                  f"{self.pressure_max_bar:g} bar")
-        return p * BAR
+        return vals
 
     def _loads(self, tip_force=None, tip_moment=None, end_forces=None, end_moments=None):
-        """(F, M) of the kernels: (S, 3) point forces and moments at the segment ends."""
+        """(F, M) of the kernels: (S, 3) point forces and moments at the segment ends (shared zero
+        arrays when there is no load: the kernels never write them)."""
+        if tip_force is None and tip_moment is None and end_forces is None and end_moments is None:
+            return self._F0, self._M0
         S = self.n_segments
         F = np.zeros((S, 3)) if end_forces is None else np.array(end_forces, dtype=float).reshape(S, 3)
         M = np.zeros((S, 3)) if end_moments is None else np.array(end_moments, dtype=float).reshape(S, 3)
@@ -299,17 +326,19 @@ class MultiSegModel:
     # ---- forward ---------------------------------------------------------------------------
     def _solve(self, P, F, M, warm=True):
         """Equilibrium at P [Pa]: (converged, m0); the state of every end in self._ends."""
-        m0 = self._m0.copy() if warm else np.zeros(3)
-        if not warm:
-            self._ws[0] = 0.0  # (the stored Jacobian too)
+        if warm:  # the kernel leaves m0 as it was when it fails
+            m0 = self._m0
+        else:
+            m0 = np.zeros(3)
+            self._ws[:] = 0.0  # (the stored Jacobian and trajectory too)
         ok = self._k.ms_forward(m0, P, F, M, self.geos, self.gfzs, self.gls, self.elaws, self.gofs, self.steps,
                                 self.tol, self.max_iter, self._ends, self._info, self._ws)
         if not ok and warm:
             m0 = np.zeros(3)
-            self._ws[0] = 0.0
+            self._ws[:] = 0.0
             ok = self._k.ms_forward(m0, P, F, M, self.geos, self.gfzs, self.gls, self.elaws, self.gofs,
                                     self.steps, self.tol, self.max_iter, self._ends, self._info, self._ws)
-        if ok:
+        if ok and m0 is not self._m0:
             self._m0[:] = m0
         return ok, m0
 
@@ -318,10 +347,13 @@ class MultiSegModel:
         """Tip and segment-end poses (and optionally the exact compliance at every end) at pressures.
 
         end_forces/end_moments (S, 3): point loads at each segment's end (the last row: the tip)."""
-        P = self.pressures_pa(pressures_bar)
+        vals = self._bar_values(pressures_bar)
+        P = self._P
+        for i, x in enumerate(vals):
+            P[i] = x * BAR
         F, M = self._loads(tip_force, tip_moment, end_forces, end_moments)
         ok, m0 = self._solve(P, F, M, warm)
-        ends = self._ends.copy()
+        ends = self._ends.copy()  # one copy; the result's arrays are views of it
         S = self.n_segments
         C = Cs = Cfull = None
         if compliance and ok:
@@ -331,9 +363,9 @@ class MultiSegModel:
             Cs = np.array([Cfull[6 * k:6 * k + 6, 6 * k:6 * k + 6] for k in range(S)])
             C = Cs[-1].copy()
         Rs = ends[:, 3:12].reshape(S, 3, 3)
-        return MultiForwardResult(np.array(P / BAR), ends[-1, 0:3].copy(), Rs[-1].copy(), ends[:, 0:3].copy(),
-                                  Rs.copy(), m0.copy(), bool(ok), float(self._info[1]), int(self._info[2]),
-                                  self.groups, C, Cs, Cfull)
+        info = self._info.tolist()
+        return MultiForwardResult(np.array(vals), ends[-1, 0:3], Rs[-1], ends[:, 0:3], Rs, m0.copy(), bool(ok),
+                                  info[1], int(info[2]), self.groups, C, Cs, Cfull)
 
     def forward_batch(self, pressures_bar, tip_force=None, chunks: int | None = None):
         """Tips (B, 3), rotations (B, 3, 3) and converged flags (B,) of many pressure sets, over all cores."""
@@ -397,31 +429,107 @@ class MultiSegModel:
             ref = np.clip(np.asarray(reference_bar, dtype=float).reshape(G), 0.0, self.pressure_max_bar)
         return ref, w
 
+    def _target_and_bounds(self, target_m, bounds_bar):
+        t = np.array(target_m, dtype=float).reshape(-1)  # (copies: contiguous, as the kernels are compiled for)
+        if t.size != 3 or not np.all(np.isfinite(t)):
+            raise InputError(f"target = {t.tolist()}: give three finite coordinates in metres")
+        G = self.n_groups
+        lo, hi = np.zeros(G), np.full(G, self.pressure_max_bar)
+        if bounds_bar is not None:
+            lo = np.array(bounds_bar[0], dtype=float).reshape(G)
+            hi = np.array(bounds_bar[1], dtype=float).reshape(G)
+            if np.any(lo < 0) or np.any(hi > self.pressure_max_bar) or np.any(lo > hi):
+                raise InputError(f"bounds_bar = {lo.tolist()}..{hi.tolist()}: must lie in 0..{self.pressure_max_bar:g} "
+                                 "bar with lower <= upper")
+        return t, lo, hi
+
     def inverse(self, target_m, *, objective: str = "norm", reference_bar=None, weights=None, tip_force=None,
                 warm: bool = True, guess_bar=None, bounds_bar=None, pos_tol_m: float = 1e-8,
-                extra=None, max_iter: int = 200) -> MultiInverseResult:
+                extra=None, max_iter: int = 200, method: str = "numba") -> MultiInverseResult:
         """Pressures within bounds that put the tip at target_m, the redundancy resolved by the
         secondary objective: among all pressures that reach the target, the one that minimises
         sum_g w_g (p_g - r_g)^2 with r = 0 ("norm", the default: the least pressure), r = the last
         inverse solution ("change": the least change; zeros before the first) or r = reference_bar.
 
         An unreachable target ends at the nearest admissible tip (bounded least squares on the tip
-        error), flagged reachable = False. `extra` (f(P) -> (value, gradient), P in bar) adds a term
-        to the objective (the stiffness controller uses it)."""
+        error), flagged reachable = False. method "numba" (the default): one kernel,
+        multiseg_kernels.ms_inverse; "scipy": the same two stages in Python around scipy's BVLS and
+        SLSQP (the bench's baseline). `extra` (f(P) -> (value, gradient), P in bar) adds a term to
+        the objective (the stiffness controller uses it); it takes the scipy path.
+
+        Starts: the warm start (the last reachable answer, or guess_bar); for "norm" also the cold
+        start (a quarter of the range in every group), and the lower objective wins, so that the
+        answer does not depend on where the last solve ended, except along a path: a warm solve
+        whose target is within PATH_STEP_M of the last reachable one follows the last answer alone
+        (the least-pressure solution moves continuously along a path; a jump, warm=False, guess_bar
+        or reset() try the cold start again). If no start reaches the target, mid-range, low and
+        high starts are tried."""
+        if extra is not None or method == "scipy":
+            return self._inverse_scipy(target_m, objective=objective, reference_bar=reference_bar, weights=weights,
+                                       tip_force=tip_force, warm=warm, guess_bar=guess_bar, bounds_bar=bounds_bar,
+                                       pos_tol_m=pos_tol_m, extra=extra, max_iter=max_iter)
+        if method != "numba":
+            raise InputError(f"method = {method!r}: allowed numba, scipy")
+        t, lo, hi = self._target_and_bounds(target_m, bounds_bar)
+        ref, w = (np.ascontiguousarray(a, dtype=float) for a in self._objective(objective, reference_bar, weights))
+        F, M = self._loads(tip_force)
+        G, S = self.n_groups, self.n_segments
+        cold = lo + 0.25 * (hi - lo)
+        zeros = np.zeros(3)
+        path = bool(warm and guess_bar is None and self._ik_P is not None and self._ik_t is not None
+                    and float(np.linalg.norm(t - self._ik_t)) <= PATH_STEP_M)
+        if guess_bar is not None:
+            x0, m0 = np.asarray(guess_bar, dtype=float).reshape(G), zeros
+        elif warm and self._ik_P is not None:
+            x0, m0 = self._ik_P, self._ik_m0
+        else:
+            x0, m0 = cold, zeros
+        x0 = np.clip(x0, lo, hi)
+        found, nearest = [], []
+
+        def attempt(x, m, warm_h):
+            P, m = np.array(x, dtype=float), np.array(m, dtype=float)
+            hs = self._ik_hs.copy() if warm_h and self._ik_hs is not None else np.zeros(1 + G * G)
+            ends, info = np.empty((S, 15)), np.empty(7)
+            ok = self._k.ms_inverse(t, P, m, ref, w, lo, hi, F, M, self.geos, self.gfzs, self.gls, self.elaws,
+                                    self.gofs, self.steps, self.tol, pos_tol_m, 1e-7, max_iter, True, not warm_h, hs,
+                                    ends, info)
+            (found if ok else nearest).append((float(info[4]), float(info[1]), P, m, ends, hs, int(info[5])))
+
+        attempt(x0, m0, path)
+        # the range's starts (a quarter, a half, a twentieth, three quarters of it in every group):
+        # for "norm" off a path until one of them reaches the target, whether or not the first start
+        # did (so that the answer does not depend on that start); otherwise only while none has
+        independent = objective == "norm" and not path
+        range_reached = bool(found) and np.abs(x0 - cold).max() <= 1e-12  # x0 is the first of them
+        for frac in (0.25, 0.5, 0.05, 0.75):
+            if (range_reached if independent else found):
+                break
+            start = lo + frac * (hi - lo)
+            if np.abs(start - x0).max() <= 1e-12:
+                continue  # (tried first)
+            n_found = len(found)
+            attempt(start, zeros, False)
+            range_reached = len(found) > n_found
+        fv, err, x, m, ends, hs, nint = (min(found, key=lambda c: (c[0], c[1])) if found
+                                         else min(nearest, key=lambda c: c[1]))
+        reachable = bool(found)
+        if reachable:
+            self._ik_P, self._ik_m0, self._ik_t, self._ik_hs = x.copy(), m.copy(), t.copy(), hs
+            self._m0[:] = m  # the equilibrium at x: the next forward solve's warm start
+            self._ws[:] = 0.0
+        at_b = [i for i in range(G) if x[i] <= lo[i] + 1e-9 or x[i] >= hi[i] - 1e-9]
+        return MultiInverseResult(x.copy(), ends[-1, 0:3].copy(), err, reachable, reachable, objective, fv, nint,
+                                  self.groups, at_b)
+
+    def _inverse_scipy(self, target_m, *, objective, reference_bar, weights, tip_force, warm, guess_bar, bounds_bar,
+                       pos_tol_m, extra, max_iter) -> MultiInverseResult:
+        """inverse's scipy path (BVLS to reach the target, then SLSQP on the secondary objective)."""
         from scipy.optimize import minimize
 
-        t = np.asarray(target_m, dtype=float).reshape(-1)
-        if t.size != 3 or not np.all(np.isfinite(t)):
-            raise InputError(f"target = {t.tolist()}: give three finite coordinates in metres")
+        t, lo, hi = self._target_and_bounds(target_m, bounds_bar)
         ref, w = self._objective(objective, reference_bar, weights)
         G = self.n_groups
-        lo, hi = np.zeros(G), np.full(G, self.pressure_max_bar)
-        if bounds_bar is not None:
-            lo = np.asarray(bounds_bar[0], dtype=float).reshape(G)
-            hi = np.asarray(bounds_bar[1], dtype=float).reshape(G)
-            if np.any(lo < 0) or np.any(hi > self.pressure_max_bar) or np.any(lo > hi):
-                raise InputError(f"bounds_bar = {lo.tolist()}..{hi.tolist()}: must lie in 0..{self.pressure_max_bar:g} "
-                                 "bar with lower <= upper")
         if guess_bar is not None:
             x0 = np.asarray(guess_bar, dtype=float).reshape(G)
         elif warm and self._ik_P is not None:
@@ -486,7 +594,7 @@ class MultiSegModel:
         reachable = err < pos_tol_m
         tip = tipjac(x)[0]
         if reachable:
-            self._ik_P = x.copy()
+            self._ik_P, self._ik_m0, self._ik_t, self._ik_hs = x.copy(), np.zeros(3), t.copy(), None
         at_b = [i for i in range(G) if x[i] <= lo[i] + 1e-9 or x[i] >= hi[i] - 1e-9]
         return MultiInverseResult(x.copy(), tip.copy(), err, bool(reachable), bool(reachable), objective,
                                   float(fun(x)[0]), counter[0], self.groups, at_b)
@@ -552,6 +660,8 @@ class MultiSegModel:
         self._m0[:] = 0.0
         self._ws[:] = 0.0
         self._ik_P = None
+        self._ik_t = None
+        self._ik_hs = None
 
 
 # ----------------------------------------------------------------------------- reachable stiffness

@@ -276,6 +276,53 @@ def test_inverse_batch_warm_starts_along_a_path(two):
     assert all(r.reachable and r.error_m < 1e-8 for r in out)
 
 
+def test_numba_inverse_three_segments_meets_kkt_with_groups_on_their_bounds(three):
+    """The kernel's path (ms_inverse) where the bound multipliers matter: nine groups, three segments,
+    the least-pressure answer with several groups at 0 bar. Checked against the KKT conditions by
+    finite differences of the forward solve (not the kernel's own multipliers), and a round trip."""
+    P_star = np.array([0.5, 0.0, 0.0, 0.0, 0.4, 0.0, 0.0, 0.0, 0.6])
+    t = three.forward(P_star, warm=False).tip
+    three.reset()
+    r = three.inverse(t)
+    assert r.reachable and r.error_m < 1e-8
+    assert np.linalg.norm(three.forward(r.pressures_bar, warm=False).tip - t) < 1e-8  # its tip, solved apart
+    assert r.at_bounds and np.linalg.norm(r.pressures_bar) < np.linalg.norm(P_star) - 1e-3
+    res, nu_min = _kkt_residual(three, r.pressures_bar, np.zeros(9))
+    assert res < 2e-4 and nu_min > -2e-4
+    r2 = three.inverse(three.forward(r.pressures_bar, warm=False).tip, guess_bar=P_star)
+    assert r2.reachable and np.abs(r2.pressures_bar - r.pressures_bar).max() < 1e-4
+
+
+def test_a_warm_inverse_along_a_path_gives_the_answer_of_a_cold_solve(two):
+    """Along a path (targets within PATH_STEP_M) the least-pressure inverse follows the last answer
+    alone: it must end where a solve from nothing (reset, both starts) ends."""
+    from softcli.multiseg import PATH_STEP_M
+
+    tips = [two.forward([0.4 + 0.02 * k, 0.1, 0, 0.1, 0.4 - 0.02 * k, 0], warm=False).tip for k in range(4)]
+    assert max(np.linalg.norm(a - b) for a, b in zip(tips, tips[1:])) < PATH_STEP_M
+    two.reset()
+    warm = two.inverse_batch(tips)
+    for t, w in zip(tips, warm):
+        two.reset()
+        c = two.inverse(t)
+        assert w.reachable and c.reachable
+        assert np.abs(w.pressures_bar - c.pressures_bar).max() < 1e-4, (w.pressures_bar, c.pressures_bar)
+
+
+def test_the_first_multisegment_model_says_it_compiles_when_the_cache_is_empty(two, monkeypatch, capsys):
+    import softcli.core as core
+    from softcli.core import multiseg_kernels as mk
+
+    two.forward([0.1] * 6)
+    assert core._cache_present(multiseg=True)  # compiled by now, so on disk
+    monkeypatch.setattr(core, "_checked_multiseg", False)
+    monkeypatch.setattr(mk.ms_forward._cache._cache_file, "_load_index", lambda: {})
+    core.ensure_compiled(multiseg=True)
+    core.ensure_compiled(multiseg=True)  # once per process
+    err = capsys.readouterr().err
+    assert err.count("compiling the solver kernels (multi-segment)") == 1, err
+
+
 # ----------------------------------------------------------------------------- config and labels
 def test_groups_are_numbered_across_the_robot_with_their_segment(three):
     assert [g["name"] for g in three.groups] == [f"p{i}" for i in range(1, 10)]

@@ -84,24 +84,37 @@ class _AttachBlas:
 _preload_cython_blas()
 
 
-def _cache_present() -> bool:
-    from . import kernels
-
+def _cache_present(multiseg: bool = False) -> bool:
     try:
         # numba's own index: empty when missing or stale (source changed since it was written)
         # (forward only: every command that builds a model calls it; a command that never runs IK
         # would otherwise be told "compiling" on every run)
+        if multiseg:  # (importing it drops its cache first when kernels.py changed under it)
+            from . import multiseg_kernels
+
+            return bool(multiseg_kernels.ms_forward._cache._cache_file._load_index())
+        from . import kernels
+
         return bool(kernels.forward._cache._cache_file._load_index())
     except Exception:  # pragma: no cover - numba internals moved: just say nothing
         return True
 
 
-def ensure_compiled() -> None:
-    """Print a one-line notice on stderr when the kernels are about to be compiled."""
-    global _checked
-    if _checked:
+_checked_multiseg = False
+
+
+def ensure_compiled(multiseg: bool = False) -> None:
+    """Print a one-line notice on stderr when the kernels are about to be compiled (multiseg: the
+    multi-segment kernels of multiseg_kernels.py, which compile apart from the single-segment ones)."""
+    global _checked, _checked_multiseg
+    if multiseg:
+        if _checked_multiseg:
+            return
+        _checked_multiseg = True
+    elif _checked:
         return
-    _checked = True
-    if not _cache_present():
-        print("softcli: compiling the solver kernels (first run only, about a minute; "
-              "cached on disk afterwards)...", file=sys.stderr, flush=True)
+    else:
+        _checked = True
+    if not _cache_present(multiseg):
+        print(f"softcli: compiling the solver kernels{' (multi-segment)' if multiseg else ''} (first run only, "
+              "about a minute; cached on disk afterwards)...", file=sys.stderr, flush=True)

@@ -40,9 +40,9 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import fluid_loads, integrate, integrate0, integrate_tan, modulus, solve_small
-from .layout import GEO_KBT, GEO_L, GEO_SIZE, GEO_W
+from .layout import ELAW_PMODE, GEO_KBT, GEO_L, GEO_SIZE, GEO_W, PMODE_MAX
 
-__all__ = ["chain", "ms_forward", "ms_compliance", "ms_jacobian", "ms_centreline", "ms_forward_batch"]
+__all__ = ["chain", "ms_forward", "ms_compliance", "ms_jacobian", "ms_centreline", "ms_forward_batch", "ms_inverse"]
 
 
 @njit(cache=True)
@@ -158,6 +158,17 @@ def chain(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, ends,
         else:
             g0 = gofs[i]
             g1 = gofs[i + 1]
+            # E(p) of the "max" law at a tie (all of a segment's groups at 0, say) has no derivative:
+            # each tied group gets the one-sided one of raising it alone (it becomes the maximum),
+            # which is what leaving a bound needs; modulus gives it to the first of them only
+            pm = -1.0
+            dEm = 0.0
+            if elaws[i, ELAW_PMODE] == PMODE_MAX:
+                for q in range(g0, g1):
+                    if P[q] > pm:
+                        pm = P[q]
+                    if dEdP[q - g0] != 0.0:
+                        dEm = dEdP[q - g0]
             for d in range(nd):
                 for q in range(15):
                     t[q] = Tg[d, q]
@@ -167,7 +178,7 @@ def chain(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, ends,
                 _rt(Rj, dnseg[d, i], dn[d])
                 g = pg[d]
                 own = g >= g0 and g < g1
-                dE[d] = dEdP[g - g0] if own else 0.0
+                dE[d] = (dEm if pm >= 0.0 and P[g] >= pm else dEdP[g - g0]) if own else 0.0
                 dfz[d] = gfzs[g] if own else 0.0
                 for j in range(3):
                     dlP[d, j] = gls[g, j] if own else 0.0
@@ -335,9 +346,23 @@ def ms_forward(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends
     state. ws (10): the warm state of a trajectory, [have A, A = dm(L)/dm0], zeros for none.
     info as _newton's, iterations and integrations summed over the stages."""
     m_in = m0.copy()
+    G = P.shape[0]
+    predicted = _predict(P, m0, ws)
     if _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws):
+        _secant(P, m_in, m0, ws)
         return True
     its, nint = info[2], info[3]
+    if predicted:  # a prediction that led astray: Newton from the last solution
+        m0[:] = m_in
+        if _newton(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws):
+            _secant(P, m_in, m0, ws)
+            info[2] += its
+            info[3] += nint
+            return True
+        its += info[2]
+        nint += info[3]
+    ws[10] = 0.0
+    ws[11 + G] = 0.0
     Ps, Fs, Ms = np.empty_like(P), np.empty_like(F), np.empty_like(M)
     ok = False
     for stages in (4, 16):
@@ -355,9 +380,69 @@ def ms_forward(m0, P, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends
             break
     if not ok:
         m0[:] = m_in
+    else:
+        _secant(P, m_in, m0, ws)  # (no previous point: only P is kept)
     info[2] = its
     info[3] = nint
     return ok
+
+
+def ws_size(G):
+    """Length of ms_forward's warm state for G groups (plain Python: no kernel call needed)."""
+    return 12 + 4 * G
+
+
+@njit(cache=True)
+def _ws_size(G):
+    """ws_size inside the kernels."""
+    return 12 + 4 * G
+
+
+@njit(cache=True)
+def _predict(P, m0, ws):
+    """m0 += S (P - P_last) when a secant estimate S = dm0/dP of the trajectory is kept and P is a
+    step along it (every group within 0.2 bar of the last), as kernels.forward does. True if done."""
+    G = P.shape[0]
+    if not (ws[10] == 1.0 and ws[11 + G] == 1.0):
+        return False
+    dpmax = 0.0
+    for g in range(G):
+        dpmax = max(dpmax, abs(P[g] - ws[11 + g]))
+    if not dpmax < 0.2e5:
+        return False
+    for i in range(3):
+        a = m0[i]
+        for g in range(G):
+            a += ws[12 + G + i * G + g] * (P[g] - ws[11 + g])
+        m0[i] = a
+    return True
+
+
+@njit(cache=True)
+def _secant(P, m_prev, m0, ws):
+    """After a converged solve at P whose start m_prev was the solution at the kept P_last (ws[10]):
+    the Broyden update of S, S += (dm - S dP) dP^T / dP^T dP (the map P -> m0, P in bar); then
+    P_last := P. Warm state ws (ws_size(G)): [have A, A (9), have P_last, P_last (G), have S, S (3G)]."""
+    G = P.shape[0]
+    if ws[10] == 1.0:
+        dd = 0.0
+        for g in range(G):
+            dd += ((P[g] - ws[11 + g]) * 1e-5) ** 2
+        if dd > 1e-16:
+            if ws[11 + G] != 1.0:
+                for q in range(3 * G):
+                    ws[12 + G + q] = 0.0
+            for i in range(3):
+                Sd = 0.0
+                for g in range(G):
+                    Sd += ws[12 + G + i * G + g] * (P[g] - ws[11 + g])
+                f = (m0[i] - m_prev[i] - Sd) / dd
+                for g in range(G):
+                    ws[12 + G + i * G + g] += f * (P[g] - ws[11 + g]) * 1e-10
+            ws[11 + G] = 1.0
+    for g in range(G):
+        ws[11 + g] = P[g]
+    ws[10] = 1.0
 
 
 @njit(cache=True)
@@ -521,12 +606,12 @@ def ms_forward_batch(Ps, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, n
         m0 = np.zeros(3)
         ends = np.empty((S, 15))
         info = np.empty(4)
-        ws = np.zeros(10)
+        ws = np.zeros(_ws_size(Ps.shape[1]))
         for b in range(lo, hi):
             ok = ms_forward(m0, Ps[b], F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws)
             if not ok:
                 m0[:] = 0.0
-                ws[0] = 0.0
+                ws[:] = 0.0
                 ok = ms_forward(m0, Ps[b], F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, ends, info, ws)
             for j in range(3):
                 tips[b, j] = ends[S - 1, j]
@@ -538,9 +623,513 @@ def ms_forward_batch(Ps, F, M, geos, gfzs, gls, elaws, gofs, N, tol, max_iter, n
                 m0[:] = 0.0
 
 
+# ----------------------------------------------------------------------------- the redundant inverse
+@njit(cache=True)
+def _ik_point(m0, P, Ppa, tp, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, ends, Tends, Es, r, J):
+    """At (m0, P [bar]): r = [m(L) - M (N m), tip - tp (m)] and its exact Jacobian J (6, 3 + G) with
+    respect to (m0 [N m], P [bar]), from one integration with 3 + G tangents. Returns the
+    equilibrium residual over the moment scale (inf when the integration blew up)."""
+    S = geos.shape[0]
+    G = P.shape[0]
+    for g in range(G):
+        Ppa[g] = P[g] * 1e5
+    raw = chain(m0, Ppa, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, ends, Tends, Es)
+    for a in range(3):
+        r[a] = ends[S - 1, 12 + a] - M[S - 1, a]
+        r[3 + a] = ends[S - 1, a] - tp[a]
+        for d in range(3 + G):
+            f = 1.0 if d < 3 else 1e5
+            J[a, d] = Tends[S - 1, d, 12 + a] * f
+            J[3 + a, d] = Tends[S - 1, d, a] * f
+    if not np.isfinite(raw):
+        return np.inf
+    return raw / _scale(geos, Es)
+
+
+@njit(cache=True)
+def _ik_reduce(J, r, A, X, Jr, rr):
+    """The equilibrium rows eliminated from the linearisation: X = A^-1 [r_eq, B] (A = dm(L)/dm0,
+    B = dm(L)/dP), so that d m0 = -(X[:, 0] + X[:, 1:] dP); the tip error rr and its Jacobian Jr
+    (3, G) per bar with m0 following. False when A is singular."""
+    G = J.shape[1] - 3
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = J[i, j]
+    col = np.empty(3)
+    sol = np.empty(3)
+    for c in range(1 + G):
+        for i in range(3):
+            col[i] = r[i] if c == 0 else J[i, 2 + c]
+        if not solve_small(A, col, sol):
+            return False
+        for i in range(3):
+            X[i, c] = sol[i]
+    for i in range(3):
+        a = r[3 + i]
+        for k in range(3):
+            a -= J[3 + i, k] * X[k, 0]
+        rr[i] = a
+        for g in range(G):
+            a = J[3 + i, 3 + g]
+            for k in range(3):
+                a -= J[3 + i, k] * X[k, 1 + g]
+            Jr[i, g] = a
+    return True
+
+
+@njit(cache=True)
+def _box_eqp(H, g, C, c, neq, lo, hi, d, mu):
+    """min g.d + d.H.d/2 subject to C[:neq] d = c[:neq] and lo <= d <= hi, from the feasible d given
+    (a primal active set, Nocedal and Wright's 16.3, on a handful of variables): on the free
+    variables the step to the minimum of the equality-constrained problem (its KKT system, the
+    equality block regularised by a tiny -eps so that fewer free variables than equations still solve),
+    taken as far as the first bound it meets, which is then held; at a minimum the held bound whose
+    multiplier has the wrong sign is freed. mu (neq): the equality's multipliers
+    (H d + g + C^T mu = the bounds' multipliers). d stays feasible throughout."""
+    G = g.shape[0]
+    fixed = np.empty(G, dtype=np.bool_)
+    atlo = np.empty(G, dtype=np.bool_)
+    for i in range(G):
+        atlo[i] = d[i] <= lo[i]
+        fixed[i] = atlo[i] or d[i] >= hi[i]
+    for k in range(neq):
+        mu[k] = 0.0
+    idx = np.empty(G, dtype=np.int64)
+    hmax = 0.0
+    cmax = 0.0
+    for i in range(G):
+        hmax = max(hmax, abs(H[i, i]))
+        for k in range(neq):
+            cmax = max(cmax, abs(C[k, i]))
+    eps = 1e-14 * cmax * cmax / max(hmax, 1e-300)  # moves p by ~1e-14 of the gradient: far below 1e-11
+    for _pass in range(4 * G + 4):
+        nf = 0
+        for i in range(G):
+            if not fixed[i]:
+                idx[nf] = i
+                nf += 1
+        n = nf + neq
+        K = np.zeros((n, n))
+        b = np.zeros(n)
+        x = np.empty(n)
+        for a in range(nf):
+            i = idx[a]
+            s = g[i]
+            for j in range(G):
+                s += H[i, j] * d[j]
+            b[a] = -s
+            for q in range(nf):
+                K[a, q] = H[i, idx[q]]
+            K[a, a] += 1e-14 * hmax + 1e-300
+            for k in range(neq):
+                K[a, nf + k] = C[k, i]
+                K[nf + k, a] = C[k, i]
+        for k in range(neq):
+            K[nf + k, nf + k] = -eps
+        if n > 0:
+            if not solve_small(K, b, x):
+                return False
+        for k in range(neq):
+            mu[k] = x[nf + k]
+        pmax = 0.0
+        for a in range(nf):
+            pmax = max(pmax, abs(x[a]))
+        if pmax < 1e-11:
+            worst = 1e-10
+            wi = -1
+            for i in range(G):
+                if fixed[i]:
+                    nu = g[i]
+                    for j in range(G):
+                        nu += H[i, j] * d[j]
+                    for k in range(neq):
+                        nu += C[k, i] * mu[k]
+                    v = -nu if atlo[i] else nu  # held at a lower bound: nu >= 0; at an upper one: nu <= 0
+                    if v > worst:
+                        worst = v
+                        wi = i
+            if wi < 0:
+                return True
+            fixed[wi] = False
+            continue
+        tau = 1.0
+        wi = -1
+        for a in range(nf):
+            i = idx[a]
+            if x[a] < 0.0 and d[i] + x[a] < lo[i]:
+                t = (lo[i] - d[i]) / x[a]
+                if t < tau:
+                    tau, wi = t, i
+            elif x[a] > 0.0 and d[i] + x[a] > hi[i]:
+                t = (hi[i] - d[i]) / x[a]
+                if t < tau:
+                    tau, wi = t, i
+        tau = max(tau, 0.0)
+        for a in range(nf):
+            d[idx[a]] += tau * x[a]
+        if wi >= 0:
+            fixed[wi] = True
+            atlo[wi] = d[wi] - lo[wi] < hi[wi] - d[wi]
+            d[wi] = lo[wi] if atlo[wi] else hi[wi]
+    return True
+
+
+@njit(cache=True)
+def _bfgs(H, s, y, Hs):
+    """Powell-damped BFGS update of H (kept positive definite) with step s and gradient change y."""
+    G = s.shape[0]
+    sHs = 0.0
+    sy = 0.0
+    for i in range(G):
+        a = 0.0
+        for j in range(G):
+            a += H[i, j] * s[j]
+        Hs[i] = a
+        sHs += s[i] * a
+        sy += s[i] * y[i]
+    if not sHs > 1e-300:
+        return
+    if sy < 0.2 * sHs:
+        th = 0.8 * sHs / (sHs - sy)
+        sy = 0.0
+        for i in range(G):
+            y[i] = th * y[i] + (1.0 - th) * Hs[i]
+            sy += s[i] * y[i]
+    if not sy > 1e-300:
+        return
+    for i in range(G):
+        for j in range(G):
+            H[i, j] += y[i] * y[j] / sy - Hs[i] * Hs[j] / sHs
+
+
+@njit(cache=True)
+def _trial(m0, P, X, dP, lo, hi, Pt, mt):
+    """Pt = clip(P + dP), mt = m0 - (X[:, 0] + X[:, 1:] (Pt - P)): a step with m0 following the
+    linearised equilibrium. Returns max |Pt - P| [bar]."""
+    G = P.shape[0]
+    dmax = 0.0
+    for g in range(G):
+        Pt[g] = min(max(P[g] + dP[g], lo[g]), hi[g])
+        dmax = max(dmax, abs(Pt[g] - P[g]))
+    for i in range(3):
+        a = X[i, 0]
+        for g in range(G):
+            a += X[i, 1 + g] * (Pt[g] - P[g])
+        mt[i] = m0[i] - a
+    return dmax
+
+
+@njit(cache=True)
+def _normal_step(Jr, rr, lam, lo, hi, P, HtH, gg, dlo, dhi, v, mu):
+    """The bounded Levenberg-Marquardt step v on the tip error: min |Jr v + rr|^2 + lam sum_g
+    (Jr^T Jr)_gg v_g^2 within the bounds (_box_eqp from v = 0)."""
+    G = P.shape[0]
+    for a_ in range(G):
+        s = 0.0
+        for i in range(3):
+            s += Jr[i, a_] * rr[i]
+        gg[a_] = s
+        for b_ in range(G):
+            s = 0.0
+            for i in range(3):
+                s += Jr[i, a_] * Jr[i, b_]
+            HtH[a_, b_] = s
+        v[a_] = 0.0
+        dlo[a_] = lo[a_] - P[a_]
+        dhi[a_] = hi[a_] - P[a_]
+    for a_ in range(G):
+        HtH[a_, a_] *= 1.0 + lam
+    return _box_eqp(HtH, gg, Jr, rr, 0, dlo, dhi, v, mu)
+
+
+@njit(cache=True)
+def ms_inverse(tp, P, m0, ref, wts, lo, hi, F, M, geos, gfzs, gls, elaws, gofs, N, tol, pos_tol, step_tol,
+               max_iter, secondary, reach_first, hs, ends, info):
+    """The redundant bounded inverse: pressures P [bar] in [lo, hi] that put the tip at tp [m] and,
+    among all that do, minimise f = sum_g wts_g (P_g - ref_g)^2 / 2 (docs/multisegment.md).
+
+    Unknowns (m0, P) together, as kernels.inverse: each iteration linearises the equilibrium and
+    the tip at the present point (one integration with 3 + G tangents) and eliminates the
+    equilibrium rows (d m0 = -A^-1 (r_eq + B dP)). The step dP is a composite SQP step (Byrd and
+    Omojokun's): a normal step v, the bounded Levenberg-Marquardt step on the tip error, then the
+    minimum of grad f.dP + dP.H.dP/2 within the bounds with the linearised tip moving as v moves it
+    (_box_eqp from v, which is feasible for it), H a damped-BFGS estimate of the reduced Lagrangian's
+    Hessian (as SLSQP's). It is line-searched on the merit f + rho |violation| (tip error plus the
+    equilibrium residual as a length), with a second-order correction (a normal step at the trial
+    point) when the trial alone is rejected. reach_first: normal steps alone until the tip is within
+    1e-7 m (from a start far from the target, the objective's pull can end the steps on bounds short
+    of it), then the composite ones; secondary False: normal steps alone. Normal steps alone end,
+    for an unreachable target, at the nearest admissible point (a stationary point of the bounded
+    least squares), converged False.
+    P and m0 are the start on entry (m0 need not be the equilibrium) and the answer on exit;
+    hs (1 + G*G) is the warm state [have H, H], the last solve's H. Converged: equilibrium within
+    tol, tip within pos_tol and the last composite step below step_tol [bar].
+    info = [converged, tip error m, equilibrium residual, iterations, objective, integrations, why the
+    iteration ended (`why` below)].
+
+    Long on purpose, as kernels.inverse: one compiled loop with its scratch arrays allocated once."""
+    # long: the reason is the docstring's last paragraph
+    S = geos.shape[0]
+    G = P.shape[0]
+    nv = 3 + G
+    Ltot = 0.0
+    for i in range(S):
+        Ltot += geos[i, GEO_L]
+    for g in range(G):
+        P[g] = min(max(P[g], lo[g]), hi[g])
+    H = hs[1:1 + G * G].reshape(G, G)
+    fresh_H = hs[0] != 1.0
+    if fresh_H:
+        for i in range(G):
+            for j in range(G):
+                H[i, j] = wts[i] if i == j else 0.0
+    T0, dnseg, jm, pg = _m0_seeds(S, G, G)
+    for g in range(G):
+        pg[3 + g] = g
+    Tends = np.empty((S, nv, 15))
+    Es = np.empty(S)
+    Ppa = np.empty(G)
+    r = np.empty(6)
+    J = np.empty((6, nv))
+    rt = np.empty(6)
+    Jt = np.empty((6, nv))
+    et = np.empty((S, 15))
+    rs = np.empty(6)
+    Js = np.empty((6, nv))
+    es = np.empty((S, 15))
+    A = np.empty((3, 3))
+    X = np.empty((3, 1 + G))
+    Jr = np.empty((3, G))
+    rr = np.empty(3)
+    Xs = np.empty((3, 1 + G))
+    Jrs = np.empty((3, G))
+    rrs = np.empty(3)
+    gf = np.empty(G)
+    gl_old = np.empty(G)
+    sP = np.empty(G)
+    yv = np.empty(G)
+    Hs = np.empty(G)
+    d = np.empty(G)
+    v = np.empty(G)
+    cv = np.empty(3)
+    dlo = np.empty(G)
+    dhi = np.empty(G)
+    mu = np.zeros(3)
+    mu0 = np.zeros(3)
+    Pt = np.empty(G)
+    mt = np.empty(3)
+    Ps = np.empty(G)
+    ms = np.empty(3)
+    HtH = np.empty((G, G))
+    gg = np.empty(G)
+    # the start in equilibrium (one integration when m0 already is)
+    finfo = np.empty(4)
+    fws = np.zeros(_ws_size(G))
+    for g in range(G):
+        Ppa[g] = P[g] * 1e5
+    if not ms_forward(m0, Ppa, F, M, geos, gfzs, gls, elaws, gofs, N, tol, 50, ends, finfo, fws):
+        m0[:] = 0.0
+        fws[:] = 0.0
+        ms_forward(m0, Ppa, F, M, geos, gfzs, gls, elaws, gofs, N, tol, 50, ends, finfo, fws)
+    nint = finfo[3]
+    res = _ik_point(m0, P, Ppa, tp, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, ends, Tends, Es, r, J)
+    nint += 1
+    it = 0
+    converged = False
+    pending = False
+    rho = 0.0
+    lam = 1e-2  # Marquardt's start: short first normal steps (each a share of the diagonal)
+    fails = 0
+    h_resets = 0
+    reach = reach_first
+    why = 5  # why the iteration ended: 1 the composite step below step_tol, 2 stationary, 3 no step within
+    # the bounds, 4 no step reduces the tip error, 5 max_iter, 6 singular, 7 reached (secondary False),
+    # 8 no composite step descends
+    while it < max_iter and np.isfinite(res):
+        if not _ik_reduce(J, r, A, X, Jr, rr):
+            why = 6
+            break
+        perr = np.sqrt(r[3] ** 2 + r[4] ** 2 + r[5] ** 2)
+        viol = perr + Ltot * res
+        f0 = 0.0
+        for g in range(G):
+            gf[g] = wts[g] * (P[g] - ref[g])
+            f0 += 0.5 * wts[g] * (P[g] - ref[g]) ** 2
+        if pending:  # the BFGS update of the last accepted step: the Lagrangian's gradient change at its mu
+            for g in range(G):
+                a = gf[g]
+                for k in range(3):
+                    a += Jr[k, g] * mu[k]
+                yv[g] = a - gl_old[g]
+            _bfgs(H, sP, yv, Hs)
+            fresh_H = False
+            pending = False
+        if reach and perr < 1e-7 and res < tol:
+            reach = False
+        if not secondary and perr < pos_tol and res < tol:
+            converged = True
+            why = 7
+            break
+        it += 1
+        composite = secondary and not reach
+        _normal_step(Jr, rr, 1e-10 if composite else lam, lo, hi, P, HtH, gg, dlo, dhi, v, mu0)
+        if composite:
+            for i in range(3):
+                a = 0.0
+                for g in range(G):
+                    a += Jr[i, g] * v[g]
+                cv[i] = a
+            for g in range(G):
+                d[g] = v[g]
+            _box_eqp(H, gf, Jr, cv, 3, dlo, dhi, d, mu)
+            dmax = 0.0
+            for g in range(G):
+                dmax = max(dmax, abs(d[g]))
+            if dmax < step_tol and perr < pos_tol and res < tol:
+                converged = True
+                why = 1
+                break
+            if dmax > 0.5:  # at most half a bar per step
+                for g in range(G):
+                    d[g] *= 0.5 / dmax
+            rho = max(rho, 2.0 * np.sqrt(mu[0] ** 2 + mu[1] ** 2 + mu[2] ** 2) + 1e-6)
+            lin = 0.0  # the linearised tip error after the step
+            for i in range(3):
+                a = rr[i]
+                for g in range(G):
+                    a += Jr[i, g] * d[g]
+                lin += a * a
+            D = -rho * (viol - np.sqrt(lin))
+            for g in range(G):
+                D += gf[g] * d[g]
+            phi0 = f0 + rho * viol
+            for g in range(G):
+                a = gf[g]
+                for k in range(3):
+                    a += Jr[k, g] * mu[k]
+                gl_old[g] = a
+            alpha = 1.0
+            accepted = 0  # 1: the trial, 2: its correction
+            for _ls in range(12):
+                for g in range(G):
+                    v[g] = alpha * d[g]
+                _trial(m0, P, X, v, lo, hi, Pt, mt)
+                rest = _ik_point(mt, Pt, Ppa, tp, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, et,
+                                 Tends, Es, rt, Jt)
+                nint += 1
+                if np.isfinite(rest):
+                    ft = 0.0
+                    for g in range(G):
+                        ft += 0.5 * wts[g] * (Pt[g] - ref[g]) ** 2
+                    violt = np.sqrt(rt[3] ** 2 + rt[4] ** 2 + rt[5] ** 2) + Ltot * rest
+                    if ft + rho * violt <= phi0 + 1e-4 * alpha * min(D, 0.0):
+                        accepted = 1
+                        break
+                    if _ik_reduce(Jt, rt, A, Xs, Jrs, rrs):  # the second-order correction
+                        _normal_step(Jrs, rrs, 1e-10, lo, hi, Pt, HtH, gg, dlo, dhi, v, mu0)
+                        _trial(mt, Pt, Xs, v, lo, hi, Ps, ms)
+                        rest = _ik_point(ms, Ps, Ppa, tp, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg,
+                                         es, Tends, Es, rs, Js)
+                        nint += 1
+                        if np.isfinite(rest):
+                            ft = 0.0
+                            for g in range(G):
+                                ft += 0.5 * wts[g] * (Ps[g] - ref[g]) ** 2
+                            violt = np.sqrt(rs[3] ** 2 + rs[4] ** 2 + rs[5] ** 2) + Ltot * rest
+                            if ft + rho * violt <= phi0 + 1e-4 * alpha * min(D, 0.0):
+                                accepted = 2
+                                break
+                alpha *= 0.5
+            if accepted > 0:
+                for g in range(G):
+                    new = Pt[g] if accepted == 1 else Ps[g]
+                    sP[g] = new - P[g]
+                    P[g] = new
+                for i in range(3):
+                    m0[i] = mt[i] if accepted == 1 else ms[i]
+                for i in range(6):
+                    r[i] = rt[i] if accepted == 1 else rs[i]
+                    for v_ in range(nv):
+                        J[i, v_] = Jt[i, v_] if accepted == 1 else Js[i, v_]
+                for i in range(S):
+                    for q in range(15):
+                        ends[i, q] = et[i, q] if accepted == 1 else es[i, q]
+                res = rest
+                pending = True
+                continue
+            if not fresh_H and h_resets < 3:  # the Hessian estimate led astray: start it again
+                h_resets += 1
+                for i in range(G):
+                    for j in range(G):
+                        H[i, j] = wts[i] if i == j else 0.0
+                fresh_H = True
+                continue
+            why = 8
+            break
+        # a normal step alone, accepted when it reduces the violation
+        dmax = _trial(m0, P, X, v, lo, hi, Pt, mt)
+        if dmax < 1e-12:
+            why = 3  # the bounds hold every group where it is: stationary (the nearest admissible point)
+            break
+        rest = _ik_point(mt, Pt, Ppa, tp, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, et, Tends, Es,
+                         rt, Jt)
+        nint += 1
+        violt = np.sqrt(rt[3] ** 2 + rt[4] ** 2 + rt[5] ** 2) + Ltot * rest
+        if np.isfinite(rest) and violt < viol:
+            for g in range(G):
+                P[g] = Pt[g]
+            for i in range(3):
+                m0[i] = mt[i]
+            for i in range(6):
+                r[i] = rt[i]
+                for v_ in range(nv):
+                    J[i, v_] = Jt[i, v_]
+            for i in range(S):
+                for q in range(15):
+                    ends[i, q] = et[i, q]
+            res = rest
+            lam = max(lam * 0.2, 1e-12)
+            fails = 0
+            if violt > 0.25 * viol and (viol - violt <= 1e-12 + 1e-9 * viol or dmax < 1e-9):
+                why = 2
+                break  # stationary at a distance: the nearest admissible point
+        else:
+            fails += 1
+            if fails > 12:
+                why = 4
+                break
+            lam *= 10.0
+    if not converged and not res < tol:
+        # leave the answer in equilibrium, whatever the iteration left
+        for g in range(G):
+            Ppa[g] = P[g] * 1e5
+        fws[:] = 0.0
+        ms_forward(m0, Ppa, F, M, geos, gfzs, gls, elaws, gofs, N, tol, 50, ends, finfo, fws)
+        res = finfo[1]
+        nint += finfo[3]
+    perr = 0.0
+    fv = 0.0
+    for q in range(3):
+        perr += (ends[S - 1, q] - tp[q]) ** 2
+    for g in range(G):
+        fv += 0.5 * wts[g] * (P[g] - ref[g]) ** 2
+    hs[0] = 1.0 if converged and secondary else 0.0
+    if not converged and not secondary:
+        converged = np.sqrt(perr) < pos_tol and res < tol
+    info[0] = 1.0 if converged else 0.0
+    info[1] = np.sqrt(perr)
+    info[2] = res
+    info[3] = it
+    info[4] = fv
+    info[5] = nint
+    info[6] = why
+    return converged
+
+
+
 _KERNELS = (_rt, _base_forces, _at_base, _report, _ramped, _segment_inputs, _to_base, _to_local, chain, _scale,
-            _m0_seeds, _newton, _broyden, ms_forward, _twist, _tangent_pass, ms_compliance, ms_jacobian, ms_centreline,
-            ms_forward_batch)
+            _m0_seeds, _newton, _broyden, ms_forward, _ws_size, _predict, _secant, _twist, _tangent_pass, ms_compliance, ms_jacobian, ms_centreline,
+            ms_forward_batch, _ik_point, _ik_reduce, _box_eqp, _bfgs, _trial, _normal_step, ms_inverse)
 
 
 def _guard_cache() -> None:
