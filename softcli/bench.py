@@ -46,6 +46,16 @@ def _timed(fn, items):
     return float(np.median(ts))
 
 
+def _samples(fn, items) -> np.ndarray:
+    """Seconds of each fn(item)."""
+    ts = np.empty(len(items))
+    for i, it in enumerate(items):
+        t0 = time.perf_counter()
+        fn(it)
+        ts[i] = time.perf_counter() - t0
+    return ts
+
+
 def _timed_split(model, fn, items):
     """(median API time, median time inside the forward kernel) [s] of model.forward calls."""
     ts = np.empty(len(items))
@@ -190,8 +200,9 @@ def multiseg_figures(runs: int = 5, quick: bool = False, say=lambda m: None) -> 
     following the single-segment path; the warm two- and three-segment inverse (numba,
     least pressure and least change) along the tips of a smooth path; the same two-segment path
     by the scipy inverse (BVLS + SLSQP, method="scipy": the plain-scipy baseline). Each figure is
-    a run's median; the ratios are taken within each run (the single-segment time of the same run),
-    then their median over runs. Empty when the configs are not found."""
+    a run's median; the forward ratios are taken within each run (the single-segment path and the
+    S-segment one timed in turn, three times each), then their median over runs. Empty when the
+    configs are not found."""
     from .defaults import resolve
     from .model import RobotModel
     from .multiseg import MultiSegModel, load_multiseg_config
@@ -222,17 +233,23 @@ def multiseg_figures(runs: int = 5, quick: bool = False, say=lambda m: None) -> 
             mo.inverse(tips[S][0])
     for run in range(runs):
         say(f"bench: multi-segment, run {run + 1}/{runs}")
-        single.reset()
-        single.forward(path[0])
-        t1 = _timed(lambda p: single.forward(p), path)
-        figs["ms_single_fk_us"].append(t1 * 1e6)
+        t1s = []
         for S, mo in models.items():
+            # the single-segment path and the S-segment one timed in turn, three times each (the
+            # load of a shared machine moves both alike), each call's time a sample
             Ps = np.tile(path, S)
-            mo.reset()
-            mo.forward(Ps[0])
-            tS = _timed(lambda p: mo.forward(p), Ps)
-            figs[f"ms_fk_{S}_us"].append(tS * 1e6)
-            figs[f"ratio_ms_fk_{S}"].append(tS / (S * t1))
+            ts1, tsS = [], []
+            for _ in range(3):
+                single.reset()
+                single.forward(path[0])
+                ts1.append(_samples(lambda p: single.forward(p), path))
+                mo.reset()
+                mo.forward(Ps[0])
+                tsS.append(_samples(lambda p: mo.forward(p), Ps))
+            t1s.append(float(np.median(ts1)))
+            figs[f"ms_fk_{S}_us"].append(float(np.median(tsS)) * 1e6)
+            figs[f"ratio_ms_fk_{S}"].append(float(np.median(tsS)) / (S * t1s[-1]))
+        figs["ms_single_fk_us"].append(float(np.median(t1s)) * 1e6)
         single.reset()
         single.inverse(single_tips[0])
         ts = _timed(lambda q: single.inverse(q), list(single_tips[1:]))
@@ -258,8 +275,8 @@ def multiseg_figures(runs: int = 5, quick: bool = False, say=lambda m: None) -> 
     out["ms_spread"] = spread
     out["ms_notes"] = {
         "ms_fk_S_us": "warm MultiSegModel.forward of S segments along the bench's 200-point pressure path "
-                      "(every segment's groups on it); ratio_ms_fk_S = ms_fk_S_us / (S ms_single_fk_us), "
-                      "the single-segment RobotModel.forward on the same path in the same run (target <= 1.2)",
+                      "(every segment's groups on it); ratio_ms_fk_S = ms_fk_S_us / (S x the single-segment "
+                      "RobotModel.forward of the same path, timed in turn with it in the same run; target <= 1.2)",
         "ms_ik_S_us": "warm MultiSegModel.inverse (numba, least pressure) along the tips of an 80-point pressure "
                       "path of S segments (target for 2: <= 100 us); ms_ik_2_change_us: least change; "
                       "ms_ik_2_cold_us: warm=False (the cold start and a start from the last answer)",
