@@ -26,8 +26,9 @@ adaptive  holds when the model is wrong (docs/control.md). It learns, online and
           load is estimated from the deflection (the observer's estimate while nothing is learnt).
 
 Every law can carry a Supervisor (the run's `supervisor:` settings): it stops the run with
-ControllerDiverged when the tip error grows over a window, a pressure stays pinned at a bound or an
-estimate stays at its bound.
+ControllerDiverged when the tip error grows over a window, a pressure stays pinned at a bound, an
+estimate stays at its bound, or the tip sits far from the commanded spring's pose under the known
+load (a steady run-away).
 
 A gain schedule gives K_d per waypoint (region gating, e.g. softening near an obstacle). Gains
 for which K_nat + K_d is not positive definite are refused, naming the smallest admissible gain.
@@ -168,6 +169,8 @@ class SupervisorSettings:
     pinned_fraction: float = 0.5
     pinned_error_mm: float = 5.0    # ... with the tip at least this far from its goal
     estimate_bound_s: float = 1.0   # an adaptive estimate at its bound this long
+    spring_error_mm: float = 20.0   # the tip this far from the commanded spring's pose under the known load,
+    spring_error_s: float = 1.0     # on average over this window (a steady run-away: nothing grows or pins)
 
 
 class Supervisor:
@@ -184,7 +187,16 @@ class Supervisor:
       - a pressure command sits at its upper bound (or at 0 bar where the reference has it above
         0.05 bar) for pinned_fraction of the last pinned_s while e averages above pinned_error_mm
         (a fraction: an oscillating loop leaves the bound for a tick now and then);
-      - an estimate of the law sits at its bound for estimate_bound_s.
+      - an estimate of the law sits at its bound for estimate_bound_s;
+      - the tip is on average more than spring_error_mm from the commanded spring's pose over the
+        last spring_error_s: the pose p_ref + (K_nat + K_d)^-1 F the spring puts the tip at under
+        the KNOWN load F, with the stiffness the law believes (its model's; the adaptive law's
+        estimate), not the law's goal under its own load estimate. This is the steady run-away a
+        loop that reads its model's error as a load settles into (the observer law complying with
+        a phantom force up to its excursion bound, the seed law holding an offset its softening gain
+        amplifies): nothing grows, nothing is pinned, the tip just sits far from where the spring
+        belongs. Checked only while the load is known (ctl.spring_pose() is None under an unknown
+        load: contact, a finger, which the law estimates), and paused while the adaptive law probes.
     """
 
     def __init__(self, settings: SupervisorSettings | None = None, pressure_max_bar: float = 2.0):
@@ -199,6 +211,7 @@ class Supervisor:
         self._jump_sum = 0.0
         self._p_last = None
         self._bound_since = {}
+        self._spring, self._spring_sum = [], 0.0  # (t, tip distance from the spring's pose [mm]), their sum
 
     def check(self, t: float, p_meas, ctl, where: str = "") -> None:
         s = self.s
@@ -217,6 +230,8 @@ class Supervisor:
             self._tips.clear()
             self._jump_sum, self._p_last = 0.0, None
             self._large_since = None
+            self._spring.clear()
+            self._spring_sum = 0.0
             self._check_estimates(t, ctl, at)
             return
         e = float(np.linalg.norm(p_meas - goal)) * 1e3
@@ -289,6 +304,28 @@ class Supervisor:
                         f"pressure p{i + 1} pinned at {bound:g} bar for {100 * n / len(pb):.0f} % of the last "
                         f"{s.pinned_s:g} s with the tip {e_mean:.1f} mm from its goal on average{at}")
         self._check_estimates(t, ctl, at)
+        self._check_spring(t, p_meas, ctl, at)
+
+    def _check_spring(self, t, p_meas, ctl, at):
+        """The steady run-away: the tip far from the commanded spring's pose under the known load,
+        on average over spring_error_s (docs/control.md, "The supervisor")."""
+        s = self.s
+        pose = ctl.spring_pose() if hasattr(ctl, "spring_pose") else None
+        buf = self._spring
+        if pose is None:  # the load is not known: no pose to hold the tip to
+            buf.clear()
+            self._spring_sum = 0.0
+            return
+        buf.append((t, float(np.linalg.norm(p_meas - np.asarray(pose, float))) * 1e3))
+        self._spring_sum += buf[-1][1]
+        while buf and buf[0][0] < t - s.spring_error_s:
+            self._spring_sum -= buf.pop(0)[1]
+        if len(buf) >= 8 and t - buf[0][0] >= 0.9 * s.spring_error_s:
+            mean = self._spring_sum / len(buf)
+            if mean > s.spring_error_mm:
+                raise ControllerDiverged(
+                    f"the tip is {mean:.1f} mm from the commanded spring's pose under the known load on average "
+                    f"over the last {s.spring_error_s:g} s (beyond {s.spring_error_mm:g} mm){at}")
 
     def _check_estimates(self, t, ctl, at):
         s = self.s
@@ -359,6 +396,7 @@ class ComplianceController:
         self.C_hat = None           # estimated natural compliance (symmetric 3x3) [m/N]
         self.b_hat = np.zeros(3)    # estimated tip offset the model's pressure-to-tip map misses [m]
         self.load_known = True      # every tip load is the known one (else: estimate it)
+        self._load_observed = False  # observe_load called: the plan says which load is known
         self.n_updates = 0          # accepted compliance updates
         self.updates = []           # ... each: sigma after it, the load change, deflection, innovation, noise
         self.n_known_ticks = 0
@@ -383,6 +421,7 @@ class ComplianceController:
     def observe_load(self, force, known: bool = True) -> None:
         """The plan's tip load [N] for this tick: `known` loads (weights, pulleys) the adaptive law
         learns from; None or known=False: the load is unknown (contact, a finger) and is estimated."""
+        self._load_observed = True
         if force is None or not known:  # the controller does not get to know it
             self.load_known = False
             self._F_k = np.zeros(3)
@@ -463,6 +502,25 @@ class ComplianceController:
                 out["compliance"] = (f"the compliance estimate at its bound ({self.adapt.compliance_ratio_min:g}-"
                                      f"{self.adapt.compliance_ratio_max:g} x the model's)")
         return out
+
+    def spring_pose(self):
+        """The tip [m] the commanded spring puts the robot at under the known load, with the
+        stiffness the law believes: p_ref + (K_nat + K_d)^-1 F_known (the model's K_nat; the adaptive
+        law's estimate), its excursion bounded as the law bounds its own. None before a reference,
+        before the plan has said which load is known (observe_load) and while the load is unknown
+        (the law estimates it: there is no pose to hold the tip to). The supervisor's steady
+        run-away check measures the tip against it."""
+        if self.p_ref is None or not self._load_observed or not self.load_known:
+            return None
+        K_inv = getattr(self, "_K_total_inv", None)
+        if K_inv is None:
+            return None
+        dx = K_inv @ self._F_k
+        n, lim = float(np.linalg.norm(dx)), (self.adapt.max_excursion_m if self.law == "adaptive"
+                                             else self.max_excursion_m)
+        if n > lim:
+            dx = dx * (lim / n)
+        return self.p_ref + dx
 
     def estimated_stiffness(self) -> np.ndarray:
         """K_nat as the law believes it now plus K_d (the model's, for laws that do not learn)."""

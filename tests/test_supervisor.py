@@ -1,6 +1,7 @@
 """The supervisor (docs/control.md): it stops a diverging loop with ControllerDiverged, and the run
 engine turns that into a vented stop with every row kept (exit 5); it does not fire on a load step,
-a new waypoint or a loop that holds."""
+a new waypoint or a loop that holds. A steady run-away (the tip settled far from the commanded
+spring's pose under the known load) is stopped too, and a run that holds on the same rig is not."""
 import copy
 from types import SimpleNamespace
 
@@ -22,10 +23,13 @@ class FakeLoop(SimpleNamespace):
     def estimates_at_bound(self):
         return self.flags
 
+    def spring_pose(self):  # None: the load is not known (no pose to hold the tip to)
+        return self.spring
+
 
 def loop(**kw):
     d = dict(goal_m=np.zeros(3), p_ref=np.zeros(3), P_cmd=np.array([0.5, 0.0, 0.0]),
-             P_ref=np.array([0.5, 0.0, 0.0]), flags={}, probing=False)
+             P_ref=np.array([0.5, 0.0, 0.0]), flags={}, probing=False, spring=None)
     d.update(kw)
     return FakeLoop(**d)
 
@@ -131,3 +135,104 @@ def test_the_seed_laws_goal_under_a_known_load_is_its_spring_equilibrium():
     want = p_ref + np.linalg.solve(ctl.expected_stiffness(), F)
     np.testing.assert_allclose(ctl.goal_m, want, atol=1e-12)
     assert np.linalg.norm(want - p_ref) > 0.02
+
+
+# ------------------------------------------------------------------ the steady run-away (off the spring)
+def test_a_tip_settled_off_the_commanded_springs_pose_is_stopped_within_its_window():
+    """No growth, no pinned pressure: the tip just sits 25 mm from where the spring belongs (the
+    observer law complying with a phantom load). Stopped once the last spring_error_s averages
+    beyond spring_error_mm: within 2 s of the first frame beyond it."""
+    on_spring = loop(spring=np.zeros(3))
+    e = [0.3] * 40 + [25.0] * 200  # from t = 1 s
+    t, msg = feed(Supervisor(), on_spring, e)
+    assert 1.0 + 0.5 <= t <= 1.0 + 2.0, t
+    assert "mm from the commanded spring's pose" in msg and "beyond 20 mm" in msg
+    assert 20.0 < float(msg.split("the tip is ")[1].split(" mm")[0]) <= 25.0  # the window's mean
+    # its thresholds are the settings'
+    t, msg = feed(Supervisor(SupervisorSettings(spring_error_mm=10.0, spring_error_s=0.5)), on_spring,
+                  [0.3] * 40 + [12.0] * 100)
+    assert 1.0 + 0.25 <= t <= 1.0 + 1.0 and "beyond 10 mm" in msg
+
+
+def test_a_spring_that_holds_its_pose_an_unknown_load_a_probe_and_a_start_never_fire_it():
+    deflected = np.array([25e-3, 0.0, 0.0])  # a spring that deflects 25 mm under its load, and holds
+    assert feed(Supervisor(), loop(spring=deflected, goal_m=deflected), [25.3] * 240) is None
+    assert feed(Supervisor(), loop(spring=np.zeros(3)), [19.0] * 400) is None  # below the threshold
+    assert feed(Supervisor(), loop(spring=None), [0.3] * 40 + [60.0] * 200) is None  # the load is unknown
+    assert feed(Supervisor(), loop(spring=np.zeros(3), probing=True), [25.0] * 200) is None
+    # the start of a run: the tip comes from the vented pose, 60 mm off, in a few frames
+    assert feed(Supervisor(), loop(spring=np.zeros(3)), [60.0] * 6 + [0.5] * 200) is None
+    # a new waypoint 30 mm away every 0.5 s, reached in a quarter of a second
+    far = [30.0 * np.exp(-(i % 20) / 3) for i in range(400)]
+    assert feed(Supervisor(), loop(spring=np.zeros(3)), far) is None
+
+
+def test_the_spring_pose_is_the_known_loads_spring_with_the_laws_stiffness():
+    """p_ref + (K_nat + K_d)^-1 F under a known load F, bounded as the law bounds its excursion; None
+    before the plan says which load is known and under an unknown one."""
+    from softcli.control import ComplianceController
+    from softcli.model import RobotModel
+
+    m = RobotModel()
+    ctl = ComplianceController(m, law="observer")
+    p_ref = m.forward([0.6, 0.2, 0.2], warm=False).tip
+    ctl.set_reference(p_ref, [5.0, 0.0, 0.0])
+    assert ctl.spring_pose() is None
+    F = np.array([0.01, 0.0, 0.005])
+    ctl.observe_load(F)
+    np.testing.assert_allclose(ctl.spring_pose(), p_ref + np.linalg.solve(ctl.expected_stiffness(), F), atol=1e-12)
+    ctl.observe_load(100 * F)  # beyond the excursion bound: on the same ray, at the bound
+    dx = ctl.spring_pose() - p_ref
+    assert abs(np.linalg.norm(dx) - ctl.max_excursion_m) < 1e-12
+    np.testing.assert_allclose(dx / np.linalg.norm(dx), np.linalg.solve(ctl.expected_stiffness(), F)
+                               / np.linalg.norm(np.linalg.solve(ctl.expected_stiffness(), F)), atol=1e-12)
+    ctl.observe_load(F, known=False)
+    assert ctl.spring_pose() is None
+
+
+WEAK_REGULATORS = {"kind": "stiffness", "name": "steady", "repeats": 1, "hold_s": 2.0,
+                   "rig": {"effects": {"regulator_gain": {"gain": 1.2}}},
+                   "configurations": [{"name": "x", "pressures_bar": [0.6, 0.2, 0.2], "axis": "x",
+                                       "gains_n_m": [0], "loads_g": [1]}]}
+
+
+def _spring_error_mm(log):
+    """Each frame's distance [mm] from the commanded spring's pose, while the known load is zero
+    (the pose is then the reference itself: k = 0 N/m, a closed form)."""
+    assert (log[["fx", "fy", "fz"]].to_numpy() == 0).all()
+    return np.linalg.norm(log[["x", "y", "z"]].to_numpy() - log[["x_ref", "y_ref", "z_ref"]].to_numpy(), axis=1) * 1e3
+
+
+def test_a_steady_run_away_is_stopped_vented_within_2_s_with_every_row_kept(tmp_path):
+    """The observer law on regulators 20 % stronger than its model: it reads the extra bend as a load
+    and complies with it up to its excursion bound, 30 mm off the reference with no load on (the
+    benchmark's steady run-away, which no growth or pinning check sees). Stopped: exit 5, vented,
+    status interrupted, the reason naming the spring's pose, log.csv every frame to the stop, the
+    stop within 2 s of the first frame 20 mm off."""
+    d = copy.deepcopy(WEAK_REGULATORS)
+    d["law"] = "observer"
+    res = run_experiment(experiment_from_dict(d), None, out=str(tmp_path), progress=False, report=False, seed=1)
+    assert res["status"] == "interrupted" and res["exit_code"] == 5
+    meta = yaml.safe_load(open(f"{res['run_dir']}/run.yaml"))
+    assert meta["status"] == "interrupted" and meta["vented"] is True
+    assert meta["reason"].startswith("controller diverged: the tip is ") and "commanded spring's pose" in meta["reason"]
+    log = pd.read_csv(f"{res['run_dir']}/log.csv")
+    assert (np.diff(log["frame"].to_numpy()) == 1).all() and log["frame"].iloc[0] == 0
+    err, t = _spring_error_mm(log), log["t"].to_numpy()
+    late = t > 0.2  # after the first frames from the vented pose
+    assert err[late].max() > 25.0
+    t_off = float(t[late][np.argmax(err[late] > 20.0)])
+    assert float(t[-1]) - t_off <= 2.0, (t_off, float(t[-1]), meta["reason"])
+
+
+def test_the_adaptive_law_on_the_same_rig_holds_and_is_not_stopped(tmp_path):
+    """The same weak-regulator rig under the adaptive law (it learns the offset): it completes, and its
+    unloaded tip settles near the reference (the pose of the spring there)."""
+    d = copy.deepcopy(WEAK_REGULATORS)
+    d["law"] = "adaptive"
+    res = run_experiment(experiment_from_dict(d), None, out=str(tmp_path), progress=False, report=False, seed=1)
+    assert res["status"] == "complete" and res.get("exit_code", 0) == 0, res.get("reason")
+    log = pd.read_csv(f"{res['run_dir']}/log.csv")
+    unloaded = log[(log["point"] == 0) & (log["t"] > 1.0)]
+    assert _spring_error_mm(unloaded).max() < 5.0
+    assert len(pd.read_csv(f"{res['run_dir']}/points.csv")) == 2

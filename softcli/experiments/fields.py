@@ -70,6 +70,9 @@ class SupervisorSpec(ConfigModel):
     pinned_fraction: number(gt=0, le=1) = 0.5
     pinned_error_mm: number(ge=0, unit="mm") = 5.0  # ... with the tip at least this far from its goal
     estimate_bound_s: number(gt=0, le=60, unit="s") = 1.0  # an estimate at its bound this long
+    # the tip this far from the commanded spring's pose under the known load, on average over spring_error_s
+    spring_error_mm: number(gt=0, unit="mm") = 20.0
+    spring_error_s: number(gt=0, le=60, unit="s") = 1.0
 
 
 class Common(ConfigModel):

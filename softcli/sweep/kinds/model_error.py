@@ -31,7 +31,9 @@ TRUE robot (the cell's rig robot with its static effects), never from the contro
   pose held (the mean unloaded tip) and `stiffness_ratio` = achieved / commanded stiffness.
 - hold: one row per load: `hold_rmse_mm` (softcli hold's RMSE, tip against the reference), the
   RMSE against where the commanded spring puts the tip, ref + (K_nat,true + K_d)^-1 F, and the
-  RMSE a perfect spring would have (`ideal_rmse_mm`).
+  RMSE a perfect spring would have (`ideal_rmse_mm`); whether the pressures can hold that spring
+  at all (`spring_reach_miss_mm`: the true robot's IK miss at the spring's pose under the load,
+  the largest over the waypoints, with that waypoint's pressures).
 - track: `track_rmse_mm` over the laps after the first (the path must be a helix of >= 2 turns
   with `points_per_turn`), the first lap's, and the largest error.
 
@@ -398,9 +400,32 @@ def _hold_rows(pl, ctl, true, tmp, robot_path):
                         "spring_rmse_mm": float(np.sqrt(np.mean(e_tgt ** 2))),
                         "ideal_rmse_mm": float(np.sqrt(np.mean(np.sum((tgt - q) ** 2, axis=1))) * 1e3),
                         "max_error_mm": float(e_tgt.max())})
+        if pts is not None and len(pts):
+            row.update(_spring_reach(true, pts, K, _force(kind, g, direction)))
         row["runaway"] = bool(out["status"] != "complete" or row.get("max_error_mm", math.inf) > pl["runaway_mm"])
         rows.append(row)
     return rows
+
+
+def _spring_reach(true, pts, K, F) -> dict:
+    """Whether the pressures can hold the commanded spring at all: at every waypoint of the run (any
+    load's rows: the path is the same), the TRUE robot's IK for the spring's pose under the load F,
+    within the pressure bounds. `spring_reach_miss_mm`: the largest distance from that pose to the
+    nearest tip the pressures reach under F (0: every pose is reachable), with its waypoint's
+    pressures (`spring_reach_p{i}_bar`, a group at 0 bar there would need to go below it) and how many
+    waypoints are out of reach (`spring_unreachable_points`, a miss above 0.5 mm)."""
+    refs = pts[["x_ref", "y_ref", "z_ref", "kx", "ky", "kz"]].drop_duplicates().to_numpy(float)
+    worst, out, P_worst = 0.0, 0, None
+    for r in refs:
+        q = r[:3]
+        tgt = q + _spring(K[tuple(np.round(q, 9))], np.diag(r[3:]), F)
+        ik = true.inverse(tgt, tip_force=F, warm=False)
+        miss = float(ik.error_m) * 1e3
+        out += miss > 0.5
+        if P_worst is None or miss > worst:
+            worst, P_worst = miss, np.asarray(ik.pressures_bar, float)
+    return {"spring_reach_miss_mm": worst, "spring_unreachable_points": int(out),
+            **{f"spring_reach_p{i + 1}_bar": float(x) for i, x in enumerate(P_worst)}}
 
 
 def _track_rows(pl, ctl, true, tmp, robot_path):
@@ -560,6 +585,12 @@ def summary(df, plan: Plan) -> dict:
                     if role == "hold":
                         v["ideal_rmse_mm"] = _f(x.get("ideal_rmse_mm"))
                         v["spring_rmse_mm"] = _f(x.get("spring_rmse_mm"))
+                        # the spring's pose beyond the pressures' authority on the true robot (a sweep
+                        # run before it was measured has none)
+                        v["spring_reach_miss_mm"] = _f(x.get("spring_reach_miss_mm"))
+                        v["spring_unreachable_points"] = _f(x.get("spring_unreachable_points"))
+                        v["spring_reach_p_bar"] = [_f(x.get(f"spring_reach_p{i}_bar")) for i in range(1, 4)
+                                                   if f"spring_reach_p{i}_bar" in x and _f(x.get(f"spring_reach_p{i}_bar")) is not None] or None
                         bi = bx["ideal_rmse_mm"].iloc[0] if len(bx) and "ideal_rmse_mm" in bx else None
                         v["ideal_ratio"] = _ratio(x.get("ideal_rmse_mm"), bi) if _whole(df, role, cond, mx, bx) else None
                     else:
