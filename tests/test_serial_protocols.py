@@ -8,6 +8,7 @@ slopes (compliances) within 5 %, RMSEs within 10 %. Before the fix the serial cl
 0 bar (a stiffness slope of -4.03 mm/g against 1.74) and loads never reached the emulated robot.
 """
 import copy
+import math
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +125,9 @@ def test_avoidance_over_serial_equals_the_simulated_rig(tmp_path, emulated):
     and contact force are the simulation's truth, which the serial rig does not have."""
     a, b = (r["summary"] for r in both("avoidance", tmp_path, emulated))
     close(a["conditions"]["circle-region"]["rmse_mm"], b["conditions"]["circle-region"]["rmse_mm"], 0.10)
+    for key in ("obstacle_displacement_mm", "max_contact_n", "max_penetration_mm"):  # unseen: null, not NaN
+        assert a["conditions"]["circle-region"][key] is None
+        assert isinstance(b["conditions"]["circle-region"][key], float) and math.isfinite(b["conditions"]["circle-region"][key])
     backend = emulated[1]
     assert backend.sim.cfg.obstacle.enabled and backend.sim.cfg.obstacle.radius_m == 0.02
 

@@ -50,6 +50,20 @@ class AvoidanceKind(ExperimentKind):
     columns = ("condition", "point", "x_ref", "y_ref", "z_ref", "x", "y", "z", "kx", "ky", "kz", "error_mm", "p{g}_cmd",
                "in_region", "obstacle_x", "obstacle_y", "obstacle_shift_mm", "contact_n", "penetration_mm", "strategy")
 
+    gallery_file, gallery_figures = "avoidance.yaml", ("avoidance-circle",)
+
+    def gallery_reduce(self, d):
+        """The gallery's quick cut (softcli.report.gallery, reduced): the circle runs, 16 points, the
+        region's points scaled to them."""
+        runs = [r for r in d["runs"] if (r.get("path") or {}).get("name") == "circle"]
+        for r in runs:
+            n0 = int(r["path"]["n"])
+            r["path"] = dict(r["path"], n=min(int(r["path"]["n"]), 16)) if "n" in r["path"] else dict(r["path"])
+            n = int(r["path"]["n"])
+            r["region_points"] = [int(round(i * n / n0)) for i in r["region_points"]]
+        d["runs"] = runs
+        return d
+
     def build(self, exp, model):
         out = []
         for run in exp.runs:
@@ -88,9 +102,9 @@ class AvoidanceKind(ExperimentKind):
         for cond, df in pts.groupby("condition", sort=False):
             outside = df[df["in_region"] == 0]
             out[cond] = {"strategy": str(df["strategy"].iloc[0]),
-                         "obstacle_displacement_mm": float(np.nanmax(df["obstacle_shift_mm"])),
-                         "max_contact_n": float(np.nanmax(df["contact_n"])),
-                         "max_penetration_mm": float(np.nanmax(df["penetration_mm"])),
+                         "obstacle_displacement_mm": _observed_max(df["obstacle_shift_mm"]),
+                         "max_contact_n": _observed_max(df["contact_n"]),
+                         "max_penetration_mm": _observed_max(df["penetration_mm"]),
                          "rmse_outside_region_mm": rmse_mm_between(outside, "", "_ref"),
                          "rmse_mm": rmse_mm_between(df, "", "_ref")}
         return {"conditions": out}
@@ -108,3 +122,11 @@ class AvoidanceKind(ExperimentKind):
             "obstacle moved [mm]": "obstacle_displacement_mm",
             "RMSE outside region [mm]": "rmse_outside_region_mm",
         })
+
+
+def _observed_max(column) -> float | None:
+    """The largest value a rig reported; None where it reports none (a serial rig sees no obstacle:
+    the report prints '–', the JSON null, never NaN)."""
+    values = np.asarray(column, float)
+    values = values[np.isfinite(values)]
+    return float(values.max()) if values.size else None
