@@ -529,8 +529,9 @@ def _stopped_run(res: dict, code: int) -> None:
     raise typer.Exit(code)
 
 
-RigOpt = typer.Option("sim", "--rig", help="sim (default; its true robot is the --config robot unless the rig "
-                                           "config names one) or serial.")
+RigOpt = typer.Option("sim", "--rig", help="A registered rig: sim (default; its true robot is the --config robot "
+                                           "unless the rig config names one), serial, or one an installed package "
+                                           "registers (entry point softcli.rigs).")
 RigConfigOpt = typer.Option(None, "--rig-config", help="Rig YAML (default ./configs/rig-sim.yaml or "
                                                        "./configs/rig-serial.yaml, else the packaged one).")
 

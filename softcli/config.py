@@ -211,22 +211,39 @@ def _parameter_type(p: Parameter):
     raise TypeError(f"parameter {p.name}: size {p.size} has no config type")
 
 
-EFFECT_MODELS: dict[str, type] = {
-    name: create_model("".join(w.title() for w in name.split("_")), __base__=ConfigModel,
-                       **{p.name: (_parameter_type(p), ...) for p in spec.parameters})
-    for name, spec in EFFECTS.items()}
+_EFFECT_MODELS: dict = {}  # the registry's state (names and entries) -> (EFFECT_MODELS, EffectsModel)
 
-EffectsModel = create_model(
-    "Effects", __base__=ConfigModel, __doc__="The vocabulary of INTERFACES.md, \"Names of model effects\".",
-    **{name: (model | None, None) for name, model in EFFECT_MODELS.items()})
 
-EFFECT_PARAMETERS: dict[str, tuple[str, ...]] = {
-    name: tuple(p.name for p in spec.parameters) for name, spec in EFFECTS.items()}
+def _effect_models():
+    """(name -> the pydantic model of its parameters, the model of a whole `effects:` mapping), built
+    from the effect registry as it stands now (an effect registered later, a plugin's, included)."""
+    state = tuple((name, id(spec)) for name, spec in EFFECTS.items())
+    hit = _EFFECT_MODELS.get(state)
+    if hit is None:
+        models = {name: create_model("".join(w.title() for w in name.split("_")), __base__=ConfigModel,
+                                     **{p.name: (_parameter_type(p), ...) for p in spec.parameters})
+                  for name, spec in EFFECTS.items()}
+        whole = create_model("Effects", __base__=ConfigModel,
+                             __doc__="The vocabulary of INTERFACES.md, \"Names of model effects\".",
+                             **{name: (model | None, None) for name, model in models.items()})
+        _EFFECT_MODELS.clear()
+        _EFFECT_MODELS[state] = hit = (models, whole)
+    return hit
+
+
+def __getattr__(name):  # read from the effect registry when asked for, never a snapshot taken at import
+    if name == "EFFECT_MODELS":
+        return dict(_effect_models()[0])
+    if name == "EffectsModel":
+        return _effect_models()[1]
+    if name == "EFFECT_PARAMETERS":
+        return {n: tuple(p.name for p in spec.parameters) for n, spec in EFFECTS.items()}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def validate_effects(v: Any) -> dict:
     """An `effects:` mapping checked against the registry, as plain dicts (absent effects left out)."""
-    return EffectsModel.model_validate({} if v is None else v).model_dump(exclude_none=True)
+    return _effect_models()[1].model_validate({} if v is None else v).model_dump(exclude_none=True)
 
 
 # ----------------------------------------------------------------------------- the config

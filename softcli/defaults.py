@@ -21,8 +21,21 @@ __all__ = ["PACKAGE_ROOT", "ROBOT", "RIG_FILES", "resolve", "load_robot_config",
            "file_record", "packaged_experiments", "local_experiments"]
 
 ROBOT = "configs/robot.yaml"
-RIG_FILES = {"sim": "configs/rig-sim.yaml", "serial": "configs/rig-serial.yaml"}
 _noted: set[str] = set()
+
+
+def _rig_files() -> dict[str, str]:
+    """rig name -> its default config file, as each registered rig declares it (RigEntry.default_config)."""
+    from .registry import registry  # the rig registry, read at call time (a plugin's rig included)
+
+    return {name: e.default_config for name, e in registry("softcli.rigs").items()
+            if getattr(e, "default_config", None)}
+
+
+def __getattr__(name):  # RIG_FILES: from the rigs' declarations when asked for
+    if name == "RIG_FILES":
+        return _rig_files()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _note(relative: str, packaged: Path) -> None:
@@ -65,7 +78,7 @@ def robot_config(given=None) -> Path | None:
 def rig_config(rig_kind: str, given=None) -> Path | None:
     """The rig config of `--rig rig_kind`: `given`, or ./configs/rig-<kind>.yaml, or the packaged one.
     A rig without a default file gets `given` (possibly None)."""
-    relative = RIG_FILES.get(rig_kind)
+    relative = _rig_files().get(rig_kind)
     if relative is None:
         return None if given is None else Path(given)
     return resolve(relative, given)

@@ -20,21 +20,34 @@ its kind:
           `load_to_base(params, force)`: a known load given in the measurement frame, turned
           into the robot base frame. Applied in `chain` order (the frame turns, then the offset).
 
+Each effect also declares its `magnitude` (`Magnitude`: the unit of its size, a typical size,
+size -> parameters drawn at random, parameters -> size; the diagnose study hides effects by it)
+and may refine its fit bounds for a robot (`bounds_for(robot_cfg)`, e.g. modulus_offset keeps
+E(p) > 0).
+
 The robot model, the simulated rig, the config validation and `softcli diagnose` all read this
-registry; adding an effect means adding one class here (and its tests).
+registry (`EFFECTS`, a softcli.registry.Registry read at call time); adding an effect means
+adding one class here (and its tests), or, in a lab's own package, one class and an entry point
+of the group `softcli.effects` (docs/api.md, "Writing a plugin").
+
+`Pipeline(effects)` is the one order the effects act in (pressure -> static -> deflection ->
+sensor), called by the simulated rig, diagnose and the evidence simulator alike.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable, NamedTuple
 
 import numpy as np
 
 from .errors import InputError
 from .geometry import rot_z
+from .registry import Registry
 
-__all__ = ["Parameter", "RobotParams", "RowTiming", "EffectSpec", "OffsetMm", "EFFECTS", "NAMES", "KINDS", "of_kind",
-           "in_chain", "spec", "excluded_by", "alike", "lag_filter", "creep_filter", "play_filter", "trade_off_note", "group_pressures"]
+__all__ = ["Parameter", "Magnitude", "RobotParams", "RowTiming", "EffectSpec", "OffsetMm", "EFFECTS", "NAMES", "KINDS",
+           "of_kind", "in_chain", "spec", "excluded_by", "alike", "lag_filter", "creep_filter", "play_filter",
+           "trade_off_note", "group_pressures", "Pipeline"]
 
 KINDS = ("static", "time", "sensor")
 
@@ -51,6 +64,43 @@ class Parameter:
     neutral: float | tuple
     size: int = 1
     rule: dict = field(default_factory=dict)
+
+
+class Magnitude(NamedTuple):
+    """How big an effect is, as one number: `unit` of that number (words allowed: "|gain - 1|"), a
+    `typical` size (a clear but plausible one), `draw(m, rng)` -> parameters of size m (direction or
+    sign drawn with the numpy Generator rng) and `size(parameters)` -> m, its inverse."""
+
+    unit: str
+    typical: float
+    draw: Callable
+    size: Callable
+
+
+def _unit(rng, n=3):
+    v = rng.normal(size=n)
+    return v / np.linalg.norm(v)
+
+
+def _sign(rng):
+    return 1.0 if rng.random() < 0.5 else -1.0
+
+
+def _one_group(m, rng, neutral):
+    """A per-group parameter of magnitude m (group_gain, group_rotation): one group (drawn) off its
+    neutral value by +-m, the others at it."""
+    k = int(rng.integers(3))
+    return [float(neutral + (_sign(rng) * m if j == k else 0.0)) for j in range(3)]
+
+
+def _signed(param: str, unit: str, typical: float, neutral: float = 0.0) -> Magnitude:
+    """A scalar parameter off its neutral value by +-m (the sign drawn)."""
+    return Magnitude(unit, typical, lambda m, r: {param: neutral + _sign(r) * m}, lambda p: abs(p[param] - neutral))
+
+
+def _plain(param: str, unit: str, typical: float) -> Magnitude:
+    """A scalar parameter that is its own size (>= 0)."""
+    return Magnitude(unit, typical, lambda m, r: {param: m}, lambda p: p[param])
 
 
 @dataclass
@@ -134,6 +184,7 @@ class EffectSpec:
     `alike`: other effects with a similar signature in tip positions, and what separates them
     (diagnose reconsiders those pairs in the final model); `separated_by`: the same note for a tie
     only.
+    `magnitude`: a `Magnitude` (its size as one number, a typical size, drawing and reading it).
     `groups`: an effect with one parameter per chamber group is declared for that many groups, and
     `usable(robot_dict, n_groups)` says whether it applies to a robot at all (diagnose tries only
     those); `excludes`: effects that one of this effect's values already is (group_gain with equal
@@ -156,8 +207,10 @@ class EffectSpec:
     separated_by: dict = {}            # like alike, for the tie notes only (not reconsidered in the final model)
     groups: int | None = None          # the number of chamber groups the effect is declared for (None: any)
     excludes: tuple = ()               # effects never in one model with this one (one contains the other)
+    magnitude: Magnitude | None = None  # its size as one number (diagnose-study draws effects by it)
 
-    _REQUIRED = ("name", "kind", "doc", "parameters", "labels", "lower", "upper", "scale", "step", "starts")
+    _REQUIRED = ("name", "kind", "doc", "parameters", "labels", "lower", "upper", "scale", "step", "starts",
+                 "magnitude")
 
     def __init_subclass__(cls, abstract: bool = False, **kw):
         super().__init_subclass__(**kw)
@@ -173,9 +226,13 @@ class EffectSpec:
         n = len(cls.labels)
         if not all(len(v) == n for v in (cls.lower, cls.upper, cls.scale, cls.step, *cls.starts)):
             raise TypeError(f"effect {cls.name}: labels, lower, upper, scale, step and starts differ in length")
-        if cls.name in EFFECTS:
-            raise TypeError(f"effect {cls.name}: registered twice")
-        EFFECTS[cls.name] = cls()
+        if not isinstance(cls.magnitude, Magnitude):
+            raise TypeError(f"effect {cls.name}: magnitude must be a softcli.effects.Magnitude(unit, typical, draw, "
+                            f"size), not {cls.magnitude!r}")
+        where = f"{cls.__module__}.{cls.__qualname__}"
+        if cls.name in EFFECTS.entries and EFFECTS.origin.get(cls.name) != where:
+            raise TypeError(f"effect {cls.name} ({where}): registered twice (also by {EFFECTS.origin[cls.name]})")
+        EFFECTS.add(cls.name, cls(), where)
 
     # ---- parameters <-> the fitted vector --------------------------------------------------------
     @property
@@ -196,6 +253,11 @@ class EffectSpec:
     def parameters_of(self, x, exact: bool = False) -> dict:
         """The parameters of the vector x (rounded for output unless exact)."""
         return self.to_params(np.asarray(x, float), (lambda v, nd: float(v)) if exact else _round)
+
+    def bounds_for(self, robot_cfg) -> tuple[tuple, tuple]:
+        """(lower, upper) of the fit vector for this robot (a softcli.config.RobotConfig); default the
+        declared ones. An effect whose admissible range depends on the robot narrows them here."""
+        return tuple(self.lower), tuple(self.upper)
 
     def vector(self, params: dict) -> np.ndarray:
         return np.clip(np.asarray(self.from_params(params), float), self.lower, self.upper)
@@ -237,7 +299,19 @@ class EffectSpec:
         return pos
 
 
-EFFECTS: dict[str, EffectSpec] = {}
+def _accept(name: str, obj, where: str) -> "EffectSpec":
+    """An entry point's object (an EffectSpec subclass, registered by being defined) as the registry keeps it."""
+    if isinstance(obj, type) and issubclass(obj, EffectSpec):
+        if obj.name != name:
+            raise TypeError(f"the class declares name = {obj.name!r}, the entry point is named {name!r}: make them one")
+        return EFFECTS.entries[obj.name]
+    if isinstance(obj, EffectSpec) and obj.name == name:
+        return obj
+    raise TypeError(f"{obj!r} is not a subclass of softcli.effects.EffectSpec")
+
+
+# name -> the effect (an instance of its class), in definition order: read at call time, entry points included
+EFFECTS: Registry = Registry("softcli.effects", "effect", _accept)
 
 
 def _round(x, nd):
@@ -267,6 +341,8 @@ class OffsetMm(EffectSpec, abstract=True):
 
 class SensorOffset(OffsetMm):
     name, kind, chain = "sensor_offset", "sensor", 1
+    magnitude = Magnitude("mm", 2.0, lambda m, r: {"offset_mm": [float(x) for x in m * _unit(r)]},
+                          lambda p: float(np.linalg.norm(p["offset_mm"])))
     doc = "constant bias of the tracker"
 
     def to_measured(self, params, pos, rot):
@@ -278,6 +354,7 @@ class SensorOffset(OffsetMm):
 
 class FrameRotation(EffectSpec):
     name, kind, chain = "frame_rotation", "sensor", 0
+    magnitude = _signed("yaw_deg", "deg", 3.0)
     doc = "tracker frame rotated about the base z axis (registration error)"
     parameters = (Parameter("yaw_deg", "degrees", 0.0),)
     labels, lower, upper, scale, step, starts = ("yaw_deg",), (-45.0,), (45.0,), (1.0,), (1e-3,), ((0.0,),)
@@ -297,6 +374,7 @@ class FrameRotation(EffectSpec):
 
 class SensorScale(EffectSpec):
     name, kind, chain = "sensor_scale", "sensor", 0  # with the frame's turn (they commute), before the offset
+    magnitude = _signed("factor", "|factor - 1|", 0.01, neutral=1.0)
     doc = ("the tracker's registration scale: every measured position is factor x the true one (about the base "
            "origin; with sensor_offset and frame_rotation the registration is a rigid transform with a scale)")
     parameters = (Parameter("factor", None, 1.0, rule={"gt": 0}),)
@@ -322,6 +400,7 @@ class SensorScale(EffectSpec):
 # =============================================================================================
 class ModulusOffset(EffectSpec):
     name, kind, chain = "modulus_offset", "static", 1
+    magnitude = _signed("delta_kpa", "kPa", 30.0)
     doc = "E(p) shifted by a constant (the seed's Delta E)"
     parameters = (Parameter("delta_kpa", "kPa", 0.0),)
     labels, lower, upper, scale, step, starts = ("delta_kpa",), (-150.0,), (400.0,), (10.0,), (1e-2,), ((0.0,),)
@@ -335,6 +414,11 @@ class ModulusOffset(EffectSpec):
 
     def to_params(self, x, r):
         return {"delta_kpa": r(x[0], 3)}
+
+    def bounds_for(self, robot_cfg):
+        """The lower bound raised so that E(p) stays 10 kPa above 0 over the robot's pressure range."""
+        e_min = min(robot_cfg.modulus.e_kpa(float(p)) for p in np.linspace(0, robot_cfg.robot.pressure_max_bar, 201))
+        return (max(self.lower[0], -(e_min - 10.0)),), tuple(self.upper)
 
     def apply_robot(self, params, robot):
         dE = float(params.get("delta_kpa", 0.0))
@@ -352,6 +436,7 @@ class ModulusOffset(EffectSpec):
 
 class ModulusShape(EffectSpec):
     name, kind, chain = "modulus_shape", "static", 2  # after modulus_offset: it reads the law's tanh part only
+    magnitude = _signed("high_kpa", "kPa at p_max", 20.0)
     doc = ("the shape of E(p) corrected: E changes by high_kpa at robot.pressure_max_bar and not at all at 0 bar, "
            "in between as the tanh law falls (its amplitude b and its level a changed together: a bounded, "
            "monotone correction within the law's own form). Needs modulus.law tanh")
@@ -393,6 +478,7 @@ class ModulusShape(EffectSpec):
 
 class ChamberRotation(EffectSpec):
     name, kind, chain = "chamber_rotation", "static", 0  # first: it rebuilds the section
+    magnitude = _signed("angle_deg", "deg", 5.0)
     doc = "the whole chamber layout rotated about the axis (manufacturing)"
     parameters = (Parameter("angle_deg", "degrees", 0.0),)
     labels, lower, upper, scale, step, starts = ("angle_deg",), (-60.0,), (60.0,), (1.0,), (1e-3,), ((0.0,),)
@@ -405,6 +491,8 @@ class ChamberRotation(EffectSpec):
 
 class GroupRotation(EffectSpec):
     name, kind, chain = "group_rotation", "static", 1  # after chamber_rotation, which rebuilds the section
+    magnitude = Magnitude("largest |angle| deg", 4.0, lambda m, r: {"angles_deg": _one_group(m, r, 0.0)},
+                          lambda p: float(np.max(np.abs(p["angles_deg"]))))
     doc = ("each chamber group turned about the axis by its own angle (where each group was cast): the group's "
            "fluid moment per bar turned by its angle. The section's second moments stay as laid out (the model's "
            "section has no product of inertia to carry the change: about 1 % of the bending stiffness for one "
@@ -438,6 +526,7 @@ class GroupRotation(EffectSpec):
 
 class RegulatorGain(EffectSpec):
     name, kind, chain = "regulator_gain", "static", 1
+    magnitude = _signed("gain", "|gain - 1|", 0.05, neutral=1.0)
     doc = "delivered pressure = gain x commanded (all groups)"
     parameters = (Parameter("gain", None, 1.0, rule={"gt": 0}),)
     labels, lower, upper, scale, step, starts = ("gain",), (0.5,), (1.5,), (0.01,), (1e-5,), ((1.0,),)
@@ -452,6 +541,8 @@ class RegulatorGain(EffectSpec):
 
 class GroupGain(EffectSpec):
     name, kind, chain = "group_gain", "static", 2  # after chamber_rotation, which rebuilds the fluid loads
+    magnitude = Magnitude("largest |gain - 1|", 0.1, lambda m, r: {"gains": _one_group(m, r, 1.0)},
+                          lambda p: float(np.max(np.abs(np.asarray(p["gains"], float) - 1.0))))
     doc = ("each chamber group's delivered pressure = its own gain x commanded (a regulator per group off by a "
            "factor): the group's fluid force and moment per bar multiplied by its gain; the modulus law still "
            "reads the commanded pressure (x regulator_gain). Declared for robots of 3 groups. Three equal gains "
@@ -478,8 +569,15 @@ class GroupGain(EffectSpec):
         robot.gl = robot.gl * g[:, None]
 
 
+def _tilt(m, rng):
+    """mount_tilt of magnitude m [deg]: a tilt of m degrees about a horizontal axis drawn uniformly."""
+    a = rng.uniform(0.0, 2.0 * math.pi)
+    return {"about_x_deg": float(m * math.cos(a)), "about_y_deg": float(m * math.sin(a))}
+
+
 class MountTilt(EffectSpec):
     name, kind, chain = "mount_tilt", "static", 1
+    magnitude = Magnitude("deg", 2.0, lambda m, r: _tilt(m, r), lambda p: float(np.hypot(p["about_x_deg"], p["about_y_deg"])))
     doc = ("the robot mounted tilted: gravity in the base frame is the configured vector turned by the rotation "
            "vector (about_x_deg, about_y_deg, 0); every weight follows it (the rod's, tip masses', hung loads')")
     parameters = (Parameter("about_x_deg", "degrees", 0.0), Parameter("about_y_deg", "degrees", 0.0))
@@ -505,6 +603,7 @@ class MountTilt(EffectSpec):
 
 class TipMass(EffectSpec):
     name, kind, chain = "tip_mass", "static", 1
+    magnitude = _plain("grams", "g", 5.0)
     doc = "an unmodelled mass at the tip (sensor, cap)"
     parameters = (Parameter("grams", "grams", 0.0, rule={"ge": 0}),)
     labels, lower, upper, scale, step, starts = ("grams",), (0.0,), (200.0,), (1.0,), (1e-3,), ((0.0,),)
@@ -515,6 +614,7 @@ class TipMass(EffectSpec):
 
 class StiffnessScale(EffectSpec):
     name, kind, chain = "stiffness_scale", "static", 2  # after chamber_rotation, which rebuilds the section
+    magnitude = _signed("factor", "|factor - 1|", 0.5, neutral=1.0)
     doc = ("all elastic stiffnesses (K_se, K_bt) and the fluid loads (f_P, l_P) multiplied by factor: bending "
            "under pressure alone is unchanged but for gravity, tip-load compliance is divided by factor")
     parameters = (Parameter("factor", None, 1.0, rule={"gt": 0}),)
@@ -541,6 +641,7 @@ class StiffnessScale(EffectSpec):
 
 class AxialStiffnessScale(EffectSpec):
     name, kind, chain = "axial_stiffness_scale", "static", 2
+    magnitude = _signed("factor", "|factor - 1|", 0.5, neutral=1.0)
     doc = ("the axial rigidity alone (K_se[2,2] = E A) multiplied by factor: elongation under pressure and "
            "tension divided by it (a strain-limiting layer, fibres)")
     parameters = (Parameter("factor", None, 1.0, rule={"gt": 0}),)
@@ -557,6 +658,8 @@ class AxialStiffnessScale(EffectSpec):
 
 class TipOffset(OffsetMm):
     name, kind, chain = "tip_offset", "static", 1
+    magnitude = Magnitude("mm", 8.0, lambda m, r: {"offset_mm": [float(x) for x in m * _unit(r)]},
+                          lambda p: float(np.linalg.norm(p["offset_mm"])))
     doc = ("the tracked point sits at p(L) + R(L) offset (a cap or coil mount beyond the rod's end, offset in "
            "the tip frame); loads still act at p(L)")
 
@@ -572,6 +675,7 @@ _LN = math.log
 
 class ActuationLag(EffectSpec):
     name, kind, stage = "actuation_lag", "time", "pressure"
+    magnitude = _plain("tau_s", "s", 0.2)
     doc = "first-order lag from commanded to delivered pressure"
     parameters = (Parameter("tau_s", "seconds", 0.0, rule={"gt": 0}),)
     labels, lower, upper, scale, step = ("log_tau_s",), (_LN(1e-4),), (_LN(20.0),), (0.5,), (1e-3,)
@@ -601,6 +705,7 @@ class ActuationLag(EffectSpec):
 
 class PressureHysteresis(EffectSpec):
     name, kind, stage, chain = "pressure_hysteresis", "time", "pressure", 1  # after actuation_lag
+    magnitude = _plain("width_bar", "bar", 0.05)
     doc = ("a dead band of each group's delivered pressure (a play operator: rate-independent): the delivered "
            "pressure moves only once the pressure given is width_bar / 2 away, and then follows it at that "
            "distance, so a dwell approached from below is delivered width_bar / 2 low and one approached from "
@@ -629,6 +734,7 @@ class PressureHysteresis(EffectSpec):
 
 class ViscoelasticCreep(EffectSpec):
     name, kind, stage = "viscoelastic_creep", "time", "deflection"
+    magnitude = Magnitude("fraction (tau 2 s)", 0.1, lambda m, r: {"tau_s": 2.0, "fraction": m}, lambda p: p["fraction"])
     doc = ("rate-dependent softening: the tip deflection d (from the rest pose) becomes d + fraction * z, "
            "z a first-order (tau_s) low-pass of d (a standard linear solid)")
     parameters = (Parameter("tau_s", "seconds", 1.0, rule={"gt": 0}), Parameter("fraction", None, 0.0,
@@ -665,7 +771,10 @@ class ViscoelasticCreep(EffectSpec):
 # =============================================================================================
 # the registry, read
 # =============================================================================================
-NAMES: tuple[str, ...] = tuple(EFFECTS)
+def __getattr__(name):  # NAMES: the registry's names when asked for (never a snapshot taken at import)
+    if name == "NAMES":
+        return tuple(EFFECTS)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def spec(name: str) -> EffectSpec:
@@ -682,6 +791,90 @@ def in_chain(effects: dict, kind: str, stage: str | None = None) -> list[tuple[E
     chosen = [(s, effects[n]) for n, s in EFFECTS.items()
               if n in effects and s.kind == kind and (stage is None or s.stage == stage)]
     return sorted(chosen, key=lambda sp: sp[0].chain)
+
+
+class Pipeline:
+    """The effects of one model in the one order they act: pressure -> static -> deflection -> sensor.
+
+    pressure    time effects of stage "pressure", on the pressures given (`advance_pressure` online,
+                step by step with a state per filter; `pressures` offline along a log's rows);
+    static      the robot itself: `static` is the dict a RobotConfig's `effects` takes (the robot
+                model applies them, softcli.model);
+    deflection  time effects of stage "deflection", on the tip deflection from the rest pose
+                (`advance_deflection` online, `deflections` offline);
+    sensor      what the tracker makes of the true tip (`measured`), its inverse for positions
+                (`true_point`), and a known load given in the measurement frame in the base frame
+                (`load_to_base`).
+    """
+
+    def __init__(self, effects: dict | None):
+        effects = dict(effects or {})
+        self.static = {n: effects[n] for n in of_kind("static") if n in effects}
+        self.pressure = in_chain(effects, "time", "pressure")
+        self.deflection = in_chain(effects, "time", "deflection")
+        self.sensor = in_chain(effects, "sensor")
+
+    # ---- pressure ---------------------------------------------------------------------------------
+    def pressure_states(self, n_groups: int) -> list:
+        return [np.zeros(n_groups) for _ in self.pressure]
+
+    def pressure_time_constant_s(self) -> float:
+        """The shortest time constant of the pressure filters (0: none has one: no substeps needed)."""
+        taus = [t for t in (f.time_constant_s(p) for f, p in self.pressure) if t > 0]
+        return min(taus) if taus else 0.0
+
+    def advance_pressure(self, states: list, p, dt: float):
+        """Online: (states, delivered pressures) after dt [s] with the given pressures p held."""
+        for k, (effect, params) in enumerate(self.pressure):
+            states[k], p = effect.advance(params, states[k], p, dt)
+        return states, p
+
+    def pressures(self, P, timing: "RowTiming | None", p_max: float):
+        """Offline: the pressures the chambers see at every row (each filter's output kept within 0..p_max)."""
+        for effect, params in self.pressure:
+            P = np.clip(effect.filter_rows(params, P, timing), 0.0, p_max)
+        return P
+
+    # ---- deflection -------------------------------------------------------------------------------
+    def deflection_states(self) -> list:
+        return [np.zeros(3) for _ in self.deflection]
+
+    def advance_deflection(self, states: list, d, dt: float):
+        """Online: (states, deflection as it shows) after dt [s] of the true deflection d."""
+        for k, (effect, params) in enumerate(self.deflection):
+            states[k], d = effect.advance(params, states[k], d, dt)
+        return states, d
+
+    def deflections(self, d, timing: "RowTiming | None"):
+        """Offline: the deflections of every row (rows in time order) as they show."""
+        for effect, params in self.deflection:
+            d = effect.filter_rows(params, d, timing)
+        return d
+
+    # ---- sensor -----------------------------------------------------------------------------------
+    def measured(self, pos, rot=None):
+        """(position, rotation or None) as the tracker reports the true ones."""
+        for effect, params in self.sensor:
+            pos, rot = effect.to_measured(params, pos, rot)
+        return pos, rot
+
+    def true_point(self, measured):
+        """The true point of a measured position (the tracker undone)."""
+        pos = np.asarray(measured, float)
+        for effect, params in reversed(self.sensor):
+            pos = effect.from_measured(params, pos)
+        return pos
+
+    @property
+    def turning(self) -> list:
+        """The sensor effects that turn load vectors (those that implement load_to_base), in chain order."""
+        return [(e, p) for e, p in self.sensor if type(e).load_to_base is not EffectSpec.load_to_base]
+
+    def load_to_base(self, force):
+        """A known load given in the measurement frame, in the robot base frame."""
+        for effect, params in reversed(self.sensor):
+            force = effect.load_to_base(params, force)
+        return force
 
 
 def excluded_by(names) -> set:

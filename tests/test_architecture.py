@@ -36,7 +36,8 @@ PACKAGE = "softcli"
 # and those below it, never one above. docs/architecture.md's table lists the same, in this order.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("foundation", ("softcli", "softcli.version", "softcli.units", "softcli.errors", "softcli.geometry",
-                    "softcli.serialize", "softcli.shipped", "softcli.core", "softcli.paths", "softcli.live")),
+                    "softcli.serialize", "softcli.shipped", "softcli.core", "softcli.paths", "softcli.live",
+                    "softcli.registry")),
     ("effects", ("softcli.effects",)),
     ("configuration", ("softcli.config", "softcli.defaults")),
     ("model", ("softcli.model", "softcli.control")),

@@ -4,6 +4,7 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from softcli import config
@@ -151,17 +152,21 @@ def test_constant_modulus():
 
 
 def test_all_effects_load():
-    effects = {"sensor_offset": {"offset_mm": [1, -2, 0.5]}, "frame_rotation": {"yaw_deg": 3},
-               "modulus_offset": {"delta_kpa": -30}, "chamber_rotation": {"angle_deg": 5},
-               "regulator_gain": {"gain": 0.95}, "tip_mass": {"grams": 0}, "actuation_lag": {"tau_s": 0.2},
-               "viscoelastic_creep": {"tau_s": 4.0, "fraction": 0.0}, "stiffness_scale": {"factor": 2.5},
-               "axial_stiffness_scale": {"factor": 1.5}, "tip_offset": {"offset_mm": [0, 0, 8]},
-               "group_gain": {"gains": [1.0, 0.9, 1.05]}, "mount_tilt": {"about_x_deg": 1.5, "about_y_deg": -2},
-               "sensor_scale": {"factor": 1.01}, "modulus_shape": {"high_kpa": -20},
-               "group_rotation": {"angles_deg": [0, 4, -2]}, "pressure_hysteresis": {"width_bar": 0.05}}
+    """Every registered effect, at its declared typical magnitude (drawn as the diagnose study draws it),
+    is a valid config value, round-trips, and reads back as that magnitude: the list is the registry's."""
+    from softcli import effects as fx
+
+    rng = np.random.default_rng(7)
+    effects = {name: spec.magnitude.draw(spec.magnitude.typical, rng) for name, spec in fx.EFFECTS.items()}
+    effects["sensor_offset"] = {"offset_mm": [1, -2, 0.5]}  # ints become floats
     cfg = robot_config_from_dict(with_value(("effects",), effects))
     assert cfg.effects["sensor_offset"] == {"offset_mm": [1.0, -2.0, 0.5]}
-    assert set(cfg.effects) == set(effects) == set(config.EFFECT_PARAMETERS)
+    assert set(cfg.effects) == set(effects) == set(config.EFFECT_PARAMETERS) == set(fx.NAMES)
+    assert len(fx.NAMES) >= 17
+    for name, spec in fx.EFFECTS.items():
+        if name != "sensor_offset":
+            assert spec.magnitude.size(cfg.effects[name]) == pytest.approx(spec.magnitude.typical, rel=1e-12), name
+        assert set(cfg.effects[name]) == {p.name for p in spec.parameters}, name
     assert robot_config_from_dict(cfg.to_dict()) == cfg
 
 

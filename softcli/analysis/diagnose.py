@@ -382,25 +382,18 @@ class Evaluator:
         static effects in the model, deflection filters on the solved tips, then the sensor.
         """
         D = self.data
-        static = {n: effects[n] for n in fx.of_kind("static") if n in effects}
+        fxp = fx.Pipeline(effects)  # the one order: pressure -> static -> deflection -> sensor
         dyn = D.t is not None
         timing = fx.RowTiming(D.t, D.start, D.rest, D.target) if dyn else None
-        pressure_filters = fx.in_chain(effects, "time", "pressure") if dyn else []
-        deflection_filters = fx.in_chain(effects, "time", "deflection")
         mask = D.valid if rows is None else rows
-        need = np.flatnonzero(np.ones(D.n, bool) if (deflection_filters and dyn) else mask)
-        model = self.model(static)
-        tips, rots = self._tips(model, pressure_filters, timing, need, self._loads_in_base(effects, model))
+        need = np.flatnonzero(np.ones(D.n, bool) if (fxp.deflection and dyn) else mask)
+        model = self.model(fxp.static)
+        tips, rots = self._tips(model, fxp if dyn else None, timing, need, self._loads_in_base(effects, model))
         tips = model.tracked_point(tips, rots)
-        if deflection_filters:
-            rest = self._rest_tip(model, static)
-            d = tips - rest
-            for effect, params in deflection_filters:
-                d = effect.filter_rows(params, d, timing)
-            tips = rest + d
-        for effect, params in fx.in_chain(effects, "sensor"):
-            tips, rots = effect.to_measured(params, tips, rots)
-        return tips, rots
+        if fxp.deflection:
+            rest = self._rest_tip(model, fxp.static)
+            tips = rest + fxp.deflections(tips - rest, timing)
+        return fxp.measured(tips, rots)
 
     def _loads_in_base(self, effects: dict, model=None):
         """(key, loads): the known tip loads in the base frame, and what they depend on. A load along
@@ -410,12 +403,10 @@ class Evaluator:
         (frame_rotation)."""
         if self.data.force is None:
             return (), None
-        turning = [(e, p) for e, p in fx.in_chain(effects, "sensor")
-                   if type(e).load_to_base is not fx.EffectSpec.load_to_base]
-        F = self.data.force
+        fxp = fx.Pipeline(effects)
+        turning = fxp.turning
+        F = fxp.load_to_base(self.data.force)
         weight = self._weights()
-        for effect, params in reversed(turning):
-            F = effect.load_to_base(params, F)
         key = tuple(_key({e.name: p}) for e, p in turning)
         if weight.any():
             g_nom = self._gravity_configured()
@@ -439,18 +430,18 @@ class Evaluator:
             self._weight_rows = (nF > 0) & (ng > 0) & (F @ g >= (1 - 1e-6) * nF * max(ng, 1e-300))
         return self._weight_rows
 
-    def _tips(self, model, pressure_filters, timing, need, loads):
+    def _tips(self, model, fxp, timing, need, loads):
         """The model's rod ends and rotations at the rows `need` (cached by what the statics depend
-        on), after the pressure filters, under the known loads."""
+        on), after the pipeline's pressure filters (fxp None: a table without time, no filters),
+        under the known loads."""
         D = self.data
         load_key, force = loads
+        pressure_filters = fxp.pressure if fxp is not None else []
         k = (model.solve_key(), tuple(_key({e.name: p}) for e, p in pressure_filters), load_key,
              hashlib.blake2b(need.tobytes(), digest_size=12).digest())
         hit = self._solves.get(k)
         if hit is None:
-            P = D.P_in
-            for effect, params in pressure_filters:
-                P = np.clip(effect.filter_rows(params, P, timing), 0.0, model.pressure_max_bar)
+            P = D.P_in if fxp is None else fxp.pressures(D.P_in, timing, model.pressure_max_bar)
             hit = self._solve(model, P, need, force)
             self._solves[k] = hit
             while len(self._solves) > self._max_cached:
@@ -496,7 +487,7 @@ class Fitter:
         self.idx = np.flatnonzero(fit_rows)
         self.folds = folds
         self.meas = ev.data.pos
-        self.e_min_kpa = None
+        self._bounds: dict = {}  # effect -> its (lower, upper) for this robot (EffectSpec.bounds_for)
 
     # ---- parameter vectors -------------------------------------------------------------------
     def layout(self, names):
@@ -510,21 +501,13 @@ class Fitter:
     def bounds(self, names):
         lo, hi = [], []
         for n in names:
-            s = fx.EFFECTS[n]
-            lo += list(s.lower)
-            hi += list(s.upper)
-            if n == "modulus_offset":
-                lo[-1] = max(lo[-1], self._delta_floor())
+            if n not in self._bounds:
+                from ..config import robot_config_from_dict
+
+                self._bounds[n] = fx.EFFECTS[n].bounds_for(robot_config_from_dict(self.ev.cfg_dict))
+            lo += list(self._bounds[n][0])
+            hi += list(self._bounds[n][1])
         return np.array(lo), np.array(hi)
-
-    def _delta_floor(self):
-        """modulus_offset must keep E(p) > 0 over the pressure range: stay 10 kPa above that."""
-        if self.e_min_kpa is None:
-            from ..config import robot_config_from_dict
-
-            cfg = robot_config_from_dict(self.ev.cfg_dict)
-            self.e_min_kpa = min(cfg.modulus.e_kpa(float(p)) for p in np.linspace(0, cfg.robot.pressure_max_bar, 201))
-        return -(self.e_min_kpa - 10.0)
 
     def effects_of(self, names, x, exact=True):
         sl, _ = self.layout(names)

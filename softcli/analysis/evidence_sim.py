@@ -76,25 +76,20 @@ def commanding_config(nominal: dict, entry) -> dict:
 
 
 class _Candidate:
-    """A candidate robot: its model and its tracker (the sensor effects of softcli.effects, in chain order)."""
+    """A candidate robot: its model (with its static effects) and the rest of its effects in the one
+    order they act (softcli.effects.Pipeline; at steady state only the sensor's part changes a number)."""
 
     def __init__(self, cfg_dict: dict):
         cfg = robot_config_from_dict(cfg_dict, "candidate robot")
         self.model = RobotModel(cfg)
-        self.sensor = fx.in_chain(cfg.effects or {}, "sensor")
+        self.effects = fx.Pipeline(cfg.effects)
 
     def measure(self, tips):
-        pos = np.asarray(tips, float)
-        for effect, params in self.sensor:
-            pos = effect.to_measured(params, pos, None)[0]
-        return pos
+        return self.effects.measured(np.asarray(tips, float))[0]
 
     def true_point(self, measured):
         """The true tip of a measured one (the tracker undone)."""
-        pos = np.asarray(measured, float)
-        for effect, params in reversed(self.sensor):
-            pos = effect.from_measured(params, pos)
-        return pos
+        return self.effects.true_point(measured)
 
     def load(self, kind: str, grams: float, direction=(1.0, 0.0, 0.0), point_m=(0.0, 0.0, 0.0)):
         """tip -> force [N]: a known load weighed as the rig weighs it (rig.base.Load along this robot's

@@ -11,6 +11,11 @@ measured the same way:
   holding     holding_rmse entries with the path's shape, size and height, the load's kind, the grams
               and the gains  <->  paths.<path>.<g>g.rmse_mm.k=<kx/ky/kz>
 
+Which matcher reads a kind's summary is the kind's own declaration, `reference_matcher` (a
+function, or "module:function"), read from the experiment-kind registry when the rows are asked
+for: stiffness_rows, tracking_rows and holding_rows here are the built-in kinds' matchers, and a
+kind of a lab's package declares its own (a kind without one has no reference rows).
+
 Each row: quantity (what and where, in words), run value, reference value, unit, ratio (run /
 reference), id and source of the reference. A tracking or holding reference number belongs to the
 model that commanded it (its E(p) offset delta_e_kpa); with `model_config` (the run's robot config)
@@ -20,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["MATCHERS", "reference_rows", "model_delta_e_kpa"]
+__all__ = ["reference_rows", "matcher_of", "model_delta_e_kpa", "stiffness_rows", "tracking_rows", "holding_rows"]
 
 _TOL = 1e-9
 
@@ -84,7 +89,8 @@ def _gain_key(gains) -> str:
 
 
 # ----------------------------------------------------------------------------- per kind
-def _stiffness(exp, summary, entries, delta):
+def stiffness_rows(exp, summary, entries, delta):
+    """Matcher of the stiffness kind: compliance_slope entries."""
     rows = []
     cfgs = {c["name"]: c for c in (exp.get("configurations") or [])}
     for name, v in (summary.get("configurations") or {}).items():
@@ -101,7 +107,8 @@ def _stiffness(exp, summary, entries, delta):
     return rows
 
 
-def _tracking(exp, summary, entries, delta):
+def tracking_rows(exp, summary, entries, delta):
+    """Matcher of the tracking kind: tracking_rmse entries."""
     rows = []
     paths = {p["name"]: p for p in (exp.get("paths") or [])}
     for name, r in (summary.get("conditions") or {}).items():
@@ -115,7 +122,8 @@ def _tracking(exp, summary, entries, delta):
     return rows
 
 
-def _holding(exp, summary, entries, delta):
+def holding_rows(exp, summary, entries, delta):
+    """Matcher of the holding kind: holding_rmse entries."""
     rows = []
     paths = {p["name"]: p for p in (exp.get("paths") or [])}
     load = exp.get("load") or {}
@@ -132,7 +140,17 @@ def _holding(exp, summary, entries, delta):
     return rows
 
 
-MATCHERS = {"stiffness": _stiffness, "tracking": _tracking, "holding": _holding}
+def matcher_of(kind: str | None):
+    """The reference matcher the experiment kind `kind` declares (None: none, or no such kind).
+
+    matcher(experiment, summary metrics, entries, delta_e_kpa) -> rows. Read from the kind registry
+    (softcli.registry; the kinds are a layer above this one, so by name, never imported)."""
+    if not kind:
+        return None
+    from ..registry import registry, resolve_hook
+
+    spec = registry("softcli.kinds").get(kind)
+    return resolve_hook(getattr(spec, "reference_matcher", None), f"experiment kind {kind}: reference_matcher")
 
 
 def _row(quantity, run_value, e) -> dict:
@@ -150,7 +168,7 @@ def reference_rows(experiment: dict, summary: dict, entries, model_config=None, 
     entries: the reference file's entries (load_evidence); model_config + e_law: the run's robot
     config and the reference file's e_law_fit, to match tracking and holding numbers of the same
     E(p) law only."""
-    fn = MATCHERS.get(experiment.get("kind"))
+    fn = matcher_of(experiment.get("kind"))
     if fn is None:
         return []
     s = summary.get("metrics", summary) if isinstance(summary, dict) else {}

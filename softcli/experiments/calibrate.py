@@ -28,7 +28,7 @@ import yaml
 from .. import defaults
 from ..analysis.calibration import (identify_modulus, identify_stiffness_scale, loaded_rows, modulus_dict, noise_floor,
                                     robot_with_modulus, robot_with_scales)
-from ..config import ConfigError, load_rig_sim_config, load_robot_config
+from ..config import ConfigError, load_robot_config
 from ..errors import HardwareError, InfeasibleError, InputError
 from ..serialize import plain, write_atomic
 from .runner import report_subscriber, run_experiment
@@ -70,9 +70,12 @@ class TrackingRunner:
         self.dir.mkdir(parents=True, exist_ok=True)
         self.rig_kind, self.seed, self.rig_config, self.progress = rig_kind, seed, rig_config, progress
         rig = copy.deepcopy(dict(exp.rig or {}))
-        if rig_kind == "sim" and not rig.get("robot"):
+        from ..rig.registry import RIGS
 
-            if load_rig_sim_config(rig_config).robot is None and true_robot_path is not None:
+        entry = RIGS.get(rig_kind)  # a rig whose true robot follows the run's robot config is pinned
+        follows = getattr(entry, "follows_run_robot", None)
+        if follows is not None and entry.overrides and not rig.get("robot"):
+            if follows(rig_config) and true_robot_path is not None:
                 rig["robot"] = str(Path(true_robot_path).resolve())
         self.rig = rig
         self.runs: list[dict] = []

@@ -22,61 +22,47 @@ from pathlib import Path
 
 from .rundata import fmt, fmt_p
 
-__all__ = ["GALLERY", "PROTOCOL_FILES", "reduce_experiment", "build_gallery", "main"]
+__all__ = ["GALLERY", "PROTOCOL_FILES", "gallery_kinds", "reduce_experiment", "build_gallery", "main"]
 
 REPO_EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
-PROTOCOL_FILES = {"tracking": "tracking.yaml", "calibration": "calibration.yaml", "stiffness": "stiffness.yaml",
-                  "interaction": "interaction.yaml", "holding": "holding-line.yaml", "avoidance": "avoidance.yaml"}
-# (protocol, figure of its report, name in docs/gallery)
-GALLERY = [("tracking", "tracking-circle"), ("tracking", "tracking-centreline"), ("calibration", "calibration-angles"),
-           ("stiffness", "stiffness-deflection"), ("stiffness", "stiffness-compliance"),
-           ("stiffness", "stiffness-settling"), ("interaction", "interaction-time"), ("holding", "holding-line-20g"),
-           ("holding", "holding-line-rmse"), ("holding", "holding-line-pressures"), ("avoidance", "avoidance-circle")]
 
 
-def _shrink_path(p: dict, n: int) -> dict:
-    p = dict(p)
-    if "n" in p:
-        p["n"] = min(int(p["n"]), n)
-    return p
+def gallery_kinds() -> dict:
+    """kind name -> the kind, for every registered experiment kind that declares a gallery entry
+    (`gallery_file`: its protocol, an experiments/ file name or an absolute path; `gallery_figures`:
+    the figures of its report copied to docs/gallery), in the kinds' listing order."""
+    from ..experiments.kinds import all_kinds
+
+    return {n: k for n, k in all_kinds().items() if getattr(k, "gallery_file", None)}
+
+
+def __getattr__(name):  # the kinds' own declarations, read when asked for
+    if name == "PROTOCOL_FILES":  # kind -> its protocol file
+        return {n: k.gallery_file for n, k in gallery_kinds().items()}
+    if name == "GALLERY":  # (kind, figure of its report, name in docs/gallery)
+        return [(n, f) for n, k in gallery_kinds().items() for f in k.gallery_figures]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _protocol_file(name: str) -> Path:
+    """A kind's gallery protocol: absolute as declared, else under the repository's experiments/."""
+    p = Path(name)
+    return p if p.is_absolute() else REPO_EXPERIMENTS / p
 
 
 def reduce_experiment(kind: str, d: dict) -> dict:
     """A cut-down copy of a shipped protocol for a quick gallery: few points, short dwells, the conditions
-    the pages quote kept (the circle, z-p08, 0 and the largest gain, 0 g and 20 g, three repeats)."""
+    the pages quote kept (the circle, z-p08, 0 and the largest gain, 0 g and 20 g, three repeats): the
+    dwells here, the rest by the kind's own `gallery_reduce(d)`."""
     d = copy.deepcopy(d)
     if "dwell_s" in d:
         d["dwell_s"] = min(float(d["dwell_s"]), 0.05)
     if "average_samples" in d:
         d["average_samples"] = 1
-    if kind == "tracking":
-        d["paths"] = [_shrink_path(p, 8) for p in d["paths"] if p.get("name") == "circle"]
-    elif kind == "calibration":
-        d["pressure_step_bar"] = max(float(d.get("pressure_step_bar", 0.1)), 0.5)
-    elif kind == "stiffness":
-        d["repeats"] = 1
-        d["hold_s"] = min(float(d.get("hold_s", 1.0)), 0.4)
-        cfgs = [c for c in d["configurations"] if c.get("name") == "z-p08"]
-        for c in cfgs:
-            c["gains_n_m"] = [c["gains_n_m"][1], c["gains_n_m"][-1]] if len(c["gains_n_m"]) > 2 else c["gains_n_m"]
-        d["configurations"] = cfgs
-    elif kind == "interaction":
-        for s in d["stages"]:
-            s["duration_s"] = min(float(s.get("duration_s", 2.0)), 1.0)
-    elif kind == "holding":
-        d["repeats"] = 3
-        d["paths"] = [_shrink_path(p, 5) | {"back_and_forth": False} for p in d["paths"]]
-        d["loads_g"] = [g for g in d["loads_g"] if g in (0, 20)]
-        d["gains_n_m"] = [d["gains_n_m"][0], d["gains_n_m"][-1]]
-    elif kind == "avoidance":
-        runs = [r for r in d["runs"] if (r.get("path") or {}).get("name") == "circle"]
-        for r in runs:
-            n0 = int(r["path"]["n"])
-            r["path"] = _shrink_path(r["path"], 16)
-            n = int(r["path"]["n"])
-            r["region_points"] = [int(round(i * n / n0)) for i in r["region_points"]]
-        d["runs"] = runs
-    return d
+    from ..experiments.kinds import get_kind
+
+    cut = getattr(get_kind(kind), "gallery_reduce", None)
+    return cut(d) if cut is not None else d
 
 
 def _get(summary: dict, path):
@@ -343,14 +329,16 @@ chance alone (with 10 tests at one load and no real difference, the chance that 
 """
 
 
-def _run_protocols(work: Path, reduced: bool) -> dict:
+def _run_protocols(work: Path, reduced: bool, kinds=None) -> dict:
     from ..experiments.runner import run_experiment
     from ..experiments.spec import experiment_from_dict
     import yaml
 
     runs = {}
-    for kind, fname in PROTOCOL_FILES.items():
-        src = REPO_EXPERIMENTS / fname
+    for kind, k in gallery_kinds().items():
+        if kinds is not None and kind not in kinds:
+            continue
+        src, fname = _protocol_file(k.gallery_file), k.gallery_file
         d = yaml.safe_load(src.read_text())
         if reduced:
             d = reduce_experiment(kind, d)
@@ -362,12 +350,15 @@ def _run_protocols(work: Path, reduced: bool) -> dict:
     return runs
 
 
-def build_gallery(out_dir, reduced: bool = False, runs_dir=None, formats=("png",), dpi: int = 300) -> dict:
+def build_gallery(out_dir, reduced: bool = False, runs_dir=None, formats=("png",), dpi: int = 300,
+                  kinds=None) -> dict:
     """Run the protocols, build their reports, and write out_dir/gallery.md, out_dir/statistics.md,
     out_dir/gallery/*.png and out_dir/gallery/gallery.json. Returns gallery.json's content.
 
     reduced: cut-down protocols (reduce_experiment), for a test. runs_dir: keep the runs there (default: a
-    temporary directory, removed at the end)."""
+    temporary directory, removed at the end). kinds: only the gallery entries of these kinds (their
+    figures and gallery.json; the two pages, which quote the shipped protocols' numbers, only when
+    every kind they quote was run)."""
     from . import build_report
 
     out_dir = Path(out_dir)
@@ -381,24 +372,27 @@ def build_gallery(out_dir, reduced: bool = False, runs_dir=None, formats=("png",
         work = Path(runs_dir)
         work.mkdir(parents=True, exist_ok=True)
     try:
-        runs = _run_protocols(work, reduced)
+        runs = _run_protocols(work, reduced, kinds)
         for d in runs.values():
             build_report(d, formats=tuple(dict.fromkeys(("png", *formats))), dpi=dpi)
         for old in gal.glob("*.png"):
             old.unlink()
         figures = []
-        for kind, name in GALLERY:
+        for kind, name in [(n, f) for n, k in gallery_kinds().items() for f in k.gallery_figures if n in runs]:
             src = runs[kind] / "figures" / f"{name}.png"
             if src.exists():
                 shutil.copyfile(src, gal / f"{name}.png")
                 figures.append(f"gallery/{name}.png")
-        N, t = _numbers(runs)
-        note = " (reduced for a test: fewer points and conditions)" if reduced else ""
-        gallery_md = GALLERY_MD.format(reduced_note=note, **t)
-        stats_md = STATISTICS_MD.format(reduced_note=note, **t)
-        (out_dir / "gallery.md").write_text(gallery_md)
-        (out_dir / "statistics.md").write_text(stats_md)
-        data = {"reduced": bool(reduced), "figures": figures, "numbers": N.items,
+        numbers = {}
+        if kinds is None:  # every gallery entry was run: the pages (their numbers are the shipped protocols')
+            N, t = _numbers(runs)
+            note = " (reduced for a test: fewer points and conditions)" if reduced else ""
+            gallery_md = GALLERY_MD.format(reduced_note=note, **t)
+            stats_md = STATISTICS_MD.format(reduced_note=note, **t)
+            (out_dir / "gallery.md").write_text(gallery_md)
+            (out_dir / "statistics.md").write_text(stats_md)
+            numbers = N.items
+        data = {"reduced": bool(reduced), "figures": figures, "numbers": numbers,
                 "runs": {k: Path(v).name for k, v in runs.items()}}
         (gal / "gallery.json").write_text(json.dumps(data, indent=1, default=float) + "\n")
         return data | {"run_dirs": {k: str(v) for k, v in runs.items()}} if runs_dir is not None else data

@@ -1,10 +1,15 @@
 """The rigs an experiment can run on (`--rig NAME`): one registry entry each, found by name.
 
-RIGS maps a name to a `RigEntry`: a one-line help and a factory that builds the rig from the
-experiment's `rig:` overrides, the seed, the realtime flag and the rig YAML. The built-in
-entries import their rig class lazily (no numba for `softcli --help`); a new rig is its class
-in its own file under rig/ plus one `register_rig(...)` line here. What a rig can do beyond the
-`Rig` interface is read from its capabilities (`rig.base.TruthSource`, ...), never its name.
+RIGS maps a name to a `RigEntry`: a one-line help, a factory that builds the rig from the
+experiment's `rig:` overrides, the seed, the realtime flag and the rig YAML, and its declarations:
+its default config file (`default_config`, e.g. configs/rig-sim.yaml, looked for here first, then
+packaged: softcli.defaults.rig_config) and whether its true robot follows the run's robot config
+(`follows_run_robot(rig_config)`, so `softcli calibrate` pins it to the nominal robot). The
+built-in entries import their rig class lazily (no numba for `softcli --help`); a new rig is its
+class in its own file under rig/ plus one `register_rig(...)` line here, or, in a lab's package, a
+`RigEntry` named by an entry point of the group `softcli.rigs` (RIGS is a softcli.registry.Registry,
+read at call time). What a rig can do beyond the `Rig` interface is read from its capabilities
+(`rig.base.TruthSource`, ...), never its name.
 
 A factory may also take a `robot_cfg` keyword (the robot config of the run, `--config`): the
 simulated rig then solves that robot as its true robot, unless its own YAML names one (`robot:`).
@@ -22,6 +27,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..errors import InputError
+from ..registry import Registry
 
 __all__ = ["RigEntry", "RigError", "RIGS", "register_rig", "make_rig", "rig_names"]
 
@@ -33,12 +39,16 @@ class RigError(TypeError):
 @dataclass(frozen=True)
 class RigEntry:
     """One `--rig` choice. make(overrides, seed, realtime, rig_config[, robot_cfg=]) -> an unopened Rig.
-    overrides: whether the rig honours an experiment's `rig:` overrides."""
+    overrides: whether the rig honours an experiment's `rig:` overrides; default_config: its rig YAML
+    when none is given (relative, e.g. "configs/rig-sim.yaml"; None: the factory gets None);
+    follows_run_robot(rig_config) -> whether its true robot is the run's robot config (None: never)."""
 
     name: str
     help: str
     make: Callable
     overrides: bool = False
+    default_config: str | None = None
+    follows_run_robot: Callable | None = None
 
     @property
     def takes_robot(self) -> bool:
@@ -49,13 +59,36 @@ class RigEntry:
             return False
 
 
-RIGS: dict[str, RigEntry] = {}
+def _check(entry, where: str) -> RigEntry:
+    if not isinstance(entry, RigEntry):
+        raise TypeError(f"{entry!r} is not a softcli.rig.registry.RigEntry (give RigEntry(name, help, make, ...))")
+    gaps = [a for a in ("name", "help") if not isinstance(getattr(entry, a), str) or not getattr(entry, a)]
+    gaps += [a for a in ("make",) if not callable(entry.make)]
+    if entry.follows_run_robot is not None and not callable(entry.follows_run_robot):
+        gaps.append("follows_run_robot (a callable or None)")
+    if entry.default_config is not None and not isinstance(entry.default_config, str):
+        gaps.append("default_config (a relative path or None)")
+    if gaps:
+        raise TypeError(f"rig {getattr(entry, 'name', None)!r} ({where}) is missing: {', '.join(gaps)}")
+    return entry
 
 
-def register_rig(name: str, make: Callable, help: str, overrides: bool = False) -> RigEntry:
-    if name in RIGS:
+def _accept(name: str, entry, where: str) -> RigEntry:
+    _check(entry, where)
+    if entry.name != name:
+        raise TypeError(f"the RigEntry declares name = {entry.name!r}, the entry point is named {name!r}: make them one")
+    return entry
+
+
+RIGS: Registry = Registry("softcli.rigs", "rig", _accept)
+
+
+def register_rig(name: str, make: Callable, help: str, overrides: bool = False, default_config: str | None = None,
+                 follows_run_robot: Callable | None = None) -> RigEntry:
+    if name in RIGS.entries:
         raise ValueError(f"rig {name!r} is registered twice")
-    RIGS[name] = entry = RigEntry(name, help, make, bool(overrides))
+    entry = _check(RigEntry(name, help, make, bool(overrides), default_config, follows_run_robot), __name__)
+    RIGS.add(name, entry, __name__)
     return entry
 
 
@@ -113,6 +146,13 @@ def _make_sim(overrides, seed, realtime, rig_config, robot_cfg=None):
     return SimRig(cfg, robot_cfg=None if cfg.robot else robot_cfg, seed=seed, realtime=realtime)
 
 
+def _sim_follows_run_robot(rig_config) -> bool:
+    """The simulated rig's true robot is the run's unless its YAML names one (`robot:`)."""
+    from ..config import load_rig_sim_config
+
+    return load_rig_sim_config(rig_config).robot is None
+
+
 def _make_serial(overrides, seed, realtime, rig_config):
     from .serial_rig import SerialRig
 
@@ -120,5 +160,7 @@ def _make_serial(overrides, seed, realtime, rig_config):
 
 
 register_rig("sim", _make_sim, "the simulated rig (configs/rig-sim.yaml plus the experiment's rig: overrides); "
-             "its true robot is the --config robot unless rig-sim.yaml names one", overrides=True)
-register_rig("serial", _make_serial, "the Aurora tracker and Teensy regulators (configs/rig-serial.yaml)")
+             "its true robot is the --config robot unless rig-sim.yaml names one", overrides=True,
+             default_config="configs/rig-sim.yaml", follows_run_robot=_sim_follows_run_robot)
+register_rig("serial", _make_serial, "the Aurora tracker and Teensy regulators (configs/rig-serial.yaml)",
+             default_config="configs/rig-serial.yaml")

@@ -28,7 +28,7 @@ import numpy as np
 from ..config import RigSimConfig, load_rig_sim_config, load_robot_config, robot_config_from_dict
 from ..errors import InfeasibleError
 from ..units import G_ACC
-from ..effects import in_chain, of_kind
+from ..effects import Pipeline
 from ..geometry import exp_so3, rot_to_quat
 from ..model import RobotModel
 from .base import Load, Rig, Sample
@@ -41,7 +41,7 @@ def true_robot_config(rig_cfg: RigSimConfig, robot_cfg=None):
     base = robot_cfg if robot_cfg is not None else load_robot_config(_robot_file(rig_cfg.robot))
     d = copy.deepcopy(base.to_dict())
     eff = dict(d.get("effects") or {})
-    eff.update({k: v for k, v in rig_cfg.effects.items() if k in of_kind("static")})
+    eff.update(Pipeline(rig_cfg.effects).static)
     d["effects"] = eff
     return robot_config_from_dict(d, "rig-sim true robot")
 
@@ -75,13 +75,11 @@ class SimRig(Rig):
         self.rng = np.random.default_rng(self.cfg.seed if seed is None else seed)
         self.realtime = realtime
         self.clock = clock
-        eff = self.cfg.effects
-        self._pressure_filters = in_chain(eff, "time", "pressure")
-        self._deflection_filters = in_chain(eff, "time", "deflection")
-        self._sensor = in_chain(eff, "sensor")
-        taus = [f.time_constant_s(p) for f, p in self._pressure_filters]
-        taus = [t for t in taus if t > 0]  # a filter without a time constant (a dead band) needs no substeps
-        self._tau_act = min(taus) if taus else 0.0
+        # the hidden effects in the one order they act (softcli.effects.Pipeline): the static ones are
+        # the true robot's (true_robot_config), the others act here
+        self._fx = Pipeline(self.cfg.effects)
+        # a filter without a time constant (a dead band) needs no substeps
+        self._tau_act = self._fx.pressure_time_constant_s()
         ob = self.cfg.obstacle
         self.obstacle_xy = np.array(ob.centre_m, float) if ob.enabled else None
         self.load = Load()
@@ -95,8 +93,8 @@ class SimRig(Rig):
         self._p_cmd = np.zeros(G)
         self._p_reg = np.zeros(G)
         self._p_act = np.zeros(G)
-        self._filter_state = [np.zeros(G) for _ in self._pressure_filters]
-        self._deflection_state = [np.zeros(3) for _ in self._deflection_filters]
+        self._filter_state = self._fx.pressure_states(G)
+        self._deflection_state = self._fx.deflection_states()
         self._rest = self.model.forward(np.zeros(self.n_groups), warm=False).tip
         self._tip = self._rest.copy()
         self._end = self.model.forward(np.zeros(self.n_groups), warm=False).end
@@ -184,10 +182,7 @@ class SimRig(Rig):
         ar = math.exp(-h / tau_r) if tau_r > 0 else 0.0
         for _ in range(n):
             self._p_reg = self._p_cmd + (self._p_reg - self._p_cmd) * ar
-            p = self._p_reg.copy()
-            for k, (effect, params) in enumerate(self._pressure_filters):
-                self._filter_state[k], p = effect.advance(params, self._filter_state[k], p, h)
-            self._p_act = p
+            self._filter_state, self._p_act = self._fx.advance_pressure(self._filter_state, self._p_reg.copy(), h)
         self._t += dt
 
     def delivered_pressures(self) -> np.ndarray:
@@ -227,9 +222,7 @@ class SimRig(Rig):
     def _in_base(self, force: np.ndarray) -> np.ndarray:
         """A known load, given (as every vector of a run) in the measurement frame, in the true base
         frame: a hidden frame_rotation turns the direction the bench meant (INTERFACES.md)."""
-        for effect, params in reversed(self._sensor):
-            force = effect.load_to_base(params, force)
-        return force
+        return self._fx.load_to_base(force)
 
     def _contact_geometry(self, r):
         """Deepest node of the outer contour inside the cylinder: (index, penetration, normal)."""
@@ -294,14 +287,10 @@ class SimRig(Rig):
         dt = self._t - getattr(self, "_t_meas", 0.0)
         self._t_meas = self._t
         self._tip, self._R = tip, R
-        if self._deflection_filters:
-            d = tip - self._rest
-            for k, (effect, params) in enumerate(self._deflection_filters):
-                self._deflection_state[k], d = effect.advance(params, self._deflection_state[k], d, dt)
+        if self._fx.deflection:
+            self._deflection_state, d = self._fx.advance_deflection(self._deflection_state, tip - self._rest, dt)
             tip = self._rest + d
-        pos, Rm = tip, R
-        for effect, params in self._sensor:
-            pos, Rm = effect.to_measured(params, pos, Rm)
+        pos, Rm = self._fx.measured(tip, R)
         tr = self.cfg.tracker
         pos = pos + self.rng.normal(0.0, tr.noise_mm * 1e-3, 3)
         Rm = Rm @ exp_so3(self.rng.normal(0.0, math.radians(tr.noise_deg), 3))

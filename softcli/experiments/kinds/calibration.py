@@ -121,6 +121,13 @@ class CalibrationKind(ExperimentKind):
                "z_model", "theta_deg", "theta_model_deg", "pose", "direction", "repeat", "load_g", "fx_n", "fy_n", "fz_n",
                "p{g}_meas", "n_samples", "load_source", "note")
 
+    gallery_file, gallery_figures = "calibration.yaml", ("calibration-angles",)
+
+    def gallery_reduce(self, d):
+        """The gallery's quick cut (softcli.report.gallery, reduced): 0.5 bar steps at least."""
+        d["pressure_step_bar"] = max(float(d.get("pressure_step_bar", 0.1)), 0.5)
+        return d
+
     def build(self, exp, model):
         steps = np.arange(exp.pressure_start_bar, exp.pressure_stop_bar + 1e-9, exp.pressure_step_bar)
         if steps.size == 0 or steps.max() > model.pressure_max_bar + 1e-9:

@@ -52,6 +52,20 @@ class HoldingKind(ExperimentKind):
                "in_region", "load_g", "repeat", "path")
     requires = (ScriptedLoads,)  # the known load along the path
 
+    reference_matcher = "softcli.analysis.reference:holding_rows"  # its numbers beside reference data
+    gallery_file = "holding-line.yaml"
+    gallery_figures = ("holding-line-20g", "holding-line-rmse", "holding-line-pressures")
+
+    def gallery_reduce(self, d):
+        """The gallery's quick cut (softcli.report.gallery, reduced): three repeats, 5 points one way,
+        0 g and 20 g, the first and the last gain."""
+        d["repeats"] = 3
+        d["paths"] = [(dict(p, n=min(int(p["n"]), 5)) if "n" in p else dict(p)) | {"back_and_forth": False}
+                      for p in d["paths"]]
+        d["loads_g"] = [g for g in d["loads_g"] if g in (0, 20)]
+        d["gains_n_m"] = [d["gains_n_m"][0], d["gains_n_m"][-1]]
+        return d
+
     def build(self, exp, model):
         out = []
         for p in exp.paths:

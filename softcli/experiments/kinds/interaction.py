@@ -78,6 +78,14 @@ class InteractionKind(ExperimentKind):
     columns = ("condition", "point", "axis", "kx", "ky", "kz", "amplitude_n", "expected_mm_per_n")
     requires = (ScriptedLoads,)  # the scripted push (a finger, announced, on hardware)
 
+    gallery_file, gallery_figures = "interaction.yaml", ("interaction-time",)
+
+    def gallery_reduce(self, d):
+        """The gallery's quick cut (softcli.report.gallery, reduced): stages of 1 s at most."""
+        for s in d["stages"]:
+            s["duration_s"] = min(float(s.get("duration_s", 2.0)), 1.0)
+        return d
+
     def build(self, exp, model):
         check_pressures(model, exp.pressures_bar, "pressures_bar")
         out = []

@@ -52,6 +52,21 @@ class StiffnessKind(ExperimentKind):
                "dy_mm", "dz_mm", "x", "y", "z", "p{g}_cmd", "expected_mm_per_g", "natural_mm_per_g")
     requires = (ScriptedLoads,)  # the known weights
 
+    reference_matcher = "softcli.analysis.reference:stiffness_rows"  # its numbers beside reference data
+    gallery_file = "stiffness.yaml"
+    gallery_figures = ("stiffness-deflection", "stiffness-compliance", "stiffness-settling")
+
+    def gallery_reduce(self, d):
+        """The gallery's quick cut (softcli.report.gallery, reduced): z-p08 alone, one repeat, the
+        second and the largest gain, holds of 0.4 s at most."""
+        d["repeats"] = 1
+        d["hold_s"] = min(float(d.get("hold_s", 1.0)), 0.4)
+        cfgs = [c for c in d["configurations"] if c.get("name") == "z-p08"]
+        for c in cfgs:
+            c["gains_n_m"] = [c["gains_n_m"][1], c["gains_n_m"][-1]] if len(c["gains_n_m"]) > 2 else c["gains_n_m"]
+        d["configurations"] = cfgs
+        return d
+
     def build(self, exp, model):
         out = []
         for c in exp.configurations:

@@ -32,6 +32,15 @@ class TrackingKind(ExperimentKind):
     columns = ("condition", "point", "x_ref", "y_ref", "z_ref", "x", "y", "z", "x_model", "y_model", "z_model",
                "p{g}_cmd", "p{g}_meas", "reachable", "ik_error_mm", "error_mm", "model_error_mm")
 
+    reference_matcher = "softcli.analysis.reference:tracking_rows"  # its numbers beside reference data
+    gallery_file, gallery_figures = "tracking.yaml", ("tracking-circle", "tracking-centreline")
+
+    def gallery_reduce(self, d):
+        """The gallery's quick cut (softcli.report.gallery, reduced): the circle, 8 points."""
+        d["paths"] = [dict(p, n=min(int(p["n"]), 8)) if "n" in p else dict(p) for p in d["paths"]
+                      if p.get("name") == "circle"]
+        return d
+
     def build(self, exp, model):
         return [Condition(id=p.name, label=f"track {p.name}", params={"path": p},
                           points=len(make_path(p.args()))) for p in exp.paths]

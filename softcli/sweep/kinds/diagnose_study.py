@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Literal
 
@@ -47,53 +48,30 @@ UNIT = "datasets"
 NONE = "none"
 
 
-def _unit(rng, n=3):
-    v = rng.normal(size=n)
-    return v / np.linalg.norm(v)
+class _Magnitudes(Mapping):
+    """effect -> (unit of the magnitude, magnitude -> parameters, parameters -> magnitude), read from
+    each effect's own declaration (softcli.effects' `magnitude`) at call time, a plugin's included."""
+
+    @staticmethod
+    def _effects():
+        from ...effects import EFFECTS  # the effect registry (its magnitudes are declarations, not data here)
+
+        return EFFECTS
+
+    def __getitem__(self, name):
+        m = getattr(self._effects()[name], "magnitude", None)
+        if m is None:
+            raise KeyError(name)
+        return (m.unit, m.draw, m.size)
+
+    def __iter__(self):
+        return iter([n for n, e in self._effects().items() if getattr(e, "magnitude", None) is not None])
+
+    def __len__(self):
+        return len(list(iter(self)))
 
 
-def _sign(rng):
-    return 1.0 if rng.random() < 0.5 else -1.0
-
-
-def _one_group(m, rng, neutral):
-    """A per-group parameter of magnitude m (group_gain, group_rotation): one group (drawn) off its
-    neutral value by +-m, the others at it."""
-    k = int(rng.integers(3))
-    return [float(neutral + (_sign(rng) * m if j == k else 0.0)) for j in range(3)]
-
-
-def _tilt(m, rng):
-    """mount_tilt of magnitude m [deg]: a tilt of m degrees about a horizontal axis drawn uniformly."""
-    a = rng.uniform(0.0, 2.0 * math.pi)
-    return {"about_x_deg": float(m * math.cos(a)), "about_y_deg": float(m * math.sin(a))}
-
-
-# effect -> (unit of the magnitude, magnitude -> parameters, parameters -> magnitude)
-MAGNITUDE = {
-    "sensor_offset": ("mm", lambda m, r: {"offset_mm": [float(x) for x in m * _unit(r)]},
-                      lambda p: float(np.linalg.norm(p["offset_mm"]))),
-    "tip_offset": ("mm", lambda m, r: {"offset_mm": [float(x) for x in m * _unit(r)]},
-                   lambda p: float(np.linalg.norm(p["offset_mm"]))),
-    "frame_rotation": ("deg", lambda m, r: {"yaw_deg": _sign(r) * m}, lambda p: abs(p["yaw_deg"])),
-    "modulus_offset": ("kPa", lambda m, r: {"delta_kpa": _sign(r) * m}, lambda p: abs(p["delta_kpa"])),
-    "chamber_rotation": ("deg", lambda m, r: {"angle_deg": _sign(r) * m}, lambda p: abs(p["angle_deg"])),
-    "regulator_gain": ("|gain - 1|", lambda m, r: {"gain": 1.0 + _sign(r) * m}, lambda p: abs(p["gain"] - 1.0)),
-    "tip_mass": ("g", lambda m, r: {"grams": m}, lambda p: p["grams"]),
-    "actuation_lag": ("s", lambda m, r: {"tau_s": m}, lambda p: p["tau_s"]),
-    "viscoelastic_creep": ("fraction (tau 2 s)", lambda m, r: {"tau_s": 2.0, "fraction": m}, lambda p: p["fraction"]),
-    "stiffness_scale": ("|factor - 1|", lambda m, r: {"factor": 1.0 + _sign(r) * m}, lambda p: abs(p["factor"] - 1.0)),
-    "axial_stiffness_scale": ("|factor - 1|", lambda m, r: {"factor": 1.0 + _sign(r) * m},
-                              lambda p: abs(p["factor"] - 1.0)),
-    "group_gain": ("largest |gain - 1|", lambda m, r: {"gains": _one_group(m, r, 1.0)},
-                   lambda p: float(np.max(np.abs(np.asarray(p["gains"], float) - 1.0)))),
-    "mount_tilt": ("deg", lambda m, r: _tilt(m, r), lambda p: float(np.hypot(p["about_x_deg"], p["about_y_deg"]))),
-    "sensor_scale": ("|factor - 1|", lambda m, r: {"factor": 1.0 + _sign(r) * m}, lambda p: abs(p["factor"] - 1.0)),
-    "group_rotation": ("largest |angle| deg", lambda m, r: {"angles_deg": _one_group(m, r, 0.0)},
-                       lambda p: float(np.max(np.abs(p["angles_deg"])))),
-    "pressure_hysteresis": ("bar", lambda m, r: {"width_bar": m}, lambda p: p["width_bar"]),
-    "modulus_shape": ("kPa at p_max", lambda m, r: {"high_kpa": _sign(r) * m}, lambda p: abs(p["high_kpa"])),
-}
+MAGNITUDE = _Magnitudes()
 
 
 class EffectRange(SweepModel):
