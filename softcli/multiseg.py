@@ -34,7 +34,7 @@ from .units import BAR, G_ACC
 __all__ = ["Segment", "MultiRobot", "MultiSegConfig", "load_multiseg_config", "multiseg_from_dict",
            "from_robot_config", "MultiForwardResult", "MultiInverseResult", "MultiSegModel", "OBJECTIVES",
            "achievable_compliance", "SimulatedPlant", "RedundantComplianceController", "run_control",
-           "control_table", "stiffness_figure", "main"]
+           "control_table", "bench_table", "stiffness_figure", "main"]
 
 MAX_SEGMENTS = 8
 _NO_VALUE = Invalid("").value  # an Invalid without a value to show
@@ -875,6 +875,33 @@ def control_table(data: dict) -> str:
             f"| {r['stiffness_measured_n_m']:.3f} ({1 / r['compliance_true_m_n']:.3f}) "
             f"| {r['compliance_error_pct']:+.1f} % | {r['tip_error_measured_mm']:.2f} / {r['tip_error_true_mm']:.2f} "
             f"| {'yes' if ok else 'NO'} |")
+    return "\n".join(lines)
+
+
+def bench_table(bench: dict) -> str:
+    """The speed table of docs/multisegment.md from `softcli bench --json`'s multi-segment figures
+    (softcli.bench.multiseg_figures): medians over runs [us], the spread over runs beside them."""
+    sp = bench.get("ms_spread", {})
+
+    def cell(k, fmt="{:.0f}", unit=" µs"):
+        lo, hi = sp.get(k, [bench[k], bench[k]])
+        return f"{fmt.format(bench[k])}{unit} ({fmt.format(lo)}..{fmt.format(hi)})"
+
+    rows = [("warm forward, single-segment `RobotModel`", cell("ms_single_fk_us"), "", ""),
+            ("warm forward, `MultiSegModel`, 1 segment", cell("ms_fk_1_us"), cell("ratio_ms_fk_1", "{:.2f}", ""), ""),
+            ("warm forward, 2 segments", cell("ms_fk_2_us"), cell("ratio_ms_fk_2", "{:.2f}", ""), "ratio at most 1.2"),
+            ("warm forward, 3 segments", cell("ms_fk_3_us"), cell("ratio_ms_fk_3", "{:.2f}", ""), "ratio at most 1.2"),
+            ("warm inverse, 2 segments, least pressure", cell("ms_ik_2_us"), "", "at most 100 µs"),
+            ("warm inverse, 2 segments, least change", cell("ms_ik_2_change_us"), "", ""),
+            ("warm inverse, 3 segments, least pressure", cell("ms_ik_3_us"), "", ""),
+            ("inverse, 2 segments, `warm=False`", cell("ms_ik_2_cold_us"), "", ""),
+            ("warm inverse, 2 segments, `method=\"scipy\"`", cell("ms_ik_2_scipy_us"),
+             f"{bench['ratio_ms_ik_2_scipy']:.1f}x the numba one's", ""),
+            ("warm inverse, single-segment `RobotModel`, the same path's first segment", cell("ms_single_ik_us"),
+             "", "")]
+    lines = ["| solve | median (spread over runs) | ratio to the single-segment time over n | the issue's target |",
+             "|---|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
     return "\n".join(lines)
 
 

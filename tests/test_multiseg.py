@@ -378,6 +378,16 @@ def test_docs_quote_the_committed_control_table_and_it_meets_the_limits():
     assert len({tuple(r["pose_bar"]) for r in data["rows"]}) == 3
 
 
+def test_docs_quote_the_committed_bench_figures():
+    from softcli.multiseg import bench_table
+
+    data = json.loads((ROOT / "data" / "multiseg" / "bench.json").read_text())
+    assert (ROOT / "docs" / "multisegment.md").read_text().count(bench_table(data)) == 1
+    for S in (1, 2, 3):  # the ratios are what the table says they are
+        assert data[f"ratio_ms_fk_{S}"] > 0 and data[f"ms_fk_{S}_us"] > 0
+    assert abs(data["ratio_ms_ik_2_scipy"] * data["ms_ik_2_us"] - data["ms_ik_2_scipy_us"]) < 0.5 * data["ms_ik_2_scipy_us"]
+
+
 def test_batch_puts_each_answer_in_its_row(two):
     Ps = np.array([[0.4, 0, 0, 0, 0.4, 0], [0, 0, 0, 0, 0, 0], [0.3, 0.8, 0, 0.2, 0, 0.7], [0.41, 0, 0, 0, 0.4, 0]])
     tips, Rs, conv = two.forward_batch(Ps, chunks=2)
