@@ -40,6 +40,7 @@ MAX_SEGMENTS = 8
 _NO_VALUE = Invalid("").value  # an Invalid without a value to show
 OBJECTIVES = ("norm", "change", "reference")  # the redundancy's secondary objectives; "norm" is the default
 PATH_STEP_M = 5e-3  # a warm inverse whose target is this close to the last one follows its answer alone
+STEP_TOL_BAR = 1e-6  # the numba inverse has converged when its last step is below this (and the tip within pos_tol_m)
 
 
 # ----------------------------------------------------------------------------- config
@@ -489,11 +490,11 @@ class MultiSegModel:
 
         def attempt(x, m, warm_h):
             P, m = np.array(x, dtype=float), np.array(m, dtype=float)
-            hs = self._ik_hs.copy() if warm_h and self._ik_hs is not None else np.zeros(1 + G * G)
+            hs = self._ik_hs.copy() if warm_h and self._ik_hs is not None else np.zeros(self._k.hs_size(G))
             ends, info = np.empty((S, 15)), np.empty(7)
             ok = self._k.ms_inverse(t, P, m, ref, w, lo, hi, F, M, self.geos, self.gfzs, self.gls, self.elaws,
-                                    self.gofs, self.steps, self.tol, pos_tol_m, 1e-7, max_iter, True, not warm_h, hs,
-                                    ends, info)
+                                    self.gofs, self.steps, self.tol, pos_tol_m, STEP_TOL_BAR, max_iter, True,
+                                    not warm_h, hs, ends, info)
             (found if ok else nearest).append((float(info[4]), float(info[1]), P, m, ends, hs, int(info[5])))
 
         attempt(x0, m0, path)

@@ -385,7 +385,8 @@ def test_docs_quote_the_committed_bench_figures():
     assert (ROOT / "docs" / "multisegment.md").read_text().count(bench_table(data)) == 1
     for S in (1, 2, 3):  # the ratios are what the table says they are
         assert data[f"ratio_ms_fk_{S}"] > 0 and data[f"ms_fk_{S}_us"] > 0
-    assert abs(data["ratio_ms_ik_2_scipy"] * data["ms_ik_2_us"] - data["ms_ik_2_scipy_us"]) < 0.5 * data["ms_ik_2_scipy_us"]
+    scipy_us = data["ms_ik_2_scipy_us"]
+    assert abs(data["ratio_ms_ik_2_scipy"] * data["ms_ik_2_us"] - scipy_us) < 0.5 * scipy_us
 
 
 def test_batch_puts_each_answer_in_its_row(two):

@@ -802,6 +802,11 @@ def _bfgs(H, s, y, Hs):
             H[i, j] += y[i] * y[j] / sy - Hs[i] * Hs[j] / sHs
 
 
+def hs_size(G):
+    """Length of ms_inverse's warm state for G groups."""
+    return 2 + G * G + 6 * (3 + G)
+
+
 @njit(cache=True)
 def _trial(m0, P, X, dP, lo, hi, Pt, mt):
     """Pt = clip(P + dP), mt = m0 - (X[:, 0] + X[:, 1:] (Pt - P)): a step with m0 following the
@@ -862,7 +867,9 @@ def ms_inverse(tp, P, m0, ref, wts, lo, hi, F, M, geos, gfzs, gls, elaws, gofs, 
     for an unreachable target, at the nearest admissible point (a stationary point of the bounded
     least squares), converged False.
     P and m0 are the start on entry (m0 need not be the equilibrium) and the answer on exit;
-    hs (1 + G*G) is the warm state [have H, H], the last solve's H. Converged: equilibrium within
+    hs (hs_size(G)) is the warm state [have H, H (G*G), have J, J (6 (3 + G))]: the last solve's H
+    and the exact Jacobian at its answer, which a start from that answer uses instead of integrating
+    the tangents again (the Jacobian does not depend on the target). Converged: equilibrium within
     tol, tip within pos_tol and the last composite step below step_tol [bar].
     info = [converged, tip error m, equilibrium residual, iterations, objective, integrations, why the
     iteration ended (`why` below)].
@@ -879,6 +886,8 @@ def ms_inverse(tp, P, m0, ref, wts, lo, hi, F, M, geos, gfzs, gls, elaws, gofs, 
         P[g] = min(max(P[g], lo[g]), hi[g])
     H = hs[1:1 + G * G].reshape(G, G)
     fresh_H = hs[0] != 1.0
+    Jw = hs[2 + G * G:2 + G * G + 6 * nv].reshape(6, nv)  # the exact Jacobian at the last answer
+    have_J = hs[1 + G * G] == 1.0
     if fresh_H:
         for i in range(G):
             for j in range(G):
@@ -932,8 +941,18 @@ def ms_inverse(tp, P, m0, ref, wts, lo, hi, F, M, geos, gfzs, gls, elaws, gofs, 
         fws[:] = 0.0
         ms_forward(m0, Ppa, F, M, geos, gfzs, gls, elaws, gofs, N, tol, 50, ends, finfo, fws)
     nint = finfo[3]
-    res = _ik_point(m0, P, Ppa, tp, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, ends, Tends, Es, r, J)
-    nint += 1
+    if have_J:  # the start is the last answer: its exact Jacobian (independent of the target) serves
+        for i in range(6):
+            for q in range(nv):
+                J[i, q] = Jw[i, q]
+        for a in range(3):
+            r[a] = ends[S - 1, 12 + a] - M[S - 1, a]
+            r[3 + a] = ends[S - 1, a] - tp[a]
+        res = finfo[1]
+    else:
+        res = _ik_point(m0, P, Ppa, tp, F, M, geos, gfzs, gls, elaws, gofs, N, T0, dnseg, jm, pg, ends, Tends, Es,
+                        r, J)
+        nint += 1
     it = 0
     converged = False
     pending = False
@@ -1114,6 +1133,10 @@ def ms_inverse(tp, P, m0, ref, wts, lo, hi, F, M, geos, gfzs, gls, elaws, gofs, 
     for g in range(G):
         fv += 0.5 * wts[g] * (P[g] - ref[g]) ** 2
     hs[0] = 1.0 if converged and secondary else 0.0
+    hs[1 + G * G] = 1.0 if converged and secondary and res < tol else 0.0
+    for i in range(6):
+        for q in range(nv):
+            Jw[i, q] = J[i, q]
     if not converged and not secondary:
         converged = np.sqrt(perr) < pos_tol and res < tol
     info[0] = 1.0 if converged else 0.0
@@ -1128,8 +1151,9 @@ def ms_inverse(tp, P, m0, ref, wts, lo, hi, F, M, geos, gfzs, gls, elaws, gofs, 
 
 
 _KERNELS = (_rt, _base_forces, _at_base, _report, _ramped, _segment_inputs, _to_base, _to_local, chain, _scale,
-            _m0_seeds, _newton, _broyden, ms_forward, _ws_size, _predict, _secant, _twist, _tangent_pass, ms_compliance, ms_jacobian, ms_centreline,
-            ms_forward_batch, _ik_point, _ik_reduce, _box_eqp, _bfgs, _trial, _normal_step, ms_inverse)
+            _m0_seeds, _newton, _broyden, ms_forward, _ws_size, _predict, _secant, _twist, _tangent_pass,
+            ms_compliance, ms_jacobian, ms_centreline, ms_forward_batch, _ik_point, _ik_reduce, _box_eqp, _bfgs,
+            _trial, _normal_step, ms_inverse)
 
 
 def _guard_cache() -> None:
