@@ -48,3 +48,31 @@ def test_commanded_only_log_names_tip_mass_alone_and_says_lag_cannot_be_identifi
     assert [e["name"] for e in d["effects"]] == ["tip_mass"], d["message"]
     assert d["effects"][0]["parameters"]["grams"] == pytest.approx(3.0, rel=0.05)
     assert "a lag of the delivered pressure cannot be identified" in d["message"]
+
+
+# issue 26: "re-seeding the noise of any test set changes no verdict (a test over 5 seeds)", for the
+# six families of item 1 on the data sets of tests/test_families_diagnose.py (there with seed 0)
+FAMILY_SETS = {
+    "group_gain": ({"group_gain": {"gains": [1.0, 0.88, 1.06]}}, False),
+    "mount_tilt": ({"mount_tilt": {"about_x_deg": 4.0, "about_y_deg": -3.0}}, True),
+    "sensor_scale": ({"sensor_scale": {"factor": 1.015}}, False),
+    "modulus_shape": ({"modulus_shape": {"high_kpa": -30.0}}, False),
+    "group_rotation": ({"group_rotation": {"angles_deg": [0.0, 6.0, 0.0]}}, False),
+}
+
+
+@pytest.mark.parametrize("family", sorted(FAMILY_SETS) + ["pressure_hysteresis"])
+def test_each_new_family_gives_the_same_verdict_for_five_noise_seeds(family):
+    from test_families_diagnose import check_alone, rig_table, updown_log
+
+    verdicts = []
+    for seed in range(5):
+        if family == "pressure_hysteresis":
+            res = diagnose(updown_log({"pressure_hysteresis": {"width_bar": 0.08}}, seed=seed))
+        else:
+            effects, hung = FAMILY_SETS[family]
+            res = diagnose(rig_table(effects, seed=seed, hung=hung))
+        print(family, seed, res["verdict"], [e["name"] for e in res["effects"]], res["explanation"])
+        check_alone(res, family)
+        verdicts.append(([e["name"] for e in res["effects"]], res["verdict"], res["explanation"]))
+    assert all(v == verdicts[0] for v in verdicts), verdicts
