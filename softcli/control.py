@@ -189,9 +189,10 @@ class Supervisor:
         (a fraction: an oscillating loop leaves the bound for a tick now and then);
       - an estimate of the law sits at its bound for estimate_bound_s;
       - the tip is on average more than spring_error_mm from the commanded spring's pose over the
-        last spring_error_s: the pose p_ref + (K_nat + K_d)^-1 F the spring puts the tip at under
-        the KNOWN load F, with the stiffness the law believes (its model's; the adaptive law's
-        estimate), not the law's goal under its own load estimate. This is the steady run-away a
+        last spring_error_s, and not closing in on it: the pose p_ref + (K_nat + K_d)^-1 F the spring
+        puts the tip at under the KNOWN load F, with the stiffness the law believes (its model's; the
+        adaptive law's estimate), not the law's goal under its own load estimate. The distance is
+        from the segment between p_ref and that pose (a robot stiffer than believed deflects less). This is the steady run-away a
         loop that reads its model's error as a load settles into (the observer law complying with
         a phantom force up to its excursion bound, the seed law holding an offset its softening gain
         amplifies): nothing grows, nothing is pinned, the tip just sits far from where the spring
@@ -316,16 +317,30 @@ class Supervisor:
             buf.clear()
             self._spring_sum = 0.0
             return
-        buf.append((t, float(np.linalg.norm(p_meas - np.asarray(pose, float))) * 1e3))
+        # the distance from the segment between the reference and the spring's pose: a robot stiffer
+        # than the law believes deflects less than its spring asks (short of the pose, towards the
+        # reference), which is no run-away; beyond the pose or off the segment is
+        d = p_meas - np.asarray(ctl.p_ref, float)
+        u = np.asarray(pose, float) - np.asarray(ctl.p_ref, float)
+        uu = float(u @ u)
+        if uu > 1e-12:
+            d = d - min(1.0, max(0.0, float(d @ u) / uu)) * u
+        buf.append((t, float(np.linalg.norm(d)) * 1e3))
         self._spring_sum += buf[-1][1]
         while buf and buf[0][0] < t - s.spring_error_s:
             self._spring_sum -= buf.pop(0)[1]
         if len(buf) >= 8 and t - buf[0][0] >= 0.9 * s.spring_error_s:
             mean = self._spring_sum / len(buf)
             if mean > s.spring_error_mm:
-                raise ControllerDiverged(
-                    f"the tip is {mean:.1f} mm from the commanded spring's pose under the known load on average "
-                    f"over the last {s.spring_error_s:g} s (beyond {s.spring_error_mm:g} mm){at}")
+                # not while the tip closes in (the first approach from the vented pose under a lag):
+                # the window's second half nearer by more than a tenth of the threshold
+                h = len(buf) // 2
+                first, second = (sum(e for _, e in buf[:h]) / h, sum(e for _, e in buf[h:]) / (len(buf) - h))
+                if second >= first - 0.1 * s.spring_error_mm:
+                    raise ControllerDiverged(
+                        f"the tip is {mean:.1f} mm from the commanded spring's pose under the known load (or any "
+                        f"pose between it and the reference) on average over the last {s.spring_error_s:g} s, "
+                        f"not closing in (beyond {s.spring_error_mm:g} mm){at}")
 
     def _check_estimates(self, t, ctl, at):
         s = self.s

@@ -162,6 +162,11 @@ def test_a_spring_that_holds_its_pose_an_unknown_load_a_probe_and_a_start_never_
     assert feed(Supervisor(), loop(spring=np.zeros(3), probing=True), [25.0] * 200) is None
     # the start of a run: the tip comes from the vented pose, 60 mm off, in a few frames
     assert feed(Supervisor(), loop(spring=np.zeros(3)), [60.0] * 6 + [0.5] * 200) is None
+    # ... or, under an actuation lag, over more than a second
+    assert feed(Supervisor(), loop(spring=np.zeros(3)), [60.0 * np.exp(-i / 20) + 0.5 for i in range(200)]) is None
+    # a robot stiffer than the law believes: short of the spring's 25 mm pose, towards the reference
+    assert feed(Supervisor(), loop(spring=deflected), [8.0] * 200) is None
+    assert feed(Supervisor(), loop(spring=deflected), [48.0] * 200) is not None  # beyond it: 23 mm off
     # a new waypoint 30 mm away every 0.5 s, reached in a quarter of a second
     far = [30.0 * np.exp(-(i % 20) / 3) for i in range(400)]
     assert feed(Supervisor(), loop(spring=np.zeros(3)), far) is None
