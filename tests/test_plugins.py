@@ -106,6 +106,11 @@ def test_diagnose_accepts_the_plugin_effect(session):
     assert with_effect["rmse_before_mm"] < 0.2
     assert without["rmse_before_mm"] > 0.5 * SHEAR * 80  # z is over 0.08 m on the ramp: |s z| > 3.2 mm in x
     assert "tracker_shear" in [c["name"] for c in without["candidates"]]  # in the vocabulary diagnose fits
+    # and it names the lab's effect, at the rig's value (0.05 mm noise: the slope is known to ~1e-4)
+    found = {e["name"]: e["parameters"] for e in without["effects"]}
+    assert without["verdict"] == "effect" and list(found) == ["tracker_shear"], without["message"]
+    assert found["tracker_shear"]["shear"] == pytest.approx(SHEAR, abs=2e-3)
+    assert without["rmse_after_mm"] < 0.2
 
 
 def test_sweep_runs_the_plugin_task(session):
