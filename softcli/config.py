@@ -254,6 +254,16 @@ class RobotConfig(ConfigModel):
     solver: Solver = Field(default_factory=Solver)
     effects: dict[str, dict] = Field(default_factory=dict)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _not_multisegment(cls, data: Any) -> Any:
+        """A multi-segment file (configs/robot-2seg.yaml) is said to be one, not an unknown key."""
+        if isinstance(data, dict) and "segments" in data:
+            raise Invalid("a multi-segment robot: softcli's commands take a single-segment robot so far; "
+                          "use softcli.multiseg from Python or python -m softcli.multiseg "
+                          "(docs/multisegment.md)", ("segments",))
+        return data
+
     @field_validator("effects", mode="before")
     @classmethod
     def _known_effects(cls, v: Any) -> Any:

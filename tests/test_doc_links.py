@@ -18,7 +18,8 @@ NAMED = re.compile(r"(?<![\w./-])((?:%s)/[\w./-]*\w\.(?:ya?ml|md|py|png|json|csv
 GENERATED = ("results/",)  # run outputs a reader makes, not files of the repository
 # files the docs tell a reader to make: a command's output, or a new file an example asks for
 TO_BE_MADE = {"configs/robot.calibrated.yaml": "written by softcli calibrate --write-config",
-              "softcli/experiments/kinds/toy.py": "the new kind of docs/architecture.md's example"}
+              "softcli/experiments/kinds/toy.py": "the new kind of docs/architecture.md's example",
+              "configs/rig-replay.yaml": "the config of docs/architecture.md's hypothetical replay rig"}
 
 
 def _relative_links(path: Path):

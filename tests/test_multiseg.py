@@ -396,3 +396,16 @@ def test_batch_puts_each_answer_in_its_row(two):
     for P, tip, R in zip(Ps, tips, Rs):
         r = two.forward(P, warm=False)
         assert np.linalg.norm(r.tip - tip) < 1e-9 and np.abs(r.rotation - R).max() < 1e-8
+
+
+@pytest.mark.parametrize("name", ["robot-2seg.yaml", "robot-3seg.yaml"])
+def test_a_multisegment_file_given_to_a_single_segment_command_is_one_line_naming_it(name):
+    """Not "segments: unknown key": the line says what the file is and where it is taken."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "softcli", "fk", "0.5", "0", "0", "--config", str(ROOT / "configs" / name)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    line, = r.stderr.strip().splitlines()
+    assert "segments: a multi-segment robot" in line and "softcli.multiseg" in line
