@@ -2,7 +2,7 @@
 # Units are in the key names; angles from +x towards +y in the base frame. Groups are numbered
 # across the robot: p1..p3 drive segment 1, p4..p6 segment 2 (group k of a segment at its angle_deg).
 #
-# Dimensions to check (MODEL.md's cross-section: A = pi (R^2 - r_lumen^2) - 9 pi r_c^2):
+# Dimensions to check (docs/model.md's cross-section: A = pi (R^2 - r_lumen^2) - 9 pi r_c^2):
 #   segment 1 = the single-segment robot of configs/robot.yaml: L 115 mm, R 11.5 mm, lumen 5 mm,
 #     9 chambers of 2.25 mm radius at 8.25 mm: A = 1.9380e-4 m^2 -> 207.4 g/m x 0.115 m = 23.8 g
 #   segment 2, slimmer: L 90 mm, R 9.5 mm, lumen 4 mm, 9 chambers of 1.8 mm radius at 6.75 mm

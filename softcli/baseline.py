@@ -1,4 +1,4 @@
-"""Plain-scipy reference implementation of the forward statics in MODEL.md.
+"""Plain-scipy reference implementation of the forward statics in docs/model.md.
 
 This module is deliberately written "as a user would write it": the Cosserat
 rod ODE is integrated with :func:`scipy.integrate.solve_ivp` and the shooting
@@ -10,7 +10,7 @@ problem on the unknown base moment m(0) is solved with
   docs/model.md (the physics and its conventions) alone and imports
   nothing else from softcli.  No numba.
 
-Conventions (MODEL.md, Rucker & Webster): base frame with +z from the base to
+Conventions (docs/model.md, Rucker & Webster): base frame with +z from the base to
 the tip (the robot hangs, gravity (0, 0, +9.81)); n(s), m(s) are the internal
 force and moment in the base frame; the 18-entry state is
 ``[p (3), R (9, row-major), n (3), m (3)]``.  Pressures are given in bar and
@@ -34,7 +34,7 @@ __all__ = ["default_params", "baseline_forward", "baseline_ik"]
 # parameters
 # --------------------------------------------------------------------------
 def default_params() -> dict:
-    """MODEL.md defaults in SI units (E-law coefficients in kPa / bar)."""
+    """docs/model.md defaults in SI units (E-law coefficients in kPa / bar)."""
     d = 8.25e-3
     chambers = []
     chamber_group = []

@@ -89,7 +89,7 @@ def _baseline_params(cfg):
 
 
 def control_step(model, p_ref, K_d, p_meas):
-    """One step of MODEL.md's virtual-spring law (the seed's): compliance, target update, IK.
+    """One step of docs/model.md's virtual-spring law (the seed's): compliance, target update, IK.
 
     F_d = K_d (p_m - p_r); dp = C_ff F_d; p* = p_r - dp; P* = IK(p*). Returns the pressures.
     """
@@ -289,7 +289,7 @@ def multiseg_figures(runs: int = 5, quick: bool = False, say=lambda m: None) -> 
 
 
 def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = True) -> dict:
-    """Every figure of `softcli bench` (INTERFACES.md's JSON plus spreads and notes), medians over runs.
+    """Every figure of `softcli bench` (docs/interfaces.md's JSON plus spreads and notes), medians over runs.
 
     Long because it is a flat list of measurements, each a few lines (its inputs, the timed call,
     its median); they share the model, the pressure sets and the run loop.
@@ -402,7 +402,7 @@ def run_bench(config=None, runs: int = 5, quick: bool = False, progress: bool = 
         "fk_kernel_us": "time inside the numba forward kernel of the fk_us calls; fk_python_us: the rest "
                         "of each call (validation, buffers, the result), median of the per-call differences",
         "fk_same_us": "the same pressures again: one integration without tangents confirms the stored answer",
-        "ik_us": "80-point circle r=30 mm at z=0.11 m (PROTOCOLS.md); under MODEL.md's defaults it is "
+        "ik_us": "80-point circle r=30 mm at z=0.11 m (docs/protocols.md); under docs/model.md's defaults it is "
                  "3.6-7.2 mm out of reach, so this times the nearest-admissible solve",
         "ik_reachable_us": "the same circle at z=0.12 m, reachable: solved to 1e-8 m",
         "baseline": "softcli.baseline: solve_ivp (RK45, rtol 1e-8) + scipy.optimize.root; IK with least_squares",

@@ -95,7 +95,7 @@ def _fail(msg: str, code: int) -> None:
 
 
 def user_errors(fn):
-    """Turn softcli's and the config's errors into one line on stderr and INTERFACES.md's exit codes."""
+    """Turn softcli's and the config's errors into one line on stderr and docs/interfaces.md's exit codes."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):

@@ -1,7 +1,7 @@
 """The robot configuration (`configs/robot.yaml`): load, validate, expose.
 
-Every quantity and default comes from design/MODEL.md; the names of `effects:` from
-design/INTERFACES.md. Any mistake in a config becomes a `ConfigError` whose message is one line:
+Every quantity and default comes from docs/model.md; the names of `effects:` from
+docs/interfaces.md. Any mistake in a config becomes a `ConfigError` whose message is one line:
 ``FILE: dotted.field = value: what is allowed``.
 """
 
@@ -224,7 +224,7 @@ def _effect_models():
                                      **{p.name: (_parameter_type(p), ...) for p in spec.parameters})
                   for name, spec in EFFECTS.items()}
         whole = create_model("Effects", __base__=ConfigModel,
-                             __doc__="The vocabulary of INTERFACES.md, \"Names of model effects\".",
+                             __doc__="The vocabulary of docs/interfaces.md, \"Names of model effects\".",
                              **{name: (model | None, None) for name, model in models.items()})
         _EFFECT_MODELS.clear()
         _EFFECT_MODELS[state] = hit = (models, whole)
@@ -452,7 +452,7 @@ def load_config(path: str | Path | None, cls, default_path: Path):
 
 
 def robot_config_from_dict(d: dict, source: str = "<dict>") -> RobotConfig:
-    """Validate a plain dict (missing keys take MODEL.md defaults); raise ConfigError on any mistake."""
+    """Validate a plain dict (missing keys take docs/model.md defaults); raise ConfigError on any mistake."""
     return model_from_dict(RobotConfig, d, source)
 
 
@@ -462,7 +462,7 @@ def load_robot_config(path: str | Path | None = None) -> RobotConfig:
 
 
 def default_robot_dict() -> dict:
-    """A fresh deep copy of the MODEL.md defaults as a plain dict (safe to mutate)."""
+    """A fresh deep copy of the docs/model.md defaults as a plain dict (safe to mutate)."""
     return RobotConfig().to_dict()
 
 
@@ -493,7 +493,7 @@ class Regulator(ConfigModel):
 
 
 class Obstacle(ConfigModel):
-    """A cylinder standing on a surface, axis along z, that the robot can push (PROTOCOLS.md)."""
+    """A cylinder standing on a surface, axis along z, that the robot can push (docs/protocols.md)."""
 
     enabled: StrictBool = False
     centre_m: Annotated[list[Finite], AfterValidator(_two)] = Field(default_factory=lambda: [0.04, 0.005])

@@ -1,4 +1,4 @@
-"""Compliance control by a virtual spring at the tip (MODEL.md, "Compliance control").
+"""Compliance control by a virtual spring at the tip (docs/model.md, "Compliance control").
 
 Three laws share one interface, `step(p_meas, pressures_meas, t) -> pressures_cmd`:
 

@@ -1,6 +1,6 @@
 """The model effects of softcli: each one declared once, with the functions that apply it.
 
-An effect (INTERFACES.md, "Names of model effects") is one subclass of `EffectSpec` in this file,
+An effect (docs/interfaces.md, "Names of model effects") is one subclass of `EffectSpec` in this file,
 registered by being defined. It declares its parameters (names, units, the rule a config must
 obey, the neutral value), how a least-squares fit sees them (a vector with bounds, typical sizes,
 finite-difference steps and starting points), its kind and the hooks that apply it. As in
@@ -54,7 +54,7 @@ KINDS = ("static", "time", "sensor")
 
 @dataclass(frozen=True)
 class Parameter:
-    """One parameter of an effect as a config writes it (INTERFACES.md's name and unit).
+    """One parameter of an effect as a config writes it (docs/interfaces.md's name and unit).
 
     rule: the bounds a config value must obey (gt, ge, lt, le); size 3: a list of three numbers.
     """
@@ -240,7 +240,7 @@ class EffectSpec:
         return len(self.labels)
 
     def to_params(self, x, r) -> dict:
-        """INTERFACES.md's parameters of the fit vector x; r(value, digits) rounds for output."""
+        """docs/interfaces.md's parameters of the fit vector x; r(value, digits) rounds for output."""
         return {self.parameters[0].name: r(x[0], 4)}
 
     def from_params(self, p: dict) -> list:

@@ -1,4 +1,4 @@
-"""Errors a user can cause or meet, each with the exit code of INTERFACES.md."""
+"""Errors a user can cause or meet, each with the exit code of docs/interfaces.md."""
 
 
 class SoftcliError(Exception):
@@ -43,7 +43,8 @@ class ToolMissing(HardwareError):
 
 class ControllerDiverged(SoftcliError):
     """The run's supervisor saw the closed loop diverge (tip error growing over its window, a
-    pressure pinned at a bound, an estimate at its bound) and stopped the run (exit 5): vented,
+    pressure pinned at a bound, an estimate at its bound, the tip held beyond spring_error_mm from the
+    commanded spring's pose under the known load) and stopped the run (exit 5): vented,
     the data kept, `status: interrupted` with the reason."""
 
     exit_code = 5

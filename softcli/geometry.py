@@ -54,5 +54,5 @@ def exp_so3(w) -> np.ndarray:
 
 
 def bending_angle_deg(R: np.ndarray) -> float:
-    """Angle between the tip tangent R e3 and the base +z axis (MODEL.md)."""
+    """Angle between the tip tangent R e3 and the base +z axis (docs/model.md)."""
     return math.degrees(math.acos(max(-1.0, min(1.0, float(R[2, 2])))))

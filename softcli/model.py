@@ -90,7 +90,7 @@ class BatchResult:
 
 
 def _section(cfg: RobotConfig, rotation_deg: float = 0.0):
-    """Cross-section of MODEL.md: area, second moments about the axis, chamber fluid loads."""
+    """Cross-section of docs/model.md: area, second moments about the axis, chamber fluid loads."""
     R = cfg.robot.outer_radius_m
     rl = cfg.robot.lumen_radius_m
     A = math.pi * (R**2 - rl**2)
@@ -183,7 +183,7 @@ class RobotModel:
         # (writable on purpose: a read-only array is another numba type, compiled once more)
 
     def _packed_robot(self) -> RobotParams:
-        """The config's robot in the solver core's units, before any effect (MODEL.md)."""
+        """The config's robot in the solver core's units, before any effect (docs/model.md)."""
         rb = self.cfg.robot
         nu = rb.poisson_ratio
         s_sh = 1.0 if self.cfg.solver.shearable else 1e6
@@ -353,7 +353,7 @@ class RobotModel:
         """Compliance in the tip frame: Ad^T C Ad with Ad = blockdiag(R, R).
 
         C is referred to the tip point already (a wrench at the tip, the twist of the tip), so
-        the tip's adjoint reduces to the rotation; MODEL.md's Ad^T C Ad with the translation part
+        the tip's adjoint reduces to the rotation; docs/model.md's Ad^T C Ad with the translation part
         would refer it to the base origin instead.
         """
         Ad = np.zeros((6, 6))

@@ -1,4 +1,4 @@
-"""Waypoint paths of the seed's experiments (PROTOCOLS.md; thesis 4.2.2-4.4.3).
+"""Waypoint paths of the seed's experiments (docs/protocols.md; thesis 4.2.2-4.4.3).
 
 Every generator returns an (n, 3) float array of tip waypoints [m] in the robot base frame
 (+z from the clamp toward the tip; the robot hangs, so +z points down). Closed paths are sampled

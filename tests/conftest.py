@@ -1,4 +1,4 @@
-"""Shared fixtures: robot configs built from MODEL.md's defaults with one thing changed.
+"""Shared fixtures: robot configs built from docs/model.md's defaults with one thing changed.
 
 Models are cached per configuration so that each test module does not rebuild them; the
 kernels themselves are compiled once per machine (numba cache=True).
@@ -38,7 +38,7 @@ def model():
 
 @pytest.fixture(scope="session")
 def section():
-    """Cross-section of MODEL.md computed here by hand, independently of softcli.model."""
+    """Cross-section of docs/model.md computed here by hand, independently of softcli.model."""
     R, rl, rc, d = 11.5e-3, 5e-3, 2.25e-3, 8.25e-3
     angles = [math.radians(g + o) for g in (0, 120, 240) for o in (-40, 0, 40)]
     Ac = math.pi * rc**2
@@ -49,7 +49,7 @@ def section():
 
 
 def e_model_pa(p_bar):
-    """MODEL.md's E(p) written out here, in Pa."""
+    """docs/model.md's E(p) written out here, in Pa."""
     return (216.83 + 44.13 * math.tanh(1.414 - 1.113 * p_bar)) * 1e3
 
 

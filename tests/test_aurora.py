@@ -393,7 +393,7 @@ def test_emulator_answers_errors_like_a_tracker():
 
     assert ask(b"TX 0001") == "ERROR10"  # before INIT
     assert ask(b"INIT:0000") == "ERROR04"  # wrong CRC
-    assert ask(b"INIT:E3A5") == "OKAY" and out[-1] == b"OKAYA896\r"  # as INTERFACES.md promises
+    assert ask(b"INIT:E3A5") == "OKAY" and out[-1] == b"OKAYA896\r"  # as docs/interfaces.md promises
     assert ask(b"TX 0001") == "ERROR0C"  # not tracking
     assert ask(b"FOO") == "ERROR01"
     assert ask(b"PENA 0AD") == "ERROR0E"  # not initialised

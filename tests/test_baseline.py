@@ -1,4 +1,4 @@
-"""Tests for softcli.baseline: the plain-scipy reference of MODEL.md's forward statics."""
+"""Tests for softcli.baseline: the plain-scipy reference of docs/model.md's forward statics."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 
 from softcli.baseline import baseline_forward, baseline_ik, default_params
 
-# MODEL.md reference table (defaults, no tip load): tip position [mm], bending angle [deg]
+# docs/model.md reference table (defaults, no tip load): tip position [mm], bending angle [deg]
 REFERENCE = [
     ((0.0, 0.0, 0.0), (0.000, 0.000, 115.271), 0.0),
     ((1.0, 1.0, 1.0), (0.000, 0.000, 152.276), 0.0),

@@ -1,4 +1,4 @@
-"""End-to-end tests of the softcli command line (INTERFACES.md): commands, JSON shapes, exit codes.
+"""End-to-end tests of the softcli command line (docs/interfaces.md): commands, JSON shapes, exit codes.
 
 The CLI is run as a user runs it, `python -m softcli ...` in a subprocess (real exit codes, real
 stdout/stderr, no traceback), plus typer's CliRunner in-process for the cheap bad-input cases.
@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 
 REPO = Path(__file__).resolve().parents[1]
 
-# MODEL.md reference table, row (0.5, 0, 0): tip in mm, bending angle in degrees
+# docs/model.md reference table, row (0.5, 0, 0): tip in mm, bending angle in degrees
 REF_TIP_MM = (-45.534, 0.0, 108.259)
 REF_ANGLE_DEG = 48.2
 
@@ -100,7 +100,7 @@ def test_fk_force_with_negative_component_moves_tip_towards_minus_y():
     assert out["converged"] is True
     t1 = np.asarray(out["tip"])
     dy = t1[1] - t0[1]
-    # about 4 N/m lateral stiffness (MODEL.md): 0.01 N moves the tip by roughly 2.5 mm
+    # about 4 N/m lateral stiffness (docs/model.md): 0.01 N moves the tip by roughly 2.5 mm
     assert dy < -1e-4, f"tip y moved by {dy * 1e3:.4f} mm under F_y = -0.01 N"
     assert abs(t1[0] - t0[0]) < abs(dy) and abs(t1[2] - t0[2]) < abs(dy)
 

@@ -49,7 +49,7 @@ def test_translational_block_is_symmetric_positive_definite(model, p, F):
 
 
 def test_lateral_stiffness_at_the_half_bar_pose_is_about_4_newton_per_metre(model):
-    # MODEL.md: at p = (0.5, 0, 0) the stiffness inverse has eigenvalues of about 4 N/m laterally
+    # docs/model.md: at p = (0.5, 0, 0) the stiffness inverse has eigenvalues of about 4 N/m laterally
     C = model.forward([0.5, 0, 0], compliance=True).compliance
     k = np.sort(np.linalg.eigvalsh(np.linalg.inv(0.5 * (C[:3, :3] + C[:3, :3].T))))
     assert 3.0 < k[0] < 5.0 and 3.0 < k[1] < 5.0 and k[2] > 50

@@ -1,4 +1,4 @@
-"""Tests of softcli.config: the defaults are MODEL.md's numbers, and every mistake is one clear line."""
+"""Tests of softcli.config: the defaults are docs/model.md's numbers, and every mistake is one clear line."""
 
 import math
 import re
@@ -16,7 +16,7 @@ DEFAULT_FILE = REPO / "configs" / "robot.yaml"
 
 
 def e_model_md(p):
-    """MODEL.md: E(p) = 216.83 + 44.13 tanh(1.414 - 1.113 p) [kPa]."""
+    """docs/model.md: E(p) = 216.83 + 44.13 tanh(1.414 - 1.113 p) [kPa]."""
     return 216.83 + 44.13 * math.tanh(1.414 - 1.113 * p)
 
 

@@ -21,7 +21,7 @@ from softcli.errors import InputError
 from softcli.experiments.runner import run_experiment
 from softcli.experiments.spec import experiment_from_dict
 
-# every effect of INTERFACES.md at a realistic size
+# every effect of docs/interfaces.md at a realistic size
 REALISTIC = {
     "sensor_offset": {"offset_mm": [1.5, -1.0, 0.5]},
     "frame_rotation": {"yaw_deg": 2.0},

@@ -68,8 +68,22 @@ def test_nothing_points_outside_the_repository(path):
         f"{path.relative_to(ROOT)} points to the developers' design files, which users do not have"
 
 
+DESIGN = re.compile(r"(?<![\w/-])(shared/|\.\./shared|(?:design/)?(MODEL|INTERFACES|PROTOCOLS|STYLE)\.md)")
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "softcli").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_code_points_to_the_projects_docs_not_the_design_files(path):
+    """Docstrings, comments and messages name docs/model.md, docs/interfaces.md, docs/protocols.md:
+    the developers' MODEL.md, INTERFACES.md, PROTOCOLS.md and STYLE.md are not in the repository."""
+    hits = [f"{i}: {line.strip()}" for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+            if DESIGN.search(line)]
+    assert not hits, f"{path.relative_to(ROOT)} names the design files: {hits[:3]}"
+
+
 def test_the_checks_can_fail(tmp_path):
     doc = tmp_path / "x.md"
     doc.write_text("see [the model](nowhere.md) and `configs/none-such.yaml`, [web](https://example.org)\n")
     assert list(_relative_links(doc)) == ["nowhere.md"]
+    assert DESIGN.search("as MODEL.md says") and DESIGN.search("see design/INTERFACES.md")
+    assert not DESIGN.search("as docs/model.md says")
     assert list(_named_files(doc.read_text())) == ["configs/none-such.yaml"]

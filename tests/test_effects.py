@@ -103,7 +103,7 @@ def test_stiffness_scale_divides_the_tip_load_deflection_under_gravity():
 @pytest.mark.parametrize("factor", [1.0, 2.0, 5.0])
 def test_axial_scale_divides_uniform_pressure_elongation_closed_form(section, factor):
     """Equal pressure p in every group, no gravity: the rod stays straight and stretches by the strain
-    f_P / (factor E(p) A) with f_P = 9 p A_c (MODEL.md, v = e3 + K_se^-1 f_P)."""
+    f_P / (factor E(p) A) with f_P = 9 p A_c (docs/model.md, v = e3 + K_se^-1 f_P)."""
     from conftest import e_model_pa
 
     m = model_with({"axial_stiffness_scale": {"factor": factor}}, gravity=NO_G)

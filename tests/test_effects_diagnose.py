@@ -25,7 +25,7 @@ LOADS = {"free": Load(), "x10g": Load("pulley", grams=10, direction=(1, 0, 0)),
 
 def loaded_table(effects: dict, seed: int = 0, loads=LOADS, settle_s=0.4, samples=4) -> pd.DataFrame:
     """Pressures held and loads hung on the simulated rig with hidden `effects`: the measurement
-    columns of INTERFACES.md, one condition per sweep and load; no time column (the static effects
+    columns of docs/interfaces.md, one condition per sweep and load; no time column (the static effects
     are what these tests are about, and without t the time effects are not tried)."""
     d = copy.deepcopy(load_rig_sim_config(None).to_dict())
     d["effects"] = effects

@@ -155,7 +155,7 @@ def test_evidence_holding_weighs_its_load_along_the_candidates_gravity():
 # modulus_shape
 # ---------------------------------------------------------------------------------------------
 def test_modulus_shape_moves_E_at_p_max_by_high_kpa_and_not_at_0_bar():
-    """E(p) of MODEL.md's tanh law, closed form: the change is high_kpa x (tanh(c - d p) - tanh(c)) /
+    """E(p) of docs/model.md's tanh law, closed form: the change is high_kpa x (tanh(c - d p) - tanh(c)) /
     (tanh(c - d p_max) - tanh(c)): 0 at 0 bar, high_kpa at p_max, monotone in between."""
     law = default_robot_dict()["modulus"]
     pmax = default_robot_dict()["robot"]["pressure_max_bar"]

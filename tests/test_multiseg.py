@@ -38,7 +38,7 @@ def three():
 
 # ----------------------------------------------------------------------------- (a) closed form
 def _segment_section(seg):
-    """Area, second moments and chamber centres of MODEL.md's section, written out here."""
+    """Area, second moments and chamber centres of docs/model.md's section, written out here."""
     R, rl = seg["outer_radius_m"], seg["lumen_radius_m"]
     rc, d = seg["chambers"]["radius_m"], seg["chambers"]["distance_m"]
     Ac = math.pi * rc**2

@@ -4,7 +4,7 @@ the `ndicapy` module) and scikit-surgerynditracker's NDITracker.
 `softcli emulate aurora` runs as a user runs it, in its own process (ndicapy's serial reads block
 in C, so the emulator must not share this interpreter). The poses are checked against the
 emulator's simulated robot at rest, which the solver core reproduces independently: the simulated
-rig at zero pressure hangs to MODEL.md's z = 115.271 mm (plus the default sensor registration).
+rig at zero pressure hangs to docs/model.md's z = 115.271 mm (plus the default sensor registration).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Forward statics against results nobody here computed: MODEL.md's table, closed forms,
+"""Forward statics against results nobody here computed: docs/model.md's table, closed forms,
 Mattiasson's elastica table, symmetry, and the plain-scipy baseline."""
 import math
 
@@ -8,7 +8,7 @@ import pytest
 from conftest import e_model_pa, make_model, rot_z
 from softcli.errors import InputError
 
-# MODEL.md, "Reference values": (p1, p2, p3) bar -> tip mm, bending angle deg
+# docs/model.md, "Reference values": (p1, p2, p3) bar -> tip mm, bending angle deg
 REFERENCE = [
     ((0, 0, 0), (0.000, 0.000, 115.271), 0.0),
     ((1, 1, 1), (0.000, 0.000, 152.276), 0.0),

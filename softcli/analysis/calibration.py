@@ -1,4 +1,4 @@
-"""Calibration's analysis: the modulus law E(p) from recorded bending tests (PROTOCOLS.md, "Bending
+"""Calibration's analysis: the modulus law E(p) from recorded bending tests (docs/protocols.md, "Bending
 calibration"; thesis 4.2.2, Eq. 23-25), and the noise floor of a recorded tracking run.
 
 Pure functions of recorded data; the runs themselves (bending run, dE refinement, tracking
@@ -119,7 +119,7 @@ class _ConstantModulus:
 
     def bending_direction(self, P) -> np.ndarray | None:
         """Unit vector (x, y) the tip moves towards under pressures P: the fluid moment
-        l = sum_g P_g A_c (r_k x e3) turned into curvature by E I (MODEL.md's constitutive law),
+        l = sum_g P_g A_c (r_k x e3) turned into curvature by E I (docs/model.md's constitutive law),
         then dt/ds = u x e3 = (l_y / I_yy, -l_x / I_xx) / E. None when nothing bends."""
         m = self.model
         P = np.asarray(P, float)

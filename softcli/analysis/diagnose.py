@@ -1,6 +1,6 @@
 """`softcli diagnose`: where model and measurement disagree, which effect is missing, and the gap shrink.
 
-Input: any table in the measurement columns of INTERFACES.md (a run's log.csv or points.csv, or a
+Input: any table in the measurement columns of docs/interfaces.md (a run's log.csv or points.csv, or a
 file from anywhere) and the robot config. The steps:
 
 1. **Residuals of the nominal model** (the config as it is) at every valid row, and where they live:
@@ -192,7 +192,7 @@ def load_measurements(data, n_groups: int, pressure_max_bar: float, length_m: fl
     """Read and check a measurement table; raise InputError (one line) on anything unusable.
     length_m: the robot's length; positions farther than POSITION_REACH lengths from the base are refused.
 
-    Long on purpose: it is one pass over the columns of INTERFACES.md in their order (required
+    Long on purpose: it is one pass over the columns of docs/interfaces.md in their order (required
     pressures and positions, measured pressures, time, conditions, dwells, known loads, orientation),
     each a few lines that check and convert one group; split up, each piece would need most of the
     others' state.
@@ -1645,12 +1645,12 @@ def diagnose(data_csv, robot_config_path=None, write_config=None, heldout: str =
              figures_dir=None, max_effects: int = 3) -> dict:
     """Find where the model and the measurement disagree, name the missing effect(s), add them.
 
-    data_csv: a CSV path or a pandas DataFrame in INTERFACES.md's measurement columns.
+    data_csv: a CSV path or a pandas DataFrame in docs/interfaces.md's measurement columns.
     robot_config_path: a robot config file, a RobotConfig, or None (configs/robot.yaml).
     write_config: where to write the refined robot config (YAML), only when an effect is found.
     heldout: "condition" (whole conditions/trajectories held out; contiguous blocks when the data has
     fewer than two) or "contiguous". figures_dir: residual figures (PNG) before and after.
-    Returns INTERFACES.md's diagnose JSON (plus noise_floor_mm, localisation, ambiguous, message, ...).
+    Returns docs/interfaces.md's diagnose JSON (plus noise_floor_mm, localisation, ambiguous, message, ...).
     """
     from ..config import RobotConfig, load_robot_config
 

@@ -8,7 +8,7 @@ model's IK or controller and applies its pressures to the candidate:
 compliance_slope     k = 0: the candidate's tip under each load at the entry's pressures; the slope
                      is the least-squares line through the unloaded point, sum(g d) / sum(g^2), of the
                      deflection d along the axis [mm] against the load g [grams].
-                     k != 0: the steady state of the thesis's virtual-spring law (MODEL.md, seed law):
+                     k != 0: the steady state of the thesis's virtual-spring law (docs/model.md, seed law):
                      p* = p_r - C_ff K (p_m - p_r), P = IK(p*), with p_r the commanding model's tip at
                      the entry's pressures, C_ff and IK the commanding model's (no load known), p_m the
                      candidate's (measured) tip under the load. The fixed point is solved directly by

@@ -1,4 +1,4 @@
-"""Metrics of recorded runs (PROTOCOLS.md): tracking error, compliance, statistics, settling,
+"""Metrics of recorded runs (docs/protocols.md): tracking error, compliance, statistics, settling,
 obstacle penetration, tracker noise.
 
 Inputs are SI (m, s) unless the name says otherwise (`loads_g`); each function says the unit of

@@ -1,4 +1,4 @@
-"""Numba kernels of the Cosserat-rod statics of MODEL.md, on bare SI floats and arrays.
+"""Numba kernels of the Cosserat-rod statics of docs/model.md, on bare SI floats and arrays.
 
 Everything compiled lives in this one file on purpose: numba's on-disk cache is keyed on the
 source file of each function, so a kernel that inlines a helper from another file would keep a
@@ -8,7 +8,7 @@ ties this file to the layout it was compiled against).
 
 State along the rod (15 floats): p (0:3), R row-major (3:12), m (12:15), all in the base frame.
 n(s) is not integrated: with gravity as the only distributed load n(s) = n0 - w s exactly
-(MODEL.md, "Statics"), w = rho A g, n0 = F_tip + w L.
+(docs/model.md, "Statics"), w = rho A g, n0 = F_tip + w L.
 
 Packed parameters (built by softcli.model from a validated config):
   geo   (GEO_SIZE,)  L, kse_hat(3), kbt_hat(3), w(3)  K_se = E*kse_hat, K_bt = E*kbt_hat, w = rho A g
@@ -42,7 +42,7 @@ if _layout_signature() != _WRITTEN_FOR:  # pragma: no cover - a developer's edit
 
 @njit(cache=True)
 def modulus(P, elaw, dEdP):
-    """E [Pa] of MODEL.md's E(p) at group pressures P [Pa]; fills dE/dP_g [Pa/Pa]."""
+    """E [Pa] of docs/model.md's E(p) at group pressures P [Pa]; fills dE/dP_g [Pa/Pa]."""
     G = P.shape[0]
     for g in range(G):
         dEdP[g] = 0.0
@@ -90,7 +90,7 @@ def _strains(y, n, fz, lP, inv, v, u):
 
 @njit(cache=True)
 def _deriv(y, n, v, u, k, st):
-    """y' of MODEL.md's ODE, into k[st], given the strains: p' = R v, R' = R u^, m' = -p' x n."""
+    """y' of docs/model.md's ODE, into k[st], given the strains: p' = R v, R' = R u^, m' = -p' x n."""
     for i in range(3):
         r0 = y[3 + 3 * i]
         r1 = y[4 + 3 * i]
@@ -229,7 +229,7 @@ def integrate(m0, n0, E, fz, lP, geo, N, T, dn, dE, dfz, dlP, yL, store, Fn):
 @njit(cache=True)
 def _rhs0(y0, y1, y2, y3, y4, y5, y6, y7, y8, y9, y10, y11, y12, y13, y14, n0, n1, n2, fz, l0, l1, l2,
           a0, a1, a2, b0, b1, b2):
-    """y' of MODEL.md's ODE on scalars (a_j = 1/(E kse_j), b_j = 1/(E kbt_j)): no arrays, so the
+    """y' of docs/model.md's ODE on scalars (a_j = 1/(E kse_j), b_j = 1/(E kbt_j)): no arrays, so the
     tangent-free integration stays in registers. Same law as _strains + _deriv."""
     v0 = (y3 * n0 + y6 * n1 + y9 * n2) * a0
     v1 = (y4 * n0 + y7 * n1 + y10 * n2) * a1
@@ -250,7 +250,7 @@ def _rhs0(y0, y1, y2, y3, y4, y5, y6, y7, y8, y9, y10, y11, y12, y13, y14, n0, n
 @njit(cache=True)
 def _compliances(E, geo):
     """a_j = 1/(E kse_j) and b_j = 1/(E kbt_j): the shear/extension and bending-torsion
-    compliances per unit length of MODEL.md's constitutive law, as the scalar integrators use them."""
+    compliances per unit length of docs/model.md's constitutive law, as the scalar integrators use them."""
     return (1.0 / (E * geo[GEO_KSE]), 1.0 / (E * geo[GEO_KSE + 1]), 1.0 / (E * geo[GEO_KSE + 2]),
             1.0 / (E * geo[GEO_KBT]), 1.0 / (E * geo[GEO_KBT + 1]), 1.0 / (E * geo[GEO_KBT + 2]))
 
@@ -516,7 +516,7 @@ def fluid_loads(P, gfz, gl, lP):
 
 @njit(cache=True)
 def base_force(F, Fn, geo, n0):
-    """n(0) = F_tip + w L + sum of nodal point forces (MODEL.md: exact, no shooting needed)."""
+    """n(0) = F_tip + w L + sum of nodal point forces (docs/model.md: exact, no shooting needed)."""
     for j in range(3):
         n0[j] = F[j] + geo[GEO_W + j] * geo[GEO_L]
         for k in range(Fn.shape[0]):
@@ -575,7 +575,7 @@ def _tip_rotation_tangent(yL, T, d, out):
 
 @njit(cache=True)
 def forward(P, F, M, Fn, m0, ws, geo, gfz, gl, elaw, N, tol, max_iter, want_C, yL, C, info):
-    """Shooting solve of MODEL.md's statics for group pressures P [Pa] and tip wrench (F, M).
+    """Shooting solve of docs/model.md's statics for group pressures P [Pa] and tip wrench (F, M).
 
     m0 (3) is the warm start on entry and the solution on exit. ws (11 + 4G, see warm_size) is
     the warm state of a trajectory, zeros for none: [have_A, have_S, A = dm(L)/dm0 (9), the last

@@ -13,7 +13,7 @@ the package for it).
     GEO_W .. GEO_W + 2        w = rho A g: the rod's weight per length in the base frame [N/m],
                               along the robot's gravity vector
 
-  elaw (ELAW_SIZE floats; MODEL.md's E(p) = a + b tanh(c - d p) + delta, kPa and bar)
+  elaw (ELAW_SIZE floats; docs/model.md's E(p) = a + b tanh(c - d p) + delta, kPa and bar)
     ELAW_KIND      LAW_TANH or LAW_CONSTANT
     ELAW_A, ELAW_B, ELAW_C, ELAW_D    the tanh law's a [kPa], b [kPa], c [-], d [1/bar]
     ELAW_DELTA     delta [kPa] (the modulus_offset effect adds to it)

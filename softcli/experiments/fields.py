@@ -1,7 +1,7 @@
 """The building blocks of experiment files: typed numbers, waypoint paths and the fields every kind has.
 
 Each kind's own model (experiments/kinds/<kind>.py) subclasses `Common`; every field has the unit
-in its name and the default of PROTOCOLS.md.
+in its name and the default of docs/protocols.md.
 """
 from __future__ import annotations
 

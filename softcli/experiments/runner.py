@@ -1,7 +1,7 @@
 """The run engine: executes any plan on any rig, and owns what every run must get right.
 
 - vent on every way out (the Rig context manager), success, error, Ctrl-C or a lost device;
-- a run directory exactly as INTERFACES.md: run.yaml (provenance, status, finished conditions),
+- a run directory exactly as docs/interfaces.md: run.yaml (provenance, status, finished conditions),
   log.csv (every tracker sample), points.csv (one row per steady-state point), summary.json;
 - data flushed as it is measured (at most ~1 s lost in a crash), resume from the first
   unfinished condition, progress on a terminal and silence otherwise;
@@ -245,7 +245,7 @@ def run_experiment(exp, exp_path: str | None, robot_cfg_path=None, rig_kind: str
                    realtime: bool = False, rig_config=None, report: bool = True,
                    subscribers: Iterable[Subscriber] = (), allow_unreachable: bool = False,
                    record: dict | None = None, live: bool = False, operator: str | None = None) -> dict:
-    """Execute an experiment; returns {"run_dir", "status", "summary"} (INTERFACES.md), plus
+    """Execute an experiment; returns {"run_dir", "status", "summary"} (docs/interfaces.md), plus
     "exit_code" when the run did not complete. Each subscriber is then called with that result;
     report=True then runs the report hooks (figures and report.md; softcli.report subscribes them when
     imported, the CLI imports it; with none subscribed the run is kept and a warning says so). `record`: more of run.yaml, written

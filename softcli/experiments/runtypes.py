@@ -177,7 +177,7 @@ class Context:
         self.t_offset, self.frame_offset = 0.0, 0
 
     def log_sample(self, s, condition: str, point: int, p_cmd, ref=None, K=None, force=None, extra=None):
-        """One log.csv row in the measurement columns of INTERFACES.md (plus what is known)."""
+        """One log.csv row in the measurement columns of docs/interfaces.md (plus what is known)."""
         row = {"t": s.t + self.t_offset, "condition": condition, "point": point}
         for i, p in enumerate(np.asarray(p_cmd, float)):
             row[f"p{i + 1}_cmd"] = p

@@ -1,7 +1,7 @@
 """Experiment files (experiments/*.yaml): validated on load, before anything moves.
 
 One model per `kind:`, declared by the kind (experiments/kinds/<kind>.py, its `spec`); every
-field has the unit in its name and the default of PROTOCOLS.md. A wrong key, a bad value or a
+field has the unit in its name and the default of docs/protocols.md. A wrong key, a bad value or a
 path that is not a path is one ConfigError line naming the field.
 """
 from __future__ import annotations

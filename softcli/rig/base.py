@@ -48,7 +48,7 @@ class Sample:
 
 @dataclass
 class Load:
-    """A known external load on the tip, as the protocols of PROTOCOLS.md apply them.
+    """A known external load on the tip, as the protocols of docs/protocols.md apply them.
 
     kind: "none"; "pulley" (constant direction `direction`, weight `grams`); "pulley_point" (a
     string over a pulley at the fixed point `point_m`: the force points from the tip to it);

@@ -1,6 +1,6 @@
 """The simulated rig (`--rig sim`, the default): a "true" robot solved with the solver core, plus
 what a bench adds — regulator lag and resolution, tracker rate and noise, known loads, a movable
-obstacle — and the effects of INTERFACES.md hidden from the model under test.
+obstacle — and the effects of docs/interfaces.md hidden from the model under test.
 
 Time is simulated: `wait(dt)` advances it instantly (a 25 s run takes seconds), unless
 `realtime=True`, which sleeps to keep pace with the wall clock; with `clock="wall"` (the
@@ -221,7 +221,7 @@ class SimRig(Rig):
 
     def _in_base(self, force: np.ndarray) -> np.ndarray:
         """A known load, given (as every vector of a run) in the measurement frame, in the true base
-        frame: a hidden frame_rotation turns the direction the bench meant (INTERFACES.md)."""
+        frame: a hidden frame_rotation turns the direction the bench meant (docs/interfaces.md)."""
         return self._fx.load_to_base(force)
 
     def _contact_geometry(self, r):

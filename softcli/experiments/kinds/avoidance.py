@@ -1,4 +1,4 @@
-"""Obstacle avoidance (PROTOCOLS.md): region-gated softening against none and full-path softening."""
+"""Obstacle avoidance (docs/protocols.md): region-gated softening against none and full-path softening."""
 from __future__ import annotations
 
 from typing import Annotated, Literal

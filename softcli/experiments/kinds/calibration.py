@@ -1,4 +1,4 @@
-"""Bending calibration (PROTOCOLS.md, thesis 4.2.2): each group alone, then neighbouring pairs, stepped in pressure;
+"""Bending calibration (docs/protocols.md, thesis 4.2.2): each group alone, then neighbouring pairs, stepped in pressure;
 then, when the experiment has a `loaded:` stage, known weights at the tip at a few poses (absolute stiffness).
 
 `softcli calibrate` runs this kind and then identifies E(p) and, from the loaded stage, stiffness_scale and

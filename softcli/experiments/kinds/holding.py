@@ -1,4 +1,4 @@
-"""Trajectory holding (PROTOCOLS.md): follow a path under a known load with stiffening gains; RMSE and Welch tests."""
+"""Trajectory holding (docs/protocols.md): follow a path under a known load with stiffening gains; RMSE and Welch tests."""
 from __future__ import annotations
 
 import itertools

@@ -1,4 +1,4 @@
-"""Active interaction (PROTOCOLS.md): a fixed pose, a gain per stage, a scripted push (sim) or a finger."""
+"""Active interaction (docs/protocols.md): a fixed pose, a gain per stage, a scripted push (sim) or a finger."""
 from __future__ import annotations
 
 from typing import Literal

@@ -1,4 +1,4 @@
-"""Directional stiffness (PROTOCOLS.md): known loads x gains x configurations under the compliance controller."""
+"""Directional stiffness (docs/protocols.md): known loads x gains x configurations under the compliance controller."""
 from __future__ import annotations
 
 from typing import Literal

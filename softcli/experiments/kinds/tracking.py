@@ -1,4 +1,4 @@
-"""Trajectory tracking (PROTOCOLS.md): open-loop IK to each waypoint of each path; RMSE per path."""
+"""Trajectory tracking (docs/protocols.md): open-loop IK to each waypoint of each path; RMSE per path."""
 from __future__ import annotations
 
 from typing import Literal
