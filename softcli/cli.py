@@ -944,12 +944,22 @@ def gallery(
     directory: Path = typer.Argument(Path("docs"), metavar="DIR", help="Where gallery.md, statistics.md and gallery/ go (default docs)."),
     reduced: bool = typer.Option(False, "--reduced", help="Shortened protocols (a quick look, not the published figures)."),
     runs: Optional[Path] = typer.Option(None, "--runs", help="Keep the protocol runs here (default: a temporary directory)."),
+    kind: Optional[List[str]] = typer.Option(None, "--kind", help="Only this kind's gallery entry (repeatable; a "
+                                             "plugin's kind too): its figures and gallery.json, not the two pages."),
 ):
     """Run the protocols on the simulated rig and regenerate the gallery: its figures and every number it quotes."""
-    from .report.gallery import build_gallery
+    from .report.gallery import build_gallery, gallery_kinds
 
-    d = build_gallery(directory, reduced=reduced, runs_dir=runs)
-    typer.echo(f"{directory / 'gallery.md'}: {len(d.get('figures', []))} figures, {len(d.get('numbers', []))} numbers")
+    if kind:
+        known = list(gallery_kinds())
+        bad = [k for k in kind if k not in known]
+        if bad:
+            from .errors import InputError
+
+            raise InputError(f"--kind {bad[0]!r}: no gallery entry; allowed {', '.join(known)}")
+    d = build_gallery(directory, reduced=reduced, runs_dir=runs, kinds=tuple(kind) if kind else None)
+    pages = f"{directory / 'gallery.md'}: " if not kind else f"{directory / 'gallery'} ({', '.join(kind)}): "
+    typer.echo(f"{pages}{len(d.get('figures', []))} figures, {len(d.get('numbers', []))} numbers")
 
 
 @app.command()

@@ -131,6 +131,12 @@ def test_gallery_runs_the_plugin_kinds_entry(session):
     out, _ = session
     assert ["ramp", "ramp-tip"] in out["gallery_entries"]
     assert ["tracking", "tracking-circle"] in out["gallery_entries"]  # softcli's own entries stay
+    assert out["gallery_cli"]["code"] == 0, out["gallery_cli"]
+    assert "1 figures" in out["gallery_cli"]["text"]
+    bad = out["gallery_bad_kind"]  # one line naming the value and the kinds allowed, the lab's among them
+    assert bad["code"] == 2 and bad["error"] is None, bad
+    line, = (bad["stderr"] or bad["text"]).strip().splitlines()
+    assert "--kind 'no-such-kind'" in line and "ramp" in line and "tracking" in line, line
     g = out["gallery"]
     assert g["figures"] == ["gallery/ramp-tip.png"]
     # its protocol hides tracker_shear 0.05 on softcli's simulated rig through `rig:` overrides, no noise

@@ -4,8 +4,8 @@
 
 with PYTHONPATH holding a directory with the package's .dist-info (its entry points) and this folder
 (the package itself). In WORKDIR: the lab rig's default config, a ramp experiment and a sweep file;
-then `softcli list`, `run --dry-run`, `run`, `report`, `diagnose` (twice), `sweep` and the gallery
-(its Python API: only the lab kind's entry), each through the CLI's own app in this one process.
+then `softcli list`, `run --dry-run`, `run`, `report`, `diagnose` (twice), `sweep` and `gallery --kind ramp`
+(only the lab kind's entry), each through the CLI's own app in this one process.
 Prints one JSON object: what each gave, for the test to check."""
 from __future__ import annotations
 
@@ -43,7 +43,11 @@ def main(work: str) -> int:
             data = json.loads(text)
         except ValueError:
             data = None
-        out[key] = {"code": r.exit_code, "json": data, "text": text[-2000:],
+        try:
+            err = r.stderr
+        except ValueError:  # an older click mixes stderr into stdout
+            err = ""
+        out[key] = {"code": r.exit_code, "json": data, "text": text[-2000:], "stderr": err[-2000:],
                     "error": None if r.exception is None or isinstance(r.exception, SystemExit)
                     else f"{type(r.exception).__name__}: {r.exception}"}
         return data
@@ -63,12 +67,14 @@ def main(work: str) -> int:
     tables = sorted(Path("sweeps").rglob("*.csv")) + sorted(Path("sweeps").rglob("*.parquet"))
     out["sweep_files"] = [str(p) for p in tables]
 
-    from softcli.report.gallery import GALLERY, build_gallery
+    from softcli.report.gallery import GALLERY
 
     out["gallery_entries"] = [list(e) for e in GALLERY]
-    g = build_gallery(Path("gallery-out"), reduced=True, runs_dir=Path("gallery-runs"), kinds=("ramp",))
+    call("gallery_bad_kind", "gallery", "gallery-out", "--reduced", "--kind", "no-such-kind")
+    call("gallery_cli", "gallery", "gallery-out", "--reduced", "--runs", "gallery-runs", "--kind", "ramp")
+    g = json.loads(Path("gallery-out/gallery/gallery.json").read_text())
     out["gallery"] = {"figures": g["figures"], "runs": g["runs"],
-                      "summary": json.loads((Path(g["run_dirs"]["ramp"]) / "summary.json").read_text())}
+                      "summary": json.loads((Path("gallery-runs") / g["runs"]["ramp"] / "summary.json").read_text())}
     print("\nSESSION " + json.dumps(out, default=str))
     return 0
 
