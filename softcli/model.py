@@ -112,6 +112,20 @@ def _section(cfg: RobotConfig, rotation_deg: float = 0.0):
     return A, Ixx, Iyy, gfz, gl
 
 
+
+def plain_floats(values) -> list:
+    """Pressures (or any 1-D numbers) as a list of plain floats, for the models' plain-float checks:
+    on the hot path these cost less than one numpy reduction. A list or tuple of numbers is read as
+    numpy would read it; anything else (None, nested) goes numpy's way and fails there."""
+    if isinstance(values, np.ndarray) and values.ndim == 1:
+        return values.tolist()
+    if isinstance(values, (list, tuple)):
+        try:
+            return [float(x) for x in values]
+        except (TypeError, ValueError):
+            pass
+    return np.array(values, dtype=float).ravel().tolist()
+
 class RobotModel:
     """Quasi-static Cosserat model of one robot config, with warm starts.
 
@@ -218,17 +232,7 @@ class RobotModel:
 
     def _bar_values(self, pressures_bar) -> list:
         """Commanded pressures [bar] as a validated list of plain floats (count, 0..p_max, finite)."""
-        # plain-float checks: on the hot path this costs less than one numpy reduction
-        vals = None
-        if isinstance(pressures_bar, np.ndarray) and pressures_bar.ndim == 1:
-            vals = pressures_bar.tolist()
-        elif isinstance(pressures_bar, (list, tuple)):
-            try:  # numbers: as numpy would read them; anything else (None, nested) goes numpy's way
-                vals = [float(x) for x in pressures_bar]
-            except (TypeError, ValueError):
-                pass
-        if vals is None:
-            vals = np.array(pressures_bar, dtype=float).ravel().tolist()
+        vals = plain_floats(pressures_bar)
         if len(vals) != self.n_groups:
             raise InputError(
                 f"pressures_bar = {vals}: this robot has {self.n_groups} pressure groups, "

@@ -29,6 +29,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from .config import (Chambers, ConfigError, ConfigModel, Invalid, Length, Modulus, NonNegLength,
                      RobotConfig, Solver, Vec3, model_from_dict, number, read_yaml)
 from .errors import InfeasibleError, InputError
+from .model import plain_floats
 from .units import BAR, G_ACC
 
 __all__ = ["Segment", "MultiRobot", "MultiSegConfig", "load_multiseg_config", "multiseg_from_dict",
@@ -285,17 +286,8 @@ class MultiSegModel:
 
     def _bar_values(self, pressures_bar) -> list:
         """Pressures [bar] as a validated list of plain floats (count, 0..p_max, finite): plain-float
-        checks, as RobotModel's (on the hot path they cost less than one numpy reduction)."""
-        vals = None
-        if isinstance(pressures_bar, np.ndarray) and pressures_bar.ndim == 1:
-            vals = pressures_bar.tolist()
-        elif isinstance(pressures_bar, (list, tuple)):
-            try:
-                vals = [float(x) for x in pressures_bar]
-            except (TypeError, ValueError):
-                pass
-        if vals is None:
-            vals = np.array(pressures_bar, dtype=float).ravel().tolist()
+        checks, as RobotModel's (model.plain_floats)."""
+        vals = plain_floats(pressures_bar)
         if len(vals) != self.n_groups:
             names = ", ".join(f"{g['name']} (segment {g['segment']})" for g in self.groups)
             raise InputError(f"pressures_bar = {vals}: this robot has {self.n_groups} pressure groups "
